@@ -1,0 +1,13 @@
+//! URS-Stereo core: `#![no_std]`, no heap, no `alloc`.
+//!
+//! - [`config`]: the `Config` (spec §2), single source of truth for every shape;
+//! - [`network`]: the layer table (tensor names, shapes, parameter and MAC counts).
+#![no_std]
+#![forbid(unsafe_op_in_unsafe_fn)]
+
+pub mod config;
+pub mod error;
+pub mod network;
+
+pub use config::{Config, FrameShape, Scale, StageConfig};
+pub use error::ConfigError;
