@@ -1,1 +1,3 @@
 //! host-sim: the std side of URS-Stereo.
+pub mod model;
+pub mod reference;

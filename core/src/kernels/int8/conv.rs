@@ -1,0 +1,179 @@
+//! Shapes and quantisation parameters shared by the int8 convolutions, and their
+//! validation (the "prepare" half of prepare/eval).
+
+use crate::kernels::{check_len, check_zp, conv_out, dims, KernelError};
+use crate::network::Act;
+use crate::quant::{multiply_by_quantized_multiplier, QuantMultiplier};
+
+/// A 2D convolution on a CHW tensor (batch 1), zero padding `kernel/2`, weights OIHW
+/// `[c_out, c_in/groups, kernel, kernel]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Conv2dShape {
+    pub c_in: usize,
+    pub h: usize,
+    pub w: usize,
+    pub c_out: usize,
+    pub kernel: usize,
+    pub stride: usize,
+    pub groups: usize,
+}
+
+/// Derived sizes of a validated [`Conv2dShape`].
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Conv2dPlan {
+    pub h_out: usize,
+    pub w_out: usize,
+    pub cin_g: usize,
+    pub cout_g: usize,
+    pub pad: usize,
+    pub fan_in: usize,
+}
+
+impl Conv2dShape {
+    /// Output `(height, width)` (0, 0 for an invalid shape).
+    pub fn out_hw(&self) -> (usize, usize) {
+        if self.kernel == 0 || self.stride == 0 {
+            return (0, 0);
+        }
+        (conv_out(self.h, self.kernel, self.stride), conv_out(self.w, self.kernel, self.stride))
+    }
+    pub fn input_len(&self) -> usize {
+        self.c_in.saturating_mul(self.h).saturating_mul(self.w)
+    }
+    pub fn output_len(&self) -> usize {
+        let (h, w) = self.out_hw();
+        self.c_out.saturating_mul(h).saturating_mul(w)
+    }
+    pub fn weight_len(&self) -> usize {
+        if self.groups == 0 {
+            return 0;
+        }
+        self.c_out.saturating_mul(self.c_in / self.groups).saturating_mul(self.kernel * self.kernel)
+    }
+
+    pub(crate) fn plan(&self) -> Result<Conv2dPlan, KernelError> {
+        if self.kernel == 0 || self.kernel > 15 {
+            return Err(KernelError::Kernel);
+        }
+        if self.stride == 0 || self.stride > 8 {
+            return Err(KernelError::Stride);
+        }
+        if self.groups == 0 || self.c_in % self.groups != 0 || self.c_out % self.groups != 0 {
+            return Err(KernelError::Groups);
+        }
+        dims(&[self.c_in, self.h, self.w])?;
+        // Keep `iy = oy·s + ky − pad` representable: h, w bounded by the dims check.
+        let (h_out, w_out) = self.out_hw();
+        dims(&[self.c_out, h_out, w_out])?;
+        let cin_g = self.c_in / self.groups;
+        let fan_in = dims(&[cin_g, self.kernel, self.kernel])?;
+        dims(&[self.c_out, fan_in])?;
+        Ok(Conv2dPlan { h_out, w_out, cin_g, cout_g: self.c_out / self.groups, pad: self.kernel / 2, fan_in })
+    }
+}
+
+/// A 3D convolution on a `[C, D, H, W]` tensor, stride 1, zero padding `kernel/2` on all
+/// three axes, groups 1, weights OIDHW `[c_out, c_in, k, k, k]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Conv3dShape {
+    pub c_in: usize,
+    pub d: usize,
+    pub h: usize,
+    pub w: usize,
+    pub c_out: usize,
+    pub kernel: usize,
+}
+
+impl Conv3dShape {
+    pub fn input_len(&self) -> usize {
+        self.c_in.saturating_mul(self.d).saturating_mul(self.h).saturating_mul(self.w)
+    }
+    /// Stride 1 and odd kernels keep `D, H, W`.
+    pub fn output_len(&self) -> usize {
+        self.c_out.saturating_mul(self.d).saturating_mul(self.h).saturating_mul(self.w)
+    }
+    pub fn weight_len(&self) -> usize {
+        self.c_out.saturating_mul(self.c_in).saturating_mul(self.kernel.saturating_pow(3))
+    }
+    pub(crate) fn validate(&self) -> Result<(), KernelError> {
+        if self.kernel == 0 || self.kernel % 2 == 0 || self.kernel > 7 {
+            return Err(KernelError::Kernel);
+        }
+        dims(&[self.c_in, self.d, self.h, self.w])?;
+        dims(&[self.c_out, self.d, self.h, self.w])?;
+        dims(&[self.c_out, self.c_in, self.kernel, self.kernel, self.kernel])?;
+        Ok(())
+    }
+}
+
+/// Requantisation parameters of one int8 convolution.
+#[derive(Clone, Copy, Debug)]
+pub struct ConvQuant<'a> {
+    /// Zero point of the input activations (padding is this value, i.e. real 0).
+    pub input_zp: i32,
+    /// Zero point of the output activations.
+    pub output_zp: i32,
+    /// int32 bias per output channel, in units of `s_in · s_w[o]`.
+    pub bias: &'a [i32],
+    /// `s_in · s_w[o] / s_out` per output channel, computed offline.
+    pub multipliers: &'a [QuantMultiplier],
+    /// Output clamp (fused activation): `[-128, 127]` linear, `[output_zp, 127]` ReLU.
+    pub act_min: i8,
+    pub act_max: i8,
+}
+
+/// Output clamp `(min, max)` for a fused activation: ReLU clamps at the output zero point.
+pub fn activation_range(act: Act, output_zp: i32) -> (i8, i8) {
+    match act {
+        Act::None => (-128, 127),
+        Act::Relu => (output_zp.clamp(-128, 127) as i8, 127),
+    }
+}
+
+impl ConvQuant<'_> {
+    pub(crate) fn validate(&self, c_out: usize) -> Result<(), KernelError> {
+        check_zp("input_zp", self.input_zp)?;
+        check_zp("output_zp", self.output_zp)?;
+        check_len("bias", self.bias.len(), c_out)?;
+        check_len("multipliers", self.multipliers.len(), c_out)?;
+        if self.act_min > self.act_max {
+            return Err(KernelError::Param("act_min > act_max"));
+        }
+        Ok(())
+    }
+}
+
+/// `clamp(MBQM(acc + bias, m) + zp_out, lo, hi)`; wrapping bias add (headroom is proven at
+/// load, see [`crate::quant::check_accumulator_headroom`]).
+#[inline(always)]
+pub(crate) fn requantize(acc: i32, bias: i32, m: QuantMultiplier, zp_out: i32, lo: i8, hi: i8) -> i8 {
+    let v = multiply_by_quantized_multiplier(acc.wrapping_add(bias), m).saturating_add(zp_out);
+    v.clamp(lo as i32, hi as i32) as i8
+}
+
+/// Validates the slices of a 2D conv call; returns the plan.
+pub(crate) fn validate_conv2d(
+    shape: &Conv2dShape,
+    q: &ConvQuant<'_>,
+    input: &[i8],
+    weights: &[i8],
+    output: &[i8],
+) -> Result<Conv2dPlan, KernelError> {
+    let plan = shape.plan()?;
+    q.validate(shape.c_out)?;
+    check_len("input", input.len(), shape.input_len())?;
+    check_len("weights", weights.len(), shape.weight_len())?;
+    check_len("output", output.len(), shape.output_len())?;
+    Ok(plan)
+}
+
+/// Output positions `[lo, hi)` whose tap `t` (kernel offset) lands inside `[0, n_in)`:
+/// `0 ≤ o·s + t − pad ≤ n_in − 1`, intersected with `[0, n_out)`.
+#[inline(always)]
+pub(crate) fn valid_range(t: usize, pad: usize, s: usize, n_in: usize, n_out: usize) -> (usize, usize) {
+    let lo = if t >= pad { 0 } else { (pad - t + s - 1) / s };
+    let hi = if n_in - 1 + pad < t { 0 } else { ((n_in - 1 + pad - t) / s + 1).min(n_out) };
+    (lo, hi.max(lo))
+}

@@ -1,0 +1,87 @@
+//! Row-vectorised int8 2D convolution (no scratch).
+//!
+//! For each output row and output channel, a tile of `TILE` i32 accumulators is updated
+//! by one *axpy* per (input channel, ky, kx) tap: `acc[x] += w · (row[x·s + kx − p] − zp)`.
+//! The border handling is hoisted out of the hot loop: for every tap the interval of
+//! output columns whose input column is inside the image is computed once
+//! ([`valid_range`]), so the inner loop is a branch-free zip over two slices. The product
+//! `w·(x − zp)` is formed in i16 (|w| ≤ 128, |x − zp| ≤ 255, so it never exceeds 32 640)
+//! and widened to i32 — `pmullw` + `pmovsxwd` + `paddd` on x86, `SMLABB`-style on
+//! Cortex-M. Depthwise (`c_in/groups == 1`) and pointwise (`k == 1`) are the same loop with
+//! one tap per input channel, which is why no separate kernels are needed here.
+
+use super::conv::{requantize, valid_range, validate_conv2d, Conv2dShape, ConvQuant};
+use crate::kernels::KernelError;
+
+const TILE: usize = 64;
+
+/// `acc[i] += w · (x[i] − zp)` (contiguous).
+#[inline(always)]
+pub(crate) fn axpy(acc: &mut [i32], x: &[i8], w: i16, zp: i16) {
+    for (a, &v) in acc.iter_mut().zip(x) {
+        *a = a.wrapping_add((w * (v as i16 - zp)) as i32);
+    }
+}
+
+/// `acc[i] += w · (x[i·s] − zp)` (strided).
+#[inline(always)]
+fn axpy_strided(acc: &mut [i32], x: &[i8], s: usize, w: i16, zp: i16) {
+    for (a, &v) in acc.iter_mut().zip(x.iter().step_by(s)) {
+        *a = a.wrapping_add((w * (v as i16 - zp)) as i32);
+    }
+}
+
+/// Bit-exact with [`super::conv2d_reference`] for every shape.
+pub fn conv2d_direct(
+    shape: &Conv2dShape,
+    q: &ConvQuant<'_>,
+    input: &[i8],
+    weights: &[i8],
+    output: &mut [i8],
+) -> Result<(), KernelError> {
+    let p = validate_conv2d(shape, q, input, weights, output)?;
+    let (h, w, k, s, pad) = (shape.h, shape.w, shape.kernel, shape.stride, p.pad);
+    let zp = q.input_zp as i16;
+    for o in 0..shape.c_out {
+        let g = o / p.cout_g;
+        let w_o = &weights[o * p.fan_in..][..p.fan_in];
+        let (bias, m) = (q.bias[o], q.multipliers[o]);
+        for oy in 0..p.h_out {
+            let out_row = &mut output[(o * p.h_out + oy) * p.w_out..][..p.w_out];
+            for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {
+                let ox0 = t * TILE;
+                let n = out_tile.len();
+                let mut acc = [0i32; TILE];
+                for i in 0..p.cin_g {
+                    let ic = g * p.cin_g + i;
+                    for ky in 0..k {
+                        let iy = oy * s + ky;
+                        if iy < pad || iy - pad >= h {
+                            continue;
+                        }
+                        let row = &input[(ic * h + iy - pad) * w..][..w];
+                        let w_row = &w_o[(i * k + ky) * k..][..k];
+                        for (kx, &wt) in w_row.iter().enumerate() {
+                            let (lo, hi) = valid_range(kx, pad, s, w, p.w_out);
+                            let (lo, hi) = (lo.max(ox0), hi.min(ox0 + n));
+                            if lo >= hi {
+                                continue;
+                            }
+                            let ix0 = lo * s + kx - pad;
+                            let dst = &mut acc[lo - ox0..hi - ox0];
+                            if s == 1 {
+                                axpy(dst, &row[ix0..ix0 + (hi - lo)], wt as i16, zp);
+                            } else {
+                                axpy_strided(dst, &row[ix0..], s, wt as i16, zp);
+                            }
+                        }
+                    }
+                }
+                for (y, &a) in out_tile.iter_mut().zip(&acc[..n]) {
+                    *y = requantize(a, bias, m, q.output_zp, q.act_min, q.act_max);
+                }
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,58 @@
+//! int8 kernels: per-output-channel symmetric weights, per-tensor affine activations,
+//! int32 bias, Q31 requantisation (TFLite-Micro double rounding, see [`crate::quant`]),
+//! fixed-point disparities ([`crate::kernels::Disp`]).
+//!
+//! Convolutions come in three bit-exact implementations:
+//! [`conv2d_reference`] (readable loops), [`conv2d_direct`] (row-vectorised, no scratch) and
+//! [`conv2d_im2col`] (im2col + dot product, scratch from [`conv2d_im2col_buffer_size`]);
+//! [`conv2d`] dispatches to the best one.
+
+mod align;
+mod conv;
+mod conv2d_direct;
+mod conv2d_im2col;
+mod conv2d_reference;
+mod conv3d;
+mod correlation;
+mod dem;
+mod elementwise;
+mod lut;
+mod sample;
+mod softmax;
+mod upsample;
+mod warp;
+
+pub use align::{apply_scale_shift, fit_scale_shift, FitParams, ScaleShift};
+pub use conv::{activation_range, Conv2dShape, Conv3dShape, ConvQuant};
+pub use conv2d_direct::conv2d_direct;
+pub use conv2d_im2col::{conv2d_im2col, conv2d_im2col_buffer_size};
+pub use conv2d_reference::conv2d_reference;
+pub use conv3d::{conv3d_direct, conv3d_reference};
+pub use correlation::{correlation_full, correlation_local, CorrQuant, LocalWindow};
+pub use dem::{dem_expand, dequantize_to_disp};
+pub use elementwise::{add, mul, AddParams, MulParams};
+pub use lut::{apply_lut, apply_lut_in_place, build_lut};
+pub use softmax::{build_exp_lut, softmax_regression, ExpLut};
+pub use upsample::{upsample_bilinear, upsample_bilinear_disp};
+pub use warp::warp_horizontal;
+
+use super::KernelError;
+
+/// Best implementation for the shape: depthwise and stride-1 convs run the row-vectorised
+/// direct kernel (no scratch); strided full convolutions use im2col when `scratch` holds
+/// [`conv2d_im2col_buffer_size`] bytes, else the direct kernel too. All are bit-exact.
+pub fn conv2d(
+    shape: &Conv2dShape,
+    q: &ConvQuant<'_>,
+    input: &[i8],
+    weights: &[i8],
+    scratch: &mut [i8],
+    output: &mut [i8],
+) -> Result<(), KernelError> {
+    let cin_g = if shape.groups == 0 { 0 } else { shape.c_in / shape.groups };
+    if shape.stride > 1 && cin_g > 1 && scratch.len() >= conv2d_im2col_buffer_size(shape) {
+        conv2d_im2col(shape, q, input, weights, scratch, output)
+    } else {
+        conv2d_direct(shape, q, input, weights, output)
+    }
+}

@@ -1,0 +1,104 @@
+//! Compute kernels of the int8 and fp16 paths (spec §3).
+//!
+//! Discipline (CMSIS-NN / TFLite-Micro):
+//! - caller-owned memory only: inputs, outputs and scratch are slices the caller passes;
+//!   ops that need scratch have a `*_buffer_size` query; nothing allocates;
+//! - every public entry point validates shapes and slice lengths first and returns
+//!   [`KernelError`] (prepare), then runs loops that rely on the validated shapes (eval);
+//! - int8 ops come as a readable `*_reference` kernel and, where it pays, optimised
+//!   kernels that are bit-exact with it (tested by property tests);
+//! - fixed-point quantities (disparities, sampling positions) use [`Disp`] = `I16F16`.
+//!
+//! Layouts: feature maps are CHW (batch 1), volumes `[G, D, H, W]`, weights OIHW / OIDHW.
+
+pub mod fp16;
+pub mod int8;
+
+use fixed::types::I16F16;
+
+/// Fixed-point disparity / sampling position: 16 integer bits, 16 fraction bits
+/// (1/65536 px resolution, range ±32768 px).
+pub type Disp = I16F16;
+
+/// Failures of kernel entry points. Nothing in `kernels` panics on bad input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum KernelError {
+    /// A slice argument has the wrong length.
+    Length { arg: &'static str, expected: usize, actual: usize },
+    /// A dimension is zero or the sizes overflow `usize`.
+    Shape,
+    /// Channels not divisible by the groups (or groups zero).
+    Groups,
+    /// Stride zero (or out of the supported range).
+    Stride,
+    /// Kernel size zero or unsupported.
+    Kernel,
+    /// Resampling factor unsupported.
+    Factor,
+    /// A scalar parameter out of range (zero point, activation range, radius, ...).
+    Param(&'static str),
+    /// Scratch buffer smaller than `*_buffer_size` asked for.
+    Scratch { needed: usize, actual: usize },
+}
+
+impl core::fmt::Display for KernelError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            KernelError::Length { arg, expected, actual } => {
+                write!(f, "`{arg}` has length {actual}, expected {expected}")
+            }
+            KernelError::Shape => write!(f, "zero or overflowing dimension"),
+            KernelError::Groups => write!(f, "channels not divisible by groups"),
+            KernelError::Stride => write!(f, "unsupported stride"),
+            KernelError::Kernel => write!(f, "unsupported kernel size"),
+            KernelError::Factor => write!(f, "unsupported resampling factor"),
+            KernelError::Param(p) => write!(f, "parameter `{p}` out of range"),
+            KernelError::Scratch { needed, actual } => {
+                write!(f, "scratch of {actual} elements, {needed} needed")
+            }
+        }
+    }
+}
+
+/// Checked product of dimensions; any zero or overflow is [`KernelError::Shape`].
+pub(crate) fn dims(d: &[usize]) -> Result<usize, KernelError> {
+    let mut n: usize = 1;
+    for &x in d {
+        if x == 0 {
+            return Err(KernelError::Shape);
+        }
+        n = n.checked_mul(x).ok_or(KernelError::Shape)?;
+    }
+    // Keep every index representable in i32/i64 arithmetic of the kernels.
+    if n > (i32::MAX as usize) {
+        return Err(KernelError::Shape);
+    }
+    Ok(n)
+}
+
+/// `len == expected` or a [`KernelError::Length`].
+#[inline]
+pub(crate) fn check_len(arg: &'static str, actual: usize, expected: usize) -> Result<(), KernelError> {
+    if actual == expected {
+        Ok(())
+    } else {
+        Err(KernelError::Length { arg, expected, actual })
+    }
+}
+
+/// Zero point within int8.
+#[inline]
+pub(crate) fn check_zp(arg: &'static str, zp: i32) -> Result<(), KernelError> {
+    if (-128..=127).contains(&zp) {
+        Ok(())
+    } else {
+        Err(KernelError::Param(arg))
+    }
+}
+
+/// Output size of a convolution with zero padding `k/2`: `(n + 2·(k/2) − k)/s + 1`.
+#[inline]
+pub(crate) fn conv_out(n: usize, k: usize, s: usize) -> usize {
+    (n + 2 * (k / 2) - k) / s + 1
+}

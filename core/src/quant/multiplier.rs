@@ -1,0 +1,132 @@
+//! Q31 fixed-point multipliers and TFLite-Micro's requantisation arithmetic.
+//!
+//! A positive real multiplier `M` is stored as `multiplier · 2^(shift − 31)` with
+//! `multiplier ∈ [2^30, 2^31)` (Q31 mantissa in `[0.5, 1)`) and `shift ∈ [−31, 30]`
+//! (positive = left shift). `M = 0` is `(0, 0)`. This is TFLite's `QuantizeMultiplier`.
+
+use super::round::round_f64;
+use super::QuantError;
+
+/// A real multiplier as a Q31 mantissa and a power-of-two exponent (TFLite convention).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct QuantMultiplier {
+    /// Q31 mantissa in `[2^30, 2^31)`, or 0.
+    pub multiplier: i32,
+    /// Exponent: `> 0` left shift before the high-mul, `≤ 0` rounding right shift after.
+    pub shift: i32,
+}
+
+impl QuantMultiplier {
+    /// The multiplier 1.0.
+    pub const ONE: QuantMultiplier = QuantMultiplier { multiplier: 1 << 30, shift: 1 };
+
+    /// The real value represented (host-side diagnostics).
+    pub fn to_f64(self) -> f64 {
+        let mut v = self.multiplier as f64 / 2147483648.0;
+        let mut s = self.shift;
+        while s > 0 {
+            v *= 2.0;
+            s -= 1;
+        }
+        while s < 0 {
+            v *= 0.5;
+            s += 1;
+        }
+        v
+    }
+
+    /// Checks the invariants (used when a model blob is parsed).
+    pub fn is_valid(self) -> bool {
+        (self.multiplier == 0 && self.shift == 0)
+            || (self.multiplier >= (1 << 30) && (-31..=30).contains(&self.shift))
+    }
+}
+
+/// `frexp` for finite positive `x` without libm: returns `(m, e)` with `x = m · 2^e`,
+/// `m ∈ [0.5, 1)`. Exact (bit manipulation; subnormals are normalised first).
+fn frexp_pos(x: f64) -> (f64, i32) {
+    let mut bits = x.to_bits();
+    let mut bias = 0;
+    if (bits >> 52) & 0x7ff == 0 {
+        // Subnormal: scale by 2^64 (exact) and remember it.
+        bits = (x * 18446744073709551616.0).to_bits();
+        bias = -64;
+    }
+    let exp = ((bits >> 52) & 0x7ff) as i32;
+    // Replace the exponent by 1022 (so the value is in [0.5, 1)).
+    let m = f64::from_bits((bits & !(0x7ffu64 << 52)) | (1022u64 << 52));
+    (m, exp - 1022 + bias)
+}
+
+/// Offline (host or device): decomposes a real multiplier into a [`QuantMultiplier`].
+///
+/// `real` must be finite and `≥ 0`. Values below `2^−32` (which would need a right shift
+/// beyond 31) become 0, as in TFLite. Values `≥ 2^31` are rejected.
+pub fn quantize_multiplier(real: f64) -> Result<QuantMultiplier, QuantError> {
+    if !real.is_finite() {
+        return Err(QuantError::NotFinite);
+    }
+    if real < 0.0 {
+        return Err(QuantError::NotPositive);
+    }
+    if real == 0.0 {
+        return Ok(QuantMultiplier { multiplier: 0, shift: 0 });
+    }
+    let (m, mut e) = frexp_pos(real);
+    // m · 2^31 is exact (power-of-two scaling); round ties away from zero.
+    let mut q = round_f64(m * 2147483648.0);
+    if q == 1i64 << 31 {
+        q /= 2;
+        e += 1;
+    }
+    if e < -31 {
+        return Ok(QuantMultiplier { multiplier: 0, shift: 0 });
+    }
+    if e > 30 {
+        return Err(QuantError::TooLarge);
+    }
+    Ok(QuantMultiplier { multiplier: q as i32, shift: e })
+}
+
+/// gemmlowp / TFLite `SaturatingRoundingDoublingHighMul`: `round(a·b / 2^31)` with the
+/// nudge `2^30` for non-negative products and `1 − 2^30` for negative ones followed by a
+/// division truncating towards zero — i.e. round to nearest, **ties towards +∞**
+/// (`+0.5 → 1`, `−0.5 → 0`). The only overflowing case, `a = b = i32::MIN`, saturates to
+/// `i32::MAX`.
+#[inline(always)]
+pub fn saturating_rounding_doubling_high_mul(a: i32, b: i32) -> i32 {
+    if a == i32::MIN && b == i32::MIN {
+        return i32::MAX;
+    }
+    let ab = a as i64 * b as i64;
+    let nudge: i64 = if ab >= 0 { 1 << 30 } else { 1 - (1 << 30) };
+    // Division by 2^31 truncating towards zero (as C++ `/`); result fits in i32.
+    ((ab + nudge) / (1i64 << 31)) as i32
+}
+
+/// gemmlowp / TFLite `RoundingDivideByPOT`: `round(x / 2^exponent)`, ties away from zero.
+/// `exponent` is clamped to `[0, 31]`.
+#[inline(always)]
+pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
+    let e = exponent.clamp(0, 31) as u32;
+    let mask: i32 = ((1i64 << e) - 1) as i32;
+    let remainder = x & mask;
+    let threshold = (mask >> 1) + (x < 0) as i32;
+    (x >> e) + (remainder > threshold) as i32
+}
+
+/// TFLite-Micro's default `MultiplyByQuantizedMultiplier` (double rounding):
+/// `RoundingDivideByPOT(SaturatingRoundingDoublingHighMul(acc · 2^left, m), right)` with
+/// `left = max(shift, 0)`, `right = max(−shift, 0)`.
+///
+/// Difference from the C++ code: the left shift **saturates** instead of overflowing
+/// (signed overflow is undefined behaviour there); for every non-overflowing input the
+/// result is identical.
+#[inline(always)]
+pub fn multiply_by_quantized_multiplier(acc: i32, m: QuantMultiplier) -> i32 {
+    let left = if m.shift > 0 { m.shift.min(31) as u32 } else { 0 };
+    let right = if m.shift > 0 { 0 } else { -m.shift.max(-31) };
+    let x = if left == 0 { acc } else { super::round::sat_i32((acc as i64) << left) };
+    rounding_divide_by_pot(saturating_rounding_doubling_high_mul(x, m.multiplier), right)
+}
