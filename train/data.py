@@ -61,16 +61,18 @@ class Noise:
 class Texture:
     """A random texture: fBm, stripes/checkers (repetitive), dots, or nearly flat."""
 
-    def __init__(self, rng: np.random.Generator):
+    def __init__(self, rng: np.random.Generator, allow_flat: bool = True):
         self.noise = Noise(rng)
         kind = rng.choice(["fbm", "fbm", "fbm", "stripes", "checker", "dots", "flat", "sharp"],
-                          p=[0.2, 0.15, 0.1, 0.15, 0.08, 0.1, 0.12, 0.1])
+                          p=[0.22, 0.15, 0.12, 0.13, 0.07, 0.1, 0.1, 0.11])
+        if kind == "flat" and not allow_flat:
+            kind = "fbm"
         self.kind = kind
         self.scale = float(np.exp(rng.uniform(np.log(1.5), np.log(40.0))))  # pixels per cell
         self.octaves = int(rng.integers(2, 7))
         self.pers = float(rng.uniform(0.35, 0.75))
-        self.base = float(rng.uniform(0.1, 0.9))
-        self.contrast = float(np.exp(rng.uniform(np.log(0.05), np.log(0.9))))
+        self.base = float(rng.uniform(0.2, 0.8))
+        self.contrast = float(np.exp(rng.uniform(np.log(0.12), np.log(0.9))))
         if kind == "flat":
             self.contrast = float(rng.uniform(0.0, 0.04))
         th = rng.uniform(0, np.pi)
@@ -107,15 +109,16 @@ class Texture:
 # ---------------------------------------------------------------------------------------
 
 class Layer:
-    def __init__(self, rng, W, H, dmax, background=False):
-        self.tex = Texture(rng)
+    def __init__(self, rng, W, H, dmax, background=False, d_bg=0.0):
+        self.tex = Texture(rng, allow_flat=not background or rng.random() < 0.3)
         self.background = background
-        # disparity: mostly small (log-uniform-ish), sometimes close to dmax
+        # disparity: mostly small (log-uniform), objects in front of the background,
+        # sometimes close to dmax
         hi = dmax - 1.0
         if background:
-            d0 = float(np.exp(rng.uniform(np.log(0.5), np.log(hi * 0.6))))
+            d0 = float(np.exp(rng.uniform(np.log(0.5), np.log(hi * 0.4))))
         else:
-            d0 = float(np.exp(rng.uniform(np.log(1.0), np.log(hi))))
+            d0 = d_bg + float(np.exp(rng.uniform(np.log(0.5), np.log(max(hi - d_bg, 1.0)))))
         slanted = rng.random() < 0.5
         gx = rng.normal(0, 0.08) if slanted else 0.0
         gy = rng.normal(0, 0.15) if slanted else 0.0
@@ -244,8 +247,10 @@ def _photometric(rng, img):
 
 def disparity_profile(rng, W, H, dmax):
     n = int(rng.integers(2, 12))
-    layers = [Layer(rng, W, H, dmax, background=True)]
-    layers += [Layer(rng, W, H, dmax) for _ in range(n)]
+    bg = Layer(rng, W, H, dmax, background=True)
+    layers = [bg]
+    layers += [Layer(rng, W, H, dmax, d_bg=0.5 * bg.disp(W / 2, H / 2) if rng.random() < 0.8 else 0.0)
+               for _ in range(n)]
     return layers
 
 

@@ -7,7 +7,9 @@
 
 pub mod config;
 pub mod error;
+pub mod kernels;
 pub mod network;
+pub mod quant;
 
 pub use config::{Config, FrameShape, Scale, StageConfig};
 pub use error::ConfigError;

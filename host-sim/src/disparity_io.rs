@@ -362,7 +362,7 @@ mod tests {
         assert_eq!(r.data[0], 1.0);
         assert!(r.data[1].is_nan() && r.data[2].is_nan());
         assert_eq!(r.data[3], 1.0 / 256.0); // 0 clamps to 1
-        assert_eq!(r.data[4], 255.99609375); // 76800 clamps to 65535
+        assert_eq!(r.data[4], 65535.0 / 256.0); // 76800 clamps to 65535
         assert_eq!(r.data[5], (12.3456f64 * 256.0).round() as f32 / 256.0);
         assert_eq!(kitti_encode(f32::INFINITY), 0);
         // RGB PNG is not a disparity map; bad divisor refused.

@@ -1,1 +1,138 @@
-fn main() {}
+//! `host-sim`: run, evaluate, inspect and demo URS-Stereo on the desktop.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use host_sim::commands::{self, DemoArgs, EvalArgs, InfoArgs, RunArgs};
+
+#[derive(Parser)]
+#[command(name = "host-sim", version, about = "URS-Stereo host simulator: float reference, evaluation, model audits")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run the network on one rectified pair.
+    Run {
+        #[arg(long)]
+        left: PathBuf,
+        #[arg(long)]
+        right: PathBuf,
+        /// safetensors model (default: the embedded model).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long, default_value = "f32")]
+        precision: String,
+        /// Disparity output: `.pfm` (float) or `.png` (KITTI 16-bit).
+        #[arg(long)]
+        out: PathBuf,
+        /// Colour-mapped disparity picture.
+        #[arg(long)]
+        png: Option<PathBuf>,
+        /// Colour-mapped uncertainty picture.
+        #[arg(long)]
+        uncertainty: Option<PathBuf>,
+        /// Down-scale pairs wider than N before running; the output keeps the input size.
+        #[arg(long)]
+        max_width: Option<usize>,
+    },
+    /// Evaluate on a directory laid out like shared/data/stereo (scenes.csv).
+    Eval {
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long, default_value = "f32")]
+        precision: String,
+        #[arg(long)]
+        max_width: Option<usize>,
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write disparity and error pictures per scene into this directory.
+        #[arg(long)]
+        pictures: Option<PathBuf>,
+        /// Only scenes whose directory name contains this text.
+        #[arg(long)]
+        filter: Option<String>,
+    },
+    /// Config, parameters and MACs per module.
+    Info {
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long, default_value_t = 320)]
+        width: usize,
+        #[arg(long, default_value_t = 240)]
+        height: usize,
+        /// Also list every tensor (name and shape).
+        #[arg(long)]
+        tensors: bool,
+        /// Also list the float reference's buffers at this size.
+        #[arg(long)]
+        buffers: bool,
+        /// Print JSON instead of tables.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Render the built-in procedural stereo pair, run the network, print metrics, write pictures.
+    Demo {
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long, default_value = "f32")]
+        precision: String,
+        #[arg(long, default_value = "out/demo")]
+        out: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value_t = 320)]
+        width: usize,
+        #[arg(long, default_value_t = 240)]
+        height: usize,
+    },
+    /// Write the documented seeded initialisation of the default config as safetensors.
+    InitModel {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+}
+
+fn main() -> ExitCode {
+    // A bug must still end in one line, not a backtrace.
+    std::panic::set_hook(Box::new(|info| {
+        let msg = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "unknown".into());
+        let at = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
+        eprintln!("error: internal error (please report): {msg}{at}");
+    }));
+    let cli = Cli::parse();
+    let result = match cli.cmd {
+        Cmd::Run { left, right, model, precision, out, png, uncertainty, max_width } => {
+            commands::run(&RunArgs { left, right, model, precision, out, png, uncertainty, max_width })
+        }
+        Cmd::Eval { data, model, precision, max_width, json, pictures, filter } => {
+            commands::eval(&EvalArgs { data, model, precision, max_width, json, pictures, filter })
+        }
+        Cmd::Info { model, width, height, tensors, buffers, json } => {
+            commands::info(&InfoArgs { model, width, height, tensors, buffers, json })
+        }
+        Cmd::Demo { model, precision, out, seed, width, height } => {
+            commands::demo(&DemoArgs { model, precision, out, seed, width, height })
+        }
+        Cmd::InitModel { out, seed } => commands::init_model(&out, seed),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

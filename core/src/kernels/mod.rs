@@ -14,6 +14,8 @@
 pub mod fp16;
 pub mod int8;
 
+pub use int8::{Conv2dShape, Conv3dShape};
+
 use fixed::types::I16F16;
 
 /// Fixed-point disparity / sampling position: 16 integer bits, 16 fraction bits

@@ -177,3 +177,10 @@ pub(crate) fn valid_range(t: usize, pad: usize, s: usize, n_in: usize, n_out: us
     let hi = if n_in - 1 + pad < t { 0 } else { ((n_in - 1 + pad - t) / s + 1).min(n_out) };
     (lo, hi.max(lo))
 }
+
+/// [`valid_range`] for the fp16 kernels.
+
+#[inline(always)]
+pub(crate) fn valid_range_pub(t: usize, pad: usize, s: usize, n_in: usize, n_out: usize) -> (usize, usize) {
+    valid_range(t, pad, s, n_in, n_out)
+}

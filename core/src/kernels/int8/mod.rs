@@ -24,6 +24,7 @@ mod warp;
 
 pub use align::{apply_scale_shift, fit_scale_shift, FitParams, ScaleShift};
 pub use conv::{activation_range, Conv2dShape, Conv3dShape, ConvQuant};
+pub(crate) use conv::valid_range_pub;
 pub use conv2d_direct::conv2d_direct;
 pub use conv2d_im2col::{conv2d_im2col, conv2d_im2col_buffer_size};
 pub use conv2d_reference::conv2d_reference;

@@ -1,0 +1,127 @@
+//! fp16 convolutions: f16 weights and activations, f32 bias and accumulation, one rounding
+//! per output. Same row-tiled loop structure as [`crate::kernels::int8::conv2d_direct`].
+
+use super::f16;
+use crate::kernels::int8::{Conv2dShape, Conv3dShape};
+use crate::kernels::{check_len, KernelError};
+use crate::network::Act;
+
+const TILE: usize = 64;
+
+#[inline(always)]
+fn finish(acc: f32, bias: f32, act: Act) -> f16 {
+    let v = acc + bias;
+    f16::from_f32(match act {
+        Act::None => v,
+        Act::Relu => {
+            if v > 0.0 {
+                v
+            } else {
+                0.0
+            }
+        }
+    })
+}
+
+/// 2D convolution (CHW, OIHW weights, zero padding `k/2`, any stride and groups).
+pub fn conv2d(shape: &Conv2dShape, input: &[f16], weights: &[f16], bias: &[f32], act: Act, output: &mut [f16]) -> Result<(), KernelError> {
+    let p = shape.plan()?;
+    check_len("input", input.len(), shape.input_len())?;
+    check_len("weights", weights.len(), shape.weight_len())?;
+    check_len("bias", bias.len(), shape.c_out)?;
+    check_len("output", output.len(), shape.output_len())?;
+    let (h, w, k, s, pad) = (shape.h, shape.w, shape.kernel, shape.stride, p.pad);
+    for o in 0..shape.c_out {
+        let g = o / p.cout_g;
+        let w_o = &weights[o * p.fan_in..][..p.fan_in];
+        for oy in 0..p.h_out {
+            let out_row = &mut output[(o * p.h_out + oy) * p.w_out..][..p.w_out];
+            for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {
+                let ox0 = t * TILE;
+                let n = out_tile.len();
+                let mut acc = [0f32; TILE];
+                for i in 0..p.cin_g {
+                    let ic = g * p.cin_g + i;
+                    for ky in 0..k {
+                        let iy = oy * s + ky;
+                        if iy < pad || iy - pad >= h {
+                            continue;
+                        }
+                        let row = &input[(ic * h + iy - pad) * w..][..w];
+                        for kx in 0..k {
+                            let wt = w_o[(i * k + ky) * k + kx].to_f32();
+                            let (lo, hi) = crate::kernels::int8::valid_range_pub(kx, pad, s, w, p.w_out);
+                            let (lo, hi) = (lo.max(ox0), hi.min(ox0 + n));
+                            if lo >= hi {
+                                continue;
+                            }
+                            let ix0 = lo * s + kx - pad;
+                            for (a, v) in acc[lo - ox0..hi - ox0].iter_mut().zip(row[ix0..].iter().step_by(s)) {
+                                *a += wt * v.to_f32();
+                            }
+                        }
+                    }
+                }
+                for (y, &a) in out_tile.iter_mut().zip(&acc[..n]) {
+                    *y = finish(a, bias[o], act);
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// 3D convolution over `[C, D, H, W]`, stride 1, padding `k/2`, OIDHW weights.
+pub fn conv3d(shape: &Conv3dShape, input: &[f16], weights: &[f16], bias: &[f32], act: Act, output: &mut [f16]) -> Result<(), KernelError> {
+    shape.validate()?;
+    check_len("input", input.len(), shape.input_len())?;
+    check_len("weights", weights.len(), shape.weight_len())?;
+    check_len("bias", bias.len(), shape.c_out)?;
+    check_len("output", output.len(), shape.output_len())?;
+    let (d, h, w, k) = (shape.d, shape.h, shape.w, shape.kernel);
+    let pad = k / 2;
+    let k3 = k * k * k;
+    for o in 0..shape.c_out {
+        for z in 0..d {
+            for y in 0..h {
+                let out_row = &mut output[((o * d + z) * h + y) * w..][..w];
+                for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {
+                    let x0 = t * TILE;
+                    let n = out_tile.len();
+                    let mut acc = [0f32; TILE];
+                    for i in 0..shape.c_in {
+                        for kd in 0..k {
+                            let iz = z + kd;
+                            if iz < pad || iz - pad >= d {
+                                continue;
+                            }
+                            for ky in 0..k {
+                                let iy = y + ky;
+                                if iy < pad || iy - pad >= h {
+                                    continue;
+                                }
+                                let row = &input[((i * d + iz - pad) * h + iy - pad) * w..][..w];
+                                for kx in 0..k {
+                                    let wt = weights[(o * shape.c_in + i) * k3 + (kd * k + ky) * k + kx].to_f32();
+                                    let (lo, hi) = crate::kernels::int8::valid_range_pub(kx, pad, 1, w, w);
+                                    let (lo, hi) = (lo.max(x0), hi.min(x0 + n));
+                                    if lo >= hi {
+                                        continue;
+                                    }
+                                    let ix0 = lo + kx - pad;
+                                    for (a, v) in acc[lo - x0..hi - x0].iter_mut().zip(&row[ix0..]) {
+                                        *a += wt * v.to_f32();
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    for (yv, &a) in out_tile.iter_mut().zip(&acc[..n]) {
+                        *yv = finish(a, bias[o], act);
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,162 @@
+//! Group-wise correlation volumes in int8.
+//!
+//! `V[g, d, y, x] = (1/cg) Σ_{c∈g} L[c,y,x] · R[c,y,x−d]` with real values
+//! `L = s_L (l − zp_L)`, `R = s_R (r − zp_R)`: the integer accumulator is
+//! `A = Σ (l − zp_L)(r − zp_R)` and the output `clamp(MBQM(A, m) + zp_out)` with
+//! `m = s_L s_R / (cg · s_out)` ([`CorrQuant::new`]). Taps outside the row contribute 0,
+//! so an out-of-range candidate yields exactly `zp_out` (real 0).
+//!
+//! Local volume (UGRSM): the right features are sampled at `q = x − (D_c + (k − r)·δ)` by
+//! linear interpolation. Because interpolation is linear, the correlation with the
+//! interpolated right feature equals the interpolation of the two integer correlations at
+//! the taps `⌊q⌋`, `⌊q⌋+1`: `A = round((65536 − w)·A0 + w·A1) / 2^16` with the Q16 weight
+//! `w` (exact fraction of the `I16F16` position). `A0`, `A1` are exact i32 sums, the
+//! blend is exact in i64, and the single rounding (ties away from zero) happens before the
+//! usual requantisation.
+
+use super::sample::taps;
+use crate::kernels::{check_len, check_zp, dims, Disp, KernelError};
+use crate::quant::{multiply_by_quantized_multiplier as mbqm, quantize_multiplier, round_shr_i64, sat_i32, QParams, QuantError, QuantMultiplier};
+
+/// Quantisation of a correlation volume.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct CorrQuant {
+    pub zp_l: i32,
+    pub zp_r: i32,
+    pub zp_out: i32,
+    /// `s_L s_R / (cg · s_out)`.
+    pub m: QuantMultiplier,
+}
+
+impl CorrQuant {
+    /// Host-side: `cg` = channels per group.
+    pub fn new(l: QParams, r: QParams, out: QParams, cg: usize) -> Result<CorrQuant, QuantError> {
+        l.validate()?;
+        r.validate()?;
+        out.validate()?;
+        if cg == 0 {
+            return Err(QuantError::Shape);
+        }
+        let m = quantize_multiplier(l.scale as f64 * r.scale as f64 / (cg as f64 * out.scale as f64))?;
+        Ok(CorrQuant { zp_l: l.zero_point, zp_r: r.zero_point, zp_out: out.zero_point, m })
+    }
+    fn validate(&self) -> Result<(), KernelError> {
+        check_zp("zp_l", self.zp_l)?;
+        check_zp("zp_r", self.zp_r)?;
+        check_zp("zp_out", self.zp_out)
+    }
+    #[inline(always)]
+    fn out(&self, acc: i32) -> i8 {
+        mbqm(acc, self.m).saturating_add(self.zp_out).clamp(-128, 127) as i8
+    }
+}
+
+/// Shared validation: `c % groups == 0`, `cg · 255² < 2^31`, feature lengths `c·h·w`.
+fn validate_features(groups: usize, c: usize, h: usize, w: usize, left: &[i8], right: &[i8]) -> Result<usize, KernelError> {
+    if groups == 0 || c % groups != 0 {
+        return Err(KernelError::Groups);
+    }
+    let n = dims(&[c, h, w])?;
+    check_len("left", left.len(), n)?;
+    check_len("right", right.len(), n)?;
+    let cg = c / groups;
+    if cg > (i32::MAX as usize) / (255 * 255) {
+        return Err(KernelError::Groups);
+    }
+    Ok(cg)
+}
+
+/// Integer correlation of the group `g` at pixel `(y, x)` with right column `xr`.
+#[inline(always)]
+fn dot(q: &CorrQuant, left: &[i8], right: &[i8], g: usize, cg: usize, hw: usize, yx: usize, yr: usize, xr: usize) -> i32 {
+    let mut acc = 0i32;
+    for c in g * cg..(g + 1) * cg {
+        let l = left[c * hw + yx] as i32 - q.zp_l;
+        let r = right[c * hw + yr + xr] as i32 - q.zp_r;
+        acc += l * r;
+    }
+    acc
+}
+
+/// Full volume `[groups, dmax, h, w]` for `d = 0 … dmax − 1` (1/16 scale).
+#[allow(clippy::too_many_arguments)]
+pub fn correlation_full(
+    q: &CorrQuant,
+    groups: usize,
+    c: usize,
+    h: usize,
+    w: usize,
+    dmax: usize,
+    left: &[i8],
+    right: &[i8],
+    out: &mut [i8],
+) -> Result<(), KernelError> {
+    q.validate()?;
+    let cg = validate_features(groups, c, h, w, left, right)?;
+    check_len("out", out.len(), dims(&[groups, dmax, h, w])?)?;
+    let hw = h * w;
+    for g in 0..groups {
+        for d in 0..dmax {
+            for y in 0..h {
+                let o = &mut out[((g * dmax + d) * h + y) * w..][..w];
+                for (x, v) in o.iter_mut().enumerate() {
+                    *v = if x < d { q.zp_out as i8 } else { q.out(dot(q, left, right, g, cg, hw, y * w + x, y * w, x - d)) };
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Candidate window of a local volume: `k = 0 … 2·radius`, disparity
+/// `D_c + (k − radius)·delta`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct LocalWindow {
+    pub radius: usize,
+    pub delta: Disp,
+}
+
+/// Local volume `[groups, 2r+1, h, w]` around the per-pixel centre `center` (`h·w`,
+/// disparity in pixels of this scale).
+#[allow(clippy::too_many_arguments)]
+pub fn correlation_local(
+    q: &CorrQuant,
+    groups: usize,
+    c: usize,
+    h: usize,
+    w: usize,
+    window: LocalWindow,
+    left: &[i8],
+    right: &[i8],
+    center: &[Disp],
+    out: &mut [i8],
+) -> Result<(), KernelError> {
+    q.validate()?;
+    let cg = validate_features(groups, c, h, w, left, right)?;
+    if window.radius > 64 {
+        return Err(KernelError::Param("radius"));
+    }
+    let kn = 2 * window.radius + 1;
+    check_len("center", center.len(), h * w)?;
+    check_len("out", out.len(), dims(&[groups, kn, h, w])?)?;
+    let hw = h * w;
+    let delta = window.delta.to_bits() as i64;
+    for y in 0..h {
+        for x in 0..w {
+            let dc = center[y * w + x].to_bits() as i64;
+            for k in 0..kn {
+                let pos = ((x as i64) << 16) - dc - (k as i64 - window.radius as i64) * delta;
+                let t = taps(pos, w);
+                for g in 0..groups {
+                    let a0 = t.i0.map_or(0, |xr| dot(q, left, right, g, cg, hw, y * w + x, y * w, xr)) as i64;
+                    let a1 = t.i1.map_or(0, |xr| dot(q, left, right, g, cg, hw, y * w + x, y * w, xr)) as i64;
+                    let acc = sat_i32(round_shr_i64((65536 - t.w1) * a0 + t.w1 * a1, 16));
+                    out[((g * kn + k) * h + y) * w + x] = q.out(acc);
+                }
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,146 @@
+//! Element-wise int8 add / subtract / multiply with requantisation (TFLite-Micro style).
+//!
+//! The GRU update `h = (1 − z)·h + z·q̃` is composed from these: `1 − z = σ(−x)` is one more
+//! LUT on the gate pre-activation ([`super::build_lut`] with `|x| 1 − σ(x)`), then
+//! `add(mul(1 − z, h), mul(z, q̃))`. `r ⊙ h` is one [`mul`].
+
+use crate::kernels::{check_len, KernelError};
+use crate::quant::{multiply_by_quantized_multiplier as mbqm, quantize_multiplier, QParams, QuantError, QuantMultiplier};
+
+/// Offline parameters of `out = a ± b` (TFLite's `ADD`/`SUB` quantised kernel): both inputs
+/// are shifted left by 20 bits, rescaled to the common scale `2·max(s_a, s_b)` by Q31
+/// multipliers `< 1`, summed, and requantised to the output.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct AddParams {
+    pub zp_a: i32,
+    pub zp_b: i32,
+    pub zp_out: i32,
+    pub left_shift: i32,
+    pub m_a: QuantMultiplier,
+    pub m_b: QuantMultiplier,
+    pub m_out: QuantMultiplier,
+    /// `out = a − b` instead of `a + b`.
+    pub subtract: bool,
+    pub act_min: i8,
+    pub act_max: i8,
+}
+
+impl AddParams {
+    /// Host-side: parameters of `a + b` with output clamp `[act_min, act_max]`.
+    pub fn new(a: QParams, b: QParams, out: QParams, act_min: i8, act_max: i8) -> Result<AddParams, QuantError> {
+        a.validate()?;
+        b.validate()?;
+        out.validate()?;
+        let left_shift = 20;
+        let twice_max = 2.0 * (a.scale as f64).max(b.scale as f64);
+        Ok(AddParams {
+            zp_a: a.zero_point,
+            zp_b: b.zero_point,
+            zp_out: out.zero_point,
+            left_shift,
+            m_a: quantize_multiplier(a.scale as f64 / twice_max)?,
+            m_b: quantize_multiplier(b.scale as f64 / twice_max)?,
+            m_out: quantize_multiplier(twice_max / ((1u64 << left_shift) as f64 * out.scale as f64))?,
+            subtract: false,
+            act_min: act_min.min(act_max),
+            act_max,
+        })
+    }
+    /// Host-side: parameters of `a − b`.
+    pub fn new_sub(a: QParams, b: QParams, out: QParams, act_min: i8, act_max: i8) -> Result<AddParams, QuantError> {
+        Ok(AddParams { subtract: true, ..AddParams::new(a, b, out, act_min, act_max)? })
+    }
+
+    /// One element.
+    #[inline(always)]
+    pub fn apply(&self, a: i8, b: i8) -> i8 {
+        // Wrapping forms only matter for unvalidated hand-built params (never panics);
+        // with validated zero points and left_shift ≤ 22 nothing wraps.
+        let sh = self.left_shift as u32;
+        let sa = mbqm((a as i32).wrapping_sub(self.zp_a).wrapping_shl(sh), self.m_a);
+        let sb = mbqm((b as i32).wrapping_sub(self.zp_b).wrapping_shl(sh), self.m_b);
+        let sum = if self.subtract { sa.saturating_sub(sb) } else { sa.saturating_add(sb) };
+        let v = mbqm(sum, self.m_out).saturating_add(self.zp_out);
+        v.clamp(self.act_min as i32, self.act_max as i32) as i8
+    }
+
+    fn validate(&self) -> Result<(), KernelError> {
+        for (n, z) in [("zp_a", self.zp_a), ("zp_b", self.zp_b), ("zp_out", self.zp_out)] {
+            crate::kernels::check_zp(n, z)?;
+        }
+        if !(0..=22).contains(&self.left_shift) {
+            return Err(KernelError::Param("left_shift"));
+        }
+        if self.act_min > self.act_max {
+            return Err(KernelError::Param("act_min > act_max"));
+        }
+        Ok(())
+    }
+}
+
+/// Offline parameters of `out = a · b`: `m = s_a·s_b / s_out`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MulParams {
+    pub zp_a: i32,
+    pub zp_b: i32,
+    pub zp_out: i32,
+    pub m: QuantMultiplier,
+    pub act_min: i8,
+    pub act_max: i8,
+}
+
+impl MulParams {
+    pub fn new(a: QParams, b: QParams, out: QParams, act_min: i8, act_max: i8) -> Result<MulParams, QuantError> {
+        a.validate()?;
+        b.validate()?;
+        out.validate()?;
+        Ok(MulParams {
+            zp_a: a.zero_point,
+            zp_b: b.zero_point,
+            zp_out: out.zero_point,
+            m: quantize_multiplier(a.scale as f64 * b.scale as f64 / out.scale as f64)?,
+            act_min: act_min.min(act_max),
+            act_max,
+        })
+    }
+    /// One element: `clamp(MBQM((a − zp_a)(b − zp_b), m) + zp_out)`.
+    #[inline(always)]
+    pub fn apply(&self, a: i8, b: i8) -> i8 {
+        let p = (a as i32).wrapping_sub(self.zp_a).wrapping_mul((b as i32).wrapping_sub(self.zp_b));
+        let v = mbqm(p, self.m).saturating_add(self.zp_out);
+        v.clamp(self.act_min as i32, self.act_max as i32) as i8
+    }
+    fn validate(&self) -> Result<(), KernelError> {
+        for (n, z) in [("zp_a", self.zp_a), ("zp_b", self.zp_b), ("zp_out", self.zp_out)] {
+            crate::kernels::check_zp(n, z)?;
+        }
+        if self.act_min > self.act_max {
+            return Err(KernelError::Param("act_min > act_max"));
+        }
+        Ok(())
+    }
+}
+
+/// `out[i] = a[i] ± b[i]` requantised; all three slices of equal length.
+pub fn add(p: &AddParams, a: &[i8], b: &[i8], out: &mut [i8]) -> Result<(), KernelError> {
+    p.validate()?;
+    check_len("b", b.len(), a.len())?;
+    check_len("out", out.len(), a.len())?;
+    for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+        *o = p.apply(x, y);
+    }
+    Ok(())
+}
+
+/// `out[i] = a[i] · b[i]` requantised; all three slices of equal length.
+pub fn mul(p: &MulParams, a: &[i8], b: &[i8], out: &mut [i8]) -> Result<(), KernelError> {
+    p.validate()?;
+    check_len("b", b.len(), a.len())?;
+    check_len("out", out.len(), a.len())?;
+    for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
+        *o = p.apply(x, y);
+    }
+    Ok(())
+}

@@ -1,0 +1,77 @@
+//! Bilinear up-sampling by an integer factor `f`, PyTorch `align_corners = False`:
+//! `src = (dst + 0.5)/f − 0.5`, clamped at 0, `i1 = min(i0 + 1, n − 1)`.
+//!
+//! In integers: `num = 2·dst + 1 − f` (clamped at 0), `i0 = num / 2f`, weight of `i1` =
+//! `(num mod 2f) / 2f` — exact rationals, so the only rounding is the final division by
+//! `(2f)²` (round to nearest, ties away from zero).
+
+use crate::kernels::{check_len, check_zp, dims, Disp, KernelError};
+use crate::quant::{round_div_i64, sat_i32};
+
+/// `(i0, i1, w1)` with weights in units of `1/(2f)`.
+#[inline(always)]
+fn axis(dst: usize, f: usize, n: usize) -> (usize, usize, i64) {
+    let num = (2 * dst + 1).saturating_sub(f);
+    let i0 = (num / (2 * f)).min(n - 1);
+    let i1 = (i0 + 1).min(n - 1);
+    (i0, i1, (num % (2 * f)) as i64)
+}
+
+fn validate(c: usize, h: usize, w: usize, factor: usize, src: usize, dst: usize) -> Result<(), KernelError> {
+    if factor == 0 || factor > 8 {
+        return Err(KernelError::Factor);
+    }
+    check_len("src", src, dims(&[c, h, w])?)?;
+    check_len("dst", dst, dims(&[c, h, w, factor, factor])?)
+}
+
+/// Generic body: `blend(v00, v01, v10, v11, wy, wx)` with weights in units of 1/2f.
+#[inline(always)]
+fn run<T: Copy, U>(c: usize, h: usize, w: usize, f: usize, src: &[T], dst: &mut [U], mut blend: impl FnMut([T; 4], i64, i64) -> U) {
+    let (ho, wo) = (h * f, w * f);
+    for ch in 0..c {
+        let plane = &src[ch * h * w..][..h * w];
+        for oy in 0..ho {
+            let (y0, y1, wy) = axis(oy, f, h);
+            let out = &mut dst[(ch * ho + oy) * wo..][..wo];
+            for (ox, o) in out.iter_mut().enumerate() {
+                let (x0, x1, wx) = axis(ox, f, w);
+                *o = blend([plane[y0 * w + x0], plane[y0 * w + x1], plane[y1 * w + x0], plane[y1 * w + x1]], wy, wx);
+            }
+        }
+    }
+}
+
+/// int8 map `[c, h, w]` → `[c, f·h, f·w]`, same quantisation in and out.
+#[allow(clippy::too_many_arguments)]
+pub fn upsample_bilinear(zp: i32, c: usize, h: usize, w: usize, factor: usize, src: &[i8], dst: &mut [i8]) -> Result<(), KernelError> {
+    check_zp("zp", zp)?;
+    validate(c, h, w, factor, src.len(), dst.len())?;
+    let f2 = 2 * factor as i64;
+    run(c, h, w, factor, src, dst, |v, wy, wx| {
+        let [a, b, cc, d] = v.map(|x| x as i64 - zp as i64);
+        let top = a * (f2 - wx) + b * wx;
+        let bot = cc * (f2 - wx) + d * wx;
+        let s = top * (f2 - wy) + bot * wy;
+        (round_div_i64(s, f2 * f2) + zp as i64).clamp(-128, 127) as i8
+    });
+    Ok(())
+}
+
+/// Fixed-point disparity map `[h, w]` → `[f·h, f·w]`, multiplied by `gain` before the
+/// single rounding (`D_pred = 2·up2(D)` is `gain = 2`; `|gain| ≤ 256`), saturating.
+pub fn upsample_bilinear_disp(h: usize, w: usize, factor: usize, gain: i32, src: &[Disp], dst: &mut [Disp]) -> Result<(), KernelError> {
+    if !(-256..=256).contains(&gain) {
+        return Err(KernelError::Param("gain"));
+    }
+    validate(1, h, w, factor, src.len(), dst.len())?;
+    let f2 = 2 * factor as i64;
+    run(1, h, w, factor, src, dst, |v, wy, wx| {
+        let [a, b, cc, d] = v.map(|x| x.to_bits() as i64);
+        let top = a * (f2 - wx) + b * wx;
+        let bot = cc * (f2 - wx) + d * wx;
+        let s = (top * (f2 - wy) + bot * wy) * gain as i64;
+        Disp::from_bits(sat_i32(round_div_i64(s, f2 * f2)))
+    });
+    Ok(())
+}

@@ -1,0 +1,351 @@
+//! The CLI's commands, as library functions so integration tests can call them.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+use urs_core::network::{for_each_layer, module_costs, total_macs, total_params, Module};
+use urs_core::FrameShape;
+
+use crate::colormap;
+use crate::disparity_io::{self, DispMap};
+use crate::error::HostError;
+use crate::float_buffers;
+use crate::image_io::{self, Image};
+use crate::io_error::IoError;
+use crate::metrics::{self, Metrics};
+use crate::model::{self, config_to_json, Model, DEFAULT_SEED};
+use crate::pipeline::{self, Precision, PredictOptions};
+use crate::procedural;
+use crate::scenes;
+
+/// Budget of the default config (spec §2).
+pub const MAC_BUDGET: u64 = 600_000_000;
+
+/// Loads `--model`, or the embedded default; returns the model and a label naming it.
+pub fn load_model(path: Option<&Path>) -> Result<(Model, String), HostError> {
+    let (m, label) = match path {
+        Some(p) => {
+            let bytes = std::fs::read(p).map_err(|e| HostError::Io(IoError::from_io(p, e)))?;
+            let m = Model::from_safetensors(&bytes).map_err(|err| HostError::Model { path: p.display().to_string(), err })?;
+            let label = format!("{} ({})", m.name, p.display());
+            (m, label)
+        }
+        None => {
+            let m = model::default_model().map_err(|err| HostError::Model { path: "<embedded default>".into(), err })?;
+            let label = format!("{} (embedded default)", m.name);
+            (m, label)
+        }
+    };
+    if !m.is_trained() {
+        eprintln!("note: model {} is not trained — {}", m.name, m.origin);
+    }
+    Ok((m, label))
+}
+
+pub struct RunArgs {
+    pub left: PathBuf,
+    pub right: PathBuf,
+    pub model: Option<PathBuf>,
+    pub precision: String,
+    pub out: PathBuf,
+    pub png: Option<PathBuf>,
+    pub uncertainty: Option<PathBuf>,
+    pub max_width: Option<usize>,
+}
+
+/// Writes a disparity map by extension: `.pfm`, or `.png` as KITTI 16-bit.
+pub fn write_disparity(path: &Path, d: &DispMap) -> Result<(), HostError> {
+    match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) {
+        Some(e) if e == "pfm" => Ok(disparity_io::write_pfm(path, d)?),
+        Some(e) if e == "png" => Ok(disparity_io::write_kitti_png(path, d)?),
+        _ => Err(HostError::Input(format!("{}: disparity output must end in .pfm or .png (KITTI 16-bit)", path.display()))),
+    }
+}
+
+fn colour_max(d: &DispMap, gt: Option<&DispMap>) -> f32 {
+    let src = gt.unwrap_or(d);
+    src.finite_range().map(|(_, hi)| hi).unwrap_or(1.0).max(1.0)
+}
+
+pub fn run(a: &RunArgs) -> Result<(), HostError> {
+    let precision = Precision::parse(&a.precision)?;
+    let (model, label) = load_model(a.model.as_deref())?;
+    let left = image_io::read_image(&a.left)?;
+    let right = image_io::read_image(&a.right)?;
+    let opt = PredictOptions { precision, max_width: a.max_width, ..Default::default() };
+    let p = pipeline::predict(&model, &left, &right, &opt)?;
+    write_disparity(&a.out, &p.disparity)?;
+    if let Some(png) = &a.png {
+        image_io::write_png(png, &colormap::disparity_to_rgb(&p.disparity, colour_max(&p.disparity, None)))?;
+    }
+    if let Some(u) = &a.uncertainty {
+        image_io::write_png(u, &colormap::uncertainty_to_rgb(&p.uncertainty.data, p.uncertainty.width, p.uncertainty.height))?;
+    }
+    let (lo, hi) = p.disparity.finite_range().unwrap_or((0.0, 0.0));
+    println!(
+        "model {label}, precision {}: {}x{} in {:.0} ms, disparity {lo:.2}..{hi:.2} px -> {}",
+        precision.name(),
+        left.width,
+        left.height,
+        p.ms,
+        a.out.display()
+    );
+    Ok(())
+}
+
+pub struct EvalArgs {
+    pub data: PathBuf,
+    pub model: Option<PathBuf>,
+    pub precision: String,
+    pub max_width: Option<usize>,
+    pub json: Option<PathBuf>,
+    pub pictures: Option<PathBuf>,
+    pub filter: Option<String>,
+}
+
+/// One scene's result as it appears in the JSON report.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SceneResult {
+    pub scene: String,
+    pub epe: f64,
+    pub bad1: f64,
+    pub bad2: f64,
+    pub bad3: f64,
+    pub d1: f64,
+    pub valid_px: usize,
+    pub ms: f64,
+}
+
+fn metrics_json(m: &Metrics) -> serde_json::Value {
+    json!({"epe": m.epe, "bad1": m.bad1, "bad2": m.bad2, "bad3": m.bad3, "d1": m.d1})
+}
+
+fn write_file(path: &Path, text: &str) -> Result<(), HostError> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| HostError::Io(IoError::from_io(dir, e)))?;
+    }
+    std::fs::write(path, text).map_err(|e| HostError::Io(IoError::from_io(path, e)))
+}
+
+fn create_dir(dir: &Path) -> Result<(), HostError> {
+    std::fs::create_dir_all(dir).map_err(|e| HostError::Io(IoError::from_io(dir, e)))
+}
+
+/// Evaluates every scene; returns the JSON report.
+pub fn eval(a: &EvalArgs) -> Result<(), HostError> {
+    let report = eval_report(a)?;
+    if let Some(j) = &a.json {
+        write_file(j, &serde_json::to_string_pretty(&report).unwrap_or_default())?;
+        println!("wrote {}", j.display());
+    }
+    Ok(())
+}
+
+pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
+    let precision = Precision::parse(&a.precision)?;
+    let (model, label) = load_model(a.model.as_deref())?;
+    let mut list = scenes::read_scenes(&a.data)?;
+    if let Some(f) = &a.filter {
+        list.retain(|s| s.dir.contains(f.as_str()));
+    }
+    if list.is_empty() {
+        return Err(HostError::Input(format!("no scenes to evaluate in {}", a.data.display())));
+    }
+    if let Some(p) = &a.pictures {
+        create_dir(p)?;
+    }
+    let bar = ProgressBar::new(list.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed_precise}]").unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let opt = PredictOptions { precision, max_width: a.max_width, ..Default::default() };
+    let mut results = Vec::new();
+    let mut all = Vec::new();
+    for s in &list {
+        bar.set_message(s.dir.clone());
+        let data = scenes::load_scene(&a.data, s)?;
+        let p = pipeline::predict(&model, &data.left, &data.right, &opt)?;
+        let m = metrics::evaluate(&p.disparity, &data.gt)?;
+        if let Some(dir) = &a.pictures {
+            let max = colour_max(&p.disparity, Some(&data.gt));
+            image_io::write_png(&dir.join(format!("{}_disparity.png", s.dir)), &colormap::disparity_to_rgb(&p.disparity, max))?;
+            image_io::write_png(&dir.join(format!("{}_gt.png", s.dir)), &colormap::disparity_to_rgb(&data.gt, max))?;
+            image_io::write_png(&dir.join(format!("{}_error.png", s.dir)), &colormap::error_to_rgb(&p.disparity, &data.gt))?;
+            image_io::write_png(
+                &dir.join(format!("{}_uncertainty.png", s.dir)),
+                &colormap::uncertainty_to_rgb(&p.uncertainty.data, p.uncertainty.width, p.uncertainty.height),
+            )?;
+        }
+        results.push(SceneResult {
+            scene: s.dir.clone(),
+            epe: m.epe,
+            bad1: m.bad1,
+            bad2: m.bad2,
+            bad3: m.bad3,
+            d1: m.d1,
+            valid_px: m.valid_px,
+            ms: p.ms,
+        });
+        all.push(m);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let mean = metrics::mean(&all);
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "model {label}, precision {}", precision.name());
+    let _ = writeln!(out, "{:<28} {:>8} {:>7} {:>7} {:>7} {:>7} {:>9} {:>8}", "scene", "EPE px", "bad1%", "bad2%", "bad3%", "D1%", "valid px", "ms");
+    for r in &results {
+        let _ = writeln!(
+            out,
+            "{:<28} {:>8.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>9} {:>8.0}",
+            r.scene, r.epe, r.bad1, r.bad2, r.bad3, r.d1, r.valid_px, r.ms
+        );
+    }
+    let _ = writeln!(
+        out,
+        "{:<28} {:>8.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2}",
+        format!("mean ({})", results.len()),
+        mean.epe,
+        mean.bad1,
+        mean.bad2,
+        mean.bad3,
+        mean.d1
+    );
+    Ok(json!({
+        "model": label,
+        "precision": precision.name(),
+        "scenes": results,
+        "mean": metrics_json(&mean),
+    }))
+}
+
+pub struct InfoArgs {
+    pub model: Option<PathBuf>,
+    pub width: usize,
+    pub height: usize,
+    pub tensors: bool,
+    pub buffers: bool,
+    pub json: bool,
+}
+
+pub fn info(a: &InfoArgs) -> Result<(), HostError> {
+    if a.width == 0 || a.height == 0 {
+        return Err(HostError::Input("--width and --height must be positive".into()));
+    }
+    let (model, label) = load_model(a.model.as_deref())?;
+    let cfg = &model.config;
+    let shape = FrameShape::new(a.width, a.height);
+    let costs = module_costs(cfg, &shape);
+    let macs = total_macs(cfg, &shape);
+    let buffers = float_buffers::plan(cfg, &shape);
+    if a.json {
+        let modules: Vec<_> = Module::ALL
+            .iter()
+            .zip(costs)
+            .map(|(m, c)| json!({"module": m.name(), "params": c.params, "macs": c.macs}))
+            .collect();
+        let mut tensors = Vec::new();
+        for_each_layer(cfg, |l| {
+            let (s, n) = l.weight_shape();
+            tensors.push(json!({"name": format!("{}.weight", l.name), "shape": &s[..n], "module": l.module.name()}));
+            tensors.push(json!({"name": format!("{}.bias", l.name), "shape": [l.c_out], "module": l.module.name()}));
+        });
+        let v = json!({
+            "model": label, "origin": model.origin, "config": config_to_json(cfg),
+            "width": a.width, "height": a.height,
+            "padded_width": shape.padded_width, "padded_height": shape.padded_height,
+            "params": total_params(cfg), "macs": macs, "modules": modules, "tensors": tensors,
+            "float_buffers": float_buffers::to_json(&buffers),
+        });
+        println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+        return Ok(());
+    }
+    println!("model   {label}");
+    println!("origin  {}", model.origin);
+    println!("config  {}", config_to_json(cfg));
+    println!("frame   {}x{} (padded {}x{})", a.width, a.height, shape.padded_width, shape.padded_height);
+    println!();
+    println!("{:<10} {:>9} {:>10}", "module", "params", "MMAC");
+    for (m, c) in Module::ALL.iter().zip(costs) {
+        println!("{:<10} {:>9} {:>10.2}", m.name(), c.params, c.macs as f64 / 1e6);
+    }
+    println!("{:<10} {:>9} {:>10.2}", "total", total_params(cfg), macs as f64 / 1e6);
+    let per_320 = total_macs(cfg, &FrameShape::new(320, 240));
+    println!(
+        "budget  {:.3} GMAC per 320x240 frame (limit {:.1}): {}",
+        per_320 as f64 / 1e9,
+        MAC_BUDGET as f64 / 1e9,
+        if per_320 <= MAC_BUDGET { "within" } else { "OVER" }
+    );
+    println!(
+        "float reference peak {:.1} KiB of f32 buffers live at once (int8 arena: planned by the core engine)",
+        float_buffers::peak_bytes(&buffers) as f64 / 1024.0
+    );
+    if a.tensors {
+        println!();
+        println!("{:<28} shape", "tensor");
+        for_each_layer(cfg, |l| {
+            let (s, n) = l.weight_shape();
+            println!("{:<28} {:?}", format!("{}.weight", l.name), &s[..n]);
+            println!("{:<28} [{}]", format!("{}.bias", l.name), l.c_out);
+        });
+    }
+    if a.buffers {
+        println!();
+        print!("{}", float_buffers::markdown_table(&buffers));
+    }
+    Ok(())
+}
+
+pub struct DemoArgs {
+    pub model: Option<PathBuf>,
+    pub precision: String,
+    pub out: PathBuf,
+    pub seed: u64,
+    pub width: usize,
+    pub height: usize,
+}
+
+pub fn demo(a: &DemoArgs) -> Result<(), HostError> {
+    if a.width < 32 || a.height < 32 || a.width > 4096 || a.height > 4096 {
+        return Err(HostError::Input("demo size must be between 32 and 4096 pixels per side".into()));
+    }
+    let precision = Precision::parse(&a.precision)?;
+    let (model, label) = load_model(a.model.as_deref())?;
+    let (left, right, gt) = procedural::render_pair(a.width, a.height, a.seed, model.config.c_in as usize);
+    let opt = PredictOptions { precision, ..Default::default() };
+    let p = pipeline::predict(&model, &left, &right, &opt)?;
+    let m = metrics::evaluate(&p.disparity, &gt)?;
+    create_dir(&a.out)?;
+    let max = colour_max(&p.disparity, Some(&gt));
+    let pictures: [(&str, Image); 6] = [
+        ("left.png", left.clone()),
+        ("right.png", right.clone()),
+        ("gt.png", colormap::disparity_to_rgb(&gt, max)),
+        ("disparity.png", colormap::disparity_to_rgb(&p.disparity, max)),
+        ("error.png", colormap::error_to_rgb(&p.disparity, &gt)),
+        ("uncertainty.png", colormap::uncertainty_to_rgb(&p.uncertainty.data, p.uncertainty.width, p.uncertainty.height)),
+    ];
+    for (name, img) in &pictures {
+        image_io::write_png(&a.out.join(name), img)?;
+    }
+    disparity_io::write_pfm(&a.out.join("disparity.pfm"), &p.disparity)?;
+    disparity_io::write_pfm(&a.out.join("gt.pfm"), &gt)?;
+    println!("URS-Stereo demo: procedural pair {}x{} (seed {}), exact ground truth", a.width, a.height, a.seed);
+    println!("model {label}, precision {}", precision.name());
+    println!("  EPE {:.3} px   bad-1 {:.2} %   bad-2 {:.2} %   bad-3 {:.2} %   D1 {:.2} %   ({} px, {:.0} ms)", m.epe, m.bad1, m.bad2, m.bad3, m.d1, m.valid_px, p.ms);
+    let mean_u = p.uncertainty.data.iter().map(|&v| v as f64).sum::<f64>() / p.uncertainty.data.len().max(1) as f64;
+    println!("  mean uncertainty {mean_u:.3}");
+    println!("pictures in {}: left.png right.png gt.png disparity.png error.png uncertainty.png (+ disparity.pfm, gt.pfm)", a.out.display());
+    Ok(())
+}
+
+pub fn init_model(out: &Path, seed: Option<u64>) -> Result<(), HostError> {
+    let seed = seed.unwrap_or(DEFAULT_SEED);
+    let m = Model::seeded(urs_core::Config::DEFAULT, seed);
+    std::fs::write(out, m.to_safetensors()).map_err(|e| HostError::Io(IoError::from_io(out, e)))?;
+    println!("wrote {} ({}, {})", out.display(), m.name, m.origin);
+    Ok(())
+}
