@@ -114,6 +114,7 @@ fn model(acc: i32, m: QuantMultiplier) -> i32 {
 }
 
 proptest! {
+    #![proptest_config(ProptestConfig { cases: 2000, failure_persistence: None, ..ProptestConfig::default() })]
     #[test]
     fn mbqm_matches_independent_model(acc in any::<i32>(), mant in (1i32 << 30)..=i32::MAX, shift in -31i32..=30) {
         let m = qm(mant, shift);

@@ -2,6 +2,9 @@
 //! dependencies pulled in `std`, this fails with E0152 (duplicate `panic_impl`).
 #![no_std]
 
+#[cfg(feature = "prove-detection")]
+extern crate std;
+
 use urs_core::{network, Config, FrameShape};
 
 #[no_mangle]

@@ -1,0 +1,627 @@
+//! int8 kernels: known answers for every op, and property tests asserting every optimised
+//! convolution is bit-exact with the reference (one macro runs each implementation).
+
+use proptest::prelude::*;
+use urs_core::kernels::int8::*;
+use urs_core::kernels::{Disp, KernelError};
+use urs_core::network::Act;
+use urs_core::quant::{quantize_multiplier, QParams, QuantMultiplier};
+
+// ---------------------------------------------------------------- conv2d, reference vs optimised
+
+#[derive(Clone, Debug)]
+struct Conv2dCase {
+    shape: Conv2dShape,
+    input: Vec<i8>,
+    weights: Vec<i8>,
+    bias: Vec<i32>,
+    mult: Vec<QuantMultiplier>,
+    zp_in: i32,
+    zp_out: i32,
+    act: Act,
+}
+
+impl Conv2dCase {
+    fn quant(&self) -> ConvQuant<'_> {
+        let (act_min, act_max) = activation_range(self.act, self.zp_out);
+        ConvQuant { input_zp: self.zp_in, output_zp: self.zp_out, bias: &self.bias, multipliers: &self.mult, act_min, act_max }
+    }
+}
+
+fn conv2d_case() -> impl Strategy<Value = Conv2dCase> {
+    (1usize..4, 1usize..4, 1usize..4, 1usize..8, 1usize..72, prop_oneof![Just(1usize), Just(2), Just(3), Just(5)], 1usize..4)
+        .prop_flat_map(|(cig, cog, groups, h, w, k, s)| {
+            let shape = Conv2dShape { c_in: cig * groups, h, w, c_out: cog * groups, kernel: k, stride: s, groups };
+            (
+                Just(shape),
+                proptest::collection::vec(any::<i8>(), shape.input_len()),
+                proptest::collection::vec(any::<i8>(), shape.weight_len()),
+                proptest::collection::vec(-70_000i32..70_000, shape.c_out),
+                proptest::collection::vec(1e-5f64..1.5, shape.c_out),
+                -128i32..128,
+                -128i32..128,
+                prop_oneof![Just(Act::None), Just(Act::Relu)],
+            )
+        })
+        .prop_map(|(shape, input, weights, bias, reals, zp_in, zp_out, act)| Conv2dCase {
+            shape,
+            input,
+            weights,
+            bias,
+            mult: reals.iter().map(|&r| quantize_multiplier(r).unwrap()).collect(),
+            zp_in,
+            zp_out,
+            act,
+        })
+}
+
+fn conv2d_ref(c: &Conv2dCase) -> Vec<i8> {
+    let mut out = vec![0i8; c.shape.output_len()];
+    conv2d_reference(&c.shape, &c.quant(), &c.input, &c.weights, &mut out).unwrap();
+    out
+}
+
+fn run_direct(c: &Conv2dCase) -> Vec<i8> {
+    let mut out = vec![0i8; c.shape.output_len()];
+    conv2d_direct(&c.shape, &c.quant(), &c.input, &c.weights, &mut out).unwrap();
+    out
+}
+
+fn run_im2col(c: &Conv2dCase) -> Vec<i8> {
+    let mut out = vec![0i8; c.shape.output_len()];
+    let mut scratch = vec![0i8; conv2d_im2col_buffer_size(&c.shape)];
+    conv2d_im2col(&c.shape, &c.quant(), &c.input, &c.weights, &mut scratch, &mut out).unwrap();
+    out
+}
+
+fn run_dispatch(c: &Conv2dCase) -> Vec<i8> {
+    let mut out = vec![0i8; c.shape.output_len()];
+    let mut scratch = vec![0i8; conv2d_im2col_buffer_size(&c.shape)];
+    conv2d(&c.shape, &c.quant(), &c.input, &c.weights, &mut scratch, &mut out).unwrap();
+    out
+}
+
+/// One property test per implementation, each compared with the reference kernel.
+macro_rules! bit_exact_with_reference {
+    ($strategy:expr, $reference:path; $($name:ident => $imp:path),+ $(,)?) => {
+        proptest! {
+            #![proptest_config(ProptestConfig { cases: 160, failure_persistence: None, ..ProptestConfig::default() })]
+            $(
+                #[test]
+                fn $name(case in $strategy) {
+                    prop_assert_eq!($imp(&case), $reference(&case), "{:?}", case.shape);
+                }
+            )+
+        }
+    };
+}
+
+bit_exact_with_reference!(conv2d_case(), conv2d_ref;
+    conv2d_direct_is_bit_exact => run_direct,
+    conv2d_im2col_is_bit_exact => run_im2col,
+    conv2d_dispatch_is_bit_exact => run_dispatch,
+);
+
+// ---------------------------------------------------------------- conv3d
+
+#[derive(Clone, Debug)]
+struct Conv3dCase {
+    shape: Conv3dShape,
+    input: Vec<i8>,
+    weights: Vec<i8>,
+    bias: Vec<i32>,
+    mult: Vec<QuantMultiplier>,
+    zp_in: i32,
+    zp_out: i32,
+}
+
+fn conv3d_case() -> impl Strategy<Value = Conv3dCase> {
+    (1usize..4, 1usize..4, 1usize..5, 1usize..5, 1usize..70, prop_oneof![Just(1usize), Just(3)])
+        .prop_flat_map(|(c_in, c_out, d, h, w, k)| {
+            let shape = Conv3dShape { c_in, d, h, w, c_out, kernel: k };
+            (
+                Just(shape),
+                proptest::collection::vec(any::<i8>(), shape.input_len()),
+                proptest::collection::vec(any::<i8>(), shape.weight_len()),
+                proptest::collection::vec(-70_000i32..70_000, c_out),
+                proptest::collection::vec(1e-5f64..1.5, c_out),
+                -128i32..128,
+                -128i32..128,
+            )
+        })
+        .prop_map(|(shape, input, weights, bias, reals, zp_in, zp_out)| Conv3dCase {
+            shape,
+            input,
+            weights,
+            bias,
+            mult: reals.iter().map(|&r| quantize_multiplier(r).unwrap()).collect(),
+            zp_in,
+            zp_out,
+        })
+}
+
+fn conv3d_run(c: &Conv3dCase, f: fn(&Conv3dShape, &ConvQuant<'_>, &[i8], &[i8], &mut [i8]) -> Result<(), KernelError>) -> Vec<i8> {
+    let q = ConvQuant { input_zp: c.zp_in, output_zp: c.zp_out, bias: &c.bias, multipliers: &c.mult, act_min: -128, act_max: 127 };
+    let mut out = vec![0i8; c.shape.output_len()];
+    f(&c.shape, &q, &c.input, &c.weights, &mut out).unwrap();
+    out
+}
+fn conv3d_ref(c: &Conv3dCase) -> Vec<i8> {
+    conv3d_run(c, conv3d_reference)
+}
+fn conv3d_opt(c: &Conv3dCase) -> Vec<i8> {
+    conv3d_run(c, conv3d_direct)
+}
+
+bit_exact_with_reference!(conv3d_case(), conv3d_ref;
+    conv3d_direct_is_bit_exact => conv3d_opt,
+);
+
+// ---------------------------------------------------------------- conv known answers
+
+type Conv2dFn = dyn Fn(&Conv2dShape, &ConvQuant<'_>, &[i8], &[i8], &mut [i8]) -> Result<(), KernelError>;
+
+fn all_conv2d() -> Vec<Box<Conv2dFn>> {
+    vec![
+        Box::new(|s, q, i, w, o| conv2d_reference(s, q, i, w, o)),
+        Box::new(|s, q, i, w, o| conv2d_direct(s, q, i, w, o)),
+        Box::new(|s, q, i, w, o| {
+            let mut scratch = vec![0i8; conv2d_im2col_buffer_size(s)];
+            conv2d_im2col(s, q, i, w, &mut scratch, o)
+        }),
+    ]
+}
+
+#[test]
+fn conv2d_identity_kernel() {
+    let one = QuantMultiplier::ONE;
+    for groups in [1usize, 3] {
+        let shape = Conv2dShape { c_in: 3, h: 5, w: 7, c_out: 3, kernel: 3, stride: 1, groups };
+        let cig = 3 / groups;
+        let mut wts = vec![0i8; shape.weight_len()];
+        for o in 0..3 {
+            let i = o % cig; // own channel within the group
+            wts[((o * cig + i) * 3 + 1) * 3 + 1] = 1;
+        }
+        let input: Vec<i8> = (0..shape.input_len()).map(|i| (i as i32 * 37 % 256 - 128) as i8).collect();
+        let q = ConvQuant { input_zp: -5, output_zp: -5, bias: &[0; 3], multipliers: &[one; 3], act_min: -128, act_max: 127 };
+        for f in all_conv2d() {
+            let mut out = vec![0i8; shape.output_len()];
+            f(&shape, &q, &input, &wts, &mut out).unwrap();
+            assert_eq!(out, input, "groups {groups}");
+        }
+    }
+}
+
+#[test]
+fn conv2d_relu_box_filter_and_stride() {
+    // 1 channel 4×4 of ones (zp 0), 3×3 box, stride 2 → corners see 4 taps, others 6 or 9.
+    let shape = Conv2dShape { c_in: 1, h: 4, w: 4, c_out: 2, kernel: 3, stride: 2, groups: 1 };
+    assert_eq!(shape.out_hw(), (2, 2));
+    let input = vec![1i8; 16];
+    let mut wts = vec![1i8; 9];
+    wts.extend([-1i8; 9]);
+    let (lo, hi) = activation_range(Act::Relu, 3);
+    let q = ConvQuant { input_zp: 0, output_zp: 3, bias: &[0, 0], multipliers: &[QuantMultiplier::ONE; 2], act_min: lo, act_max: hi };
+    for f in all_conv2d() {
+        let mut out = vec![0i8; 8];
+        f(&shape, &q, &input, &wts, &mut out).unwrap();
+        assert_eq!(out, [4 + 3, 6 + 3, 6 + 3, 9 + 3, 3, 3, 3, 3]);
+    }
+}
+
+#[test]
+fn conv2d_pointwise_and_requant() {
+    // 1×1 conv: out = round((2·a − b + bias) · 0.5) + zp_out.
+    let shape = Conv2dShape { c_in: 2, h: 1, w: 3, c_out: 1, kernel: 1, stride: 1, groups: 1 };
+    let input = [10i8, 20, 30, /* ch 1 */ 1, 2, 3];
+    let q = ConvQuant { input_zp: 0, output_zp: 1, bias: &[5], multipliers: &[quantize_multiplier(0.5).unwrap()], act_min: -128, act_max: 127 };
+    for f in all_conv2d() {
+        let mut out = [0i8; 3];
+        f(&shape, &q, &input, &[2, -1], &mut out).unwrap();
+        // (19+5)/2=12, (38+5)/2=21.5→22, (57+5)/2=31
+        assert_eq!(out, [13, 23, 32]);
+    }
+}
+
+#[test]
+fn conv_entry_points_reject_bad_input() {
+    let shape = Conv2dShape { c_in: 2, h: 3, w: 3, c_out: 2, kernel: 3, stride: 1, groups: 1 };
+    let q = ConvQuant { input_zp: 0, output_zp: 0, bias: &[0; 2], multipliers: &[QuantMultiplier::ONE; 2], act_min: -128, act_max: 127 };
+    let input = vec![0i8; 18];
+    let w = vec![0i8; 36];
+    let mut out = vec![0i8; 18];
+    for f in all_conv2d() {
+        assert!(matches!(f(&shape, &q, &input[..17], &w, &mut out), Err(KernelError::Length { arg: "input", .. })));
+        assert!(matches!(f(&shape, &q, &input, &w[..35], &mut out), Err(KernelError::Length { arg: "weights", .. })));
+        assert!(matches!(f(&shape, &q, &input, &w, &mut out[..1]), Err(KernelError::Length { arg: "output", .. })));
+        assert_eq!(f(&Conv2dShape { groups: 3, ..shape }, &q, &input, &w, &mut out), Err(KernelError::Groups));
+        assert_eq!(f(&Conv2dShape { groups: 0, ..shape }, &q, &input, &w, &mut out), Err(KernelError::Groups));
+        assert_eq!(f(&Conv2dShape { stride: 0, ..shape }, &q, &input, &w, &mut out), Err(KernelError::Stride));
+        assert_eq!(f(&Conv2dShape { kernel: 0, ..shape }, &q, &input, &w, &mut out), Err(KernelError::Kernel));
+        assert_eq!(f(&Conv2dShape { h: 0, ..shape }, &q, &input, &w, &mut out), Err(KernelError::Shape));
+        assert_eq!(f(&Conv2dShape { w: usize::MAX, ..shape }, &q, &input, &w, &mut out), Err(KernelError::Shape));
+        let bad = ConvQuant { input_zp: 200, ..q };
+        assert_eq!(f(&shape, &bad, &input, &w, &mut out), Err(KernelError::Param("input_zp")));
+        let bad = ConvQuant { bias: &[0], ..q };
+        assert!(matches!(f(&shape, &bad, &input, &w, &mut out), Err(KernelError::Length { arg: "bias", .. })));
+        let bad = ConvQuant { act_min: 5, act_max: 4, ..q };
+        assert!(f(&shape, &bad, &input, &w, &mut out).is_err());
+    }
+    let mut small = [0i8; 3];
+    assert_eq!(conv2d_im2col(&shape, &q, &input, &w, &mut small, &mut out), Err(KernelError::Scratch { needed: 18, actual: 3 }));
+    // The dispatcher falls back to the direct kernel when scratch is short.
+    assert_eq!(conv2d(&Conv2dShape { stride: 2, ..shape }, &q, &input, &w, &mut small, &mut out[..8]), Ok(()));
+    let s3 = Conv3dShape { c_in: 1, d: 2, h: 2, w: 2, c_out: 1, kernel: 2 };
+    let q1 = ConvQuant { bias: &[0], multipliers: &[QuantMultiplier::ONE], ..q };
+    assert_eq!(conv3d_reference(&s3, &q1, &[0; 8], &[0; 8], &mut [0; 8]), Err(KernelError::Kernel));
+    assert_eq!(conv3d_direct(&Conv3dShape { kernel: 3, ..s3 }, &q1, &[0; 8], &[0; 26], &mut [0; 8]).is_err(), true);
+}
+
+#[test]
+fn conv3d_identity() {
+    let shape = Conv3dShape { c_in: 2, d: 3, h: 4, w: 5, c_out: 2, kernel: 3 };
+    let mut wts = vec![0i8; shape.weight_len()];
+    for o in 0..2 {
+        wts[(o * 2 + o) * 27 + 13] = 1;
+    }
+    let input: Vec<i8> = (0..shape.input_len()).map(|i| (i as i32 * 53 % 256 - 128) as i8).collect();
+    let q = ConvQuant { input_zp: 7, output_zp: 7, bias: &[0; 2], multipliers: &[QuantMultiplier::ONE; 2], act_min: -128, act_max: 127 };
+    for f in [conv3d_reference, conv3d_direct] {
+        let mut out = vec![0i8; shape.output_len()];
+        f(&shape, &q, &input, &wts, &mut out).unwrap();
+        assert_eq!(out, input);
+    }
+}
+
+// ---------------------------------------------------------------- element-wise
+
+#[test]
+fn add_sub_mul_known_and_against_float() {
+    let (a, b, o) = (QParams::new(0.1, 0), QParams::new(0.2, -10), QParams::new(0.1, 5));
+    let p = AddParams::new(a, b, o, -128, 127).unwrap();
+    let mut out = [0i8; 1];
+    add(&p, &[10], &[-5], &mut out).unwrap(); // 1.0 + 1.0 = 2.0 → 20 + 5
+    assert_eq!(out, [25]);
+    let ps = AddParams::new_sub(a, b, o, -128, 127).unwrap();
+    add(&ps, &[10], &[-5], &mut out).unwrap();
+    assert_eq!(out, [5]);
+    let pm = MulParams::new(a, b, QParams::new(0.05, 0), -128, 127).unwrap();
+    mul(&pm, &[20], &[-5], &mut out).unwrap(); // 2.0 · 1.0 = 2.0 → 40
+    assert_eq!(out, [40]);
+    // Against float for every pair on a grid: within 1 LSB.
+    for x in (-128..=127).step_by(7) {
+        for y in (-128..=127).step_by(5) {
+            let (x, y) = (x as i8, y as i8);
+            let exact = o.quantize(a.dequantize(x) + b.dequantize(y)) as i32;
+            assert!((p.apply(x, y) as i32 - exact).abs() <= 1);
+            let exact = o.quantize(a.dequantize(x) - b.dequantize(y)) as i32;
+            assert!((ps.apply(x, y) as i32 - exact).abs() <= 1);
+            let exact = QParams::new(0.05, 0).quantize(a.dequantize(x) * b.dequantize(y)) as i32;
+            assert!((pm.apply(x, y) as i32 - exact).abs() <= 1);
+        }
+    }
+    assert!(add(&p, &[1, 2], &[1], &mut [0; 2]).is_err());
+    assert!(mul(&pm, &[1, 2], &[1, 2], &mut [0; 1]).is_err());
+    let broken = AddParams { left_shift: 40, ..p };
+    assert_eq!(add(&broken, &[1], &[1], &mut out), Err(KernelError::Param("left_shift")));
+    let _ = broken.apply(1, 1); // never panics, even unvalidated
+}
+
+#[test]
+fn gru_update_composition() {
+    // h' = (1 − z)·h + z·q with z from a sigmoid LUT, 1 − z from the σ(−x) LUT.
+    let xq = QParams::new(0.05, 0);
+    let zq = QParams::new(1.0 / 256.0, -128);
+    let hq = QParams::new(1.0 / 128.0, 0);
+    let sig = |x: f32| 1.0 / (1.0 + (-x).exp());
+    let z_lut = build_lut(xq, zq, sig);
+    let omz_lut = build_lut(xq, zq, |x| 1.0 / (1.0 + x.exp()));
+    let mulp = MulParams::new(zq, hq, hq, -128, 127).unwrap();
+    let addp = AddParams::new(hq, hq, hq, -128, 127).unwrap();
+    let x = [-60i8, -10, 0, 10, 60];
+    let h = [-100i8, 50, 64, -30, 100];
+    let q = [100i8, -50, -64, 30, -100];
+    let (mut z, mut omz, mut a, mut b, mut out) = ([0i8; 5], [0i8; 5], [0i8; 5], [0i8; 5], [0i8; 5]);
+    apply_lut(&z_lut, &x, &mut z).unwrap();
+    apply_lut(&omz_lut, &x, &mut omz).unwrap();
+    mul(&mulp, &omz, &h, &mut a).unwrap();
+    mul(&mulp, &z, &q, &mut b).unwrap();
+    add(&addp, &a, &b, &mut out).unwrap();
+    for i in 0..5 {
+        let zf = sig(xq.dequantize(x[i]));
+        let want = (1.0 - zf) * hq.dequantize(h[i]) + zf * hq.dequantize(q[i]);
+        assert!((hq.dequantize(out[i]) - want).abs() <= 3.0 * hq.scale, "{i}: {} vs {want}", hq.dequantize(out[i]));
+    }
+}
+
+#[test]
+fn lut_sigmoid_tanh() {
+    let inq = QParams::new(0.0625, 0);
+    let sq = QParams::new(1.0 / 256.0, -128);
+    let tq = QParams::new(1.0 / 128.0, 0);
+    let s = build_lut(inq, sq, |x| 1.0 / (1.0 + (-x).exp()));
+    let t = build_lut(inq, tq, f32::tanh);
+    assert_eq!(s[0], 0); // σ(0) = 0.5 → 128 − 128
+    assert_eq!(t[0], 0);
+    assert_eq!(s[127], 127); // σ(7.9) ≈ 0.9996 → saturates
+    assert_eq!(s[128], -128 + 0); // σ(−8) ≈ 0.0003 → 0.09 → −128
+    assert_eq!(t[127], 127);
+    assert_eq!(t[128], -128); // tanh(−8) ≈ −1 → −128
+    let src: Vec<i8> = (-128..=127).map(|v| v as i8).collect();
+    let mut dst = vec![0i8; 256];
+    apply_lut(&s, &src, &mut dst).unwrap();
+    assert!(dst.windows(2).all(|w| w[0] <= w[1]), "sigmoid LUT is monotone");
+    let mut inplace = src.clone();
+    apply_lut_in_place(&s, &mut inplace);
+    assert_eq!(inplace, dst);
+    assert!(apply_lut(&s, &src, &mut dst[..3]).is_err());
+}
+
+// ---------------------------------------------------------------- correlation
+
+#[test]
+fn correlation_full_constant_features() {
+    let (c, h, w, dmax, groups) = (4usize, 2usize, 6usize, 4usize, 2usize);
+    let lq = QParams::new(0.05, 0);
+    let oq = QParams::new(0.01, 10);
+    let q = CorrQuant::new(lq, lq, oq, c / groups).unwrap();
+    let left = vec![20i8; c * h * w]; // 1.0
+    let right = vec![-10i8; c * h * w]; // -0.5
+    let mut out = vec![0i8; groups * dmax * h * w];
+    correlation_full(&q, groups, c, h, w, dmax, &left, &right, &mut out).unwrap();
+    for g in 0..groups {
+        for d in 0..dmax {
+            for x in 0..w {
+                let v = out[((g * dmax + d) * h + 1) * w + x];
+                // mean(1.0 · −0.5) = −0.5 → −50 + 10; real zero (zp = 10) where x < d.
+                assert_eq!(v, if x < d { 10 } else { -40 });
+            }
+        }
+    }
+    assert!(correlation_full(&q, 3, c, h, w, dmax, &left, &right, &mut out).is_err());
+    assert!(correlation_full(&q, groups, c, h, w, dmax, &left[1..], &right, &mut out).is_err());
+}
+
+fn ramp(n: usize, seed: i32) -> Vec<i8> {
+    (0..n).map(|i| ((i as i32 * 29 + seed * 7) % 200 - 100) as i8).collect()
+}
+
+#[test]
+fn correlation_local_integer_window_equals_full_volume() {
+    let (c, h, w, groups) = (4usize, 3usize, 20usize, 2usize);
+    let (lq, rq) = (QParams::new(0.03, 3), QParams::new(0.04, -2));
+    let oq = QParams::new(0.002, 0);
+    let q = CorrQuant::new(lq, rq, oq, 2).unwrap();
+    let (left, right) = (ramp(c * h * w, 1), ramp(c * h * w, 5));
+    let dmax = 16;
+    let mut full = vec![0i8; groups * dmax * h * w];
+    correlation_full(&q, groups, c, h, w, dmax, &left, &right, &mut full).unwrap();
+    let r = 3usize;
+    let kn = 2 * r + 1;
+    let center = vec![Disp::from_num(6); h * w];
+    let mut local = vec![0i8; groups * kn * h * w];
+    correlation_local(&q, groups, c, h, w, LocalWindow { radius: r, delta: Disp::from_num(1) }, &left, &right, &center, &mut local).unwrap();
+    for g in 0..groups {
+        for k in 0..kn {
+            let d = 6 + k - r;
+            for p in 0..h * w {
+                assert_eq!(local[(g * kn + k) * h * w + p], full[(g * dmax + d) * h * w + p], "g{g} k{k} p{p}");
+            }
+        }
+    }
+    // Half-pixel centre: within 1 LSB of the float definition.
+    let center = vec![Disp::from_num(4.5); h * w];
+    correlation_local(&q, groups, c, h, w, LocalWindow { radius: r, delta: Disp::from_num(0.5) }, &left, &right, &center, &mut local).unwrap();
+    for g in 0..groups {
+        for k in 0..kn {
+            for y in 0..h {
+                for x in 0..w {
+                    let pos = x as f32 - (4.5 + (k as f32 - r as f32) * 0.5);
+                    let samp = |ch: usize| {
+                        let x0 = pos.floor();
+                        let wt = pos - x0;
+                        let at = |xi: f32| if xi >= 0.0 && xi < w as f32 { rq.dequantize(right[(ch * h + y) * w + xi as usize]) } else { 0.0 };
+                        (1.0 - wt) * at(x0) + wt * at(x0 + 1.0)
+                    };
+                    let mut s = 0.0;
+                    for ch in g * 2..g * 2 + 2 {
+                        s += lq.dequantize(left[(ch * h + y) * w + x]) * samp(ch);
+                    }
+                    let want = oq.quantize(s / 2.0) as i32;
+                    let got = local[((g * kn + k) * h + y) * w + x] as i32;
+                    assert!((got - want).abs() <= 1, "{got} vs {want}");
+                }
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------- softmax regression
+
+#[test]
+fn softmax_one_hot_and_uniform() {
+    let lut = build_exp_lut(0.1, f32::exp);
+    assert_eq!(lut.q16[0], 65536);
+    let (dn, h, w) = (8usize, 1usize, 3usize);
+    let mut logits = vec![-128i8; dn * h * w];
+    for (p, d) in [(0usize, 0usize), (1, 5), (2, 7)] {
+        logits[d * h * w + p] = 127;
+    }
+    let mut out = vec![Disp::ZERO; h * w];
+    softmax_regression(&lut, dn, h, w, &logits, &mut out).unwrap();
+    assert_eq!(out, [Disp::from_num(0), Disp::from_num(5), Disp::from_num(7)]);
+    let flat = vec![3i8; dn * h * w];
+    softmax_regression(&lut, dn, h, w, &flat, &mut out).unwrap();
+    assert!(out.iter().all(|&v| v == Disp::from_num(3.5)));
+    // Two equal peaks at 2 and 4 → 3.
+    let mut two = vec![-128i8; dn];
+    two[2] = 50;
+    two[4] = 50;
+    let mut o1 = [Disp::ZERO];
+    softmax_regression(&lut, dn, 1, 1, &two, &mut o1).unwrap();
+    assert_eq!(o1[0], Disp::from_num(3));
+    // Against float.
+    let lg: Vec<i8> = (0..dn).map(|d| (d as i32 * 13 % 40 - 20) as i8).collect();
+    softmax_regression(&lut, dn, 1, 1, &lg, &mut o1).unwrap();
+    let e: Vec<f64> = lg.iter().map(|&v| (0.1 * v as f64).exp()).collect();
+    let want = e.iter().enumerate().map(|(d, v)| d as f64 * v).sum::<f64>() / e.iter().sum::<f64>();
+    assert!((o1[0].to_num::<f64>() - want).abs() < 2e-3, "{} vs {want}", o1[0]);
+    assert!(softmax_regression(&lut, dn, h, w, &logits[1..], &mut out).is_err());
+}
+
+// ---------------------------------------------------------------- upsampling
+
+fn up_float(src: &[f32], h: usize, w: usize, f: usize) -> Vec<f32> {
+    let ax = |o: usize, n: usize| {
+        let s = ((o as f32 + 0.5) / f as f32 - 0.5).max(0.0);
+        let i0 = (s.floor() as usize).min(n - 1);
+        (i0, (i0 + 1).min(n - 1), s - i0 as f32)
+    };
+    let mut out = vec![0.0; h * w * f * f];
+    for oy in 0..h * f {
+        let (y0, y1, ly) = ax(oy, h);
+        for ox in 0..w * f {
+            let (x0, x1, lx) = ax(ox, w);
+            let top = src[y0 * w + x0] * (1.0 - lx) + src[y0 * w + x1] * lx;
+            let bot = src[y1 * w + x0] * (1.0 - lx) + src[y1 * w + x1] * lx;
+            out[oy * w * f + ox] = top * (1.0 - ly) + bot * ly;
+        }
+    }
+    out
+}
+
+#[test]
+fn upsample_constant_and_against_float() {
+    for f in [1usize, 2, 4] {
+        let (c, h, w) = (2usize, 3usize, 5usize);
+        let mut out = vec![0i8; c * h * w * f * f];
+        upsample_bilinear(-7, c, h, w, f, &vec![42i8; c * h * w], &mut out).unwrap();
+        assert!(out.iter().all(|&v| v == 42));
+        let src = ramp(h * w, 3);
+        let mut o = vec![0i8; h * w * f * f];
+        upsample_bilinear(-7, 1, h, w, f, &src, &mut o).unwrap();
+        let want = up_float(&src.iter().map(|&v| v as f32 + 7.0).collect::<Vec<_>>(), h, w, f);
+        for (g, w) in o.iter().zip(&want) {
+            assert!((*g as f32 + 7.0 - w).abs() <= 0.5 + 1e-4, "{g} vs {w}");
+        }
+        let ds: Vec<Disp> = (0..h * w).map(|i| Disp::from_num(i as f32 * 0.37 - 2.0)).collect();
+        let mut od = vec![Disp::ZERO; h * w * f * f];
+        upsample_bilinear_disp(h, w, f, 2, &ds, &mut od).unwrap();
+        let want = up_float(&ds.iter().map(|v| v.to_num::<f32>()).collect::<Vec<_>>(), h, w, f);
+        for (g, w) in od.iter().zip(&want) {
+            assert!((g.to_num::<f32>() - 2.0 * w).abs() < 1e-4);
+        }
+    }
+    assert_eq!(upsample_bilinear(0, 1, 2, 2, 0, &[0; 4], &mut [0; 4]), Err(KernelError::Factor));
+    assert!(upsample_bilinear(0, 1, 2, 2, 2, &[0; 4], &mut [0; 15]).is_err());
+    assert!(upsample_bilinear_disp(2, 2, 2, 1000, &[Disp::ZERO; 4], &mut [Disp::ZERO; 16]).is_err());
+}
+
+// ---------------------------------------------------------------- warp
+
+#[test]
+fn warp_integer_and_half_shift() {
+    let (c, h, w, zp) = (2usize, 2usize, 6usize, 4i32);
+    let src = ramp(c * h * w, 2);
+    let mut out = vec![0i8; c * h * w];
+    let disp = vec![Disp::from_num(2); h * w];
+    warp_horizontal(zp, c, h, w, &src, &disp, &mut out).unwrap();
+    for ch in 0..c {
+        for y in 0..h {
+            for x in 0..w {
+                let want = if x >= 2 { src[(ch * h + y) * w + x - 2] } else { zp as i8 };
+                assert_eq!(out[(ch * h + y) * w + x], want);
+            }
+        }
+    }
+    let disp = vec![Disp::from_num(0.5); h * w];
+    warp_horizontal(zp, c, h, w, &src, &disp, &mut out).unwrap();
+    for x in 1..w {
+        let (a, b) = (src[x - 1] as i32 - zp, src[x] as i32 - zp);
+        let s = a + b; // (a+b)/2 rounded half away
+        let want = (if s >= 0 { (s + 1) / 2 } else { -((-s + 1) / 2) }) + zp;
+        assert_eq!(out[x] as i32, want);
+    }
+    // x = 0 samples −0.5: half of src[0], half of the zero outside.
+    let a = src[0] as i32 - zp;
+    assert_eq!(out[0] as i32, (if a >= 0 { (a + 1) / 2 } else { -((-a + 1) / 2) }) + zp);
+    // Huge disparities never panic.
+    warp_horizontal(zp, c, h, w, &src, &vec![Disp::MIN; h * w], &mut out).unwrap();
+    assert!(out.iter().all(|&v| v as i32 == zp));
+    assert!(warp_horizontal(zp, c, h, w, &src, &disp[1..], &mut out).is_err());
+}
+
+// ---------------------------------------------------------------- least squares
+
+#[test]
+fn scale_shift_fit_exact_and_degenerate() {
+    let n = 64;
+    let m: Vec<i8> = (0..n).map(|i| (i as i32 * 5 % 120 - 60) as i8).collect();
+    let zp = -3;
+    // D = 0.25·(m − zp) + 7.5
+    let d: Vec<Disp> = m.iter().map(|&q| Disp::from_num(0.25 * (q as i32 - zp) as f64 + 7.5)).collect();
+    let u = vec![-100i8; n];
+    let p = FitParams { min_pixels: 16, min_var: fixed::types::I32F32::from_num(1e-6) };
+    let r = fit_scale_shift(&m, zp, &d, &u, 0, &p).unwrap();
+    assert_eq!(r.scale, fixed::types::I32F32::from_num(0.25));
+    assert_eq!(r.shift, fixed::types::I32F32::from_num(7.5));
+    let mut out = vec![Disp::ZERO; n];
+    apply_scale_shift(&m, zp, r, &mut out).unwrap();
+    assert_eq!(out, d);
+    // No confident pixel → refit on all pixels, same answer.
+    let r2 = fit_scale_shift(&m, zp, &d, &vec![100i8; n], 0, &p).unwrap();
+    assert_eq!(r2, r);
+    // Constant M → scale 0, shift = mean(D).
+    let mc = vec![9i8; n];
+    let r3 = fit_scale_shift(&mc, zp, &d, &u, 0, &p).unwrap();
+    let mean = d.iter().map(|v| v.to_num::<f64>()).sum::<f64>() / n as f64;
+    assert_eq!(r3.scale, fixed::types::I32F32::ZERO);
+    assert!((r3.shift.to_num::<f64>() - mean).abs() < 1e-6);
+    // Noisy data: agrees with the float fit.
+    let dn: Vec<Disp> = m.iter().enumerate().map(|(i, &q)| Disp::from_num(0.3 * q as f64 - 2.0 + ((i * 7919) % 13) as f64 * 0.01)).collect();
+    let r4 = fit_scale_shift(&m, 0, &dn, &u, 0, &p).unwrap();
+    let f = urs_core::kernels::fp16::fit_scale_shift(
+        &m.iter().map(|&v| v as f32).collect::<Vec<_>>(),
+        &dn.iter().map(|v| v.to_num::<f32>()).collect::<Vec<_>>(),
+        &vec![0.0; n],
+        0.5,
+    )
+    .unwrap();
+    assert!((r4.scale.to_num::<f32>() - f.scale).abs() < 1e-5);
+    assert!((r4.shift.to_num::<f32>() - f.shift).abs() < 1e-4);
+    assert!(fit_scale_shift(&[], 0, &[], &[], 0, &p).is_err());
+    assert!(fit_scale_shift(&m, 0, &d[1..], &u, 0, &p).is_err());
+}
+
+// ---------------------------------------------------------------- DEM
+
+#[test]
+fn dem_of_a_plane_is_exact() {
+    // Full-resolution plane d(x, y) = α x + β y + γ; the 1/4 map holds d/4 at tile centres.
+    let (h, w) = (3usize, 4usize);
+    let (al, be, ga) = (0.5f64, -0.25f64, 10.0f64);
+    let mut disp = vec![Disp::ZERO; h * w];
+    for y in 0..h {
+        for x in 0..w {
+            disp[y * w + x] = Disp::from_num((al * (4 * x) as f64 + al * 1.5 + be * (4 * y) as f64 + be * 1.5 + ga) / 4.0);
+        }
+    }
+    let sx = vec![Disp::from_num(al); h * w];
+    let sy = vec![Disp::from_num(be); h * w];
+    let mut out = vec![Disp::ZERO; 16 * h * w];
+    dem_expand(h, w, &disp, &sx, &sy, &mut out).unwrap();
+    for y in 0..4 * h {
+        for x in 0..4 * w {
+            assert_eq!(out[y * 4 * w + x], Disp::from_num(al * x as f64 + be * y as f64 + ga), "({x},{y})");
+        }
+    }
+    assert!(dem_expand(h, w, &disp, &sx, &sy, &mut out[1..]).is_err());
+    // int8 slant → I16F16 through a Q31 multiplier carrying scale·2^16.
+    let m = quantize_multiplier(0.01 * 65536.0).unwrap();
+    let mut dd = [Disp::ZERO; 3];
+    dequantize_to_disp(-4, m, &[-4, 46, -104], &mut dd).unwrap();
+    assert_eq!(dd[0], Disp::ZERO);
+    assert!((dd[1].to_num::<f64>() - 0.5).abs() < 1e-4);
+    assert!((dd[2].to_num::<f64>() + 1.0).abs() < 1e-4);
+}

@@ -1,0 +1,201 @@
+//! The CLI end to end: outputs that work, and bad input that ends in one line and a
+//! non-zero exit, never a panic or a backtrace.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use host_sim::image_io::{write_png, Image};
+use host_sim::model::{config_to_json, expected_tensors, Model};
+use urs_core::Config;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_host-sim"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("urs-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// One `error: …` line, non-zero exit, nothing that looks like a panic.
+fn assert_clean_failure(out: &Output, needle: &str) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "expected failure, stderr: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.starts_with("note:")).collect();
+    assert_eq!(lines.len(), 1, "expected one error line, got:\n{err}");
+    assert!(lines[0].starts_with("error: "), "{err}");
+    assert!(lines[0].contains(needle), "expected `{needle}` in: {err}");
+    assert!(!err.contains("panicked") && !err.contains("backtrace") && !err.contains("internal error"), "{err}");
+}
+
+fn pair(dir: &Path, w: usize, h: usize) -> (PathBuf, PathBuf) {
+    let (l, r, _) = host_sim::procedural::render_pair(w, h, 3, 1);
+    let (lp, rp) = (dir.join("l.png"), dir.join("r.png"));
+    write_png(&lp, &l).unwrap();
+    write_png(&rp, &r).unwrap();
+    (lp, rp)
+}
+
+fn run_cmd(l: &Path, r: &Path, out: &Path, extra: &[&str]) -> Output {
+    bin().arg("run").args(extra).arg("--left").arg(l).arg("--right").arg(r).arg("--out").arg(out).output().unwrap()
+}
+
+#[test]
+fn run_writes_pfm_kitti_png_and_pictures_at_input_size() {
+    let d = tmp("run");
+    let (l, r) = pair(&d, 100, 70);
+    let png = d.join("d.png");
+    let unc = d.join("u.png");
+    let out = run_cmd(&l, &r, &d.join("d.pfm"), &["--png", png.to_str().unwrap(), "--uncertainty", unc.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("embedded default"), "the output names the model: {stdout}");
+    let disp = host_sim::disparity_io::read_pfm(&d.join("d.pfm")).unwrap();
+    assert_eq!((disp.width, disp.height), (100, 70), "cropped back from the padded 112x80");
+    assert!(disp.data.iter().all(|v| v.is_finite()), "dense output");
+    let pic = host_sim::image_io::read_image(&png).unwrap();
+    assert_eq!((pic.width, pic.height, pic.channels), (100, 70, 3));
+    assert!(unc.is_file());
+    // KITTI 16-bit output by extension, with --max-width: still at the input resolution.
+    let out = run_cmd(&l, &r, &d.join("d16.png"), &["--max-width", "64"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let k = host_sim::disparity_io::read_png_disparity(&d.join("d16.png"), 256.0).unwrap();
+    assert_eq!((k.width, k.height), (100, 70));
+}
+
+#[test]
+fn missing_and_non_image_inputs_fail_cleanly() {
+    let d = tmp("bad-input");
+    let (l, _) = pair(&d, 64, 48);
+    assert_clean_failure(&run_cmd(&l, Path::new("/nonexistent/r.png"), &d.join("o.pfm"), &[]), "/nonexistent/r.png");
+    let txt = d.join("notes.png");
+    std::fs::write(&txt, "this is not a png").unwrap();
+    assert_clean_failure(&run_cmd(&l, &txt, &d.join("o.pfm"), &[]), "notes.png");
+}
+
+#[test]
+fn size_mismatch_fails_cleanly() {
+    let d = tmp("mismatch");
+    let (l, _) = pair(&d, 64, 48);
+    let small = d.join("small.png");
+    write_png(&small, &Image::new(60, 48, 1)).unwrap();
+    assert_clean_failure(&run_cmd(&l, &small, &d.join("o.pfm"), &[]), "64x48");
+}
+
+/// Writes a safetensors file with the given tensors of `model` and config metadata.
+fn write_model(model: &Model, cfg_json: String, path: &Path) {
+    use safetensors::tensor::{Dtype, TensorView};
+    let expected = expected_tensors(&Config::DEFAULT);
+    let bytes: Vec<(String, Vec<usize>, Vec<u8>)> = expected
+        .iter()
+        .filter(|(n, _)| model.tensors.contains_key(*n))
+        .map(|(n, s)| (n.clone(), s.clone(), model.tensors[n].iter().flat_map(|v| v.to_le_bytes()).collect()))
+        .collect();
+    let views: Vec<(String, TensorView)> =
+        bytes.iter().map(|(n, s, b)| (n.clone(), TensorView::new(Dtype::F32, s.clone(), b).unwrap())).collect();
+    let mut md = std::collections::HashMap::new();
+    md.insert("urs_config".to_string(), cfg_json);
+    std::fs::write(path, safetensors::tensor::serialize(views, &Some(md)).unwrap()).unwrap();
+}
+
+#[test]
+fn bad_model_files_fail_cleanly() {
+    let d = tmp("bad-model");
+    let (l, r) = pair(&d, 64, 48);
+    let with_model = |model: &Path| run_cmd(&l, &r, &d.join("o.pfm"), &["--model", model.to_str().unwrap()]);
+    let junk = d.join("junk.safetensors");
+    std::fs::write(&junk, b"\x10\x00\x00\x00\x00\x00\x00\x00{not json").unwrap();
+    assert_clean_failure(&with_model(&junk), "not a safetensors file");
+
+    let m = Model::seeded(Config::DEFAULT, 9);
+    let good = m.to_safetensors();
+    let cut = d.join("cut.safetensors");
+    std::fs::write(&cut, &good[..good.len() / 2]).unwrap();
+    assert_clean_failure(&with_model(&cut), "not a safetensors file");
+
+    let mut missing = m.clone();
+    missing.tensors.remove("dem.slant.weight");
+    let p = d.join("missing.safetensors");
+    write_model(&missing, config_to_json(&Config::DEFAULT).to_string(), &p);
+    assert_clean_failure(&with_model(&p), "lacks tensor `dem.slant.weight`");
+
+    // A config that disagrees with its tensors: hidden 24 at 1/4, tensors made for 16.
+    let mut cfg = Config::DEFAULT;
+    cfg.stages[2].hidden = 24;
+    let p = d.join("disagree.safetensors");
+    write_model(&m, config_to_json(&cfg).to_string(), &p);
+    assert_clean_failure(&with_model(&p), "config implies");
+
+    let p = d.join("noconfig.safetensors");
+    write_model(&m, "{".into(), &p);
+    assert_clean_failure(&with_model(&p), "not JSON");
+
+    let out = bin().args(["info", "--model", "/nonexistent/m.safetensors"]).output().unwrap();
+    assert_clean_failure(&out, "/nonexistent/m.safetensors");
+}
+
+#[test]
+fn unknown_precision_and_output_extension_fail_cleanly() {
+    let d = tmp("precision");
+    let (l, r) = pair(&d, 64, 48);
+    assert_clean_failure(&run_cmd(&l, &r, &d.join("o.pfm"), &["--precision", "int4"]), "unknown precision");
+    assert_clean_failure(&run_cmd(&l, &r, &d.join("o.tiff"), &[]), ".pfm or .png");
+}
+
+#[test]
+fn info_json_reports_budget_and_tensors() {
+    let out = bin().args(["info", "--json", "--width", "320", "--height", "240"]).output().unwrap();
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let macs = v["macs"].as_u64().unwrap();
+    assert!(macs <= 600_000_000, "default config over the 0.6 GMAC budget: {macs}");
+    let sum: u64 = v["modules"].as_array().unwrap().iter().map(|m| m["macs"].as_u64().unwrap()).sum();
+    assert_eq!(sum, macs);
+    assert_eq!(v["tensors"].as_array().unwrap().len(), expected_tensors(&Config::DEFAULT).len());
+    assert_eq!(v["config"]["dmax"], 128);
+}
+
+#[test]
+fn demo_writes_pictures_and_metrics() {
+    let d = tmp("demo");
+    let out = bin().args(["demo", "--width", "128", "--height", "96", "--out"]).arg(&d).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.contains("EPE") && s.contains("D1") && s.contains("embedded default"), "{s}");
+    for f in ["left.png", "right.png", "gt.png", "disparity.png", "error.png", "uncertainty.png", "disparity.pfm"] {
+        assert!(d.join(f).is_file(), "demo did not write {f}");
+    }
+}
+
+#[test]
+fn eval_json_has_the_documented_fields() {
+    let Some(data) = host_sim::scenes::default_data_dir() else {
+        eprintln!("skipping: no shared stereo data found");
+        return;
+    };
+    let d = tmp("eval");
+    let json = d.join("e.json");
+    let out = bin()
+        .args(["eval", "--filter", "2001", "--max-width", "160", "--data"])
+        .arg(&data)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["precision"], "f32");
+    assert!(v["model"].as_str().unwrap().contains("embedded default"));
+    let scenes = v["scenes"].as_array().unwrap();
+    assert_eq!(scenes.len(), 2, "tsukuba and venus");
+    for s in scenes {
+        for k in ["epe", "bad1", "bad2", "bad3", "d1", "ms"] {
+            assert!(s[k].as_f64().unwrap().is_finite(), "{k}");
+        }
+        assert!(s["valid_px"].as_u64().unwrap() > 10_000, "evaluated at GT resolution");
+    }
+    for k in ["epe", "bad1", "bad2", "bad3", "d1"] {
+        assert!(v["mean"][k].as_f64().unwrap().is_finite());
+    }
+}
