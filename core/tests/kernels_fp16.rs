@@ -171,7 +171,7 @@ fn correlation_softmax_resample_warp_dem() {
     let mut full = vec![f16::ZERO; g * 5 * hh * w];
     fp16::correlation_full(g, c, hh, w, 5, &lr, &rr, &mut full).unwrap();
     let mut loc = vec![f16::ZERO; g * 3 * hh * w];
-    fp16::correlation_local(g, c, hh, w, 1, 1.0, &lr, &rr, &vec![2.0; hh * w], &mut loc).unwrap();
+    fp16::correlation_local(g, c, hh, w, 1, 1.0, &lr, &rr, &[2.0; 10], &mut loc).unwrap();
     for gi in 0..g {
         for k in 0..3 {
             for p in 0..hh * w {

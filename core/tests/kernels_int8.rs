@@ -140,7 +140,9 @@ fn conv3d_case() -> impl Strategy<Value = Conv3dCase> {
         })
 }
 
-fn conv3d_run(c: &Conv3dCase, f: fn(&Conv3dShape, &ConvQuant<'_>, &[i8], &[i8], &mut [i8]) -> Result<(), KernelError>) -> Vec<i8> {
+type Conv3dFn = fn(&Conv3dShape, &ConvQuant<'_>, &[i8], &[i8], &mut [i8]) -> Result<(), KernelError>;
+
+fn conv3d_run(c: &Conv3dCase, f: Conv3dFn) -> Vec<i8> {
     let q = ConvQuant { input_zp: c.zp_in, output_zp: c.zp_out, bias: &c.bias, multipliers: &c.mult, act_min: -128, act_max: 127 };
     let mut out = vec![0i8; c.shape.output_len()];
     f(&c.shape, &q, &c.input, &c.weights, &mut out).unwrap();
@@ -163,8 +165,8 @@ type Conv2dFn = dyn Fn(&Conv2dShape, &ConvQuant<'_>, &[i8], &[i8], &mut [i8]) ->
 
 fn all_conv2d() -> Vec<Box<Conv2dFn>> {
     vec![
-        Box::new(|s, q, i, w, o| conv2d_reference(s, q, i, w, o)),
-        Box::new(|s, q, i, w, o| conv2d_direct(s, q, i, w, o)),
+        Box::new(conv2d_reference),
+        Box::new(conv2d_direct),
         Box::new(|s, q, i, w, o| {
             let mut scratch = vec![0i8; conv2d_im2col_buffer_size(s)];
             conv2d_im2col(s, q, i, w, &mut scratch, o)
@@ -255,7 +257,7 @@ fn conv_entry_points_reject_bad_input() {
     let s3 = Conv3dShape { c_in: 1, d: 2, h: 2, w: 2, c_out: 1, kernel: 2 };
     let q1 = ConvQuant { bias: &[0], multipliers: &[QuantMultiplier::ONE], ..q };
     assert_eq!(conv3d_reference(&s3, &q1, &[0; 8], &[0; 8], &mut [0; 8]), Err(KernelError::Kernel));
-    assert_eq!(conv3d_direct(&Conv3dShape { kernel: 3, ..s3 }, &q1, &[0; 8], &[0; 26], &mut [0; 8]).is_err(), true);
+    assert!(conv3d_direct(&Conv3dShape { kernel: 3, ..s3 }, &q1, &[0; 8], &[0; 26], &mut [0; 8]).is_err());
 }
 
 #[test]
@@ -345,7 +347,7 @@ fn lut_sigmoid_tanh() {
     assert_eq!(s[0], 0); // σ(0) = 0.5 → 128 − 128
     assert_eq!(t[0], 0);
     assert_eq!(s[127], 127); // σ(7.9) ≈ 0.9996 → saturates
-    assert_eq!(s[128], -128 + 0); // σ(−8) ≈ 0.0003 → 0.09 → −128
+    assert_eq!(s[128], -128); // σ(−8) ≈ 0.0003 → 0.09 → −128
     assert_eq!(t[127], 127);
     assert_eq!(t[128], -128); // tanh(−8) ≈ −1 → −128
     let src: Vec<i8> = (-128..=127).map(|v| v as i8).collect();

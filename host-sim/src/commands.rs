@@ -285,12 +285,7 @@ pub fn info(a: &InfoArgs) -> Result<(), HostError> {
     );
     if a.tensors {
         println!();
-        println!("{:<28} shape", "tensor");
-        for_each_layer(cfg, |l| {
-            let (s, n) = l.weight_shape();
-            println!("{:<28} {:?}", format!("{}.weight", l.name), &s[..n]);
-            println!("{:<28} [{}]", format!("{}.bias", l.name), l.c_out);
-        });
+        print!("{}", model::tensor_table_markdown(cfg));
     }
     if a.buffers {
         println!();

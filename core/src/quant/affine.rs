@@ -21,7 +21,7 @@ impl QParams {
         if !self.scale.is_finite() {
             return Err(QuantError::NotFinite);
         }
-        if !(self.scale > 0.0) {
+        if self.scale <= 0.0 {
             return Err(QuantError::NotPositive);
         }
         if !(-128..=127).contains(&self.zero_point) {
@@ -39,7 +39,7 @@ impl QParams {
         let lo = if min < 0.0 { min as f64 } else { 0.0 };
         let hi = if max > 0.0 { max as f64 } else { 0.0 };
         let span = hi - lo;
-        if !(span > 0.0) {
+        if span <= 0.0 {
             return Ok(QParams { scale: 1.0, zero_point: 0 });
         }
         let scale = span / 255.0;

@@ -33,7 +33,7 @@ pub fn accumulator_headroom_ok(weights: &[i8], bias: i32, input_zp: i32) -> bool
 /// weights laid out output channel first (OIHW / OIDHW).
 pub fn check_accumulator_headroom(weights: &[i8], biases: &[i32], input_zp: i32) -> Result<(), QuantError> {
     let c_out = biases.len();
-    if c_out == 0 || weights.len() % c_out != 0 {
+    if c_out == 0 || !weights.len().is_multiple_of(c_out) {
         return Err(QuantError::Shape);
     }
     let fan_in = weights.len() / c_out;

@@ -15,7 +15,7 @@ pub fn round_shr_i64(x: i64, shift: u32) -> i64 {
         (x.saturating_add(half)) >> shift
     } else {
         // -(((-x) + half) >> shift), written without negating i64::MIN.
-        let m = (x as i128).unsigned_abs() as u128;
+        let m = (x as i128).unsigned_abs();
         -(((m + half as u128) >> shift) as i64)
     }
 }

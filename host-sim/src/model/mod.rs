@@ -271,3 +271,25 @@ mod tests {
         assert!(!m.name.is_empty());
     }
 }
+
+/// The tensor table of a config as it appears in `docs/MODEL-FILES.md`.
+pub fn tensor_table_markdown(cfg: &Config) -> String {
+    let mut s = String::from("| tensor | shape | module | conv | act |\n|---|---|---|---|---|\n");
+    for_each_layer(cfg, |l| {
+        let (sh, n) = l.weight_shape();
+        let shape: Vec<String> = sh[..n].iter().map(|v| v.to_string()).collect();
+        let kind = format!(
+            "{}{}×{}{} s{} g{}",
+            if l.is_3d { "3D " } else { "" },
+            l.kernel,
+            l.kernel,
+            if l.is_3d { format!("×{}", l.kernel) } else { String::new() },
+            l.stride,
+            l.groups
+        );
+        let act = if l.act == Act::Relu { "relu" } else { "linear" };
+        s.push_str(&format!("| `{}.weight` | {} | {} | {} | {} |\n", l.name, shape.join("×"), l.module.name(), kind, act));
+        s.push_str(&format!("| `{}.bias` | {} | {} | | |\n", l.name, l.c_out, l.module.name()));
+    });
+    s
+}

@@ -4,7 +4,7 @@ use super::{f16, taps_f32};
 use crate::kernels::{check_len, dims, KernelError};
 
 fn validate(groups: usize, c: usize, h: usize, w: usize, left: &[f16], right: &[f16]) -> Result<usize, KernelError> {
-    if groups == 0 || c % groups != 0 {
+    if groups == 0 || !c.is_multiple_of(groups) {
         return Err(KernelError::Groups);
     }
     let n = dims(&[c, h, w])?;

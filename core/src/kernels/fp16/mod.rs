@@ -42,7 +42,7 @@ pub(crate) fn taps_f32(q: f32, n: usize) -> (Option<usize>, Option<usize>, f32) 
 /// `floor` without libm (exact for |x| < 2^31, identity beyond: such values are integers).
 #[inline(always)]
 pub(crate) fn floor_f32(x: f32) -> f32 {
-    if !(x.abs() < 2147483648.0) {
+    if x.is_nan() || x.abs() >= 2147483648.0 {
         return x;
     }
     let t = x as i32 as f32;

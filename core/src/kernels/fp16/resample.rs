@@ -12,6 +12,7 @@ fn axis(dst: usize, f: usize, n: usize) -> (usize, usize, f32) {
     (i0, i1, src - i0 as f32)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run<T: Copy, U>(c: usize, h: usize, w: usize, f: usize, src: &[T], dst: &mut [U], get: impl Fn(T) -> f32, put: impl Fn(f32) -> U) -> Result<(), KernelError> {
     if f == 0 || f > 8 {
         return Err(KernelError::Factor);

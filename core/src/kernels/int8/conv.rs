@@ -59,7 +59,7 @@ impl Conv2dShape {
         if self.stride == 0 || self.stride > 8 {
             return Err(KernelError::Stride);
         }
-        if self.groups == 0 || self.c_in % self.groups != 0 || self.c_out % self.groups != 0 {
+        if self.groups == 0 || !self.c_in.is_multiple_of(self.groups) || !self.c_out.is_multiple_of(self.groups) {
             return Err(KernelError::Groups);
         }
         dims(&[self.c_in, self.h, self.w])?;
@@ -98,7 +98,7 @@ impl Conv3dShape {
         self.c_out.saturating_mul(self.c_in).saturating_mul(self.kernel.saturating_pow(3))
     }
     pub(crate) fn validate(&self) -> Result<(), KernelError> {
-        if self.kernel == 0 || self.kernel % 2 == 0 || self.kernel > 7 {
+        if self.kernel == 0 || self.kernel.is_multiple_of(2) || self.kernel > 7 {
             return Err(KernelError::Kernel);
         }
         dims(&[self.c_in, self.d, self.h, self.w])?;
@@ -173,13 +173,12 @@ pub(crate) fn validate_conv2d(
 /// `0 ≤ o·s + t − pad ≤ n_in − 1`, intersected with `[0, n_out)`.
 #[inline(always)]
 pub(crate) fn valid_range(t: usize, pad: usize, s: usize, n_in: usize, n_out: usize) -> (usize, usize) {
-    let lo = if t >= pad { 0 } else { (pad - t + s - 1) / s };
+    let lo = if t >= pad { 0 } else { (pad - t).div_ceil(s) };
     let hi = if n_in - 1 + pad < t { 0 } else { ((n_in - 1 + pad - t) / s + 1).min(n_out) };
     (lo, hi.max(lo))
 }
 
 /// [`valid_range`] for the fp16 kernels.
-
 #[inline(always)]
 pub(crate) fn valid_range_pub(t: usize, pad: usize, s: usize, n_in: usize, n_out: usize) -> (usize, usize) {
     valid_range(t, pad, s, n_in, n_out)

@@ -19,7 +19,7 @@ const TILE: usize = 64;
 #[inline(always)]
 pub(crate) fn axpy(acc: &mut [i32], x: &[i8], w: i16, zp: i16) {
     for (a, &v) in acc.iter_mut().zip(x) {
-        *a = a.wrapping_add((w * (v as i16 - zp)) as i32);
+        *a = a.wrapping_add(w as i32 * (v as i16 - zp) as i32);
     }
 }
 
@@ -27,7 +27,7 @@ pub(crate) fn axpy(acc: &mut [i32], x: &[i8], w: i16, zp: i16) {
 #[inline(always)]
 fn axpy_strided(acc: &mut [i32], x: &[i8], s: usize, w: i16, zp: i16) {
     for (a, &v) in acc.iter_mut().zip(x.iter().step_by(s)) {
-        *a = a.wrapping_add((w * (v as i16 - zp)) as i32);
+        *a = a.wrapping_add(w as i32 * (v as i16 - zp) as i32);
     }
 }
 

@@ -54,7 +54,7 @@ impl CorrQuant {
 
 /// Shared validation: `c % groups == 0`, `cg · 255² < 2^31`, feature lengths `c·h·w`.
 fn validate_features(groups: usize, c: usize, h: usize, w: usize, left: &[i8], right: &[i8]) -> Result<usize, KernelError> {
-    if groups == 0 || c % groups != 0 {
+    if groups == 0 || !c.is_multiple_of(groups) {
         return Err(KernelError::Groups);
     }
     let n = dims(&[c, h, w])?;
@@ -69,6 +69,7 @@ fn validate_features(groups: usize, c: usize, h: usize, w: usize, left: &[i8], r
 
 /// Integer correlation of the group `g` at pixel `(y, x)` with right column `xr`.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn dot(q: &CorrQuant, left: &[i8], right: &[i8], g: usize, cg: usize, hw: usize, yx: usize, yr: usize, xr: usize) -> i32 {
     let mut acc = 0i32;
     for c in g * cg..(g + 1) * cg {

@@ -50,7 +50,7 @@ pub fn conv2d(
     scratch: &mut [i8],
     output: &mut [i8],
 ) -> Result<(), KernelError> {
-    let cin_g = if shape.groups == 0 { 0 } else { shape.c_in / shape.groups };
+    let cin_g = shape.c_in.checked_div(shape.groups).unwrap_or(0);
     if shape.stride > 1 && cin_g > 1 && scratch.len() >= conv2d_im2col_buffer_size(shape) {
         conv2d_im2col(shape, q, input, weights, scratch, output)
     } else {
