@@ -187,7 +187,7 @@ fn correlation_softmax_resample_warp_dem() {
     assert!((d[0] - 4.0).abs() < 1e-6);
     // Upsample a constant; disparity gain.
     let mut up = vec![f16::ZERO; 2 * 16 * 4];
-    fp16::upsample_bilinear(2, 2, 2, 4, &vec![f16::from_f32(0.75); 8], &mut up).unwrap();
+    fp16::upsample_bilinear(2, 2, 2, 4, &[f16::from_f32(0.75); 8], &mut up).unwrap();
     assert!(up.iter().all(|&x| x.to_f32() == 0.75));
     let mut ud = vec![0f32; 16];
     fp16::upsample_bilinear_disp(2, 2, 2, 2.0, &[1.0, 1.0, 1.0, 1.0], &mut ud).unwrap();

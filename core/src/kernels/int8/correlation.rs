@@ -112,8 +112,8 @@ pub fn correlation_full(
 
 /// Candidate window of a local volume: `k = 0 … 2·radius`, disparity
 /// `D_c + (k − radius)·delta`.
+// No defmt::Format: `fixed` types do not implement it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct LocalWindow {
     pub radius: usize,
     pub delta: Disp,
@@ -152,7 +152,8 @@ pub fn correlation_local(
                 let t = taps(pos, w);
                 for g in 0..groups {
                     let a0 = t.i0.map_or(0, |xr| dot(q, left, right, g, cg, hw, y * w + x, y * w, xr)) as i64;
-                    let a1 = t.i1.map_or(0, |xr| dot(q, left, right, g, cg, hw, y * w + x, y * w, xr)) as i64;
+                    // An integer position has weight 0 on the second tap: skip its dot product.
+                    let a1 = if t.w1 == 0 { 0 } else { t.i1.map_or(0, |xr| dot(q, left, right, g, cg, hw, y * w + x, y * w, xr)) as i64 };
                     let acc = sat_i32(round_shr_i64((65536 - t.w1) * a0 + t.w1 * a1, 16));
                     out[((g * kn + k) * h + y) * w + x] = q.out(acc);
                 }
