@@ -213,3 +213,13 @@ fn correlation_softmax_resample_warp_dem() {
     }
     assert!(fp16::dem_expand(2, 2, &disp, &[al; 3], &[be; 4], &mut full).is_err());
 }
+
+#[test]
+fn volume_lookup_f16() {
+    let vol = h(&[0.0, 1.0, 2.0, 3.0]); // g = 1, k = 4, 1×1
+    let mut out = vec![f16::ZERO; 3];
+    fp16::volume_lookup(1, 4, 1, 1, 1, &vol, &[0.25], &mut out).unwrap();
+    assert_eq!(f(&out), [0.75 * 0.0, 0.25, 1.25]);
+    fp16::volume_lookup(1, 4, 1, 1, 1, &vol, &[3.0], &mut out).unwrap();
+    assert_eq!(f(&out), [2.0, 3.0, 0.0]);
+}

@@ -251,7 +251,7 @@ fn conv_entry_points_reject_bad_input() {
         assert!(f(&shape, &bad, &input, &w, &mut out).is_err());
     }
     let mut small = [0i8; 3];
-    assert_eq!(conv2d_im2col(&shape, &q, &input, &w, &mut small, &mut out), Err(KernelError::Scratch { needed: 18, actual: 3 }));
+    assert_eq!(conv2d_im2col(&shape, &q, &input, &w, &mut small, &mut out), Err(KernelError::Scratch { needed: 72, actual: 3 }));
     // The dispatcher falls back to the direct kernel when scratch is short.
     assert_eq!(conv2d(&Conv2dShape { stride: 2, ..shape }, &q, &input, &w, &mut small, &mut out[..8]), Ok(()));
     let s3 = Conv3dShape { c_in: 1, d: 2, h: 2, w: 2, c_out: 1, kernel: 2 };
@@ -626,4 +626,86 @@ fn dem_of_a_plane_is_exact() {
     assert_eq!(dd[0], Disp::ZERO);
     assert!((dd[1].to_num::<f64>() - 0.5).abs() < 1e-4);
     assert!((dd[2].to_num::<f64>() + 1.0).abs() < 1e-4);
+}
+
+// ---------------------------------------------------------------- never panics on bad input
+
+fn dim() -> impl Strategy<Value = usize> {
+    prop_oneof![6 => 0usize..6, 1 => Just(usize::MAX), 1 => Just(1usize << 33), 1 => 60usize..70]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, failure_persistence: None, ..ProptestConfig::default() })]
+    #[test]
+    fn entry_points_return_errors_instead_of_panicking(
+        c_in in dim(), h in dim(), w in dim(), c_out in dim(), kernel in dim(), stride in dim(), groups in dim(),
+        n_in in 0usize..300, n_w in 0usize..300, n_out in 0usize..300, n_b in 0usize..5, n_s in 0usize..200,
+        zp in -300i32..300, bits in any::<i32>(), f in dim(),
+    ) {
+        let shape = Conv2dShape { c_in, h, w, c_out, kernel, stride, groups };
+        let _ = (shape.out_hw(), shape.input_len(), shape.output_len(), shape.weight_len(), conv2d_im2col_buffer_size(&shape));
+        let bias = vec![bits; n_b];
+        let mult = vec![QuantMultiplier { multiplier: bits, shift: bits % 40 }; n_b];
+        let q = ConvQuant { input_zp: zp, output_zp: zp, bias: &bias, multipliers: &mult, act_min: -128, act_max: 127 };
+        let input = vec![1i8; n_in];
+        let weights = vec![1i8; n_w];
+        let mut out = vec![0i8; n_out];
+        let mut scratch = vec![0i8; n_s];
+        let _ = conv2d_reference(&shape, &q, &input, &weights, &mut out);
+        let _ = conv2d_direct(&shape, &q, &input, &weights, &mut out);
+        let _ = conv2d_im2col(&shape, &q, &input, &weights, &mut scratch, &mut out);
+        let _ = conv2d(&shape, &q, &input, &weights, &mut scratch, &mut out);
+        let s3 = Conv3dShape { c_in, d: h, h: w, w: c_out, c_out: groups, kernel };
+        let _ = (s3.input_len(), s3.output_len(), s3.weight_len());
+        let _ = conv3d_reference(&s3, &q, &input, &weights, &mut out);
+        let _ = conv3d_direct(&s3, &q, &input, &weights, &mut out);
+        let cq = CorrQuant { zp_l: zp, zp_r: zp, zp_out: zp, m: QuantMultiplier { multiplier: bits, shift: bits % 33 } };
+        let _ = correlation_full(&cq, groups, c_in, h, w, stride, &input, &weights, &mut out);
+        let center = vec![Disp::from_bits(bits); n_b * 10];
+        let win = LocalWindow { radius: stride, delta: Disp::from_bits(bits.wrapping_mul(3)) };
+        let _ = correlation_local(&cq, groups, c_in, h, w, win, &input, &weights, &center, &mut out);
+        let _ = warp_horizontal(zp, c_in, h, w, &input, &center, &mut out);
+        let mut dout = vec![Disp::ZERO; n_out];
+        let _ = softmax_regression(&build_exp_lut(0.1, f32::exp), c_in, h, w, &input, &mut dout);
+        let _ = upsample_bilinear(zp, c_in, h, w, f, &input, &mut out);
+        let _ = upsample_bilinear_disp(h, w, f, bits % 300, &center, &mut dout);
+        let _ = dem_expand(h, w, &center, &center, &center, &mut dout);
+        let _ = dequantize_to_disp(zp, QuantMultiplier { multiplier: bits, shift: bits }, &input, &mut dout);
+        let p = FitParams { min_pixels: f, min_var: fixed::types::I32F32::from_bits(bits as i64) };
+        let _ = fit_scale_shift(&input, zp, &center, &weights, 0, &p);
+        let _ = apply_scale_shift(&input, zp, ScaleShift { scale: fixed::types::I32F32::from_bits(bits as i64 * 1_000_000_007), shift: fixed::types::I32F32::MAX }, &mut dout);
+        let ap = AddParams { zp_a: zp, zp_b: zp, zp_out: zp, left_shift: bits % 64, m_a: QuantMultiplier::ONE, m_b: QuantMultiplier::ONE, m_out: QuantMultiplier::ONE, subtract: bits < 0, act_min: 0, act_max: 5 };
+        let _ = add(&ap, &input, &weights, &mut out);
+        let _ = ap.apply(127, -128);
+        let mp = MulParams { zp_a: zp, zp_b: zp, zp_out: zp, m: QuantMultiplier { multiplier: bits, shift: bits }, act_min: -128, act_max: 127 };
+        let _ = mul(&mp, &input, &weights, &mut out);
+        let _ = mp.apply(-128, -128);
+    }
+}
+
+// ---------------------------------------------------------------- geometry lookup
+
+#[test]
+fn volume_lookup_integer_and_fractional() {
+    let (g, k, h, w, r, zp) = (2usize, 5usize, 1usize, 3usize, 1usize, -2i32);
+    let vol: Vec<i8> = (0..g * k * h * w).map(|i| (i as i32 * 9 - 60) as i8).collect();
+    let at = |gi: usize, i: usize, p: usize| vol[(gi * k + i) * h * w + p];
+    let pos = [Disp::from_num(0), Disp::from_num(2.5), Disp::from_num(4)];
+    let mut out = vec![0i8; g * 3 * h * w];
+    volume_lookup(zp, g, k, h, w, r, &vol, &pos, &mut out).unwrap();
+    for gi in 0..g {
+        // p = 0: taps −1 (outside → zp), 0, 1.
+        assert_eq!(out[(gi * 3) * 3], zp as i8);
+        assert_eq!(out[(gi * 3 + 1) * 3], at(gi, 0, 0));
+        assert_eq!(out[(gi * 3 + 2) * 3], at(gi, 1, 0));
+        // p = 4: taps 3, 4, 5 (outside).
+        assert_eq!(out[(gi * 3) * 3 + 2], at(gi, 3, 2));
+        assert_eq!(out[(gi * 3 + 2) * 3 + 2], zp as i8);
+        // p = 2.5: midpoint of 2 and 3, rounded half away from zero (around zp).
+        let s = (at(gi, 2, 1) as i32 - zp) + (at(gi, 3, 1) as i32 - zp);
+        let want = (if s >= 0 { (s + 1) / 2 } else { -((-s + 1) / 2) }) + zp;
+        assert_eq!(out[(gi * 3 + 1) * 3 + 1] as i32, want);
+    }
+    assert!(volume_lookup(zp, g, k, h, w, r, &vol, &pos[..2], &mut out).is_err());
+    assert!(volume_lookup(zp, g, k, h, w, 65, &vol, &pos, &mut out).is_err());
 }

@@ -6,14 +6,16 @@ use std::time::Instant;
 use urs_core::kernels::int8::*;
 use urs_core::quant::{quantize_multiplier, QuantMultiplier};
 
+/// Best of 9 runs, in ms (the minimum is the least disturbed by other processes).
 fn time(mut f: impl FnMut()) -> f64 {
     f();
-    let n = 5;
-    let t = Instant::now();
-    for _ in 0..n {
-        f();
-    }
-    t.elapsed().as_secs_f64() * 1e3 / n as f64
+    (0..9)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 #[test]

@@ -10,6 +10,39 @@
 //! - fixed-point quantities (disparities, sampling positions) use [`Disp`] = `I16F16`.
 //!
 //! Layouts: feature maps are CHW (batch 1), volumes `[G, D, H, W]`, weights OIHW / OIDHW.
+//! Channel concatenation is done by the caller through layout (CHW tensors placed next to
+//! each other in the arena *are* their concatenation).
+//!
+//! # Number formats of the int8 path
+//!
+//! | quantity | format |
+//! | --- | --- |
+//! | activations | int8, per-tensor affine [`crate::quant::QParams`] |
+//! | weights | int8, symmetric per output channel (zero point 0) |
+//! | bias | i32 in units of `s_in·s_w[o]` |
+//! | requantisation | [`crate::quant::QuantMultiplier`] (Q31 mantissa + shift), TFLM double rounding |
+//! | accumulators | i32 (headroom proven at load: [`crate::quant::check_accumulator_headroom`]) |
+//! | disparities, sampling positions, slants | [`Disp`] = `I16F16` |
+//! | interpolation weights | Q16 = the fraction bits of the `I16F16` position (exact) |
+//! | bilinear ×f weights | exact multiples of `1/2f`, one division by `(2f)²` |
+//! | softmax `exp` | 256-entry Q16 table ([`int8::ExpLut`]), u64 sums |
+//! | scale/shift fit | i64 sums, i128 normal equations, `I32F32` results |
+//!
+//! Every integer rounding other than requantisation is round-to-nearest, ties away from
+//! zero (see [`crate::quant`]). The int8 path is integer-only and therefore bit-exact
+//! across platforms.
+//!
+//! # Vectorisation (x86-64, checked with `cargo rustc --release -p urs-core -- --emit asm`)
+//!
+//! - [`int8::conv2d_im2col`]'s dot product (`i8 → i16` operands, i32 accumulator) becomes
+//!   `pmaddwd` on baseline x86-64 and `vpmovsxbw` + `vpmaddwd` with `-C target-cpu=x86-64-v3`;
+//! - [`int8::conv2d_direct`] / [`int8::conv3d_direct`]'s row axpy forms its products in
+//!   16-bit lanes (`pmullw` / `vpmullw`, 16 per iteration) and widens into i32
+//!   accumulators (`vpmovsxwd` + `vpaddd`). Written as one i32 loop LLVM emulated a 32-bit
+//!   multiply with `pmuludq` on SSE2; the explicit i16 stage made the pointwise and
+//!   depthwise layers about 1.5× faster.
+//! - `core/tests/kernels_timing.rs` (ignored test) times reference / direct / im2col on
+//!   the URS-Tiny layer shapes; [`int8::conv2d`] dispatches accordingly.
 
 pub mod fp16;
 pub mod int8;
@@ -99,8 +132,12 @@ pub(crate) fn check_zp(arg: &'static str, zp: i32) -> Result<(), KernelError> {
     }
 }
 
-/// Output size of a convolution with zero padding `k/2`: `(n + 2·(k/2) − k)/s + 1`.
+/// Output size of a convolution with zero padding `k/2`: `(n + 2·(k/2) − k)/s + 1`
+/// (saturating, so it never panics; `plan()` rejects the shapes where it would matter).
 #[inline]
 pub(crate) fn conv_out(n: usize, k: usize, s: usize) -> usize {
-    (n + 2 * (k / 2) - k) / s + 1
+    if s == 0 {
+        return 0;
+    }
+    n.saturating_add(2 * (k / 2)).saturating_sub(k) / s + 1
 }

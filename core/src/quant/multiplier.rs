@@ -24,7 +24,7 @@ impl QuantMultiplier {
     /// The real value represented (host-side diagnostics).
     pub fn to_f64(self) -> f64 {
         let mut v = self.multiplier as f64 / 2147483648.0;
-        let mut s = self.shift;
+        let mut s = self.shift.clamp(-1100, 1100);
         while s > 0 {
             v *= 2.0;
             s -= 1;

@@ -80,3 +80,28 @@ pub fn correlation_local(
     }
     Ok(())
 }
+
+/// Geometry lookup on an f16 volume `[groups, k, h, w]` at f32 positions `[h, w]` (candidate
+/// units): `out[g·(2r+1) + j + r] = interp(vol[g, :, y, x], pos + j)`, 0 outside.
+#[allow(clippy::too_many_arguments)]
+pub fn volume_lookup(groups: usize, k: usize, h: usize, w: usize, radius: usize, vol: &[f16], pos: &[f32], out: &mut [f16]) -> Result<(), KernelError> {
+    if radius > 64 {
+        return Err(KernelError::Param("radius"));
+    }
+    let tn = 2 * radius + 1;
+    check_len("vol", vol.len(), dims(&[groups, k, h, w])?)?;
+    check_len("pos", pos.len(), h * w)?;
+    check_len("out", out.len(), dims(&[groups, tn, h, w])?)?;
+    let hw = h * w;
+    for (p, &q) in pos.iter().enumerate() {
+        for j in 0..tn {
+            let (i0, i1, w1) = taps_f32(q + j as f32 - radius as f32, k);
+            for g in 0..groups {
+                let at = |i: usize| vol[(g * k + i) * hw + p].to_f32();
+                let v = (1.0 - w1) * i0.map_or(0.0, at) + w1 * i1.map_or(0.0, at);
+                out[(g * tn + j) * hw + p] = f16::from_f32(v);
+            }
+        }
+    }
+    Ok(())
+}

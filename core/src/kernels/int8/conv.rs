@@ -49,7 +49,7 @@ impl Conv2dShape {
         if self.groups == 0 {
             return 0;
         }
-        self.c_out.saturating_mul(self.c_in / self.groups).saturating_mul(self.kernel * self.kernel)
+        self.c_out.saturating_mul(self.c_in / self.groups).saturating_mul(self.kernel.saturating_mul(self.kernel))
     }
 
     pub(crate) fn plan(&self) -> Result<Conv2dPlan, KernelError> {
@@ -182,4 +182,12 @@ pub(crate) fn valid_range(t: usize, pad: usize, s: usize, n_in: usize, n_out: us
 #[inline(always)]
 pub(crate) fn valid_range_pub(t: usize, pad: usize, s: usize, n_in: usize, n_out: usize) -> (usize, usize) {
     valid_range(t, pad, s, n_in, n_out)
+}
+
+/// A validated conv call (what the hot loops read).
+pub(crate) struct Conv2d<'a> {
+    pub shape: &'a Conv2dShape,
+    pub plan: Conv2dPlan,
+    pub q: &'a ConvQuant<'a>,
+    pub input: &'a [i8],
 }

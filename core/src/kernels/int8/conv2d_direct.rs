@@ -15,10 +15,25 @@ use crate::kernels::KernelError;
 
 const TILE: usize = 64;
 
-/// `acc[i] += w · (x[i] − zp)` (contiguous).
+/// `acc[i] += w · (x[i] − zp)` (contiguous). Written as two passes over 16-lane chunks —
+/// i16 products first, then widening adds — so the vectoriser picks 8×i16 lanes for the
+/// multiply (`pmullw`) instead of emulating a 32-bit multiply on SSE2.
 #[inline(always)]
 pub(crate) fn axpy(acc: &mut [i32], x: &[i8], w: i16, zp: i16) {
-    for (a, &v) in acc.iter_mut().zip(x) {
+    let n = acc.len().min(x.len());
+    let (acc, x) = (&mut acc[..n], &x[..n]);
+    let mut ac = acc.chunks_exact_mut(16);
+    let mut xc = x.chunks_exact(16);
+    for (a, xs) in (&mut ac).zip(&mut xc) {
+        let mut p = [0i16; 16];
+        for (pi, &v) in p.iter_mut().zip(xs) {
+            *pi = w.wrapping_mul(v as i16 - zp);
+        }
+        for (ai, &pi) in a.iter_mut().zip(&p) {
+            *ai = ai.wrapping_add(pi as i32);
+        }
+    }
+    for (a, &v) in ac.into_remainder().iter_mut().zip(xc.remainder()) {
         *a = a.wrapping_add(w as i32 * (v as i16 - zp) as i32);
     }
 }

@@ -1,29 +1,84 @@
 //! im2col + dot-product int8 2D convolution (CMSIS-NN style).
 //!
-//! For each output pixel the receptive field of its group is gathered into a caller-owned
-//! column of `c_in/groups · k²` bytes (interior pixels copy whole kernel rows, border
-//! pixels fill taps outside the image with `zp_in`, which contributes exactly 0), then
-//! every output channel of the group is one dot product of its OIHW weight row with the
-//! column. The dot product widens both operands to i16 and accumulates in i32, the shape
-//! LLVM lowers to `pmaddwd` on x86 (`SMLAD` on Cortex-M with DSP).
+//! Output pixels of a group are processed [`COLS`] at a time: the receptive field of each is
+//! gathered into a caller-owned column of `c_in/groups · k²` bytes (interior pixels copy
+//! whole kernel rows, border pixels fill taps outside the image with `zp_in`, which
+//! contributes exactly 0), then every output channel of the group is one pass over its
+//! OIHW weight row that produces the dot products with all columns at once (each weight is
+//! loaded and widened once per `COLS` pixels). The dot product widens both operands to i16
+//! and accumulates in i32, which LLVM lowers to `pmaddwd` on x86 (`SMLAD` on Cortex-M with
+//! DSP).
 
-use super::conv::{requantize, validate_conv2d, Conv2dShape, ConvQuant};
+use super::conv::{requantize, validate_conv2d, Conv2d, Conv2dPlan, Conv2dShape, ConvQuant};
 use crate::kernels::KernelError;
 
-/// Scratch bytes [`conv2d_im2col`] needs: `c_in/groups · k²`.
+/// Output pixels per weight pass.
+pub const COLS: usize = 4;
+
+/// Scratch bytes [`conv2d_im2col`] needs: `COLS · c_in/groups · k²`.
 pub fn conv2d_im2col_buffer_size(shape: &Conv2dShape) -> usize {
     if shape.groups == 0 {
         return 0;
     }
-    (shape.c_in / shape.groups).saturating_mul(shape.kernel.saturating_mul(shape.kernel))
+    (shape.c_in / shape.groups).saturating_mul(shape.kernel.saturating_mul(shape.kernel)).saturating_mul(COLS)
 }
 
 /// `Σ w[i]·(x[i] − zp)` with i16 operands and an i32 accumulator.
 #[inline(always)]
-pub(crate) fn dot_centered(w: &[i8], x: &[i8], zp: i16) -> i32 {
+fn dot1(w: &[i8], x: &[i8], zp: i16) -> i32 {
     w.iter()
         .zip(x)
         .fold(0i32, |acc, (&a, &b)| acc.wrapping_add((a as i16 as i32) * ((b as i16 - zp) as i32)))
+}
+
+/// Four dot products of one weight row with four columns.
+#[inline(always)]
+fn dot4(w: &[i8], c: [&[i8]; 4], zp: i16) -> [i32; 4] {
+    let n = w.len();
+    let (c0, c1, c2, c3) = (&c[0][..n], &c[1][..n], &c[2][..n], &c[3][..n]);
+    let (mut a0, mut a1, mut a2, mut a3) = (0i32, 0i32, 0i32, 0i32);
+    for i in 0..n {
+        let wi = w[i] as i16 as i32;
+        a0 = a0.wrapping_add(wi * ((c0[i] as i16 - zp) as i32));
+        a1 = a1.wrapping_add(wi * ((c1[i] as i16 - zp) as i32));
+        a2 = a2.wrapping_add(wi * ((c2[i] as i16 - zp) as i32));
+        a3 = a3.wrapping_add(wi * ((c3[i] as i16 - zp) as i32));
+    }
+    [a0, a1, a2, a3]
+}
+
+/// Gathers the receptive field of output pixel `(oy, ox)` of group `g` into `col`.
+#[inline(always)]
+fn fill(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
+    let (s, p) = (c.shape, &c.plan);
+    let (h, w, k, st, pad) = (s.h, s.w, s.kernel, s.stride, p.pad);
+    let zp8 = c.q.input_zp as i8;
+    let interior = oy * st >= pad && oy * st + k - pad <= h && ox * st >= pad && ox * st + k - pad <= w;
+    if interior {
+        let (iy0, ix0) = (oy * st - pad, ox * st - pad);
+        for (i, col_c) in col.chunks_exact_mut(k * k).enumerate() {
+            let ic = g * p.cin_g + i;
+            for (ky, dst) in col_c.chunks_exact_mut(k).enumerate() {
+                dst.copy_from_slice(&c.input[(ic * h + iy0 + ky) * w + ix0..][..k]);
+            }
+        }
+        return;
+    }
+    for (i, col_c) in col.chunks_exact_mut(k * k).enumerate() {
+        let ic = g * p.cin_g + i;
+        for (ky, dst) in col_c.chunks_exact_mut(k).enumerate() {
+            let iy = oy * st + ky;
+            if iy < pad || iy - pad >= h {
+                dst.fill(zp8);
+                continue;
+            }
+            let row = &c.input[(ic * h + iy - pad) * w..][..w];
+            for (kx, d) in dst.iter_mut().enumerate() {
+                let ix = ox * st + kx;
+                *d = if ix < pad || ix - pad >= w { zp8 } else { row[ix - pad] };
+            }
+        }
+    }
 }
 
 /// Bit-exact with [`super::conv2d_reference`] for every shape.
@@ -35,50 +90,40 @@ pub fn conv2d_im2col(
     scratch: &mut [i8],
     output: &mut [i8],
 ) -> Result<(), KernelError> {
-    let p = validate_conv2d(shape, q, input, weights, output)?;
-    if scratch.len() < p.fan_in {
-        return Err(KernelError::Scratch { needed: p.fan_in, actual: scratch.len() });
+    let plan: Conv2dPlan = validate_conv2d(shape, q, input, weights, output)?;
+    let need = COLS * plan.fan_in;
+    if scratch.len() < need {
+        return Err(KernelError::Scratch { needed: need, actual: scratch.len() });
     }
-    let col = &mut scratch[..p.fan_in];
-    let (h, w, k, s, pad) = (shape.h, shape.w, shape.kernel, shape.stride, p.pad);
+    let c = Conv2d { shape, plan, q, input };
+    let fan = plan.fan_in;
+    let cols = &mut scratch[..need];
     let zp = q.input_zp as i16;
-    let zp8 = q.input_zp as i8;
+    let npix = plan.h_out * plan.w_out;
     for g in 0..shape.groups {
-        for oy in 0..p.h_out {
-            let y_in = oy * s >= pad && oy * s + k - pad <= h;
-            for ox in 0..p.w_out {
-                let interior = y_in && ox * s >= pad && ox * s + k - pad <= w;
-                if interior {
-                    let (iy0, ix0) = (oy * s - pad, ox * s - pad);
-                    for (i, col_c) in col.chunks_exact_mut(k * k).enumerate() {
-                        let ic = g * p.cin_g + i;
-                        for (ky, dst) in col_c.chunks_exact_mut(k).enumerate() {
-                            dst.copy_from_slice(&input[(ic * h + iy0 + ky) * w + ix0..][..k]);
-                        }
+        let mut p0 = 0;
+        while p0 < npix {
+            let n = (npix - p0).min(COLS);
+            for (j, col) in cols.chunks_exact_mut(fan).take(n).enumerate() {
+                let p = p0 + j;
+                fill(col, &c, g, p / plan.w_out, p % plan.w_out);
+            }
+            for o in g * plan.cout_g..(g + 1) * plan.cout_g {
+                let w_o = &weights[o * fan..][..fan];
+                let out_o = &mut output[o * npix..][..npix];
+                let r = |acc: i32| requantize(acc, q.bias[o], q.multipliers[o], q.output_zp, q.act_min, q.act_max);
+                if n == COLS {
+                    let acc = dot4(w_o, [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]], zp);
+                    for (j, a) in acc.into_iter().enumerate() {
+                        out_o[p0 + j] = r(a);
                     }
                 } else {
-                    for (i, col_c) in col.chunks_exact_mut(k * k).enumerate() {
-                        let ic = g * p.cin_g + i;
-                        for (ky, dst) in col_c.chunks_exact_mut(k).enumerate() {
-                            let iy = oy * s + ky;
-                            if iy < pad || iy - pad >= h {
-                                dst.fill(zp8);
-                                continue;
-                            }
-                            let row = &input[(ic * h + iy - pad) * w..][..w];
-                            for (kx, d) in dst.iter_mut().enumerate() {
-                                let ix = ox * s + kx;
-                                *d = if ix < pad || ix - pad >= w { zp8 } else { row[ix - pad] };
-                            }
-                        }
+                    for (j, col) in cols.chunks_exact(fan).take(n).enumerate() {
+                        out_o[p0 + j] = r(dot1(w_o, col, zp));
                     }
                 }
-                for o in g * p.cout_g..(g + 1) * p.cout_g {
-                    let acc = dot_centered(&weights[o * p.fan_in..][..p.fan_in], col, zp);
-                    output[(o * p.h_out + oy) * p.w_out + ox] =
-                        requantize(acc, q.bias[o], q.multipliers[o], q.output_zp, q.act_min, q.act_max);
-                }
             }
+            p0 += n;
         }
     }
     Ok(())

@@ -3,8 +3,11 @@
 use super::conv::{requantize, validate_conv2d, Conv2dShape, ConvQuant};
 use crate::kernels::KernelError;
 
-/// `out[o,y,x] = clamp(MBQM(Σ_{i∈group(o),ky,kx} w[o,i,ky,kx]·(in[i, y·s+ky−p, x·s+kx−p] − zp_in)
-/// + bias[o], m[o]) + zp_out, act_min, act_max)`, taps outside the image contribute 0.
+/// ```text
+/// out[o,y,x] = clamp(MBQM(Σ_{i∈group(o),ky,kx} w[o,i,ky,kx]·(in[i, y·s+ky−p, x·s+kx−p] − zp_in)
+///                         + bias[o], m[o]) + zp_out, act_min, act_max)
+/// ```
+/// Taps outside the image contribute 0.
 pub fn conv2d_reference(
     shape: &Conv2dShape,
     q: &ConvQuant<'_>,

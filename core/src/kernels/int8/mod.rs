@@ -16,6 +16,7 @@ mod conv3d;
 mod correlation;
 mod dem;
 mod elementwise;
+mod lookup;
 mod lut;
 mod sample;
 mod softmax;
@@ -26,12 +27,13 @@ pub use align::{apply_scale_shift, fit_scale_shift, FitParams, ScaleShift};
 pub use conv::{activation_range, Conv2dShape, Conv3dShape, ConvQuant};
 pub(crate) use conv::valid_range_pub;
 pub use conv2d_direct::conv2d_direct;
-pub use conv2d_im2col::{conv2d_im2col, conv2d_im2col_buffer_size};
+pub use conv2d_im2col::{conv2d_im2col, conv2d_im2col_buffer_size, COLS as IM2COL_COLS};
 pub use conv2d_reference::conv2d_reference;
 pub use conv3d::{conv3d_direct, conv3d_reference};
 pub use correlation::{correlation_full, correlation_local, CorrQuant, LocalWindow};
 pub use dem::{dem_expand, dequantize_to_disp};
 pub use elementwise::{add, mul, AddParams, MulParams};
+pub use lookup::volume_lookup;
 pub use lut::{apply_lut, apply_lut_in_place, build_lut};
 pub use softmax::{build_exp_lut, softmax_regression, ExpLut};
 pub use upsample::{upsample_bilinear, upsample_bilinear_disp};
@@ -39,9 +41,12 @@ pub use warp::warp_horizontal;
 
 use super::KernelError;
 
-/// Best implementation for the shape: depthwise and stride-1 convs run the row-vectorised
-/// direct kernel (no scratch); strided full convolutions use im2col when `scratch` holds
-/// [`conv2d_im2col_buffer_size`] bytes, else the direct kernel too. All are bit-exact.
+/// Best implementation for the shape (measured on x86-64, see `core/tests/kernels_timing.rs`):
+/// depthwise / channel-multiplier convs (`groups > 1`, one input channel per group) and
+/// stride-1 pointwise convs run the row-vectorised direct kernel (no scratch); every other
+/// conv uses im2col + dot product
+/// when `scratch` holds [`conv2d_im2col_buffer_size`] bytes, else the direct kernel too.
+/// All are bit-exact with [`conv2d_reference`].
 pub fn conv2d(
     shape: &Conv2dShape,
     q: &ConvQuant<'_>,
@@ -51,7 +56,9 @@ pub fn conv2d(
     output: &mut [i8],
 ) -> Result<(), KernelError> {
     let cin_g = shape.c_in.checked_div(shape.groups).unwrap_or(0);
-    if shape.stride > 1 && cin_g > 1 && scratch.len() >= conv2d_im2col_buffer_size(shape) {
+    let depthwise = shape.groups > 1 && cin_g == 1;
+    let pointwise = shape.kernel == 1 && shape.stride == 1;
+    if !depthwise && !pointwise && scratch.len() >= conv2d_im2col_buffer_size(shape) {
         conv2d_im2col(shape, q, input, weights, scratch, output)
     } else {
         conv2d_direct(shape, q, input, weights, output)

@@ -1,0 +1,37 @@
+//! Geometry-feature lookup of the ConvGRU (NETWORK.md §4): for every group `g` and offset
+//! `j ∈ [−L, L]`, `G[g·(2L+1) + j + L, y, x] = interp(Vol[g, :, y, x], p[y, x] + j)` with
+//! linear interpolation along the volume's candidate axis and zero outside `[0, K−1]`.
+//! Positions are [`Disp`] in candidate units (`I16F16`), the weight is their Q16 fraction,
+//! one rounding (ties away from zero); the output has the volume's quantisation.
+
+use super::sample::taps;
+use crate::kernels::{check_len, check_zp, dims, Disp, KernelError};
+use crate::quant::round_shr_i64;
+
+/// `vol` `[groups, k, h, w]`, `pos` `[h, w]` → `out` `[groups·(2·radius+1), h, w]`.
+#[allow(clippy::too_many_arguments)]
+pub fn volume_lookup(zp: i32, groups: usize, k: usize, h: usize, w: usize, radius: usize, vol: &[i8], pos: &[Disp], out: &mut [i8]) -> Result<(), KernelError> {
+    check_zp("zp", zp)?;
+    if radius > 64 {
+        return Err(KernelError::Param("radius"));
+    }
+    let taps_n = 2 * radius + 1;
+    check_len("vol", vol.len(), dims(&[groups, k, h, w])?)?;
+    check_len("pos", pos.len(), h * w)?;
+    check_len("out", out.len(), dims(&[groups, taps_n, h, w])?)?;
+    let hw = h * w;
+    let zp64 = zp as i64;
+    for (p, &q) in pos.iter().enumerate() {
+        for j in 0..taps_n {
+            let t = taps(q.to_bits() as i64 + ((j as i64 - radius as i64) << 16), k);
+            for g in 0..groups {
+                let at = |i: usize| vol[(g * k + i) * hw + p] as i64 - zp64;
+                let v0 = t.i0.map_or(0, at);
+                let v1 = t.i1.map_or(0, at);
+                let v = round_shr_i64((65536 - t.w1) * v0 + t.w1 * v1, 16) + zp64;
+                out[(g * taps_n + j) * hw + p] = v.clamp(-128, 127) as i8;
+            }
+        }
+    }
+    Ok(())
+}
