@@ -5,7 +5,9 @@
 #![no_std]
 #![forbid(unsafe_op_in_unsafe_fn)]
 
+pub mod blob;
 pub mod config;
+pub mod engine;
 pub mod error;
 pub mod kernels;
 pub mod network;

@@ -12,3 +12,4 @@ pub mod commands;
 pub mod error;
 pub mod float_buffers;
 pub mod pipeline;
+pub mod engine_host;

@@ -114,11 +114,14 @@ pub fn predict(model: &Model, left: &Image, right: &Image, opt: &PredictOptions)
     let t0 = Instant::now();
     let out = match opt.precision {
         Precision::F32 => reference::forward(model, &normalise(&lp), &normalise(&rp), opt.forward),
-        p => {
-            return Err(HostError::Unsupported(format!(
-                "precision {} runs on the core engine, which this build does not have yet; use --precision f32",
-                p.name()
-            )))
+        Precision::Fp16 => {
+            let f = crate::engine_host::run_fp16(model, &lp, &rp)?;
+            reference::Outputs { stages: Vec::new(), disparity: f.disparity, uncertainty: f.uncertainty }
+        }
+        Precision::Int8 => {
+            return Err(HostError::Unsupported(
+                "precision int8 needs the quantized engine, which this build does not have yet; use --precision f32 or fp16".into(),
+            ))
         }
     };
     let ms = t0.elapsed().as_secs_f64() * 1e3;

@@ -1,0 +1,58 @@
+//! Safe access to several planned regions of the arena at once.
+
+use super::plan::{Plan, ALIGN};
+use super::EngineError;
+
+/// The arena, aligned to [`ALIGN`], with the plan that carves it.
+pub struct Arena<'a> {
+    bytes: &'a mut [u8],
+    plan: Plan,
+}
+
+impl<'a> Arena<'a> {
+    /// Aligns the start and checks the plan fits.
+    pub fn new(raw: &'a mut [u8], plan: Plan) -> Result<Arena<'a>, EngineError> {
+        let skip = raw.as_ptr().align_offset(ALIGN);
+        let needed = plan.arena_bytes + ALIGN - 1;
+        if skip > raw.len() || raw.len() - skip < plan.arena_bytes {
+            return Err(EngineError::ArenaTooSmall { needed, provided: raw.len() });
+        }
+        let (_, rest) = raw.split_at_mut(skip);
+        Ok(Arena { bytes: rest, plan })
+    }
+
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    /// Disjoint mutable regions for the given buffer ids, in the order asked.
+    /// Two requested buffers that share bytes (a schedule/plan mismatch) are an error.
+    pub fn regions<const N: usize>(&mut self, ids: [u8; N]) -> Result<[&mut [u8]; N], EngineError> {
+        let mut ranges = [(0usize, 0usize, 0usize); N]; // (offset, len, request index)
+        for (i, id) in ids.iter().enumerate() {
+            let e = self.plan.entry(*id).ok_or(EngineError::MissingBuffer(*id))?;
+            ranges[i] = (e.offset, e.bytes, i);
+        }
+        ranges.sort_unstable_by_key(|r| r.0);
+        for w in ranges.windows(2) {
+            if w[0].0 + w[0].1 > w[1].0 {
+                return Err(EngineError::PlanConflict(ids[w[0].2], ids[w[1].2]));
+            }
+        }
+        let mut out: [Option<&mut [u8]>; N] = [const { None }; N];
+        let mut rest: &mut [u8] = &mut *self.bytes;
+        let mut consumed = 0;
+        for (off, len, idx) in ranges {
+            let tail = core::mem::take(&mut rest);
+            let (_, tail) = tail.split_at_mut(off - consumed);
+            if tail.len() < len {
+                return Err(EngineError::MissingBuffer(ids[idx]));
+            }
+            let (region, tail) = tail.split_at_mut(len);
+            out[idx] = Some(region);
+            rest = tail;
+            consumed = off + len;
+        }
+        Ok(core::array::from_fn(|i| out[i].take().unwrap_or(&mut [])))
+    }
+}

@@ -1,0 +1,595 @@
+//! The fp16 executor: f16 activations in the arena, f32 accumulation (one rounding per
+//! output), disparities and sampling positions in f32 (f16 cannot hold 1/16 px above
+//! 128 px). Schedule and buffers are those of [`super::plan`].
+
+use half::f16;
+
+use super::arena::Arena;
+use super::plan::*;
+use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Stage};
+use crate::config::{Config, FrameShape, Scale};
+use crate::kernels::fp16 as k;
+use crate::kernels::{Conv2dShape, Conv3dShape, Disp};
+use crate::network::{find_layer, for_each_layer, LayerSpec};
+
+/// Where the fp16 engine reads its weights: OIHW f16 weights and f32 biases per layer of
+/// the table (the firmware blob implements it; so can a host test).
+pub trait Fp16Weights {
+    fn layer(&self, name: &str) -> Option<(&[f16], &[f32])>;
+}
+
+type Name = heapless::String<48>;
+
+fn name(base: &str, suffix: &str) -> Name {
+    let mut n = Name::new();
+    // Layer names are at most 24 bytes; a failed push only yields a name that is not found.
+    let _ = n.push_str(base);
+    let _ = n.push_str(suffix);
+    n
+}
+
+fn f16s(r: &mut [u8]) -> Result<&mut [f16], EngineError> {
+    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Align)
+}
+
+fn f32s(r: &mut [u8]) -> Result<&mut [f32], EngineError> {
+    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Align)
+}
+
+/// Channels `[from, from + n)` of a CHW buffer with `px` pixels per channel.
+fn ch(buf: &mut [f16], px: usize, from: usize, n: usize) -> Result<&mut [f16], EngineError> {
+    buf.get_mut(from * px..(from + n) * px).ok_or(EngineError::Align)
+}
+
+fn ch_ref(buf: &[f16], px: usize, from: usize, n: usize) -> Result<&[f16], EngineError> {
+    buf.get(from * px..(from + n) * px).ok_or(EngineError::Align)
+}
+
+fn sigmoid(v: f32) -> f32 {
+    k::sigmoid_f32(v)
+}
+
+/// The immutable half of the engine: model, config and frame shape.
+struct Ops<'m, W: Fp16Weights> {
+    weights: &'m W,
+    cfg: Config,
+    shape: FrameShape,
+}
+
+pub struct Fp16Engine<'m, 'a, W: Fp16Weights> {
+    ops: Ops<'m, W>,
+    arena: Arena<'a>,
+}
+
+impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
+    /// Validates the config, the frame size (padded, multiples of 16), every layer's tensors
+    /// and the arena size; nothing can fail for lack of memory afterwards.
+    pub fn new(weights: &'m W, cfg: Config, width: usize, height: usize, arena: &'a mut [u8]) -> Result<Self, EngineError> {
+        check_config(&cfg)?;
+        let shape = check_frame(width, height)?;
+        let mut bad: Option<&'static str> = None;
+        for_each_layer(&cfg, |l| {
+            if bad.is_some() {
+                return;
+            }
+            match weights.layer(l.name) {
+                Some((w, b)) if w.len() == l.weight_len() && b.len() == l.c_out => {}
+                _ => bad = Some(l.name),
+            }
+        });
+        if let Some(layer) = bad {
+            return Err(EngineError::ModelTensor { layer });
+        }
+        let plan = plan(&cfg, width, height, Precision::Fp16);
+        let arena = Arena::new(arena, plan)?;
+        Ok(Fp16Engine { ops: Ops { weights, cfg, shape }, arena })
+    }
+
+    pub fn plan(&self) -> &Plan {
+        self.arena.plan()
+    }
+
+    /// Runs one frame. `left` / `right`: HWC u8 with `c_in` channels at the engine's size;
+    /// `disparity` (full resolution, Q16.16 px) and `uncertainty` (`U·256`, saturated).
+    pub fn run(&mut self, left: &[u8], right: &[u8], disparity: &mut [Disp], uncertainty: &mut [u8]) -> Result<(), EngineError> {
+        self.run_observed(left, right, disparity, uncertainty, &mut NoObserver)
+    }
+
+    pub fn run_observed(&mut self, left: &[u8], right: &[u8], disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let (ops, arena) = (&self.ops, &mut self.arena);
+        let npx = ops.shape.pixels_at(1);
+        let img_len = npx * ops.cfg.c_in as usize;
+        for (what, len) in [("left image", left.len()), ("right image", right.len())] {
+            if len != img_len {
+                return Err(EngineError::Io { what, expected: img_len, actual: len });
+            }
+        }
+        for (what, len) in [("disparity output", disparity.len()), ("uncertainty output", uncertainty.len())] {
+            if len != npx {
+                return Err(EngineError::Io { what, expected: npx, actual: len });
+            }
+        }
+        obs.stage_begin(Stage::Features);
+        ops.features(arena, right, false)?;
+        ops.features(arena, left, true)?;
+        obs.stage_end(Stage::Features);
+        obs.stage_begin(Stage::Context);
+        ops.context(arena, )?;
+        obs.stage_end(Stage::Context);
+        obs.stage_begin(Stage::Volume16);
+        ops.volume16(arena, obs)?;
+        obs.stage_end(Stage::Volume16);
+        for s in Scale::ALL {
+            if s != Scale::S16 {
+                let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
+                obs.stage_begin(st);
+                ops.ugrsm(arena, s, obs)?;
+                obs.stage_end(st);
+            }
+            let st = match s {
+                Scale::S16 => Stage::Gru16,
+                Scale::S8 => Stage::Gru8,
+                Scale::S4 => Stage::Gru4,
+            };
+            obs.stage_begin(st);
+            ops.gru(arena, s, obs)?;
+            obs.stage_end(st);
+        }
+        obs.stage_begin(Stage::Mono);
+        ops.mono(arena, obs)?;
+        obs.stage_end(Stage::Mono);
+        obs.stage_begin(Stage::Mutual);
+        ops.mutual(arena, obs)?;
+        obs.stage_end(Stage::Mutual);
+        obs.stage_begin(Stage::Dem);
+        ops.dem(arena, disparity, uncertainty, obs)?;
+        obs.stage_end(Stage::Dem);
+        Ok(())
+    }
+
+}
+
+impl<'m, W: Fp16Weights> Ops<'m, W> {
+    fn spec(&self, name: &str) -> Result<(LayerSpec, &'m [f16], &'m [f32]), EngineError> {
+        let l = find_layer(&self.cfg, name).ok_or(EngineError::ModelTensor { layer: "?" })?;
+        let (w, b) = self.weights.layer(name).ok_or(EngineError::ModelTensor { layer: l.name })?;
+        Ok((l, w, b))
+    }
+
+    /// One conv of the table on an input of `h × w` (the input's own size).
+    fn conv(&self, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<(), EngineError> {
+        let (l, wt, b) = self.spec(layer)?;
+        let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: l.c_out, kernel: l.kernel, stride: l.stride, groups: l.groups };
+        let n_in = shape.input_len();
+        let n_out = shape.output_len();
+        let inp = input.get(..n_in).ok_or(EngineError::Align)?;
+        let out = output.get_mut(..n_out).ok_or(EngineError::Align)?;
+        k::conv2d(&shape, inp, wt, b, l.act, out)?;
+        Ok(())
+    }
+
+    /// A 3×3 block: full conv, or depthwise into `tmp` then pointwise.
+    #[allow(clippy::too_many_arguments)]
+    fn block(&self, base: &str, separable: bool, h: usize, w: usize, input: &[f16], tmp: &mut [f16], output: &mut [f16]) -> Result<(), EngineError> {
+        if separable {
+            let dw = name(base, ".dw");
+            self.conv(&dw, h, w, input, tmp)?;
+            let (l, _, _) = self.spec(&dw)?;
+            let t = tmp.get(..l.c_out * h * w).ok_or(EngineError::Align)?;
+            self.conv(&name(base, ".pw"), h, w, t, output)
+        } else {
+            self.conv(base, h, w, input, output)
+        }
+    }
+
+    /// §1 for one image; the left image keeps its trunks for the context.
+    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool) -> Result<(), EngineError> {
+        let c_in = self.cfg.c_in as usize;
+        let (w1, h1) = self.shape.at(1);
+        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [FEAT_B, FEAT_B, FEAT_B, F4R, F8R, F16R] };
+        {
+            let [inp, stem] = arena.regions([INPUT, STEM])?;
+            let inp = f16s(inp)?;
+            // x = (p − 128) / 128, HWC → CHW.
+            for c in 0..c_in {
+                for i in 0..h1 * w1 {
+                    inp[c * h1 * w1 + i] = f16::from_f32((image[i * c_in + c] as f32 - 128.0) / 128.0);
+                }
+            }
+            self.conv("fnet.stem", h1, w1, inp, f16s(stem)?)?;
+        }
+        // Scale by scale: down (dw stride 2 + pw), res (dw + pw) → trunk, head → features.
+        let stages: [(&str, &str, &str, &str, &str, usize); 3] = [
+            ("fnet.down4.dw", "fnet.down4.pw", "fnet.res4.dw", "fnet.res4.pw", "fnet.head4", 4),
+            ("fnet.down8.dw", "fnet.down8.pw", "fnet.res8.dw", "fnet.res8.pw", "fnet.head8", 8),
+            ("fnet.down16.dw", "fnet.down16.pw", "fnet.res16.dw", "fnet.res16.pw", "fnet.head16", 16),
+        ];
+        for (i, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
+            let (wi, hi) = self.shape.at(f / 2);
+            let (wo, ho) = self.shape.at(f);
+            let src_id = if i == 0 { STEM } else { ids[i - 1] };
+            let trunk_id = ids[i];
+            // down.dw: src → A (src is the previous trunk, or the stem).
+            if src_id == FEAT_B {
+                let [a, b] = arena.regions([FEAT_A, FEAT_B])?;
+                self.conv(down_dw, hi, wi, f16s(b)?, f16s(a)?)?;
+            } else {
+                let [src, a] = arena.regions([src_id, FEAT_A])?;
+                self.conv(down_dw, hi, wi, f16s(src)?, f16s(a)?)?;
+            }
+            {
+                let [a, b] = arena.regions([FEAT_A, FEAT_B])?;
+                let (a, b) = (f16s(a)?, f16s(b)?);
+                self.conv(down_pw, ho, wo, a, b)?;
+                self.conv(res_dw, ho, wo, b, a)?;
+                if trunk_id == FEAT_B {
+                    self.conv(res_pw, ho, wo, a, b)?;
+                }
+            }
+            if trunk_id != FEAT_B {
+                let [a, t] = arena.regions([FEAT_A, trunk_id])?;
+                self.conv(res_pw, ho, wo, f16s(a)?, f16s(t)?)?;
+            }
+            let [t, out] = arena.regions([trunk_id, ids[3 + i]])?;
+            self.conv(head, ho, wo, f16s(t)?, f16s(out)?)?;
+        }
+        Ok(())
+    }
+
+    /// §2: context per scale; `h0 = tanh` applied in place to the first `h` channels.
+    fn context(&self, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+        for (s, trunk, ctx, base) in [(Scale::S16, TRUNK16L, CTX16, "cnet16"), (Scale::S8, TRUNK8L, CTX8, "cnet8"), (Scale::S4, TRUNK4L, CTX4, "cnet4")] {
+            let st = *self.cfg.stage(s);
+            let (w, h) = self.shape.at(s.factor());
+            let [t, c, tmp] = arena.regions([trunk, ctx, FEAT_A])?;
+            let c = f16s(c)?;
+            self.block(base, st.separable, h, w, f16s(t)?, f16s(tmp)?, c)?;
+            for v in ch(c, h * w, 0, st.hidden as usize)? {
+                *v = f16::from_f32(k::tanh_f32(v.to_f32()));
+            }
+        }
+        Ok(())
+    }
+
+    /// §3: full volume, 3D regularisation, softmax regression.
+    fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let st = *self.cfg.stage(Scale::S16);
+        let (w, h) = self.shape.at(16);
+        let d16 = self.cfg.d16();
+        {
+            let [l, r, v] = arena.regions([F16L, F16R, VOL16])?;
+            k::correlation_full(st.groups as usize, st.feat as usize, h, w, d16, f16s(l)?, f16s(r)?, f16s(v)?)?;
+        }
+        let conv3d = |this: &Self, layer: &str, input: &[f16], out: &mut [f16]| -> Result<(), EngineError> {
+            let (l, wt, b) = this.spec(layer)?;
+            let shape = Conv3dShape { c_in: l.c_in, d: d16, h, w, c_out: l.c_out, kernel: l.kernel };
+            let n = shape.output_len();
+            k::conv3d(&shape, input.get(..shape.input_len()).ok_or(EngineError::Align)?, wt, b, l.act, out.get_mut(..n).ok_or(EngineError::Align)?)?;
+            Ok(())
+        };
+        {
+            let [v, a, b, lg] = arena.regions([VOL16, REG_A, REG_B, LOGITS])?;
+            let (a, b) = (f16s(a)?, f16s(b)?);
+            conv3d(self, "reg16.conv0", f16s(v)?, a)?;
+            conv3d(self, "reg16.conv1", a, b)?;
+            conv3d(self, "reg16.cls", b, f16s(lg)?)?;
+        }
+        let [lg, d] = arena.regions([LOGITS, gru_buf(Scale::S16, G_DISP)])?;
+        let d = f32s(d)?;
+        k::softmax_regression(d16, h, w, f16s(lg)?, d)?;
+        obs.tensor("d16.init", Probe::F32(d));
+        Ok(())
+    }
+
+    /// §5: D_pred, uncertainty, bounded offset, moved centre, local volume.
+    fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let st = *self.cfg.stage(s);
+        let f = s.factor();
+        let (w, h) = self.shape.at(f);
+        let px = w * h;
+        let coarser = if s == Scale::S8 { Scale::S16 } else { Scale::S8 };
+        let norm = self.cfg.disp_norm(s);
+        let (fl_id, fr_id) = if s == Scale::S8 { (F8L, F8R) } else { (F4L, F4R) };
+        let (conv_n, unc_n, off_n) = if s == Scale::S8 { ("ugrsm8.conv", "ugrsm8.unc", "ugrsm8.off") } else { ("ugrsm4.conv", "ugrsm4.unc", "ugrsm4.off") };
+        let feat = st.feat as usize;
+        {
+            let [prev, pred] = arena.regions([gru_buf(coarser, G_DISP), gru_buf(s, G_PRED)])?;
+            k::upsample_bilinear_disp(h / 2, w / 2, 2, 2.0, f32s(prev)?, f32s(pred)?)?;
+            obs.tensor(if s == Scale::S8 { "d8.pred" } else { "d4.pred" }, Probe::F32(f32s(pred)?));
+        }
+        {
+            let [fl, pred, uin, uhid] = arena.regions([fl_id, gru_buf(s, G_PRED), gru_buf(s, G_UIN), gru_buf(s, G_UHID)])?;
+            let (uin, pred) = (f16s(uin)?, f32s(pred)?);
+            ch(uin, px, 0, feat)?.copy_from_slice(ch_ref(f16s(fl)?, px, 0, feat)?);
+            for (o, d) in ch(uin, px, feat, 1)?.iter_mut().zip(pred.iter()) {
+                *o = f16::from_f32(d / norm);
+            }
+            self.conv(conv_n, h, w, uin, f16s(uhid)?)?;
+        }
+        {
+            let [uhid, u, off, pred, center, disp] = arena.regions([
+                gru_buf(s, G_UHID),
+                gru_buf(s, G_U),
+                gru_buf(s, G_OFF),
+                gru_buf(s, G_PRED),
+                gru_buf(s, G_CENTER),
+                gru_buf(s, G_DISP),
+            ])?;
+            let (uhid, u, off) = (f16s(uhid)?, f16s(u)?, f16s(off)?);
+            self.conv(unc_n, h, w, uhid, u)?;
+            self.conv(off_n, h, w, uhid, off)?;
+            let (pred, center, disp) = (f32s(pred)?, f32s(center)?, f32s(disp)?);
+            for i in 0..px {
+                let uu = f16::from_f32(sigmoid(u[i].to_f32()));
+                u[i] = uu;
+                let o = st.offset_max * k::tanh_f32(off[i].to_f32());
+                center[i] = pred[i] + uu.to_f32() * o;
+                disp[i] = center[i];
+            }
+            let (un, cn) = if s == Scale::S8 { ("u8", "d8.center") } else { ("u4", "d4.center") };
+            obs.tensor(un, Probe::F16(u));
+            obs.tensor(cn, Probe::F32(center));
+        }
+        let [fl, fr, center, lv] = arena.regions([fl_id, fr_id, gru_buf(s, G_CENTER), gru_buf(s, G_LV)])?;
+        k::correlation_local(st.groups as usize, feat, h, w, st.radius as usize, st.delta, f16s(fl)?, f16s(fr)?, f32s(center)?, f16s(lv)?)?;
+        Ok(())
+    }
+
+    /// §4: the ConvGRU iterations of one scale.
+    fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let st = *self.cfg.stage(s);
+        let f = s.factor();
+        let (w, h) = self.shape.at(f);
+        let px = w * h;
+        let (hd, m) = (st.hidden as usize, st.motion as usize);
+        let geo = self.cfg.geo_channels(s);
+        let norm = self.cfg.disp_norm(s);
+        let ctx_id = match s {
+            Scale::S16 => CTX16,
+            Scale::S8 => CTX8,
+            Scale::S4 => CTX4,
+        };
+        let vol_id = if s == Scale::S16 { VOL16 } else { gru_buf(s, G_LV) };
+        let (vol_groups, vol_k) = if s == Scale::S16 { (st.groups as usize, self.cfg.d16()) } else { (st.groups as usize, self.cfg.candidates(s)) };
+        let prefix = match s {
+            Scale::S16 => "gru16",
+            Scale::S8 => "gru8",
+            Scale::S4 => "gru4",
+        };
+        let dw_id = gru_buf(s, G_DWTMP);
+        // h = h0.
+        {
+            let [ctx, hx] = arena.regions([ctx_id, gru_buf(s, G_HX)])?;
+            ch(f16s(hx)?, px, 0, hd)?.copy_from_slice(ch_ref(f16s(ctx)?, px, 0, hd)?);
+        }
+        for it in 1..=st.iters as usize {
+            // +0 geometry lookup around the current disparity, Dn as the last channel.
+            if s != Scale::S16 {
+                let [disp, pos, center] = arena.regions([gru_buf(s, G_DISP), gru_buf(s, G_POS), gru_buf(s, G_CENTER)])?;
+                let (disp, pos, center) = (f32s(disp)?, f32s(pos)?, f32s(center)?);
+                for i in 0..px {
+                    pos[i] = (disp[i] - center[i]) / st.delta + st.radius as f32;
+                }
+            }
+            {
+                let [vol, pos, geodn, disp] = arena.regions([vol_id, gru_buf(s, G_POS), gru_buf(s, G_GEODN), gru_buf(s, G_DISP)])?;
+                let (disp, pos, geodn) = (f32s(disp)?, f32s(pos)?, f16s(geodn)?);
+                if s == Scale::S16 {
+                    pos.copy_from_slice(disp);
+                }
+                k::volume_lookup(vol_groups, vol_k, h, w, st.lookup_radius as usize, f16s(vol)?, pos, ch(geodn, px, 0, geo)?)?;
+                for (o, d) in ch(geodn, px, geo, 1)?.iter_mut().zip(disp.iter()) {
+                    *o = f16::from_f32(d / norm);
+                }
+            }
+            // +1 motion encoder into hx = [h | m | Dn].
+            {
+                let [geodn, hx] = arena.regions([gru_buf(s, G_GEODN), gru_buf(s, G_HX)])?;
+                let (geodn, hx) = (f16s(geodn)?, f16s(hx)?);
+                self.conv(&name(prefix, ".enc"), h, w, geodn, ch(hx, px, hd, m)?)?;
+                ch(hx, px, hd + m, 1)?.copy_from_slice(ch_ref(geodn, px, geo, 1)?);
+            }
+            // +2 z = σ(convz(hx) + cz).
+            {
+                let [hx, t, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_Z), ctx_id, dw_id])?;
+                let (t, z, ctx) = (f16s(t)?, f16s(z)?, f16s(ctx)?);
+                let dwb = f16s(dw)?;
+                self.block(&name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, t)?;
+                let cz = ch_ref(ctx, px, hd, hd)?;
+                for i in 0..hd * px {
+                    z[i] = f16::from_f32(sigmoid(t[i].to_f32() + cz[i].to_f32()));
+                }
+            }
+            // +3 r = σ(convr(hx) + cr); rhx = [r ⊙ h | m | Dn].
+            {
+                let [hx, t, rhx, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_RHX), ctx_id, dw_id])?;
+                let (hx, t, rhx, ctx) = (f16s(hx)?, f16s(t)?, f16s(rhx)?, f16s(ctx)?);
+                let dwb = f16s(dw)?;
+                self.block(&name(prefix, ".convr"), st.separable, h, w, hx, dwb, t)?;
+                let cr = ch_ref(ctx, px, 2 * hd, hd)?;
+                for i in 0..hd * px {
+                    let r = sigmoid(t[i].to_f32() + cr[i].to_f32());
+                    rhx[i] = f16::from_f32(r * hx[i].to_f32());
+                }
+                ch(rhx, px, hd, m + 1)?.copy_from_slice(ch_ref(hx, px, hd, m + 1)?);
+            }
+            // +4 q = tanh(convq(rhx) + cq).
+            {
+                let [rhx, t, q, ctx, dw] = arena.regions([gru_buf(s, G_RHX), gru_buf(s, G_T), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                let (t, q, ctx) = (f16s(t)?, f16s(q)?, f16s(ctx)?);
+                let dwb = f16s(dw)?;
+                self.block(&name(prefix, ".convq"), st.separable, h, w, f16s(rhx)?, dwb, t)?;
+                let cq = ch_ref(ctx, px, 3 * hd, hd)?;
+                for i in 0..hd * px {
+                    q[i] = f16::from_f32(k::tanh_f32(t[i].to_f32() + cq[i].to_f32()));
+                }
+            }
+            // +5 h = (1 − z) h + z q.
+            {
+                let [z, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
+                k::gru_update(f16s(z)?, f16s(q)?, ch(f16s(hx)?, px, 0, hd)?)?;
+            }
+            // +6 ΔD = head2(relu(head1(h))), D += ΔD.
+            {
+                let [hx, head, dd, disp, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_HEAD), gru_buf(s, G_DD), gru_buf(s, G_DISP), dw_id])?;
+                let (head, dd, disp) = (f16s(head)?, f16s(dd)?, f32s(disp)?);
+                let dwb = f16s(dw)?;
+                let hx = f16s(hx)?;
+                self.block(&name(prefix, ".head1"), st.separable, h, w, ch_ref(hx, px, 0, hd)?, dwb, head)?;
+                self.conv(&name(prefix, ".head2"), h, w, head, dd)?;
+                for (d, dv) in disp.iter_mut().zip(dd.iter()) {
+                    *d += dv.to_f32();
+                }
+                let mut n = Name::new();
+                let _ = core::fmt::write(&mut n, format_args!("d{f}.iter{it}"));
+                obs.tensor(&n, Probe::F32(disp));
+            }
+        }
+        Ok(())
+    }
+
+    /// §6 first half: mono head and least-squares alignment against the stereo disparity.
+    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let px = w * h;
+        let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
+        {
+            let [fl4, fl8, mi] = arena.regions([F4L, F8L, MONO_IN])?;
+            let mi = f16s(mi)?;
+            ch(mi, px, 0, f4)?.copy_from_slice(ch_ref(f16s(fl4)?, px, 0, f4)?);
+            k::upsample_bilinear(f8, h / 2, w / 2, 2, f16s(fl8)?, ch(mi, px, f4, f8)?)?;
+        }
+        {
+            let [mi, a, b, raw] = arena.regions([MONO_IN, MONO_A, MONO_B, MONO_RAW])?;
+            let (a, b) = (f16s(a)?, f16s(b)?);
+            self.conv("mono.conv0", h, w, f16s(mi)?, a)?;
+            self.conv("mono.conv1", h, w, a, b)?;
+            self.conv("mono.conv2", h, w, b, a)?;
+            let raw = f16s(raw)?;
+            self.conv("mono.out", h, w, a, raw)?;
+            obs.tensor("mono.raw", Probe::F16(raw));
+        }
+        let [raw, d4, u4, dm, tmp] = arena.regions([MONO_RAW, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U), DISP_MONO, MUT_IN])?;
+        // The fit takes f32 views: widen M and U into the (not yet used) mutual input.
+        let tmp = f32s(tmp)?;
+        let (mf, uf) = tmp.split_at_mut(px);
+        let (raw, u4) = (f16s(raw)?, f16s(u4)?);
+        for i in 0..px {
+            mf[i] = raw[i].to_f32();
+            uf[i] = u4[i].to_f32();
+        }
+        let ss = k::fit_scale_shift(mf, f32s(d4)?, &uf[..px], self.cfg.conf_threshold)?;
+        let dm = f32s(dm)?;
+        k::apply_scale_shift(mf, ss, dm)?;
+        obs.tensor("mono.aligned", Probe::F32(dm));
+        Ok(())
+    }
+
+    /// §6 second half: mutual refinement of the stereo and mono disparities.
+    fn mutual(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let px = w * h;
+        let f4 = self.cfg.stages[2].feat as usize;
+        let norm = self.cfg.disp_norm(Scale::S4);
+        for t in 1..=self.cfg.mutual_iters as usize {
+            {
+                let [fl, fr, ds, dm, inp] = arena.regions([F4L, F4R, gru_buf(Scale::S4, G_DISP), DISP_MONO, MUT_IN])?;
+                let (fl, fr, ds, dm, inp) = (f16s(fl)?, f16s(fr)?, f32s(ds)?, f32s(dm)?, f16s(inp)?);
+                k::warp_horizontal(f4, h, w, fr, ds, ch(inp, px, 0, f4)?)?;
+                k::warp_horizontal(f4, h, w, fr, dm, ch(inp, px, f4, f4)?)?;
+                for part in 0..2 {
+                    for (o, l) in ch(inp, px, part * f4, f4)?.iter_mut().zip(fl.iter()) {
+                        *o = f16::from_f32(l.to_f32() - o.to_f32());
+                    }
+                }
+                for (o, d) in ch(inp, px, 2 * f4, 1)?.iter_mut().zip(ds.iter()) {
+                    *o = f16::from_f32(d / norm);
+                }
+                for (o, d) in ch(inp, px, 2 * f4 + 1, 1)?.iter_mut().zip(dm.iter()) {
+                    *o = f16::from_f32(d / norm);
+                }
+            }
+            {
+                let [inp, hid, out] = arena.regions([MUT_IN, MUT_HID, MUT_OUT])?;
+                let (inp, hid, out) = (f16s(inp)?, f16s(hid)?, f16s(out)?);
+                self.conv("mutual.stereo0", h, w, inp, hid)?;
+                self.conv("mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?)?;
+                self.conv("mutual.mono0", h, w, inp, hid)?;
+                self.conv("mutual.mono1", h, w, hid, ch(out, px, 1, 1)?)?;
+            }
+            let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
+            let (out, ds, dm) = (f16s(out)?, f32s(ds)?, f32s(dm)?);
+            for i in 0..px {
+                ds[i] += out[i].to_f32();
+                dm[i] += out[px + i].to_f32();
+            }
+            let mut n = Name::new();
+            let _ = core::fmt::write(&mut n, format_args!("mutual.stereo{t}"));
+            obs.tensor(&n, Probe::F32(ds));
+            let mut n = Name::new();
+            let _ = core::fmt::write(&mut n, format_args!("mutual.mono{t}"));
+            obs.tensor(&n, Probe::F32(dm));
+        }
+        Ok(())
+    }
+
+    /// §7: slants, 4×4 expansion, full-resolution uncertainty.
+    fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let px = w * h;
+        let f4 = self.cfg.stages[2].feat as usize;
+        let norm = self.cfg.disp_norm(Scale::S4);
+        {
+            let [fl, ds, inp, hid, slant] = arena.regions([F4L, gru_buf(Scale::S4, G_DISP), DEM_IN, DEM_HID, SLANT])?;
+            let (inp, hid, slant, ds) = (f16s(inp)?, f16s(hid)?, f16s(slant)?, f32s(ds)?);
+            ch(inp, px, 0, f4)?.copy_from_slice(ch_ref(f16s(fl)?, px, 0, f4)?);
+            for (o, d) in ch(inp, px, f4, 1)?.iter_mut().zip(ds.iter()) {
+                *o = f16::from_f32(d / norm);
+            }
+            self.conv("dem.conv0", h, w, inp, hid)?;
+            self.conv("dem.slant", h, w, hid, slant)?;
+            obs.tensor("dem.slant", Probe::F16(slant));
+        }
+        let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
+        let (slant, sd, ds, u4) = (f16s(slant)?, f32s(sd)?, f32s(ds)?, f16s(u4)?);
+        for i in 0..2 * px {
+            sd[i] = slant[i].to_f32();
+        }
+        let (sx, sy) = sd.split_at(px);
+        // Expand into the caller's output, reusing its memory: f32 values first, then Q16.16.
+        let out_f32: &mut [f32] = bytemuck::try_cast_slice_mut(disparity).map_err(|_| EngineError::Align)?;
+        k::dem_expand(h, w, ds, sx, sy, out_f32)?;
+        obs.tensor("disp.full", Probe::F32(out_f32));
+        for v in disparity.iter_mut() {
+            let f: f32 = bytemuck::cast(*v);
+            *v = Disp::saturating_from_num(f);
+        }
+        // U_full = up4(U4), stored as U·256 saturated to 255.
+        let (w1, h1) = self.shape.at(1);
+        for y in 0..h1 {
+            for x in 0..w1 {
+                let u = bilinear_up_at(u4, w, h, 4, x, y);
+                let v = u * 256.0 + 0.5;
+                uncertainty[y * w1 + x] = if v >= 255.0 { 255 } else if v <= 0.0 { 0 } else { v as u8 };
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One sample of `up_f` (align_corners = False) of an f16 map, without a full-size buffer.
+fn bilinear_up_at(src: &[f16], w: usize, h: usize, f: usize, x: usize, y: usize) -> f32 {
+    let axis = |o: usize, n: usize| -> (usize, usize, f32) {
+        let s = (o as f32 + 0.5) / f as f32 - 0.5;
+        let s = if s < 0.0 { 0.0 } else { s };
+        let i0 = (s as usize).min(n - 1);
+        let i1 = if i0 + 1 < n { i0 + 1 } else { i0 };
+        (i0, i1, s - i0 as f32)
+    };
+    let (x0, x1, lx) = axis(x, w);
+    let (y0, y1, ly) = axis(y, h);
+    let g = |yy: usize, xx: usize| src[yy * w + xx].to_f32();
+    let top = (1.0 - lx) * g(y0, x0) + lx * g(y0, x1);
+    let bot = (1.0 - lx) * g(y1, x0) + lx * g(y1, x1);
+    (1.0 - ly) * top + ly * bot
+}

@@ -1,0 +1,145 @@
+//! The engine: runs a whole URS-Stereo frame from a model and one caller-owned arena.
+//!
+//! - [`plan`]: buffers, lifetimes and offsets (`const fn`, so `arena_size` sizes statics);
+//! - [`arena`]: disjoint typed regions of the arena;
+//! - [`fp16`]: the fp16 executor (f16 storage, f32 accumulation).
+//!
+//! Creation validates everything once (config, frame size, model tensors, arena size);
+//! `run` then executes the fixed schedule of `plan` and cannot run out of memory.
+
+pub mod arena;
+pub mod fp16;
+pub mod plan;
+
+use crate::config::{Config, FrameShape};
+use crate::kernels::KernelError;
+
+pub use plan::{arena_size, Plan, Precision};
+
+/// A stage boundary, reported to an [`Observer`] (logging, cycle counters, logic-analyser pins).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Stage {
+    Features,
+    Context,
+    Volume16,
+    Gru16,
+    Ugrsm8,
+    Gru8,
+    Ugrsm4,
+    Gru4,
+    Mono,
+    Mutual,
+    Dem,
+}
+
+impl Stage {
+    pub const ALL: [Stage; 11] = [
+        Stage::Features,
+        Stage::Context,
+        Stage::Volume16,
+        Stage::Gru16,
+        Stage::Ugrsm8,
+        Stage::Gru8,
+        Stage::Ugrsm4,
+        Stage::Gru4,
+        Stage::Mono,
+        Stage::Mutual,
+        Stage::Dem,
+    ];
+    pub const fn name(self) -> &'static str {
+        match self {
+            Stage::Features => "features",
+            Stage::Context => "context",
+            Stage::Volume16 => "volume16",
+            Stage::Gru16 => "gru16",
+            Stage::Ugrsm8 => "ugrsm8",
+            Stage::Gru8 => "gru8",
+            Stage::Ugrsm4 => "ugrsm4",
+            Stage::Gru4 => "gru4",
+            Stage::Mono => "mono",
+            Stage::Mutual => "mutual",
+            Stage::Dem => "dem",
+        }
+    }
+}
+
+/// A view of an intermediate tensor handed to an [`Observer`].
+pub enum Probe<'a> {
+    F16(&'a [half::f16]),
+    F32(&'a [f32]),
+}
+
+/// Hooks at stage boundaries and at the named stage outputs of `docs/NETWORK.md`.
+/// Every method has an empty default; pass [`NoObserver`] when nothing is wanted.
+pub trait Observer {
+    fn stage_begin(&mut self, _stage: Stage) {}
+    fn stage_end(&mut self, _stage: Stage) {}
+    fn tensor(&mut self, _name: &str, _data: Probe<'_>) {}
+}
+
+pub struct NoObserver;
+impl Observer for NoObserver {}
+
+/// Why the engine refused to be created or to run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum EngineError {
+    Config(crate::error::ConfigError),
+    /// The frame size is zero, not a multiple of 16, or larger than the engine supports.
+    FrameSize { width: usize, height: usize },
+    ArenaTooSmall { needed: usize, provided: usize },
+    /// An input or output slice has the wrong length.
+    Io { what: &'static str, expected: usize, actual: usize },
+    /// The model lacks a tensor or has one of the wrong size.
+    ModelTensor { layer: &'static str },
+    /// The model was made for another precision.
+    WrongPrecision,
+    /// A region of the arena is not aligned for its element type (a bug, never input).
+    Align,
+    /// The schedule asked for a buffer the plan does not have (a bug, never input).
+    MissingBuffer(u8),
+    /// Two buffers in use together share bytes (a bug, never input).
+    PlanConflict(u8, u8),
+    Kernel(KernelError),
+}
+
+impl From<KernelError> for EngineError {
+    fn from(e: KernelError) -> Self {
+        EngineError::Kernel(e)
+    }
+}
+
+impl core::fmt::Display for EngineError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            EngineError::Config(e) => write!(f, "invalid config: {e}"),
+            EngineError::FrameSize { width, height } => {
+                write!(f, "frame {width}x{height} unsupported: both sides must be positive multiples of 16, at most 4096")
+            }
+            EngineError::ArenaTooSmall { needed, provided } => {
+                write!(f, "arena of {provided} bytes is too small: this frame needs {needed}")
+            }
+            EngineError::Io { what, expected, actual } => write!(f, "{what} has {actual} elements, expected {expected}"),
+            EngineError::ModelTensor { layer } => write!(f, "model tensor for layer `{layer}` is missing or misshapen"),
+            EngineError::WrongPrecision => write!(f, "model blob is for another precision"),
+            EngineError::Align => write!(f, "arena region misaligned (engine bug)"),
+            EngineError::MissingBuffer(id) => write!(f, "plan has no buffer {id} (engine bug)"),
+            EngineError::PlanConflict(a, b) => write!(f, "buffers {a} and {b} overlap while both in use (engine bug)"),
+            EngineError::Kernel(e) => write!(f, "kernel: {e}"),
+        }
+    }
+}
+
+/// Checks a frame size for the engine (the host pads to multiples of 16 before).
+pub fn check_frame(width: usize, height: usize) -> Result<FrameShape, EngineError> {
+    if width == 0 || height == 0 || width % 16 != 0 || height % 16 != 0 || width > 4096 || height > 4096 {
+        return Err(EngineError::FrameSize { width, height });
+    }
+    Ok(FrameShape::new(width, height))
+}
+
+/// Validates a config for the engine.
+pub fn check_config(cfg: &Config) -> Result<(), EngineError> {
+    cfg.validate().map_err(EngineError::Config)
+}

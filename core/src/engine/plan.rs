@@ -1,0 +1,448 @@
+//! The arena plan: every buffer the engine uses, its size for a (Config, frame, precision),
+//! the schedule steps at which it is live, and its offset in the one caller-owned arena.
+//!
+//! Everything here is `const fn`, so firmware can size its arena at compile time:
+//! `static mut ARENA: [u8; arena_size(&CFG, 320, 240, Precision::Int8)] = …`.
+//! Sizes depend only on element sizes and [`ALIGN`], never on the host's pointer width.
+//!
+//! Placement is greedy by size (largest first), each buffer at the lowest offset that does
+//! not collide with an already placed buffer live at an overlapping step: TFLite-Micro's
+//! greedy planner idea. `lower_bound` is the largest total of buffers live at one step.
+
+use crate::config::{Config, Scale};
+
+/// Numeric path of the engine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Precision {
+    Int8,
+    Fp16,
+}
+
+impl Precision {
+    /// Bytes of one activation element.
+    pub const fn element_bytes(self) -> usize {
+        match self {
+            Precision::Int8 => 1,
+            Precision::Fp16 => 2,
+        }
+    }
+    pub const fn name(self) -> &'static str {
+        match self {
+            Precision::Int8 => "int8",
+            Precision::Fp16 => "fp16",
+        }
+    }
+}
+
+/// Every buffer offset is a multiple of this (enough for i32 / f32 / SIMD loads on the
+/// targets); the arena itself may start anywhere, the engine aligns it.
+pub const ALIGN: usize = 16;
+/// Bytes of one fixed-point (int8 path) or f32 (fp16 path) disparity element.
+pub const DISP_BYTES: usize = 4;
+/// Capacity of the plan.
+pub const MAX_BUFFERS: usize = 96;
+
+// ---- Buffer ids ------------------------------------------------------------------------
+pub const INPUT: u8 = 0;
+pub const STEM: u8 = 1;
+pub const FEAT_A: u8 = 2;
+pub const FEAT_B: u8 = 3;
+pub const TRUNK4L: u8 = 4;
+pub const TRUNK8L: u8 = 5;
+pub const TRUNK16L: u8 = 6;
+pub const F16R: u8 = 7;
+pub const F8R: u8 = 8;
+pub const F4R: u8 = 9;
+pub const F16L: u8 = 10;
+pub const F8L: u8 = 11;
+pub const F4L: u8 = 12;
+pub const CTX16: u8 = 13;
+pub const CTX8: u8 = 14;
+pub const CTX4: u8 = 15;
+pub const VOL16: u8 = 16;
+pub const REG_A: u8 = 17;
+pub const REG_B: u8 = 18;
+pub const LOGITS: u8 = 19;
+pub const SCRATCH: u8 = 20;
+pub const MONO_IN: u8 = 21;
+pub const MONO_A: u8 = 22;
+pub const MONO_B: u8 = 23;
+pub const MONO_RAW: u8 = 24;
+pub const DISP_MONO: u8 = 25;
+pub const MUT_IN: u8 = 26;
+pub const MUT_HID: u8 = 27;
+pub const MUT_OUT: u8 = 28;
+pub const DEM_IN: u8 = 29;
+pub const DEM_HID: u8 = 30;
+pub const SLANT: u8 = 31;
+pub const SLANT_D: u8 = 32;
+/// Per-scale buffers: `GRU_BASE + scale_index * GRU_COUNT + GRU_*`.
+pub const GRU_BASE: u8 = 40;
+pub const GRU_COUNT: u8 = 19;
+pub const G_DISP: u8 = 0;
+pub const G_HX: u8 = 1;
+pub const G_RHX: u8 = 2;
+pub const G_GEODN: u8 = 3;
+pub const G_POS: u8 = 4;
+pub const G_T: u8 = 5;
+pub const G_Z: u8 = 6;
+pub const G_ZINV: u8 = 7;
+pub const G_Q: u8 = 8;
+pub const G_DWTMP: u8 = 9;
+pub const G_HEAD: u8 = 10;
+pub const G_DD: u8 = 11;
+pub const G_PRED: u8 = 12;
+pub const G_UIN: u8 = 13;
+pub const G_UHID: u8 = 14;
+pub const G_U: u8 = 15;
+pub const G_OFF: u8 = 16;
+pub const G_CENTER: u8 = 17;
+pub const G_LV: u8 = 18;
+
+pub const fn gru_buf(s: Scale, k: u8) -> u8 {
+    GRU_BASE + s.index() as u8 * GRU_COUNT + k
+}
+
+// ---- Schedule steps --------------------------------------------------------------------
+/// Feature pass of the right image (sub-steps 0..8), then of the left image.
+pub const STEP_FEAT_R: u16 = 0;
+pub const STEP_FEAT_L: u16 = 8;
+pub const STEP_CONTEXT: u16 = 16;
+pub const STEP_VOL: u16 = 17;
+pub const STEP_REG: u16 = 18;
+pub const STEP_SOFTMAX: u16 = 19;
+/// UGRSM at a scale: +0 D_pred, +1 input, +2 hidden, +3 U / offset / centre, +4 local volume.
+pub const fn step_ugrsm(s: Scale) -> u16 {
+    match s {
+        Scale::S16 => 20,
+        Scale::S8 => 32,
+        Scale::S4 => 48,
+    }
+}
+/// ConvGRU at a scale; sub-steps of one iteration: +0 lookup, +1 motion encoder, +2 z,
+/// +3 r, +4 q, +5 update, +6 head. Temporaries never cross iterations.
+pub const fn step_gru(s: Scale) -> u16 {
+    match s {
+        Scale::S16 => 24,
+        Scale::S8 => 40,
+        Scale::S4 => 56,
+    }
+}
+pub const STEP_MONO: u16 = 64;
+pub const STEP_MUTUAL: u16 = 72;
+pub const STEP_DEM: u16 = 80;
+pub const STEP_COUNT: u16 = 88;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct PlanEntry {
+    pub id: u8,
+    pub bytes: usize,
+    pub offset: usize,
+    pub first_step: u16,
+    pub last_step: u16,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct Plan {
+    pub entries: [PlanEntry; MAX_BUFFERS],
+    pub count: usize,
+    /// Bytes from the (aligned) arena start to the end of the last buffer.
+    pub arena_bytes: usize,
+    /// The largest total of buffers live at one step.
+    pub lower_bound: usize,
+}
+
+const EMPTY: PlanEntry = PlanEntry { id: 0, bytes: 0, offset: 0, first_step: 0, last_step: 0 };
+
+/// Pixels of a padded frame at down-sampling factor `f`.
+const fn pixels(width: usize, height: usize, f: usize) -> usize {
+    (width / f) * (height / f)
+}
+
+const fn align_up(v: usize) -> usize {
+    (v + ALIGN - 1) / ALIGN * ALIGN
+}
+
+const fn max(a: usize, b: usize) -> usize {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+struct Builder {
+    entries: [PlanEntry; MAX_BUFFERS],
+    count: usize,
+}
+
+impl Builder {
+    const fn push(&mut self, id: u8, bytes: usize, first: u16, last: u16) {
+        if bytes == 0 || self.count >= MAX_BUFFERS {
+            return;
+        }
+        self.entries[self.count] = PlanEntry { id, bytes: align_up(bytes), offset: 0, first_step: first, last_step: last };
+        self.count += 1;
+    }
+}
+
+/// Scratch of the int8 im2col convolution: the largest `k·k·c_in/groups × 4` i16 patch
+/// over the network's non-pointwise, non-depthwise convs (see `kernels::int8::conv2d`).
+const fn im2col_scratch(cfg: &Config, precision: Precision) -> usize {
+    if let Precision::Fp16 = precision {
+        return 0;
+    }
+    // Largest fan-in of a full 3×3 conv in the table (the im2col path is used for
+    // non-depthwise k > 1 or strided convs).
+    let mut fan = 9 * cfg.c_in as usize;
+    let mut i = 0;
+    while i < 3 {
+        let st = &cfg.stages[i];
+        let gin = (st.hidden + st.motion + 1) as usize;
+        fan = max(fan, 9 * st.trunk as usize); // heads and context
+        if !st.separable {
+            fan = max(fan, 9 * gin);
+            fan = max(fan, 9 * st.hidden as usize);
+        }
+        fan = max(fan, st.motion_kernel as usize * st.motion_kernel as usize * (cfg.geo_channels(Scale::ALL[i]) + 1));
+        fan = max(fan, 9 * (st.feat as usize + 1));
+        i += 1;
+    }
+    fan = max(fan, 9 * cfg.mono_in());
+    fan = max(fan, 9 * (2 * cfg.stages[2].feat as usize + 2));
+    fan = max(fan, 9 * max(max(cfg.unc as usize, cfg.head as usize), max(cfg.mutual as usize, cfg.dem as usize)));
+    fan = max(fan, 9 * max(cfg.mono[0] as usize, cfg.mono[1] as usize));
+    // i16 patch for 4 output pixels (the im2col kernel's block).
+    fan * 4 * 2
+}
+
+/// The full plan for a padded frame of `width × height` (multiples of 16).
+pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precision) -> Plan {
+    let e = precision.element_bytes();
+    let mut b = Builder { entries: [EMPTY; MAX_BUFFERS], count: 0 };
+    let c_in = cfg.c_in as usize;
+    let [s16, s8, s4] = cfg.stages;
+    let (t4, t8, t16) = (s4.trunk as usize, s8.trunk as usize, s16.trunk as usize);
+
+    // Feature passes: right image first (its trunk is transient), then the left image.
+    let feat_last = STEP_FEAT_L + 7;
+    b.push(INPUT, c_in * pixels(width, height, 1) * e, STEP_FEAT_R, feat_last);
+    b.push(STEM, cfg.stem as usize * pixels(width, height, 2) * e, STEP_FEAT_R, feat_last);
+    let mut ping = max(cfg.stem as usize * pixels(width, height, 4), t4 * pixels(width, height, 4));
+    ping = max(ping, max(t4 * pixels(width, height, 8), t8 * pixels(width, height, 8)));
+    ping = max(ping, max(t8 * pixels(width, height, 16), t16 * pixels(width, height, 16)));
+    // FEAT_A also serves as the context's depthwise scratch.
+    b.push(FEAT_A, ping * e, STEP_FEAT_R, STEP_CONTEXT);
+    b.push(FEAT_B, ping * e, STEP_FEAT_R, feat_last);
+    b.push(TRUNK4L, t4 * pixels(width, height, 4) * e, STEP_FEAT_L, STEP_CONTEXT);
+    b.push(TRUNK8L, t8 * pixels(width, height, 8) * e, STEP_FEAT_L, STEP_CONTEXT);
+    b.push(TRUNK16L, t16 * pixels(width, height, 16) * e, STEP_FEAT_L, STEP_CONTEXT);
+    b.push(F16R, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_R, STEP_VOL);
+    b.push(F8R, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_R, step_ugrsm(Scale::S8) + 4);
+    b.push(F4R, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_R, STEP_MUTUAL + 2);
+    b.push(F16L, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_L, STEP_VOL);
+    b.push(F8L, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_L, STEP_MONO);
+    b.push(F4L, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_L, STEP_DEM + 1);
+
+    // Context [h0 | cz | cr | cq] per scale, read by that scale's GRU.
+    b.push(CTX16, 4 * s16.hidden as usize * pixels(width, height, 16) * e, STEP_CONTEXT, step_gru(Scale::S16) + 6);
+    b.push(CTX8, 4 * s8.hidden as usize * pixels(width, height, 8) * e, STEP_CONTEXT, step_gru(Scale::S8) + 6);
+    b.push(CTX4, 4 * s4.hidden as usize * pixels(width, height, 4) * e, STEP_CONTEXT, step_gru(Scale::S4) + 6);
+
+    // 1/16 volume and its regularisation.
+    let d16 = cfg.d16();
+    b.push(VOL16, s16.groups as usize * d16 * pixels(width, height, 16) * e, STEP_VOL, step_gru(Scale::S16) + 6);
+    b.push(REG_A, cfg.reg3d as usize * d16 * pixels(width, height, 16) * e, STEP_REG, STEP_REG);
+    b.push(REG_B, cfg.reg3d as usize * d16 * pixels(width, height, 16) * e, STEP_REG, STEP_REG);
+    b.push(LOGITS, d16 * pixels(width, height, 16) * e, STEP_REG, STEP_SOFTMAX);
+    b.push(SCRATCH, im2col_scratch(cfg, precision), 0, STEP_COUNT - 1);
+
+    // Per-scale UGRSM and ConvGRU buffers.
+    let mut i = 0;
+    while i < 3 {
+        let s = Scale::ALL[i];
+        let st = &cfg.stages[i];
+        let px = pixels(width, height, s.factor());
+        let (h, m) = (st.hidden as usize, st.motion as usize);
+        let g = step_gru(s);
+        let u = step_ugrsm(s);
+        let gin = h + m + 1;
+        // The disparity lives from its creation to its reading by the next scale's D_pred
+        // (the 1/4 one until the DEM).
+        let disp_first = if i == 0 { STEP_SOFTMAX } else { u + 3 };
+        let disp_last = match s {
+            Scale::S16 => step_ugrsm(Scale::S8),
+            Scale::S8 => step_ugrsm(Scale::S4),
+            Scale::S4 => STEP_DEM + 3,
+        };
+        b.push(gru_buf(s, G_DISP), px * DISP_BYTES, disp_first, disp_last);
+        b.push(gru_buf(s, G_HX), gin * px * e, g, g + 6);
+        b.push(gru_buf(s, G_RHX), gin * px * e, g + 3, g + 4);
+        b.push(gru_buf(s, G_GEODN), (cfg.geo_channels(s) + 1) * px * e, g, g + 1);
+        b.push(gru_buf(s, G_POS), px * DISP_BYTES, g, g);
+        b.push(gru_buf(s, G_T), h * px * e, g + 2, g + 4);
+        b.push(gru_buf(s, G_Z), h * px * e, g + 2, g + 5);
+        if let Precision::Int8 = precision {
+            b.push(gru_buf(s, G_ZINV), h * px * e, g + 2, g + 5);
+        }
+        b.push(gru_buf(s, G_Q), h * px * e, g + 4, g + 5);
+        // Depthwise scratch of the separable blocks (a token 16 bytes for full convs, so
+        // the schedule can name it uniformly).
+        b.push(gru_buf(s, G_DWTMP), if st.separable { gin * px * e } else { 1 }, g + 2, g + 6);
+        b.push(gru_buf(s, G_HEAD), cfg.head as usize * px * e, g + 6, g + 6);
+        b.push(gru_buf(s, G_DD), px * e, g + 6, g + 6);
+        if i > 0 {
+            b.push(gru_buf(s, G_PRED), px * DISP_BYTES, u, u + 3);
+            b.push(gru_buf(s, G_UIN), (st.feat as usize + 1) * px * e, u + 1, u + 2);
+            b.push(gru_buf(s, G_UHID), cfg.unc as usize * px * e, u + 2, u + 3);
+            let u_last = if i == 2 { STEP_DEM + 3 } else { u + 3 };
+            b.push(gru_buf(s, G_U), px * e, u + 3, u_last);
+            b.push(gru_buf(s, G_OFF), px * e, u + 3, u + 3);
+            b.push(gru_buf(s, G_CENTER), px * DISP_BYTES, u + 3, g + 6);
+            b.push(gru_buf(s, G_LV), st.groups as usize * cfg.candidates(s) * px * e, u + 4, g + 6);
+        }
+        i += 1;
+    }
+
+    // Mono head (+0 input, +1..+4 convs, +5 fit), mutual refinement, DEM.
+    let p4 = pixels(width, height, 4);
+    let f4 = s4.feat as usize;
+    // The mono head's convs run back to back on regions borrowed together.
+    b.push(MONO_IN, cfg.mono_in() * p4 * e, STEP_MONO, STEP_MONO + 4);
+    b.push(MONO_A, max(cfg.mono[0] as usize, cfg.mono[2] as usize) * p4 * e, STEP_MONO, STEP_MONO + 4);
+    b.push(MONO_B, cfg.mono[1] as usize * p4 * e, STEP_MONO, STEP_MONO + 4);
+    b.push(MONO_RAW, p4 * e, STEP_MONO, STEP_MONO + 5);
+    b.push(DISP_MONO, p4 * DISP_BYTES, STEP_MONO + 5, STEP_MUTUAL + 2);
+    // MUT_IN is also the f32 scratch of the mono fit (+5).
+    b.push(MUT_IN, max((2 * f4 + 2) * p4 * e, 2 * p4 * DISP_BYTES), STEP_MONO + 5, STEP_MUTUAL + 1);
+    b.push(MUT_HID, cfg.mutual as usize * p4 * e, STEP_MUTUAL + 1, STEP_MUTUAL + 1);
+    b.push(MUT_OUT, 2 * p4 * e, STEP_MUTUAL + 1, STEP_MUTUAL + 2);
+    b.push(DEM_IN, (f4 + 1) * p4 * e, STEP_DEM, STEP_DEM + 2);
+    b.push(DEM_HID, cfg.dem as usize * p4 * e, STEP_DEM, STEP_DEM + 2);
+    b.push(SLANT, 2 * p4 * e, STEP_DEM, STEP_DEM + 3);
+    b.push(SLANT_D, 2 * p4 * DISP_BYTES, STEP_DEM + 3, STEP_DEM + 3);
+
+    place(b.entries, b.count)
+}
+
+/// Greedy placement, largest buffer first.
+const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize) -> Plan {
+    let mut placed = [false; MAX_BUFFERS];
+    let mut order = [0usize; MAX_BUFFERS];
+    let mut n = 0;
+    while n < count {
+        // Pick the largest unplaced buffer (ties: lowest index, so the plan is deterministic).
+        let mut best = MAX_BUFFERS;
+        let mut j = 0;
+        while j < count {
+            if !placed[j] && (best == MAX_BUFFERS || entries[j].bytes > entries[best].bytes) {
+                best = j;
+            }
+            j += 1;
+        }
+        // Lowest offset among {0} ∪ {end of a placed, time-overlapping buffer} that fits.
+        let mut chosen = usize::MAX;
+        let mut c = 0;
+        while c <= n {
+            let cand = if c == 0 {
+                0
+            } else {
+                let o = &entries[order[c - 1]];
+                if overlaps_in_time(o, &entries[best]) {
+                    o.offset + o.bytes
+                } else {
+                    usize::MAX
+                }
+            };
+            if cand < chosen && fits(&entries, &order, n, best, cand) {
+                chosen = cand;
+            }
+            c += 1;
+        }
+        entries[best].offset = chosen;
+        placed[best] = true;
+        order[n] = best;
+        n += 1;
+    }
+    let mut arena = 0;
+    let mut k = 0;
+    while k < count {
+        arena = max(arena, entries[k].offset + entries[k].bytes);
+        k += 1;
+    }
+    Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count) }
+}
+
+const fn overlaps_in_time(a: &PlanEntry, b: &PlanEntry) -> bool {
+    a.first_step <= b.last_step && b.first_step <= a.last_step
+}
+
+const fn fits(entries: &[PlanEntry; MAX_BUFFERS], order: &[usize; MAX_BUFFERS], n: usize, idx: usize, offset: usize) -> bool {
+    let e = &entries[idx];
+    let mut i = 0;
+    while i < n {
+        let o = &entries[order[i]];
+        if overlaps_in_time(o, e) && offset < o.offset + o.bytes && o.offset < offset + e.bytes {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+const fn lower_bound(entries: &[PlanEntry; MAX_BUFFERS], count: usize) -> usize {
+    let mut best = 0;
+    let mut s = 0;
+    while s < STEP_COUNT {
+        let mut sum = 0;
+        let mut i = 0;
+        while i < count {
+            if entries[i].first_step <= s && s <= entries[i].last_step {
+                sum += entries[i].bytes;
+            }
+            i += 1;
+        }
+        best = max(best, sum);
+        s += 1;
+    }
+    best
+}
+
+/// Bytes a caller must provide for a frame (the plan plus slack to align the arena start).
+pub const fn arena_size(cfg: &Config, width: usize, height: usize, precision: Precision) -> usize {
+    plan(cfg, width, height, precision).arena_bytes + ALIGN - 1
+}
+
+impl Plan {
+    pub fn entry(&self, id: u8) -> Option<&PlanEntry> {
+        self.entries[..self.count].iter().find(|e| e.id == id)
+    }
+    pub fn entries(&self) -> &[PlanEntry] {
+        &self.entries[..self.count]
+    }
+}
+
+/// Human-readable buffer names (for audits, `host-sim memory`).
+pub fn buffer_name(id: u8) -> (&'static str, Option<Scale>) {
+    const GLOBAL: [&str; 33] = [
+        "input", "stem", "features.ping", "features.pong", "trunk4.L", "trunk8.L", "trunk16.L", "feat16.R", "feat8.R",
+        "feat4.R", "feat16.L", "feat8.L", "feat4.L", "context16", "context8", "context4", "volume16", "reg16.a",
+        "reg16.b", "reg16.logits", "conv.scratch", "mono.input", "mono.a", "mono.b", "mono.raw", "mono.disparity",
+        "mutual.input", "mutual.hidden", "mutual.delta", "dem.input", "dem.hidden", "dem.slant", "dem.slant.fixed",
+    ];
+    const PER_SCALE: [&str; GRU_COUNT as usize] = [
+        "disparity", "gru.hx", "gru.rhx", "gru.geometry", "gru.positions", "gru.conv", "gru.z", "gru.one_minus_z",
+        "gru.q", "gru.dw", "gru.head", "gru.delta", "ugrsm.pred", "ugrsm.input", "ugrsm.hidden", "uncertainty",
+        "ugrsm.offset", "ugrsm.center", "local_volume",
+    ];
+    if (id as usize) < GLOBAL.len() {
+        return (GLOBAL[id as usize], None);
+    }
+    if id >= GRU_BASE && id < GRU_BASE + 3 * GRU_COUNT {
+        let k = id - GRU_BASE;
+        return (PER_SCALE[(k % GRU_COUNT) as usize], Some(Scale::ALL[(k / GRU_COUNT) as usize]));
+    }
+    ("?", None)
+}

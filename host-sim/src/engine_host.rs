@@ -1,0 +1,86 @@
+//! Running the core engine from host-sim: the same code a device runs, fed from a float
+//! model converted in memory (fp16) or from a firmware blob.
+
+use std::collections::HashMap;
+
+use half::f16;
+use urs_core::engine::fp16::{Fp16Engine, Fp16Weights};
+use urs_core::engine::{arena_size, Observer, Precision as EnginePrecision, Probe};
+use urs_core::kernels::Disp;
+use urs_core::network::for_each_layer;
+
+use crate::error::HostError;
+use crate::image_io::Image;
+use crate::model::Model;
+use crate::reference::Tensor;
+
+/// f16 weights and f32 biases of every layer, converted from a float model.
+pub struct HostFp16Weights {
+    layers: HashMap<&'static str, (Vec<f16>, Vec<f32>)>,
+}
+
+impl HostFp16Weights {
+    pub fn from_model(m: &Model) -> HostFp16Weights {
+        let mut layers = HashMap::new();
+        for_each_layer(&m.config, |l| {
+            let w = m.weight(l.name).iter().map(|&v| f16::from_f32(v)).collect();
+            layers.insert(l.name, (w, m.bias(l.name).to_vec()));
+        });
+        HostFp16Weights { layers }
+    }
+}
+
+impl Fp16Weights for HostFp16Weights {
+    fn layer(&self, name: &str) -> Option<(&[f16], &[f32])> {
+        self.layers.get(name).map(|(w, b)| (w.as_slice(), b.as_slice()))
+    }
+}
+
+/// Collects the engine's named stage outputs as f32 tensors.
+#[derive(Default)]
+pub struct StageCollector {
+    pub stages: Vec<(String, Vec<f32>)>,
+}
+
+impl Observer for StageCollector {
+    fn tensor(&mut self, name: &str, data: Probe<'_>) {
+        let v = match data {
+            Probe::F16(d) => d.iter().map(|x| x.to_f32()).collect(),
+            Probe::F32(d) => d.to_vec(),
+        };
+        self.stages.push((name.to_string(), v));
+    }
+}
+
+/// Output of one engine frame at the padded size.
+pub struct EngineFrame {
+    pub disparity: Tensor,
+    pub uncertainty: Tensor,
+    pub stages: Vec<(String, Vec<f32>)>,
+    pub arena_bytes: usize,
+}
+
+fn to_hwc(img: &Image) -> Vec<u8> {
+    img.data.clone()
+}
+
+/// Runs the fp16 engine on padded images (multiples of 16, `c_in` channels).
+pub fn run_fp16(model: &Model, left: &Image, right: &Image) -> Result<EngineFrame, HostError> {
+    let weights = HostFp16Weights::from_model(model);
+    let (w, h) = (left.width, left.height);
+    let size = arena_size(&model.config, w, h, EnginePrecision::Fp16);
+    let mut arena = vec![0u8; size];
+    let mut engine = Fp16Engine::new(&weights, model.config, w, h, &mut arena).map_err(|e| HostError::Input(format!("engine: {e}")))?;
+    let mut disp = vec![Disp::ZERO; w * h];
+    let mut unc = vec![0u8; w * h];
+    let mut obs = StageCollector::default();
+    engine
+        .run_observed(&to_hwc(left), &to_hwc(right), &mut disp, &mut unc, &mut obs)
+        .map_err(|e| HostError::Input(format!("engine: {e}")))?;
+    Ok(EngineFrame {
+        disparity: Tensor { c: 1, h, w, data: disp.iter().map(|d| d.to_num::<f32>()).collect() },
+        uncertainty: Tensor { c: 1, h, w, data: unc.iter().map(|&u| u as f32 / 256.0).collect() },
+        stages: obs.stages,
+        arena_bytes: size,
+    })
+}
