@@ -10,6 +10,7 @@
 pub mod arena;
 pub mod fp16;
 pub mod plan;
+pub mod sites;
 
 use crate::config::{Config, FrameShape};
 use crate::kernels::KernelError;
