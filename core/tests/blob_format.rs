@@ -171,7 +171,7 @@ fn sample_blob() -> Vec<u8> {
 }
 
 fn parse_err(b: &[u8]) -> BlobError {
-    Blob::parse(b).err().expect("parse must fail")
+    Blob::parse(b).expect_err("parse must fail")
 }
 
 /// After `f` edits a valid blob (CRC re-sealed), parsing fails with exactly `want`.
@@ -251,7 +251,7 @@ fn lookup_finds_every_name_and_misses_cleanly() {
     for n in &names {
         assert_eq!(blob.u8(n).unwrap(), n.as_bytes());
     }
-    for miss in ["", "t", "t000x", "t001", "u", "t273"] {
+    for miss in ["", "t", "t000x", "t001", "u", "t274", "s"] {
         assert_eq!(blob.u8(miss).unwrap_err(), BlobError::Missing(TensorName::new(miss)));
     }
 }
@@ -360,7 +360,7 @@ fn section_rules() {
     refuse(|b| p32!(b, 24, 160), BlobError::Section("directory"));
     refuse(|b| p32!(b, 24, 168), BlobError::Section("directory"));
     refuse(|b| p32!(b, 28, u32::MAX), BlobError::Section("directory"));
-    refuse(|b| p32!(b, 24, u32::MAX & !15), BlobError::Section("directory"));
+    refuse(|b| p32!(b, 24, !15u32), BlobError::Section("directory"));
     // Data starting inside the directory, misaligned, or past the end.
     refuse(|b| p32!(b, 32, get32(b, 24) + 16), BlobError::Section("data"));
     refuse(|b| p32!(b, 32, get32(b, 32) + 1), BlobError::Section("data"));
@@ -516,13 +516,20 @@ fn tensor_offsets_and_lengths() {
     refuse(|b| p32!(b, dir_entry(b, 0) + 36, 0), BlobError::TensorBounds { index: 0 });
     // Past the end.
     refuse(|b| p32!(b, dir_entry(b, 4) + 36, get32(b, 8)), BlobError::TensorBounds { index: 4 });
-    refuse(|b| p32!(b, dir_entry(b, 4) + 36, u32::MAX & !15), BlobError::TensorBounds { index: 4 });
+    refuse(|b| p32!(b, dir_entry(b, 4) + 36, !15u32), BlobError::TensorBounds { index: 4 });
     // Length running past the end, with and without u32 overflow of len · size.
     refuse(|b| p32!(b, dir_entry(b, 4) + 40, 5), BlobError::TensorBounds { index: 4 });
     refuse(|b| p32!(b, dir_entry(b, 4) + 40, u32::MAX), BlobError::TensorBounds { index: 4 });
     // Overlapping the previous tensor.
     refuse(|b| p32!(b, dir_entry(b, 1) + 36, off(0)(b)), BlobError::TensorOverlap { index: 1 });
-    refuse(|b| p32!(b, dir_entry(b, 0) + 40, 8), BlobError::TensorOverlap { index: 1 });
+    // a.bias (5 × i32 = 20 bytes) is followed by a.weight 32 bytes after it: 8 elements
+    // abut the next tensor (accepted), 9 overlap it.
+    refuse(|b| p32!(b, dir_entry(b, 0) + 40, 9), BlobError::TensorOverlap { index: 1 });
+    let mut b = sample_blob();
+    p32!(&mut b, dir_entry(&b, 0) + 40, 8);
+    reseal(&mut b);
+    let p = Placed::new(&b, 0);
+    assert_eq!(Blob::parse(p.bytes()).unwrap().i32("a.bias").unwrap().len(), 8);
 }
 
 // ---------------------------------------------------------------- alignment in memory

@@ -38,6 +38,7 @@ impl std::fmt::Display for BlobWriteError {
 
 impl std::error::Error for BlobWriteError {}
 
+#[derive(Debug, Clone)]
 struct Tensor {
     dtype: Dtype,
     len: u32,
@@ -45,6 +46,7 @@ struct Tensor {
 }
 
 /// Builder of one blob.
+#[derive(Debug, Clone)]
 pub struct BlobWriter {
     precision: BlobPrecision,
     config: Config,
@@ -54,7 +56,7 @@ pub struct BlobWriter {
 }
 
 const fn align_up(x: usize) -> usize {
-    (x + ALIGN - 1) / ALIGN * ALIGN
+    x.div_ceil(ALIGN) * ALIGN
 }
 
 impl BlobWriter {
@@ -184,7 +186,9 @@ mod tests {
         }
     }
 
-    fn sample() -> (Vec<u8>, Vec<i8>, Vec<u8>, Vec<f16>, Vec<i32>, Vec<f32>) {
+    type Sample = (Vec<u8>, Vec<i8>, Vec<u8>, Vec<f16>, Vec<i32>, Vec<f32>);
+
+    fn sample() -> Sample {
         let i8s: Vec<i8> = (-128..=127).collect();
         let u8s: Vec<u8> = (0..=255).rev().collect();
         let f16s: Vec<f16> = [0.0f32, -0.0, 1.5, -65504.0, 1e-7, f32::INFINITY].iter().map(|&x| f16::from_f32(x)).collect();

@@ -13,3 +13,4 @@ pub mod error;
 pub mod float_buffers;
 pub mod pipeline;
 pub mod engine_host;
+pub mod blob_writer;

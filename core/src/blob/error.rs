@@ -110,11 +110,7 @@ impl core::fmt::Debug for TensorName {
 #[cfg(feature = "defmt")]
 impl defmt::Format for TensorName {
     fn format(&self, f: defmt::Formatter) {
-        if self.truncated {
-            defmt::write!(f, "{=str}…", self.as_str())
-        } else {
-            defmt::write!(f, "{=str}", self.as_str())
-        }
+        defmt::write!(f, "{=str}{=str}", self.as_str(), if self.truncated { "…" } else { "" })
     }
 }
 

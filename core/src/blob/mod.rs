@@ -94,7 +94,7 @@
 //! Tensors are aligned *relative to the blob*; to hand out `&[f16]`, `&[i32]` or `&[f32]`
 //! without copying, the blob's first byte must be aligned in memory too. The accessors check
 //! the actual address and return [`BlobError::Misaligned`] otherwise (they never copy).
-//! Embed a blob with [`include_blob!`] or place it in an [`Aligned16`].
+//! Embed a blob with [`include_blob!`](crate::include_blob) or place it in an [`Aligned16`].
 
 mod config_codec;
 mod crc;
@@ -293,15 +293,15 @@ impl<'a> Blob<'a> {
             return Err(BlobError::ConfigLen(config_len));
         }
         let config_end = config_off + config_len as u64;
-        if config_off % align != 0 || config_off < HEADER_LEN as u64 || config_end > total64 {
+        if !config_off.is_multiple_of(align) || config_off < HEADER_LEN as u64 || config_end > total64 {
             return Err(BlobError::Section("config"));
         }
         // u32 · 48 + u32 cannot overflow u64.
         let dir_end = dir_off + dir_count * ENTRY_LEN as u64;
-        if dir_off % align != 0 || dir_off < config_end || dir_end > total64 {
+        if !dir_off.is_multiple_of(align) || dir_off < config_end || dir_end > total64 {
             return Err(BlobError::Section("directory"));
         }
-        if data_off % align != 0 || data_off < dir_end || data_off > total64 {
+        if !data_off.is_multiple_of(align) || data_off < dir_end || data_off > total64 {
             return Err(BlobError::Section("data"));
         }
 
@@ -348,7 +348,7 @@ impl<'a> Blob<'a> {
             if !e.reserved_ok {
                 return Err(BlobError::EntryReserved { index });
             }
-            if e.offset as usize % ALIGN != 0 {
+            if !(e.offset as usize).is_multiple_of(ALIGN) {
                 return Err(BlobError::TensorAlign { index, offset: e.offset });
             }
             let start = e.offset as u64;
@@ -439,7 +439,7 @@ impl<'a> Blob<'a> {
     /// Reinterprets validated tensor bytes as `[T]`, refusing (never copying) a misaligned address.
     fn cast<T: bytemuck::Pod>(&self, name: &str, b: &'a [u8]) -> Result<&'a [T], BlobError> {
         let required = core::mem::align_of::<T>();
-        if (b.as_ptr() as usize) % required != 0 {
+        if !(b.as_ptr() as usize).is_multiple_of(required) {
             return Err(BlobError::Misaligned { required });
         }
         bytemuck::try_cast_slice(b).map_err(|_| BlobError::Missing(TensorName::new(name)))

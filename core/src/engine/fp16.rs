@@ -6,6 +6,7 @@ use half::f16;
 
 use super::arena::Arena;
 use super::plan::*;
+use super::sites::{conv_sites, gru_prefix, SiteName};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Stage};
 use crate::config::{Config, FrameShape, Scale};
 use crate::kernels::fp16 as k;
@@ -43,6 +44,37 @@ fn ch(buf: &mut [f16], px: usize, from: usize, n: usize) -> Result<&mut [f16], E
 
 fn ch_ref(buf: &[f16], px: usize, from: usize, n: usize) -> Result<&[f16], EngineError> {
     buf.get(from * px..(from + n) * px).ok_or(EngineError::Align)
+}
+
+/// Reports a tensor to an observer that asked for every site (calibration).
+fn report(obs: &mut dyn Observer, site: &str, data: &[f16]) {
+    if obs.wants_tensors() {
+        obs.tensor(site, Probe::F16(data));
+    }
+}
+
+/// Reports values computed on the fly (never stored in f16), in chunks, for calibration.
+fn report_with(obs: &mut dyn Observer, site: &str, n: usize, f: impl Fn(usize) -> f32) {
+    if !obs.wants_tensors() {
+        return;
+    }
+    let mut buf = [0f32; 256];
+    let mut i = 0;
+    while i < n {
+        let m = (n - i).min(buf.len());
+        for (j, b) in buf[..m].iter_mut().enumerate() {
+            *b = f(i + j);
+        }
+        obs.tensor(site, Probe::F32(&buf[..m]));
+        i += m;
+    }
+}
+
+fn site(prefix: &str, suffix: &str) -> SiteName {
+    let mut n = SiteName::new();
+    let _ = n.push_str(prefix);
+    let _ = n.push_str(suffix);
+    n
 }
 
 fn sigmoid(v: f32) -> f32 {
@@ -110,11 +142,11 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
             }
         }
         obs.stage_begin(Stage::Features);
-        ops.features(arena, right, false)?;
-        ops.features(arena, left, true)?;
+        ops.features(arena, right, false, obs)?;
+        ops.features(arena, left, true, obs)?;
         obs.stage_end(Stage::Features);
         obs.stage_begin(Stage::Context);
-        ops.context(arena, )?;
+        ops.context(arena, obs)?;
         obs.stage_end(Stage::Context);
         obs.stage_begin(Stage::Volume16);
         ops.volume16(arena, obs)?;
@@ -157,7 +189,7 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
     }
 
     /// One conv of the table on an input of `h × w` (the input's own size).
-    fn conv(&self, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<(), EngineError> {
+    fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<(), EngineError> {
         let (l, wt, b) = self.spec(layer)?;
         let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: l.c_out, kernel: l.kernel, stride: l.stride, groups: l.groups };
         let n_in = shape.input_len();
@@ -165,25 +197,30 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         let inp = input.get(..n_in).ok_or(EngineError::Align)?;
         let out = output.get_mut(..n_out).ok_or(EngineError::Align)?;
         k::conv2d(&shape, inp, wt, b, l.act, out)?;
+        if obs.wants_tensors() {
+            if let Some((_, site)) = conv_sites(&self.cfg, l.name) {
+                obs.tensor(&site, Probe::F16(out));
+            }
+        }
         Ok(())
     }
 
     /// A 3×3 block: full conv, or depthwise into `tmp` then pointwise.
     #[allow(clippy::too_many_arguments)]
-    fn block(&self, base: &str, separable: bool, h: usize, w: usize, input: &[f16], tmp: &mut [f16], output: &mut [f16]) -> Result<(), EngineError> {
+    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[f16], tmp: &mut [f16], output: &mut [f16]) -> Result<(), EngineError> {
         if separable {
             let dw = name(base, ".dw");
-            self.conv(&dw, h, w, input, tmp)?;
+            self.conv(obs, &dw, h, w, input, tmp)?;
             let (l, _, _) = self.spec(&dw)?;
             let t = tmp.get(..l.c_out * h * w).ok_or(EngineError::Align)?;
-            self.conv(&name(base, ".pw"), h, w, t, output)
+            self.conv(obs, &name(base, ".pw"), h, w, t, output)
         } else {
-            self.conv(base, h, w, input, output)
+            self.conv(obs, base, h, w, input, output)
         }
     }
 
     /// §1 for one image; the left image keeps its trunks for the context.
-    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool) -> Result<(), EngineError> {
+    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let c_in = self.cfg.c_in as usize;
         let (w1, h1) = self.shape.at(1);
         let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [FEAT_B, FEAT_B, FEAT_B, F4R, F8R, F16R] };
@@ -196,7 +233,7 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
                     inp[c * h1 * w1 + i] = f16::from_f32((image[i * c_in + c] as f32 - 128.0) / 128.0);
                 }
             }
-            self.conv("fnet.stem", h1, w1, inp, f16s(stem)?)?;
+            self.conv(obs, "fnet.stem", h1, w1, inp, f16s(stem)?)?;
         }
         // Scale by scale: down (dw stride 2 + pw), res (dw + pw) → trunk, head → features.
         let stages: [(&str, &str, &str, &str, &str, usize); 3] = [
@@ -212,38 +249,38 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
             // down.dw: src → A (src is the previous trunk, or the stem).
             if src_id == FEAT_B {
                 let [a, b] = arena.regions([FEAT_A, FEAT_B])?;
-                self.conv(down_dw, hi, wi, f16s(b)?, f16s(a)?)?;
+                self.conv(obs, down_dw, hi, wi, f16s(b)?, f16s(a)?)?;
             } else {
                 let [src, a] = arena.regions([src_id, FEAT_A])?;
-                self.conv(down_dw, hi, wi, f16s(src)?, f16s(a)?)?;
+                self.conv(obs, down_dw, hi, wi, f16s(src)?, f16s(a)?)?;
             }
             {
                 let [a, b] = arena.regions([FEAT_A, FEAT_B])?;
                 let (a, b) = (f16s(a)?, f16s(b)?);
-                self.conv(down_pw, ho, wo, a, b)?;
-                self.conv(res_dw, ho, wo, b, a)?;
+                self.conv(obs, down_pw, ho, wo, a, b)?;
+                self.conv(obs, res_dw, ho, wo, b, a)?;
                 if trunk_id == FEAT_B {
-                    self.conv(res_pw, ho, wo, a, b)?;
+                    self.conv(obs, res_pw, ho, wo, a, b)?;
                 }
             }
             if trunk_id != FEAT_B {
                 let [a, t] = arena.regions([FEAT_A, trunk_id])?;
-                self.conv(res_pw, ho, wo, f16s(a)?, f16s(t)?)?;
+                self.conv(obs, res_pw, ho, wo, f16s(a)?, f16s(t)?)?;
             }
             let [t, out] = arena.regions([trunk_id, ids[3 + i]])?;
-            self.conv(head, ho, wo, f16s(t)?, f16s(out)?)?;
+            self.conv(obs, head, ho, wo, f16s(t)?, f16s(out)?)?;
         }
         Ok(())
     }
 
     /// §2: context per scale; `h0 = tanh` applied in place to the first `h` channels.
-    fn context(&self, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+    fn context(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         for (s, trunk, ctx, base) in [(Scale::S16, TRUNK16L, CTX16, "cnet16"), (Scale::S8, TRUNK8L, CTX8, "cnet8"), (Scale::S4, TRUNK4L, CTX4, "cnet4")] {
             let st = *self.cfg.stage(s);
             let (w, h) = self.shape.at(s.factor());
             let [t, c, tmp] = arena.regions([trunk, ctx, FEAT_A])?;
             let c = f16s(c)?;
-            self.block(base, st.separable, h, w, f16s(t)?, f16s(tmp)?, c)?;
+            self.block(obs, base, st.separable, h, w, f16s(t)?, f16s(tmp)?, c)?;
             for v in ch(c, h * w, 0, st.hidden as usize)? {
                 *v = f16::from_f32(k::tanh_f32(v.to_f32()));
             }
@@ -258,7 +295,9 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         let d16 = self.cfg.d16();
         {
             let [l, r, v] = arena.regions([F16L, F16R, VOL16])?;
-            k::correlation_full(st.groups as usize, st.feat as usize, h, w, d16, f16s(l)?, f16s(r)?, f16s(v)?)?;
+            let v = f16s(v)?;
+            k::correlation_full(st.groups as usize, st.feat as usize, h, w, d16, f16s(l)?, f16s(r)?, v)?;
+            report(obs, "gru16.geo", v);
         }
         let conv3d = |this: &Self, layer: &str, input: &[f16], out: &mut [f16]| -> Result<(), EngineError> {
             let (l, wt, b) = this.spec(layer)?;
@@ -304,7 +343,8 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
             for (o, d) in ch(uin, px, feat, 1)?.iter_mut().zip(pred.iter()) {
                 *o = f16::from_f32(d / norm);
             }
-            self.conv(conv_n, h, w, uin, f16s(uhid)?)?;
+            report(obs, if s == Scale::S8 { "ugrsm8.in" } else { "ugrsm4.in" }, uin);
+            self.conv(obs, conv_n, h, w, uin, f16s(uhid)?)?;
         }
         {
             let [uhid, u, off, pred, center, disp] = arena.regions([
@@ -316,8 +356,8 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
                 gru_buf(s, G_DISP),
             ])?;
             let (uhid, u, off) = (f16s(uhid)?, f16s(u)?, f16s(off)?);
-            self.conv(unc_n, h, w, uhid, u)?;
-            self.conv(off_n, h, w, uhid, off)?;
+            self.conv(obs, unc_n, h, w, uhid, u)?;
+            self.conv(obs, off_n, h, w, uhid, off)?;
             let (pred, center, disp) = (f32s(pred)?, f32s(center)?, f32s(disp)?);
             for i in 0..px {
                 let uu = f16::from_f32(sigmoid(u[i].to_f32()));
@@ -331,7 +371,9 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
             obs.tensor(cn, Probe::F32(center));
         }
         let [fl, fr, center, lv] = arena.regions([fl_id, fr_id, gru_buf(s, G_CENTER), gru_buf(s, G_LV)])?;
-        k::correlation_local(st.groups as usize, feat, h, w, st.radius as usize, st.delta, f16s(fl)?, f16s(fr)?, f32s(center)?, f16s(lv)?)?;
+        let lv = f16s(lv)?;
+        k::correlation_local(st.groups as usize, feat, h, w, st.radius as usize, st.delta, f16s(fl)?, f16s(fr)?, f32s(center)?, lv)?;
+        report(obs, &site(gru_prefix(s), ".geo"), lv);
         Ok(())
     }
 
@@ -360,7 +402,9 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         // h = h0.
         {
             let [ctx, hx] = arena.regions([ctx_id, gru_buf(s, G_HX)])?;
-            ch(f16s(hx)?, px, 0, hd)?.copy_from_slice(ch_ref(f16s(ctx)?, px, 0, hd)?);
+            let hx = f16s(hx)?;
+            ch(hx, px, 0, hd)?.copy_from_slice(ch_ref(f16s(ctx)?, px, 0, hd)?);
+            report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
         }
         for it in 1..=st.iters as usize {
             // +0 geometry lookup around the current disparity, Dn as the last channel.
@@ -381,12 +425,14 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
                 for (o, d) in ch(geodn, px, geo, 1)?.iter_mut().zip(disp.iter()) {
                     *o = f16::from_f32(d / norm);
                 }
+                report(obs, &site(prefix, ".geo"), ch_ref(geodn, px, geo, 1)?);
+                report(obs, &site(prefix, ".hx"), ch_ref(geodn, px, geo, 1)?);
             }
             // +1 motion encoder into hx = [h | m | Dn].
             {
                 let [geodn, hx] = arena.regions([gru_buf(s, G_GEODN), gru_buf(s, G_HX)])?;
                 let (geodn, hx) = (f16s(geodn)?, f16s(hx)?);
-                self.conv(&name(prefix, ".enc"), h, w, geodn, ch(hx, px, hd, m)?)?;
+                self.conv(obs, &name(prefix, ".enc"), h, w, geodn, ch(hx, px, hd, m)?)?;
                 ch(hx, px, hd + m, 1)?.copy_from_slice(ch_ref(geodn, px, geo, 1)?);
             }
             // +2 z = σ(convz(hx) + cz).
@@ -394,8 +440,9 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
                 let [hx, t, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_Z), ctx_id, dw_id])?;
                 let (t, z, ctx) = (f16s(t)?, f16s(z)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
-                self.block(&name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, t)?;
+                self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, t)?;
                 let cz = ch_ref(ctx, px, hd, hd)?;
+                report_with(obs, &site(prefix, ".zpre"), hd * px, |i| t[i].to_f32() + cz[i].to_f32());
                 for i in 0..hd * px {
                     z[i] = f16::from_f32(sigmoid(t[i].to_f32() + cz[i].to_f32()));
                 }
@@ -405,12 +452,14 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
                 let [hx, t, rhx, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_RHX), ctx_id, dw_id])?;
                 let (hx, t, rhx, ctx) = (f16s(hx)?, f16s(t)?, f16s(rhx)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
-                self.block(&name(prefix, ".convr"), st.separable, h, w, hx, dwb, t)?;
+                self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, t)?;
                 let cr = ch_ref(ctx, px, 2 * hd, hd)?;
+                report_with(obs, &site(prefix, ".rpre"), hd * px, |i| t[i].to_f32() + cr[i].to_f32());
                 for i in 0..hd * px {
                     let r = sigmoid(t[i].to_f32() + cr[i].to_f32());
                     rhx[i] = f16::from_f32(r * hx[i].to_f32());
                 }
+                report(obs, &site(prefix, ".hx"), ch_ref(rhx, px, 0, hd)?);
                 ch(rhx, px, hd, m + 1)?.copy_from_slice(ch_ref(hx, px, hd, m + 1)?);
             }
             // +4 q = tanh(convq(rhx) + cq).
@@ -418,8 +467,9 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
                 let [rhx, t, q, ctx, dw] = arena.regions([gru_buf(s, G_RHX), gru_buf(s, G_T), gru_buf(s, G_Q), ctx_id, dw_id])?;
                 let (t, q, ctx) = (f16s(t)?, f16s(q)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
-                self.block(&name(prefix, ".convq"), st.separable, h, w, f16s(rhx)?, dwb, t)?;
+                self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(rhx)?, dwb, t)?;
                 let cq = ch_ref(ctx, px, 3 * hd, hd)?;
+                report_with(obs, &site(prefix, ".qpre"), hd * px, |i| t[i].to_f32() + cq[i].to_f32());
                 for i in 0..hd * px {
                     q[i] = f16::from_f32(k::tanh_f32(t[i].to_f32() + cq[i].to_f32()));
                 }
@@ -427,7 +477,11 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
             // +5 h = (1 − z) h + z q.
             {
                 let [z, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
-                k::gru_update(f16s(z)?, f16s(q)?, ch(f16s(hx)?, px, 0, hd)?)?;
+                let (z, q, hx) = (f16s(z)?, f16s(q)?, f16s(hx)?);
+                report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hx[i].to_f32());
+                report_with(obs, &site(prefix, ".upd_b"), hd * px, |i| z[i].to_f32() * q[i].to_f32());
+                k::gru_update(z, q, ch(hx, px, 0, hd)?)?;
+                report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
             }
             // +6 ΔD = head2(relu(head1(h))), D += ΔD.
             {
@@ -435,8 +489,8 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
                 let (head, dd, disp) = (f16s(head)?, f16s(dd)?, f32s(disp)?);
                 let dwb = f16s(dw)?;
                 let hx = f16s(hx)?;
-                self.block(&name(prefix, ".head1"), st.separable, h, w, ch_ref(hx, px, 0, hd)?, dwb, head)?;
-                self.conv(&name(prefix, ".head2"), h, w, head, dd)?;
+                self.block(obs, &name(prefix, ".head1"), st.separable, h, w, ch_ref(hx, px, 0, hd)?, dwb, head)?;
+                self.conv(obs, &name(prefix, ".head2"), h, w, head, dd)?;
                 for (d, dv) in disp.iter_mut().zip(dd.iter()) {
                     *d += dv.to_f32();
                 }
@@ -458,15 +512,16 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
             let mi = f16s(mi)?;
             ch(mi, px, 0, f4)?.copy_from_slice(ch_ref(f16s(fl4)?, px, 0, f4)?);
             k::upsample_bilinear(f8, h / 2, w / 2, 2, f16s(fl8)?, ch(mi, px, f4, f8)?)?;
+            report(obs, "mono.in", mi);
         }
         {
             let [mi, a, b, raw] = arena.regions([MONO_IN, MONO_A, MONO_B, MONO_RAW])?;
             let (a, b) = (f16s(a)?, f16s(b)?);
-            self.conv("mono.conv0", h, w, f16s(mi)?, a)?;
-            self.conv("mono.conv1", h, w, a, b)?;
-            self.conv("mono.conv2", h, w, b, a)?;
+            self.conv(obs, "mono.conv0", h, w, f16s(mi)?, a)?;
+            self.conv(obs, "mono.conv1", h, w, a, b)?;
+            self.conv(obs, "mono.conv2", h, w, b, a)?;
             let raw = f16s(raw)?;
-            self.conv("mono.out", h, w, a, raw)?;
+            self.conv(obs, "mono.out", h, w, a, raw)?;
             obs.tensor("mono.raw", Probe::F16(raw));
         }
         let [raw, d4, u4, dm, tmp] = arena.regions([MONO_RAW, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U), DISP_MONO, MUT_IN])?;
@@ -508,14 +563,15 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
                 for (o, d) in ch(inp, px, 2 * f4 + 1, 1)?.iter_mut().zip(dm.iter()) {
                     *o = f16::from_f32(d / norm);
                 }
+                report(obs, "mutual.in", ch_ref(inp, px, 0, 2 * f4 + 2)?);
             }
             {
                 let [inp, hid, out] = arena.regions([MUT_IN, MUT_HID, MUT_OUT])?;
                 let (inp, hid, out) = (f16s(inp)?, f16s(hid)?, f16s(out)?);
-                self.conv("mutual.stereo0", h, w, inp, hid)?;
-                self.conv("mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?)?;
-                self.conv("mutual.mono0", h, w, inp, hid)?;
-                self.conv("mutual.mono1", h, w, hid, ch(out, px, 1, 1)?)?;
+                self.conv(obs, "mutual.stereo0", h, w, inp, hid)?;
+                self.conv(obs, "mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?)?;
+                self.conv(obs, "mutual.mono0", h, w, inp, hid)?;
+                self.conv(obs, "mutual.mono1", h, w, hid, ch(out, px, 1, 1)?)?;
             }
             let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
             let (out, ds, dm) = (f16s(out)?, f32s(ds)?, f32s(dm)?);
@@ -546,8 +602,9 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
             for (o, d) in ch(inp, px, f4, 1)?.iter_mut().zip(ds.iter()) {
                 *o = f16::from_f32(d / norm);
             }
-            self.conv("dem.conv0", h, w, inp, hid)?;
-            self.conv("dem.slant", h, w, hid, slant)?;
+            report(obs, "dem.in", ch_ref(inp, px, 0, f4 + 1)?);
+            self.conv(obs, "dem.conv0", h, w, inp, hid)?;
+            self.conv(obs, "dem.slant", h, w, hid, slant)?;
             obs.tensor("dem.slant", Probe::F16(slant));
         }
         let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;

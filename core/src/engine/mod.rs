@@ -77,6 +77,11 @@ pub trait Observer {
     fn stage_begin(&mut self, _stage: Stage) {}
     fn stage_end(&mut self, _stage: Stage) {}
     fn tensor(&mut self, _name: &str, _data: Probe<'_>) {}
+    /// Whether `tensor` should also receive every quantisation site (calibration), not
+    /// only the stage outputs; off by default because it costs time.
+    fn wants_tensors(&self) -> bool {
+        false
+    }
 }
 
 pub struct NoObserver;
