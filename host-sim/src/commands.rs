@@ -344,3 +344,30 @@ pub fn init_model(out: &Path, seed: Option<u64>) -> Result<(), HostError> {
     println!("wrote {} ({}, {})", out.display(), m.name, m.origin);
     Ok(())
 }
+
+pub struct QuantizeArgs {
+    pub model: Option<PathBuf>,
+    /// `procedural`, `procedural:N` or a directory of `*/left.png` + `*/right.png`.
+    pub calib: Option<String>,
+    pub precision: String,
+    pub out: PathBuf,
+}
+
+/// `host-sim quantize`: writes an fp16 or int8 firmware blob (see `crate::quantize`).
+pub fn quantize(a: &QuantizeArgs) -> Result<(), HostError> {
+    use crate::quantize::{quantize_model_report, summary, CalibSource, QuantPrecision};
+    let precision = QuantPrecision::parse(&a.precision)?;
+    let calib = match &a.calib {
+        Some(_) if precision == QuantPrecision::Fp16 => {
+            eprintln!("note: --calib is ignored for fp16 blobs");
+            CalibSource::default()
+        }
+        Some(c) => CalibSource::parse(c)?,
+        None => CalibSource::default(),
+    };
+    let (model, label) = load_model(a.model.as_deref())?;
+    let out = quantize_model_report(&model, precision, &calib)?;
+    std::fs::write(&a.out, &out.blob).map_err(|e| HostError::Io(IoError::from_io(&a.out, e)))?;
+    println!("{}", summary(&out, &label, &a.out));
+    Ok(())
+}

@@ -84,3 +84,58 @@ pub fn run_fp16(model: &Model, left: &Image, right: &Image) -> Result<EngineFram
         arena_bytes: size,
     })
 }
+
+/// A copy of a blob in 16-byte aligned memory (the blob's typed views need it).
+pub struct AlignedBlob {
+    words: Vec<u128>,
+    len: usize,
+}
+
+impl AlignedBlob {
+    pub fn new(bytes: &[u8]) -> AlignedBlob {
+        let mut words = vec![0u128; bytes.len().div_ceil(16)];
+        let dst: &mut [u8] = bytemuck::cast_slice_mut(&mut words);
+        dst[..bytes.len()].copy_from_slice(bytes);
+        AlignedBlob { words, len: bytes.len() }
+    }
+    pub fn bytes(&self) -> &[u8] {
+        let all: &[u8] = bytemuck::cast_slice(&self.words);
+        &all[..self.len]
+    }
+}
+
+fn engine_err(e: urs_core::engine::EngineError) -> HostError {
+    HostError::Input(format!("engine: {e}"))
+}
+
+/// Runs a firmware blob (int8 or fp16) on padded images.
+pub fn run_blob(blob_bytes: &[u8], left: &Image, right: &Image) -> Result<EngineFrame, HostError> {
+    let aligned = AlignedBlob::new(blob_bytes);
+    let blob = urs_core::blob::Blob::parse(aligned.bytes()).map_err(|e| HostError::Input(format!("model blob: {e}")))?;
+    let (w, h) = (left.width, left.height);
+    let cfg = blob.config();
+    let mut disp = vec![Disp::ZERO; w * h];
+    let mut unc = vec![0u8; w * h];
+    let mut obs = StageCollector::default();
+    let size;
+    match blob.precision() {
+        urs_core::blob::BlobPrecision::Int8 => {
+            size = arena_size(&cfg, w, h, EnginePrecision::Int8);
+            let mut arena = vec![0u8; size];
+            let mut e = urs_core::engine::int8::Int8Engine::new(blob, w, h, &mut arena).map_err(engine_err)?;
+            e.run_observed(&left.data, &right.data, &mut disp, &mut unc, &mut obs).map_err(engine_err)?;
+        }
+        urs_core::blob::BlobPrecision::Fp16 => {
+            size = arena_size(&cfg, w, h, EnginePrecision::Fp16);
+            let mut arena = vec![0u8; size];
+            let mut e = Fp16Engine::new(&blob, cfg, w, h, &mut arena).map_err(engine_err)?;
+            e.run_observed(&left.data, &right.data, &mut disp, &mut unc, &mut obs).map_err(engine_err)?;
+        }
+    }
+    Ok(EngineFrame {
+        disparity: Tensor { c: 1, h, w, data: disp.iter().map(|d| d.to_num::<f32>()).collect() },
+        uncertainty: Tensor { c: 1, h, w, data: unc.iter().map(|&u| u as f32 / 256.0).collect() },
+        stages: obs.stages,
+        arena_bytes: size,
+    })
+}

@@ -14,3 +14,4 @@ pub mod float_buffers;
 pub mod pipeline;
 pub mod engine_host;
 pub mod blob_writer;
+pub mod quantize;

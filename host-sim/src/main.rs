@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use host_sim::commands::{self, DemoArgs, EvalArgs, InfoArgs, RunArgs};
+use host_sim::commands::{self, DemoArgs, EvalArgs, InfoArgs, QuantizeArgs, RunArgs};
 
 #[derive(Parser)]
 #[command(name = "host-sim", version, about = "URS-Stereo host simulator: float reference, evaluation, model audits")]
@@ -98,6 +98,22 @@ enum Cmd {
         #[arg(long)]
         seed: Option<u64>,
     },
+    /// Convert a float model into a firmware blob (fp16, or int8 calibrated post-training).
+    Quantize {
+        /// safetensors model (default: the embedded model).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Calibration frames for int8: a directory of `*/left.png` + `*/right.png`, or
+        /// `procedural[:N]` (N rendered pairs, seeds 100.., default 8).
+        #[arg(long)]
+        calib: Option<String>,
+        /// `int8` or `fp16`.
+        #[arg(long, default_value = "int8")]
+        precision: String,
+        /// Blob to write (`.urs`).
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -127,6 +143,7 @@ fn main() -> ExitCode {
             commands::demo(&DemoArgs { model, precision, out, seed, width, height })
         }
         Cmd::InitModel { out, seed } => commands::init_model(&out, seed),
+        Cmd::Quantize { model, calib, precision, out } => commands::quantize(&QuantizeArgs { model, calib, precision, out }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,9 +3,11 @@
 use super::plan::{Plan, ALIGN};
 use super::EngineError;
 
-/// The arena, aligned to [`ALIGN`], with the plan that carves it.
+/// The arena, aligned to [`ALIGN`], with the plan that carves it. The conv scratch (live
+/// at every step, placed last by the plan) is split off so it can be lent beside any regions.
 pub struct Arena<'a> {
     bytes: &'a mut [u8],
+    scratch: &'a mut [u8],
     plan: Plan,
 }
 
@@ -18,19 +20,37 @@ impl<'a> Arena<'a> {
             return Err(EngineError::ArenaTooSmall { needed, provided: raw.len() });
         }
         let (_, rest) = raw.split_at_mut(skip);
-        Ok(Arena { bytes: rest, plan })
+        let (bytes, scratch) = match plan.entry(super::plan::SCRATCH) {
+            Some(e) => {
+                let (b, s) = rest.split_at_mut(e.offset);
+                (b, &mut s[..e.bytes])
+            }
+            None => (rest, &mut [][..]),
+        };
+        Ok(Arena { bytes, scratch, plan })
     }
 
     pub fn plan(&self) -> &Plan {
         &self.plan
     }
 
+    /// Like [`Arena::regions`], plus the conv scratch.
+    pub fn regions_s<const N: usize>(&mut self, ids: [u8; N]) -> Result<([&mut [u8]; N], &mut [i8]), EngineError> {
+        let Arena { bytes, scratch, plan } = self;
+        let regions = Self::split(bytes, plan, ids)?;
+        Ok((regions, bytemuck::cast_slice_mut(&mut **scratch)))
+    }
+
     /// Disjoint mutable regions for the given buffer ids, in the order asked.
     /// Two requested buffers that share bytes (a schedule/plan mismatch) are an error.
     pub fn regions<const N: usize>(&mut self, ids: [u8; N]) -> Result<[&mut [u8]; N], EngineError> {
+        Self::split(&mut *self.bytes, &self.plan, ids)
+    }
+
+    fn split<'b, const N: usize>(bytes: &'b mut [u8], plan: &Plan, ids: [u8; N]) -> Result<[&'b mut [u8]; N], EngineError> {
         let mut ranges = [(0usize, 0usize, 0usize); N]; // (offset, len, request index)
         for (i, id) in ids.iter().enumerate() {
-            let e = self.plan.entry(*id).ok_or(EngineError::MissingBuffer(*id))?;
+            let e = plan.entry(*id).ok_or(EngineError::MissingBuffer(*id))?;
             ranges[i] = (e.offset, e.bytes, i);
         }
         ranges.sort_unstable_by_key(|r| r.0);
@@ -40,7 +60,7 @@ impl<'a> Arena<'a> {
             }
         }
         let mut out: [Option<&mut [u8]>; N] = [const { None }; N];
-        let mut rest: &mut [u8] = &mut *self.bytes;
+        let mut rest: &mut [u8] = bytes;
         let mut consumed = 0;
         for (off, len, idx) in ranges {
             let tail = core::mem::take(&mut rest);

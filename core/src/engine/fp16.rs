@@ -309,9 +309,13 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         {
             let [v, a, b, lg] = arena.regions([VOL16, REG_A, REG_B, LOGITS])?;
             let (a, b) = (f16s(a)?, f16s(b)?);
+            let lg = f16s(lg)?;
             conv3d(self, "reg16.conv0", f16s(v)?, a)?;
+            report(obs, "reg16.conv0", a);
             conv3d(self, "reg16.conv1", a, b)?;
-            conv3d(self, "reg16.cls", b, f16s(lg)?)?;
+            report(obs, "reg16.conv1", b);
+            conv3d(self, "reg16.cls", b, lg)?;
+            report(obs, "reg16.cls", lg);
         }
         let [lg, d] = arena.regions([LOGITS, gru_buf(Scale::S16, G_DISP)])?;
         let d = f32s(d)?;
@@ -649,4 +653,13 @@ fn bilinear_up_at(src: &[f16], w: usize, h: usize, f: usize, x: usize, y: usize)
     let top = (1.0 - lx) * g(y0, x0) + lx * g(y0, x1);
     let bot = (1.0 - lx) * g(y1, x0) + lx * g(y1, x1);
     (1.0 - ly) * top + ly * bot
+}
+
+/// A firmware blob of precision fp16 serves its `L.w` (f16) and `L.b` (f32) tensors.
+impl Fp16Weights for crate::blob::Blob<'_> {
+    fn layer(&self, name: &str) -> Option<(&[f16], &[f32])> {
+        let w = self.f16(&self::name(name, ".w")).ok()?;
+        let b = self.f32(&self::name(name, ".b")).ok()?;
+        Some((w, b))
+    }
 }

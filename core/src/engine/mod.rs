@@ -9,6 +9,7 @@
 
 pub mod arena;
 pub mod fp16;
+pub mod int8;
 pub mod plan;
 pub mod sites;
 

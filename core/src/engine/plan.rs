@@ -214,8 +214,8 @@ const fn im2col_scratch(cfg: &Config, precision: Precision) -> usize {
     fan = max(fan, 9 * (2 * cfg.stages[2].feat as usize + 2));
     fan = max(fan, 9 * max(max(cfg.unc as usize, cfg.head as usize), max(cfg.mutual as usize, cfg.dem as usize)));
     fan = max(fan, 9 * max(cfg.mono[0] as usize, cfg.mono[1] as usize));
-    // i16 patch for 4 output pixels (the im2col kernel's block).
-    fan * 4 * 2
+    // One patch per output pixel of the im2col kernel's block (`kernels::int8::IM2COL_COLS`).
+    fan * crate::kernels::int8::IM2COL_COLS
 }
 
 /// The full plan for a padded frame of `width × height` (multiples of 16).
@@ -332,12 +332,22 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize) -> Plan {
     let mut placed = [false; MAX_BUFFERS];
     let mut order = [0usize; MAX_BUFFERS];
     let mut n = 0;
-    while n < count {
+    let mut scratch_idx = MAX_BUFFERS;
+    let mut q = 0;
+    while q < count {
+        if entries[q].id == SCRATCH {
+            scratch_idx = q;
+        }
+        q += 1;
+    }
+    let placeable = if scratch_idx < MAX_BUFFERS { count - 1 } else { count };
+    while n < placeable {
         // Pick the largest unplaced buffer (ties: lowest index, so the plan is deterministic).
+        // The conv scratch, live at every step, is placed after all others (below).
         let mut best = MAX_BUFFERS;
         let mut j = 0;
         while j < count {
-            if !placed[j] && (best == MAX_BUFFERS || entries[j].bytes > entries[best].bytes) {
+            if !placed[j] && entries[j].id != SCRATCH && (best == MAX_BUFFERS || entries[j].bytes > entries[best].bytes) {
                 best = j;
             }
             j += 1;
@@ -369,8 +379,15 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize) -> Plan {
     let mut arena = 0;
     let mut k = 0;
     while k < count {
-        arena = max(arena, entries[k].offset + entries[k].bytes);
+        if k != scratch_idx {
+            arena = max(arena, entries[k].offset + entries[k].bytes);
+        }
         k += 1;
+    }
+    // The scratch ends the arena, so the engine can hand it out beside any set of regions.
+    if scratch_idx < MAX_BUFFERS {
+        entries[scratch_idx].offset = arena;
+        arena += entries[scratch_idx].bytes;
     }
     Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count) }
 }

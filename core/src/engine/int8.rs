@@ -1,0 +1,682 @@
+//! The int8 executor: int8 activations with per-tensor affine parameters (one per site of
+//! [`super::sites`]), per-channel int8 weights, int32 accumulators, TFLite-Micro double
+//! rounding; disparities, sampling positions and slants in `Disp` (I16F16). Integer-only at
+//! run time, so the same blob and input give the same bytes on every target.
+//!
+//! Conv requantisation multipliers come precomputed in the blob (offline, on the host).
+//! The few element-wise multipliers (adds, muls, requantising copies, disparity → int8) are
+//! derived from the blob's site scales when an op starts, with IEEE-754 f64 arithmetic,
+//! which is exactly reproducible on every target.
+
+use fixed::types::I32F32;
+
+use super::arena::Arena;
+use super::plan::*;
+use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
+use super::{check_config, check_frame, EngineError, NoObserver, Observer, Stage};
+use crate::blob::{Blob, BlobPrecision};
+use crate::config::{Config, FrameShape, Scale, MAX_CHANNELS};
+use crate::kernels::int8 as k;
+use crate::kernels::{Conv2dShape, Conv3dShape, Disp, KernelError};
+use crate::network::{find_layer, for_each_layer, LayerSpec};
+use crate::quant::{check_accumulator_headroom, multiply_by_quantized_multiplier as mbqm, quantize_multiplier, sat_i8, QParams, QuantMultiplier};
+
+type Name = heapless::String<48>;
+
+fn name(base: &str, suffix: &str) -> Name {
+    let mut n = Name::new();
+    let _ = n.push_str(base);
+    let _ = n.push_str(suffix);
+    n
+}
+
+fn site(prefix: &str, suffix: &str) -> SiteName {
+    let mut n = SiteName::new();
+    let _ = n.push_str(prefix);
+    let _ = n.push_str(suffix);
+    n
+}
+
+fn i8s(r: &mut [u8]) -> &mut [i8] {
+    bytemuck::cast_slice_mut(r)
+}
+
+fn disps(r: &mut [u8]) -> Result<&mut [Disp], EngineError> {
+    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Align)
+}
+
+fn ch(buf: &mut [i8], px: usize, from: usize, n: usize) -> Result<&mut [i8], EngineError> {
+    buf.get_mut(from * px..(from + n) * px).ok_or(EngineError::Align)
+}
+
+fn ch_ref(buf: &[i8], px: usize, from: usize, n: usize) -> Result<&[i8], EngineError> {
+    buf.get(from * px..(from + n) * px).ok_or(EngineError::Align)
+}
+
+const SIGMOID: QParams = QParams { scale: SIGMOID_SCALE, zero_point: SIGMOID_ZP };
+const TANH: QParams = QParams { scale: TANH_SCALE, zero_point: TANH_ZP };
+
+fn qerr<E>(_: E) -> EngineError {
+    EngineError::Kernel(KernelError::Param("quantisation parameters"))
+}
+
+/// `out = requant(in)` from one site's parameters to another's.
+#[derive(Clone, Copy)]
+struct Requant {
+    zp_in: i32,
+    zp_out: i32,
+    m: QuantMultiplier,
+}
+
+impl Requant {
+    fn new(from: QParams, to: QParams) -> Result<Requant, EngineError> {
+        Ok(Requant { zp_in: from.zero_point, zp_out: to.zero_point, m: quantize_multiplier(from.scale as f64 / to.scale as f64).map_err(qerr)? })
+    }
+    #[inline]
+    fn apply(&self, q: i8) -> i8 {
+        sat_i8(mbqm(q as i32 - self.zp_in, self.m).saturating_add(self.zp_out))
+    }
+    fn copy(&self, src: &[i8], dst: &mut [i8]) {
+        for (d, &s) in dst.iter_mut().zip(src) {
+            *d = self.apply(s);
+        }
+    }
+}
+
+/// Disparity (I16F16) → int8 at a site, `q = round(D / norm / scale) + zp`.
+#[derive(Clone, Copy)]
+struct DispQuant {
+    zp: i32,
+    m: QuantMultiplier,
+}
+
+impl DispQuant {
+    fn new(norm: f32, to: QParams) -> Result<DispQuant, EngineError> {
+        let real = 1.0 / (65536.0 * norm as f64 * to.scale as f64);
+        Ok(DispQuant { zp: to.zero_point, m: quantize_multiplier(real).map_err(qerr)? })
+    }
+    fn fill(&self, d: &[Disp], dst: &mut [i8]) {
+        for (o, v) in dst.iter_mut().zip(d) {
+            *o = sat_i8(mbqm(v.to_bits(), self.m).saturating_add(self.zp));
+        }
+    }
+}
+
+/// int8 → I16F16 disparity increment, `bits = (q − zp)·scale·2^16`.
+fn disp_dequant(p: QParams) -> Result<QuantMultiplier, EngineError> {
+    quantize_multiplier(p.scale as f64 * 65536.0).map_err(qerr)
+}
+
+struct Ops<'m> {
+    blob: Blob<'m>,
+    cfg: Config,
+    shape: FrameShape,
+    exp: k::ExpLut,
+    omax: [Disp; 3],
+    delta: [Disp; 3],
+}
+
+pub struct Int8Engine<'m, 'a> {
+    ops: Ops<'m>,
+    arena: Arena<'a>,
+}
+
+fn model_err(layer: &'static str) -> EngineError {
+    EngineError::ModelTensor { layer }
+}
+
+impl<'m, 'a> Int8Engine<'m, 'a> {
+    /// Validates the blob's precision and config, every layer's tensors and their
+    /// accumulator headroom, every site and LUT, the frame size and the arena.
+    pub fn new(blob: Blob<'m>, width: usize, height: usize, arena: &'a mut [u8]) -> Result<Self, EngineError> {
+        if blob.precision() != BlobPrecision::Int8 {
+            return Err(EngineError::WrongPrecision);
+        }
+        let cfg = blob.config();
+        check_config(&cfg)?;
+        let shape = check_frame(width, height)?;
+        let mut bad: Option<&'static str> = None;
+        for_each_layer(&cfg, |l| {
+            if bad.is_some() {
+                return;
+            }
+            let ok = (|| -> Option<()> {
+                let w = blob.i8(&name(l.name, ".w")).ok()?;
+                let b = blob.i32(&name(l.name, ".b")).ok()?;
+                let m = blob.i32(&name(l.name, ".m")).ok()?;
+                let s = blob.i32(&name(l.name, ".s")).ok()?;
+                let z = blob.i32(&name(l.name, ".z")).ok()?;
+                let sizes = w.len() == l.weight_len() && b.len() == l.c_out && m.len() == l.c_out && s.len() == l.c_out && z.len() == 2;
+                let zps = z.iter().all(|v| (-128..=127).contains(v));
+                let mults = m.iter().zip(s).all(|(&m, &s)| QuantMultiplier { multiplier: m, shift: s }.is_valid());
+                (sizes && zps && mults && check_accumulator_headroom(w, b, z[0]).is_ok()).then_some(())
+            })();
+            if ok.is_none() {
+                bad = Some(l.name);
+            }
+        });
+        if let Some(layer) = bad {
+            return Err(model_err(layer));
+        }
+        let mut bad_site = false;
+        super::sites::for_each_site(&cfg, |n, _| {
+            if site_params(&blob, n).is_err() {
+                bad_site = true;
+            }
+        });
+        super::sites::for_each_lut(|n, _, _| {
+            if blob.i8(&name("lut.", n)).map(|l| l.len() != 256).unwrap_or(true) {
+                bad_site = true;
+            }
+        });
+        if bad_site {
+            return Err(model_err("quantisation site or LUT"));
+        }
+        let e = blob.i32("exp.reg16").map_err(|_| model_err("exp.reg16"))?;
+        if e.len() != 256 || e[0] != 65536 || e.iter().any(|&v| !(0..=65536).contains(&v)) {
+            return Err(model_err("exp.reg16"));
+        }
+        let mut exp = k::ExpLut { q16: [0; 256] };
+        for (d, &s) in exp.q16.iter_mut().zip(e) {
+            *d = s as u32;
+        }
+        let omax = cfg.stages.map(|s| Disp::saturating_from_num(s.offset_max));
+        let delta = cfg.stages.map(|s| Disp::saturating_from_num(s.delta));
+        let plan = plan(&cfg, width, height, Precision::Int8);
+        let arena = Arena::new(arena, plan)?;
+        Ok(Int8Engine { ops: Ops { blob, cfg, shape, exp, omax, delta }, arena })
+    }
+
+    pub fn plan(&self) -> &Plan {
+        self.arena.plan()
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.ops.cfg
+    }
+
+    /// Runs one frame: HWC u8 images with `c_in` channels at the engine's size in,
+    /// full-resolution disparity (I16F16 px) and uncertainty (`U·256`, saturated) out.
+    pub fn run(&mut self, left: &[u8], right: &[u8], disparity: &mut [Disp], uncertainty: &mut [u8]) -> Result<(), EngineError> {
+        self.run_observed(left, right, disparity, uncertainty, &mut NoObserver)
+    }
+
+    pub fn run_observed(&mut self, left: &[u8], right: &[u8], disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let (ops, arena) = (&self.ops, &mut self.arena);
+        let npx = ops.shape.pixels_at(1);
+        let img_len = npx * ops.cfg.c_in as usize;
+        for (what, len) in [("left image", left.len()), ("right image", right.len())] {
+            if len != img_len {
+                return Err(EngineError::Io { what, expected: img_len, actual: len });
+            }
+        }
+        for (what, len) in [("disparity output", disparity.len()), ("uncertainty output", uncertainty.len())] {
+            if len != npx {
+                return Err(EngineError::Io { what, expected: npx, actual: len });
+            }
+        }
+        obs.stage_begin(Stage::Features);
+        ops.features(arena, right, false)?;
+        ops.features(arena, left, true)?;
+        obs.stage_end(Stage::Features);
+        obs.stage_begin(Stage::Context);
+        ops.context(arena)?;
+        obs.stage_end(Stage::Context);
+        obs.stage_begin(Stage::Volume16);
+        ops.volume16(arena)?;
+        obs.stage_end(Stage::Volume16);
+        for s in Scale::ALL {
+            if s != Scale::S16 {
+                let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
+                obs.stage_begin(st);
+                ops.ugrsm(arena, s)?;
+                obs.stage_end(st);
+            }
+            let st = match s {
+                Scale::S16 => Stage::Gru16,
+                Scale::S8 => Stage::Gru8,
+                Scale::S4 => Stage::Gru4,
+            };
+            obs.stage_begin(st);
+            ops.gru(arena, s)?;
+            obs.stage_end(st);
+        }
+        obs.stage_begin(Stage::Mono);
+        ops.mono(arena)?;
+        obs.stage_end(Stage::Mono);
+        obs.stage_begin(Stage::Mutual);
+        ops.mutual(arena)?;
+        obs.stage_end(Stage::Mutual);
+        obs.stage_begin(Stage::Dem);
+        ops.dem(arena, disparity, uncertainty)?;
+        obs.stage_end(Stage::Dem);
+        Ok(())
+    }
+}
+
+fn site_params(blob: &Blob<'_>, site: &str) -> Result<QParams, EngineError> {
+    let v = blob.f32(&name("q.", site)).map_err(|_| model_err("q.<site>"))?;
+    if v.len() != 2 || !(v[0].is_finite() && v[0] > 0.0) || !(-128.0..=127.0).contains(&v[1]) || v[1] != (v[1] as i32) as f32 {
+        return Err(model_err("q.<site>"));
+    }
+    Ok(QParams { scale: v[0], zero_point: v[1] as i32 })
+}
+
+impl<'m> Ops<'m> {
+    fn q(&self, site: &str) -> Result<QParams, EngineError> {
+        site_params(&self.blob, site)
+    }
+
+    fn lut(&self, n: &str) -> Result<&'m [i8; 256], EngineError> {
+        let l = self.blob.i8(&name("lut.", n)).map_err(|_| model_err("lut"))?;
+        l.try_into().map_err(|_| model_err("lut"))
+    }
+
+    fn layer(&self, layer: &str) -> Result<(LayerSpec, k::ConvQuant<'m>, &'m [i8], [QuantMultiplier; MAX_CHANNELS as usize]), EngineError> {
+        let l = find_layer(&self.cfg, layer).ok_or(model_err("?"))?;
+        let get = |suffix: &str| self.blob.i32(&name(l.name, suffix)).map_err(|_| model_err(l.name));
+        let w = self.blob.i8(&name(l.name, ".w")).map_err(|_| model_err(l.name))?;
+        let (b, m, s, z) = (get(".b")?, get(".m")?, get(".s")?, get(".z")?);
+        let mut mults = [QuantMultiplier::default(); MAX_CHANNELS as usize];
+        for (o, (&mm, &ss)) in mults.iter_mut().zip(m.iter().zip(s)) {
+            *o = QuantMultiplier { multiplier: mm, shift: ss };
+        }
+        let zp_in = *z.first().ok_or(model_err(l.name))?;
+        let zp_out = *z.get(1).ok_or(model_err(l.name))?;
+        let (act_min, act_max) = k::activation_range(l.act, zp_out);
+        // `multipliers` is filled in by the caller from `mults` (it borrows the array).
+        Ok((l, k::ConvQuant { input_zp: zp_in, output_zp: zp_out, bias: b, multipliers: &[], act_min, act_max }, w, mults))
+    }
+
+    fn conv(&self, layer: &str, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
+        let (l, mut q, wt, mults) = self.layer(layer)?;
+        q.multipliers = &mults[..l.c_out];
+        let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: l.c_out, kernel: l.kernel, stride: l.stride, groups: l.groups };
+        let inp = input.get(..shape.input_len()).ok_or(EngineError::Align)?;
+        let out = output.get_mut(..shape.output_len()).ok_or(EngineError::Align)?;
+        k::conv2d(&shape, &q, inp, wt, scratch, out)?;
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn block(&self, base: &str, separable: bool, h: usize, w: usize, input: &[i8], tmp: &mut [i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
+        if separable {
+            let dw = name(base, ".dw");
+            self.conv(&dw, h, w, input, tmp, scratch)?;
+            let l = find_layer(&self.cfg, &dw).ok_or(model_err("?"))?;
+            let t = tmp.get(..l.c_out * h * w).ok_or(EngineError::Align)?;
+            self.conv(&name(base, ".pw"), h, w, t, output, scratch)
+        } else {
+            self.conv(base, h, w, input, output, scratch)
+        }
+    }
+
+    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool) -> Result<(), EngineError> {
+        let c_in = self.cfg.c_in as usize;
+        let (w1, h1) = self.shape.at(1);
+        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [FEAT_B, FEAT_B, FEAT_B, F4R, F8R, F16R] };
+        {
+            let ([inp, stem], scr) = arena.regions_s([INPUT, STEM])?;
+            let inp = i8s(inp);
+            // x = (p − 128)/128 at scale 1/128, zero point 0: exactly p − 128.
+            for c in 0..c_in {
+                for i in 0..h1 * w1 {
+                    inp[c * h1 * w1 + i] = (image[i * c_in + c] as i32 - 128) as i8;
+                }
+            }
+            self.conv("fnet.stem", h1, w1, inp, i8s(stem), scr)?;
+        }
+        let stages: [(&str, &str, &str, &str, &str, usize); 3] = [
+            ("fnet.down4.dw", "fnet.down4.pw", "fnet.res4.dw", "fnet.res4.pw", "fnet.head4", 4),
+            ("fnet.down8.dw", "fnet.down8.pw", "fnet.res8.dw", "fnet.res8.pw", "fnet.head8", 8),
+            ("fnet.down16.dw", "fnet.down16.pw", "fnet.res16.dw", "fnet.res16.pw", "fnet.head16", 16),
+        ];
+        for (i, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
+            let (wi, hi) = self.shape.at(f / 2);
+            let (wo, ho) = self.shape.at(f);
+            let src_id = if i == 0 { STEM } else { ids[i - 1] };
+            let trunk_id = ids[i];
+            if src_id == FEAT_B {
+                let ([a, b], scr) = arena.regions_s([FEAT_A, FEAT_B])?;
+                self.conv(down_dw, hi, wi, i8s(b), i8s(a), scr)?;
+            } else {
+                let ([src, a], scr) = arena.regions_s([src_id, FEAT_A])?;
+                self.conv(down_dw, hi, wi, i8s(src), i8s(a), scr)?;
+            }
+            {
+                let ([a, b], scr) = arena.regions_s([FEAT_A, FEAT_B])?;
+                let (a, b) = (i8s(a), i8s(b));
+                self.conv(down_pw, ho, wo, a, b, scr)?;
+                self.conv(res_dw, ho, wo, b, a, scr)?;
+                if trunk_id == FEAT_B {
+                    self.conv(res_pw, ho, wo, a, b, scr)?;
+                }
+            }
+            if trunk_id != FEAT_B {
+                let ([a, t], scr) = arena.regions_s([FEAT_A, trunk_id])?;
+                self.conv(res_pw, ho, wo, i8s(a), i8s(t), scr)?;
+            }
+            let ([t, out], scr) = arena.regions_s([trunk_id, ids[3 + i]])?;
+            self.conv(head, ho, wo, i8s(t), i8s(out), scr)?;
+        }
+        Ok(())
+    }
+
+    /// Context per scale; `h0 = tanh` by LUT in place (those channels then carry TANH params).
+    fn context(&self, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+        for (s, trunk, ctx, base) in [(Scale::S16, TRUNK16L, CTX16, "cnet16"), (Scale::S8, TRUNK8L, CTX8, "cnet8"), (Scale::S4, TRUNK4L, CTX4, "cnet4")] {
+            let st = *self.cfg.stage(s);
+            let (w, h) = self.shape.at(s.factor());
+            let ([t, c, tmp], scr) = arena.regions_s([trunk, ctx, FEAT_A])?;
+            let c = i8s(c);
+            self.block(base, st.separable, h, w, i8s(t), i8s(tmp), c, scr)?;
+            k::apply_lut_in_place(self.lut(&name("h0.", base))?, ch(c, h * w, 0, st.hidden as usize)?);
+        }
+        Ok(())
+    }
+
+    fn volume16(&self, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+        let st = *self.cfg.stage(Scale::S16);
+        let (w, h) = self.shape.at(16);
+        let d16 = self.cfg.d16();
+        let f16q = self.q("fnet.head16")?;
+        let cq = k::CorrQuant::new(f16q, f16q, self.q("gru16.geo")?, (st.feat / st.groups) as usize).map_err(qerr)?;
+        {
+            let [l, r, v] = arena.regions([F16L, F16R, VOL16])?;
+            k::correlation_full(&cq, st.groups as usize, st.feat as usize, h, w, d16, i8s(l), i8s(r), i8s(v))?;
+        }
+        let conv3d = |layer: &str, input: &[i8], out: &mut [i8]| -> Result<(), EngineError> {
+            let (l, mut q, wt, mults) = self.layer(layer)?;
+            q.multipliers = &mults[..l.c_out];
+            let shape = Conv3dShape { c_in: l.c_in, d: d16, h, w, c_out: l.c_out, kernel: l.kernel };
+            let n = shape.output_len();
+            k::conv3d_direct(&shape, &q, input.get(..shape.input_len()).ok_or(EngineError::Align)?, wt, out.get_mut(..n).ok_or(EngineError::Align)?)?;
+            Ok(())
+        };
+        {
+            let [v, a, b, lg] = arena.regions([VOL16, REG_A, REG_B, LOGITS])?;
+            let (a, b) = (i8s(a), i8s(b));
+            conv3d("reg16.conv0", i8s(v), a)?;
+            conv3d("reg16.conv1", a, b)?;
+            conv3d("reg16.cls", b, i8s(lg))?;
+        }
+        let [lg, d] = arena.regions([LOGITS, gru_buf(Scale::S16, G_DISP)])?;
+        k::softmax_regression(&self.exp, d16, h, w, i8s(lg), disps(d)?)?;
+        Ok(())
+    }
+
+    fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale) -> Result<(), EngineError> {
+        let st = *self.cfg.stage(s);
+        let f = s.factor();
+        let (w, h) = self.shape.at(f);
+        let px = w * h;
+        let coarser = if s == Scale::S8 { Scale::S16 } else { Scale::S8 };
+        let norm = self.cfg.disp_norm(s);
+        let (fl_id, fr_id, head) = if s == Scale::S8 { (F8L, F8R, "fnet.head8") } else { (F4L, F4R, "fnet.head4") };
+        let u_name = if s == Scale::S8 { "ugrsm8" } else { "ugrsm4" };
+        let feat = st.feat as usize;
+        let fq = self.q(head)?;
+        let in_q = self.q(&site(u_name, ".in"))?;
+        {
+            let [prev, pred] = arena.regions([gru_buf(coarser, G_DISP), gru_buf(s, G_PRED)])?;
+            k::upsample_bilinear_disp(h / 2, w / 2, 2, 2, disps(prev)?, disps(pred)?)?;
+        }
+        {
+            let ([fl, pred, uin, uhid], scr) = arena.regions_s([fl_id, gru_buf(s, G_PRED), gru_buf(s, G_UIN), gru_buf(s, G_UHID)])?;
+            let uin = i8s(uin);
+            Requant::new(fq, in_q)?.copy(ch_ref(i8s(fl), px, 0, feat)?, ch(uin, px, 0, feat)?);
+            DispQuant::new(norm, in_q)?.fill(disps(pred)?, ch(uin, px, feat, 1)?);
+            self.conv(&name(u_name, ".conv"), h, w, uin, i8s(uhid), scr)?;
+        }
+        {
+            let ([uhid, u, off, pred, center, disp], scr) = arena.regions_s([
+                gru_buf(s, G_UHID),
+                gru_buf(s, G_U),
+                gru_buf(s, G_OFF),
+                gru_buf(s, G_PRED),
+                gru_buf(s, G_CENTER),
+                gru_buf(s, G_DISP),
+            ])?;
+            let (uhid, u, off) = (i8s(uhid), i8s(u), i8s(off));
+            self.conv(&name(u_name, ".unc"), h, w, uhid, u, scr)?;
+            self.conv(&name(u_name, ".off"), h, w, uhid, off, scr)?;
+            k::apply_lut_in_place(self.lut(&name(u_name, ".unc"))?, u);
+            k::apply_lut_in_place(self.lut(&name(u_name, ".off"))?, off);
+            let (pred, center, disp) = (disps(pred)?, disps(center)?, disps(disp)?);
+            let omax = self.omax[s.index()].to_bits() as i64;
+            for i in 0..px {
+                // U = (u + 128)/256, tanh = t/128: U·O_max·tanh in I16F16 = (u+128)·t·O_max_bits / 2^15.
+                let v = (u[i] as i64 - SIGMOID_ZP as i64) * (off[i] as i64 - TANH_ZP as i64) * omax;
+                let o = crate::quant::round_shr_i64(v, 15);
+                center[i] = Disp::from_bits(crate::quant::sat_i32(pred[i].to_bits() as i64 + o));
+                disp[i] = center[i];
+            }
+        }
+        let cq = k::CorrQuant::new(fq, fq, self.q(&site(gru_prefix(s), ".geo"))?, feat / st.groups as usize).map_err(qerr)?;
+        let [fl, fr, center, lv] = arena.regions([fl_id, fr_id, gru_buf(s, G_CENTER), gru_buf(s, G_LV)])?;
+        let window = k::LocalWindow { radius: st.radius as usize, delta: self.delta[s.index()] };
+        k::correlation_local(&cq, st.groups as usize, feat, h, w, window, i8s(fl), i8s(fr), disps(center)?, i8s(lv))?;
+        Ok(())
+    }
+
+    fn gru(&self, arena: &mut Arena<'_>, s: Scale) -> Result<(), EngineError> {
+        let st = *self.cfg.stage(s);
+        let f = s.factor();
+        let (w, h) = self.shape.at(f);
+        let px = w * h;
+        let (hd, m) = (st.hidden as usize, st.motion as usize);
+        let geo = self.cfg.geo_channels(s);
+        let norm = self.cfg.disp_norm(s);
+        let p = gru_prefix(s);
+        let (ctx_id, cnet) = match s {
+            Scale::S16 => (CTX16, "cnet16"),
+            Scale::S8 => (CTX8, "cnet8"),
+            Scale::S4 => (CTX4, "cnet4"),
+        };
+        let vol_id = if s == Scale::S16 { VOL16 } else { gru_buf(s, G_LV) };
+        let vol_k = if s == Scale::S16 { self.cfg.d16() } else { self.cfg.candidates(s) };
+        let dw_id = gru_buf(s, G_DWTMP);
+        let (hx_q, geo_q, ctx_q) = (self.q(&site(p, ".hx"))?, self.q(&site(p, ".geo"))?, self.q(cnet)?);
+        let dn_hx = DispQuant::new(norm, hx_q)?;
+        let dn_geo = DispQuant::new(norm, geo_q)?;
+        // Element-wise parameters of the gates and the update.
+        let (zpre_q, rpre_q, qpre_q) = (self.q(&site(p, ".zpre"))?, self.q(&site(p, ".rpre"))?, self.q(&site(p, ".qpre"))?);
+        let add_z = k::AddParams::new(self.q(&site(p, ".convz"))?, ctx_q, zpre_q, -128, 127).map_err(qerr)?;
+        let add_r = k::AddParams::new(self.q(&site(p, ".convr"))?, ctx_q, rpre_q, -128, 127).map_err(qerr)?;
+        let add_q = k::AddParams::new(self.q(&site(p, ".convq"))?, ctx_q, qpre_q, -128, 127).map_err(qerr)?;
+        let mul_rh = k::MulParams::new(SIGMOID, hx_q, hx_q, -128, 127).map_err(qerr)?;
+        let (a_q, b_q) = (self.q(&site(p, ".upd_a"))?, self.q(&site(p, ".upd_b"))?);
+        let mul_a = k::MulParams::new(SIGMOID, hx_q, a_q, -128, 127).map_err(qerr)?;
+        let mul_b = k::MulParams::new(SIGMOID, TANH, b_q, -128, 127).map_err(qerr)?;
+        let add_h = k::AddParams::new(a_q, b_q, hx_q, -128, 127).map_err(qerr)?;
+        let (lut_z, lut_zinv, lut_r, lut_q) = (self.lut(&site(p, ".z"))?, self.lut(&site(p, ".zinv"))?, self.lut(&site(p, ".r"))?, self.lut(&site(p, ".q"))?);
+        let head2 = self.q(&site(p, ".head2"))?;
+        let dd_m = disp_dequant(head2)?;
+        {
+            let [ctx, hx] = arena.regions([ctx_id, gru_buf(s, G_HX)])?;
+            Requant::new(TANH, hx_q)?.copy(ch_ref(i8s(ctx), px, 0, hd)?, ch(i8s(hx), px, 0, hd)?);
+        }
+        for _ in 0..st.iters {
+            if s != Scale::S16 {
+                let [disp, pos, center] = arena.regions([gru_buf(s, G_DISP), gru_buf(s, G_POS), gru_buf(s, G_CENTER)])?;
+                let (disp, pos, center) = (disps(disp)?, disps(pos)?, disps(center)?);
+                let delta = self.delta[s.index()];
+                let r = Disp::from_num(st.radius);
+                for i in 0..px {
+                    pos[i] = disp[i].saturating_sub(center[i]).checked_div(delta).unwrap_or(Disp::ZERO).saturating_add(r);
+                }
+            }
+            {
+                let [vol, pos, geodn, disp] = arena.regions([vol_id, gru_buf(s, G_POS), gru_buf(s, G_GEODN), gru_buf(s, G_DISP)])?;
+                let (disp, pos, geodn) = (disps(disp)?, disps(pos)?, i8s(geodn));
+                if s == Scale::S16 {
+                    pos.copy_from_slice(disp);
+                }
+                k::volume_lookup(geo_q.zero_point, st.groups as usize, vol_k, h, w, st.lookup_radius as usize, i8s(vol), pos, ch(geodn, px, 0, geo)?)?;
+                dn_geo.fill(disp, ch(geodn, px, geo, 1)?);
+            }
+            {
+                let ([geodn, hx, disp], scr) = arena.regions_s([gru_buf(s, G_GEODN), gru_buf(s, G_HX), gru_buf(s, G_DISP)])?;
+                let hx = i8s(hx);
+                self.conv(&name(p, ".enc"), h, w, i8s(geodn), ch(hx, px, hd, m)?, scr)?;
+                dn_hx.fill(disps(disp)?, ch(hx, px, hd + m, 1)?);
+            }
+            // z and 1 − z from one pre-activation.
+            {
+                let ([hx, t, z, zinv, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
+                let (t, z, zinv, ctx) = (i8s(t), i8s(z), i8s(zinv), i8s(ctx));
+                self.block(&name(p, ".convz"), st.separable, h, w, i8s(hx), i8s(dw), t, scr)?;
+                k::add(&add_z, t, ch_ref(ctx, px, hd, hd)?, z)?;
+                k::apply_lut(lut_zinv, z, zinv)?;
+                k::apply_lut_in_place(lut_z, z);
+            }
+            {
+                let ([hx, t, rhx, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_RHX), ctx_id, dw_id])?;
+                let (hx, t, rhx, ctx) = (i8s(hx), i8s(t), i8s(rhx), i8s(ctx));
+                self.block(&name(p, ".convr"), st.separable, h, w, hx, i8s(dw), t, scr)?;
+                let cr = ch_ref(ctx, px, 2 * hd, hd)?;
+                for i in 0..hd * px {
+                    let r = lut_r[(add_r.apply(t[i], cr[i]) as i32 + 128) as usize];
+                    rhx[i] = mul_rh.apply(r, hx[i]);
+                }
+                ch(rhx, px, hd, m + 1)?.copy_from_slice(ch_ref(hx, px, hd, m + 1)?);
+            }
+            {
+                let ([rhx, t, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_RHX), gru_buf(s, G_T), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                let (t, q, ctx) = (i8s(t), i8s(q), i8s(ctx));
+                self.block(&name(p, ".convq"), st.separable, h, w, i8s(rhx), i8s(dw), t, scr)?;
+                k::add(&add_q, t, ch_ref(ctx, px, 3 * hd, hd)?, q)?;
+                k::apply_lut_in_place(lut_q, q);
+            }
+            {
+                let [z, zinv, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
+                let (z, zinv, q, hx) = (i8s(z), i8s(zinv), i8s(q), i8s(hx));
+                for i in 0..hd * px {
+                    let a = mul_a.apply(zinv[i], hx[i]);
+                    let b = mul_b.apply(z[i], q[i]);
+                    hx[i] = add_h.apply(a, b);
+                }
+            }
+            {
+                let ([hx, head, dd, disp, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_HEAD), gru_buf(s, G_DD), gru_buf(s, G_DISP), dw_id])?;
+                let (head, dd, disp) = (i8s(head), i8s(dd), disps(disp)?);
+                self.block(&name(p, ".head1"), st.separable, h, w, ch_ref(i8s(hx), px, 0, hd)?, i8s(dw), head, scr)?;
+                self.conv(&name(p, ".head2"), h, w, head, dd, scr)?;
+                for (d, &q) in disp.iter_mut().zip(dd.iter()) {
+                    *d = d.saturating_add(Disp::from_bits(mbqm(q as i32 - head2.zero_point, dd_m)));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn mono(&self, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let px = w * h;
+        let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
+        let mono_q = self.q("mono.in")?;
+        let f8q = self.q("fnet.head8")?;
+        {
+            let [fl4, fl8, mi] = arena.regions([F4L, F8L, MONO_IN])?;
+            let mi = i8s(mi);
+            Requant::new(self.q("fnet.head4")?, mono_q)?.copy(ch_ref(i8s(fl4), px, 0, f4)?, ch(mi, px, 0, f4)?);
+            let up = ch(mi, px, f4, f8)?;
+            k::upsample_bilinear(f8q.zero_point, f8, h / 2, w / 2, 2, i8s(fl8), up)?;
+            let rq = Requant::new(f8q, mono_q)?;
+            for v in up.iter_mut() {
+                *v = rq.apply(*v);
+            }
+        }
+        {
+            let ([mi, a, b, raw], scr) = arena.regions_s([MONO_IN, MONO_A, MONO_B, MONO_RAW])?;
+            let (a, b) = (i8s(a), i8s(b));
+            self.conv("mono.conv0", h, w, i8s(mi), a, scr)?;
+            self.conv("mono.conv1", h, w, a, b, scr)?;
+            self.conv("mono.conv2", h, w, b, a, scr)?;
+            self.conv("mono.out", h, w, a, i8s(raw), scr)?;
+        }
+        let mq = self.q("mono.out")?;
+        // U < thr ⇔ (u + 128)/256 < thr ⇔ u < ceil(256·thr) − 128.
+        let thr = 256.0 * self.cfg.conf_threshold as f64;
+        let thr_i = (thr as i64 + if thr > (thr as i64) as f64 { 1 } else { 0 }) - 128;
+        let u_threshold = thr_i.clamp(-128, 127) as i8;
+        let fit = k::FitParams { min_pixels: 16, min_var: I32F32::saturating_from_num(1e-6 / (mq.scale as f64 * mq.scale as f64)) };
+        let [raw, d4, u4, dm] = arena.regions([MONO_RAW, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U), DISP_MONO])?;
+        let raw = i8s(raw);
+        let ss = k::fit_scale_shift(raw, mq.zero_point, disps(d4)?, i8s(u4), u_threshold, &fit)?;
+        k::apply_scale_shift(raw, mq.zero_point, ss, disps(dm)?)?;
+        Ok(())
+    }
+
+    fn mutual(&self, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let px = w * h;
+        let f4 = self.cfg.stages[2].feat as usize;
+        let norm = self.cfg.disp_norm(Scale::S4);
+        let fq = self.q("fnet.head4")?;
+        let in_q = self.q("mutual.in")?;
+        let sub = k::AddParams::new_sub(fq, fq, in_q, -128, 127).map_err(qerr)?;
+        let dn = DispQuant::new(norm, in_q)?;
+        let (sq, mq) = (self.q("mutual.stereo1")?, self.q("mutual.mono1")?);
+        let (sm, mm) = (disp_dequant(sq)?, disp_dequant(mq)?);
+        for _ in 0..self.cfg.mutual_iters {
+            {
+                let [fl, fr, ds, dm, inp] = arena.regions([F4L, F4R, gru_buf(Scale::S4, G_DISP), DISP_MONO, MUT_IN])?;
+                let (fl, fr, ds, dm, inp) = (i8s(fl), i8s(fr), disps(ds)?, disps(dm)?, i8s(inp));
+                k::warp_horizontal(fq.zero_point, f4, h, w, fr, ds, ch(inp, px, 0, f4)?)?;
+                k::warp_horizontal(fq.zero_point, f4, h, w, fr, dm, ch(inp, px, f4, f4)?)?;
+                for part in 0..2 {
+                    for (o, &l) in ch(inp, px, part * f4, f4)?.iter_mut().zip(fl.iter()) {
+                        *o = sub.apply(l, *o);
+                    }
+                }
+                dn.fill(ds, ch(inp, px, 2 * f4, 1)?);
+                dn.fill(dm, ch(inp, px, 2 * f4 + 1, 1)?);
+            }
+            {
+                let ([inp, hid, out], scr) = arena.regions_s([MUT_IN, MUT_HID, MUT_OUT])?;
+                let (inp, hid, out) = (i8s(inp), i8s(hid), i8s(out));
+                self.conv("mutual.stereo0", h, w, inp, hid, scr)?;
+                self.conv("mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?, scr)?;
+                self.conv("mutual.mono0", h, w, inp, hid, scr)?;
+                self.conv("mutual.mono1", h, w, hid, ch(out, px, 1, 1)?, scr)?;
+            }
+            let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
+            let (out, ds, dm) = (i8s(out), disps(ds)?, disps(dm)?);
+            for i in 0..px {
+                ds[i] = ds[i].saturating_add(Disp::from_bits(mbqm(out[i] as i32 - sq.zero_point, sm)));
+                dm[i] = dm[i].saturating_add(Disp::from_bits(mbqm(out[px + i] as i32 - mq.zero_point, mm)));
+            }
+        }
+        Ok(())
+    }
+
+    fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let px = w * h;
+        let f4 = self.cfg.stages[2].feat as usize;
+        let norm = self.cfg.disp_norm(Scale::S4);
+        let in_q = self.q("dem.in")?;
+        {
+            let ([fl, ds, inp, hid, slant], scr) = arena.regions_s([F4L, gru_buf(Scale::S4, G_DISP), DEM_IN, DEM_HID, SLANT])?;
+            let (inp, hid, slant) = (i8s(inp), i8s(hid), i8s(slant));
+            Requant::new(self.q("fnet.head4")?, in_q)?.copy(ch_ref(i8s(fl), px, 0, f4)?, ch(inp, px, 0, f4)?);
+            DispQuant::new(norm, in_q)?.fill(disps(ds)?, ch(inp, px, f4, 1)?);
+            self.conv("dem.conv0", h, w, inp, hid, scr)?;
+            self.conv("dem.slant", h, w, hid, slant, scr)?;
+        }
+        let sq = self.q("dem.slant")?;
+        let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
+        let sd = disps(sd)?;
+        k::dequantize_to_disp(sq.zero_point, disp_dequant(sq)?, i8s(slant), sd)?;
+        let (sx, sy) = sd.split_at(px);
+        k::dem_expand(h, w, disps(ds)?, sx, sy, disparity)?;
+        // U_full = up4(U4) at the sigmoid parameters; u8 output = q + 128 = U·256.
+        let out: &mut [i8] = bytemuck::cast_slice_mut(uncertainty);
+        k::upsample_bilinear(SIGMOID_ZP, 1, h, w, 4, i8s(u4), out)?;
+        for v in uncertainty.iter_mut() {
+            *v = v.wrapping_add(128);
+        }
+        Ok(())
+    }
+}
