@@ -47,6 +47,8 @@ impl Observer for StageCollector {
         let v = match data {
             Probe::F16(d) => d.iter().map(|x| x.to_f32()).collect(),
             Probe::F32(d) => d.to_vec(),
+            Probe::I8(d, q) => d.iter().map(|&v| q.dequantize(v)).collect(),
+            Probe::Disp(d) => d.iter().map(|v| v.to_num::<f32>()).collect(),
         };
         self.stages.push((name.to_string(), v));
     }

@@ -15,3 +15,4 @@ pub mod pipeline;
 pub mod engine_host;
 pub mod blob_writer;
 pub mod quantize;
+pub mod audit;

@@ -37,7 +37,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use half::f16;
-use urs_core::blob::{Blob, BlobPrecision, Dtype};
+use urs_core::blob::{Blob, BlobPrecision};
 use urs_core::engine::fp16::Fp16Engine;
 use urs_core::engine::sites::{
     conv_sites, for_each_lut, for_each_site, LutFn, SiteKind, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP,
@@ -269,6 +269,8 @@ impl Observer for RangeObserver {
         match data {
             Probe::F16(d) => self.record(name, d.iter().map(|v| v.to_f32())),
             Probe::F32(d) => self.record(name, d.iter().copied()),
+            // Only the fp16 engine is calibrated; int8 probes carry nothing new.
+            Probe::I8(..) | Probe::Disp(..) => {}
         }
     }
     fn wants_tensors(&self) -> bool {
@@ -308,6 +310,9 @@ fn calibrate_observed(model: &Model, frames: &[CalibFrame]) -> Result<RangeObser
 
 /// Affine parameters of a calibrated range: widened to contain 0 and to [`MIN_RANGE`].
 pub fn qparams_for_range(min: f32, max: f32) -> Result<QParams, QuantError> {
+    if !min.is_finite() || !max.is_finite() {
+        return Err(QuantError::NotFinite);
+    }
     let mut lo = min.min(0.0);
     let mut hi = max.max(0.0);
     if hi - lo < MIN_RANGE {
@@ -393,7 +398,7 @@ pub struct QuantLayer {
 /// output channel first) for the given input / output parameters.
 pub fn quantize_layer(name: &str, w: &[f32], b: &[f32], input: QParams, output: QParams) -> Result<QuantLayer, HostError> {
     let c_out = b.len();
-    if c_out == 0 || w.is_empty() || w.len() % c_out != 0 {
+    if c_out == 0 || w.is_empty() || !w.len().is_multiple_of(c_out) {
         return Err(HostError::Input(format!("layer {name}: {} weights do not split into {c_out} output channels", w.len())));
     }
     let fan_in = w.len() / c_out;
@@ -608,15 +613,6 @@ pub fn int8_blob_from_frames(model: &Model, frames: &[CalibFrame], source: Strin
         tensors,
         weight_bytes,
     })
-}
-
-/// Element size of a blob dtype.
-pub fn dtype_size(d: Dtype) -> usize {
-    match d {
-        Dtype::I8 | Dtype::U8 => 1,
-        Dtype::F16 => 2,
-        Dtype::I32 | Dtype::F32 => 4,
-    }
 }
 
 /// The summary the CLI prints (several lines, no trailing newline).

@@ -199,8 +199,9 @@ fn range_estimator_edge_cases() {
     let q = qparams_for_range(1.0, 3.0).unwrap();
     assert_eq!(q.zero_point, -128);
     assert!((q.scale - 3.0 / 255.0).abs() < 1e-7);
+    // round(−128 + 127.5) = round(−0.5) = −1 (ties away from zero).
     let q = qparams_for_range(-1.0, 1.0).unwrap();
-    assert_eq!(q.zero_point, 0);
+    assert_eq!(q.zero_point, -1);
     assert!(qparams_for_range(f32::NAN, 1.0).is_err());
 }
 
@@ -208,13 +209,23 @@ fn range_estimator_edge_cases() {
 fn layer_quantisation_refuses_overflow() {
     let input = QParams::new(1.0 / 128.0, 0);
     let output = QParams::new(0.1, 0);
-    // Σ|w_q| = 127·20000 times 128 exceeds i32: the headroom check must refuse it.
-    let w = vec![1.0f32; 20_000];
-    let e = quantize_layer("big", &w, &[0.0], input, output).unwrap_err().to_string();
+    // Σ|w_q|·128 = 127·140000·128 exceeds i32: the headroom check must refuse it.
+    let w = vec![1.0f32; 140_000];
+    let e = match quantize_layer("big", &w, &[0.0], input, output) {
+        Ok(_) => panic!("headroom overflow accepted"),
+        Err(e) => e.to_string(),
+    };
     assert!(e.contains("big") && e.contains("accumulator"), "{e}");
     // A bias of 1e12 in units of s_in·s_w overflows i32.
     let e = quantize_layer("bias", &[1e-3, -1e-3], &[1e6], input, output).unwrap_err().to_string();
     assert!(e.contains("bias") && e.contains("overflows i32"), "{e}");
+    // Worked example: s_w = 1/127, ties away from zero.
+    let q = quantize_layer("ex", &[0.5, -0.25, 1.0, 0.1], &[0.3], input, QParams::new(0.05, 3)).unwrap();
+    assert_eq!(q.weights, [64, -32, 127, 13]);
+    assert_eq!(q.bias, [4877]);
+    let m = QuantMultiplier { multiplier: q.multiplier[0], shift: q.shift[0] }.to_f64();
+    let want = (1.0f32 / 128.0) as f64 * (1.0f32 / 127.0) as f64 / 0.05f32 as f64;
+    assert!((m - want).abs() / want < 1e-6, "{m} vs {want}");
     // All-zero channel: scale 1, zero weights.
     let q = quantize_layer("zero", &[0.0; 4], &[0.0], input, output).unwrap();
     assert_eq!(q.weights, [0; 4]);

@@ -24,6 +24,13 @@ fn int8_engine_runs_and_tracks_the_float_reference() {
     let epe = a.disparity.data.iter().zip(&reference.disparity.data).map(|(x, y)| (x - y).abs()).sum::<f32>() / n;
     let rng = reference.disparity.data.iter().fold(0.0f32, |m, v| m.max(v.abs()));
     eprintln!("int8 vs f32: EPE {epe:.4} px (reference disparities up to {rng:.2} px)");
+    for (name, ours) in &a.stages {
+        if let Some(want) = reference.stage(name) {
+            let n = ours.len() as f32;
+            let mean = ours.iter().zip(&want.data).map(|(x, y)| (x - y).abs()).sum::<f32>() / n;
+            eprintln!("{name}: mean abs diff {mean:.4}");
+        }
+    }
     let b = run_blob(&blob, &l, &r).unwrap();
     assert_eq!(a.disparity.data, b.disparity.data, "int8 output must be bit-identical across runs");
     assert!(epe.is_finite());

@@ -13,7 +13,7 @@ use fixed::types::I32F32;
 use super::arena::Arena;
 use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
-use super::{check_config, check_frame, EngineError, NoObserver, Observer, Stage};
+use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Stage};
 use crate::blob::{Blob, BlobPrecision};
 use crate::config::{Config, FrameShape, Scale, MAX_CHANNELS};
 use crate::kernels::int8 as k;
@@ -223,13 +223,13 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
         ops.context(arena)?;
         obs.stage_end(Stage::Context);
         obs.stage_begin(Stage::Volume16);
-        ops.volume16(arena)?;
+        ops.volume16(obs, arena)?;
         obs.stage_end(Stage::Volume16);
         for s in Scale::ALL {
             if s != Scale::S16 {
                 let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
                 obs.stage_begin(st);
-                ops.ugrsm(arena, s)?;
+                ops.ugrsm(obs, arena, s)?;
                 obs.stage_end(st);
             }
             let st = match s {
@@ -238,17 +238,17 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
                 Scale::S4 => Stage::Gru4,
             };
             obs.stage_begin(st);
-            ops.gru(arena, s)?;
+            ops.gru(obs, arena, s)?;
             obs.stage_end(st);
         }
         obs.stage_begin(Stage::Mono);
-        ops.mono(arena)?;
+        ops.mono(obs, arena)?;
         obs.stage_end(Stage::Mono);
         obs.stage_begin(Stage::Mutual);
-        ops.mutual(arena)?;
+        ops.mutual(obs, arena)?;
         obs.stage_end(Stage::Mutual);
         obs.stage_begin(Stage::Dem);
-        ops.dem(arena, disparity, uncertainty)?;
+        ops.dem(obs, arena, disparity, uncertainty)?;
         obs.stage_end(Stage::Dem);
         Ok(())
     }
@@ -375,7 +375,7 @@ impl<'m> Ops<'m> {
         Ok(())
     }
 
-    fn volume16(&self, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+    fn volume16(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>) -> Result<(), EngineError> {
         let st = *self.cfg.stage(Scale::S16);
         let (w, h) = self.shape.at(16);
         let d16 = self.cfg.d16();
@@ -401,11 +401,13 @@ impl<'m> Ops<'m> {
             conv3d("reg16.cls", b, i8s(lg))?;
         }
         let [lg, d] = arena.regions([LOGITS, gru_buf(Scale::S16, G_DISP)])?;
-        k::softmax_regression(&self.exp, d16, h, w, i8s(lg), disps(d)?)?;
+        let d = disps(d)?;
+        k::softmax_regression(&self.exp, d16, h, w, i8s(lg), d)?;
+        obs.tensor("d16.init", Probe::Disp(d));
         Ok(())
     }
 
-    fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale) -> Result<(), EngineError> {
+    fn ugrsm(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>, s: Scale) -> Result<(), EngineError> {
         let st = *self.cfg.stage(s);
         let f = s.factor();
         let (w, h) = self.shape.at(f);
@@ -419,7 +421,9 @@ impl<'m> Ops<'m> {
         let in_q = self.q(&site(u_name, ".in"))?;
         {
             let [prev, pred] = arena.regions([gru_buf(coarser, G_DISP), gru_buf(s, G_PRED)])?;
-            k::upsample_bilinear_disp(h / 2, w / 2, 2, 2, disps(prev)?, disps(pred)?)?;
+            let pred = disps(pred)?;
+            k::upsample_bilinear_disp(h / 2, w / 2, 2, 2, disps(prev)?, pred)?;
+            obs.tensor(if s == Scale::S8 { "d8.pred" } else { "d4.pred" }, Probe::Disp(pred));
         }
         {
             let ([fl, pred, uin, uhid], scr) = arena.regions_s([fl_id, gru_buf(s, G_PRED), gru_buf(s, G_UIN), gru_buf(s, G_UHID)])?;
@@ -451,6 +455,8 @@ impl<'m> Ops<'m> {
                 center[i] = Disp::from_bits(crate::quant::sat_i32(pred[i].to_bits() as i64 + o));
                 disp[i] = center[i];
             }
+            obs.tensor(if s == Scale::S8 { "u8" } else { "u4" }, Probe::I8(u, SIGMOID));
+            obs.tensor(if s == Scale::S8 { "d8.center" } else { "d4.center" }, Probe::Disp(center));
         }
         let cq = k::CorrQuant::new(fq, fq, self.q(&site(gru_prefix(s), ".geo"))?, feat / st.groups as usize).map_err(qerr)?;
         let [fl, fr, center, lv] = arena.regions([fl_id, fr_id, gru_buf(s, G_CENTER), gru_buf(s, G_LV)])?;
@@ -459,7 +465,7 @@ impl<'m> Ops<'m> {
         Ok(())
     }
 
-    fn gru(&self, arena: &mut Arena<'_>, s: Scale) -> Result<(), EngineError> {
+    fn gru(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>, s: Scale) -> Result<(), EngineError> {
         let st = *self.cfg.stage(s);
         let f = s.factor();
         let (w, h) = self.shape.at(f);
@@ -496,7 +502,7 @@ impl<'m> Ops<'m> {
             let [ctx, hx] = arena.regions([ctx_id, gru_buf(s, G_HX)])?;
             Requant::new(TANH, hx_q)?.copy(ch_ref(i8s(ctx), px, 0, hd)?, ch(i8s(hx), px, 0, hd)?);
         }
-        for _ in 0..st.iters {
+        for it in 1..=st.iters {
             if s != Scale::S16 {
                 let [disp, pos, center] = arena.regions([gru_buf(s, G_DISP), gru_buf(s, G_POS), gru_buf(s, G_CENTER)])?;
                 let (disp, pos, center) = (disps(disp)?, disps(pos)?, disps(center)?);
@@ -565,12 +571,15 @@ impl<'m> Ops<'m> {
                 for (d, &q) in disp.iter_mut().zip(dd.iter()) {
                     *d = d.saturating_add(Disp::from_bits(mbqm(q as i32 - head2.zero_point, dd_m)));
                 }
+                let mut n = Name::new();
+                let _ = core::fmt::write(&mut n, format_args!("d{f}.iter{it}"));
+                obs.tensor(&n, Probe::Disp(disp));
             }
         }
         Ok(())
     }
 
-    fn mono(&self, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+    fn mono(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
@@ -593,7 +602,9 @@ impl<'m> Ops<'m> {
             self.conv("mono.conv0", h, w, i8s(mi), a, scr)?;
             self.conv("mono.conv1", h, w, a, b, scr)?;
             self.conv("mono.conv2", h, w, b, a, scr)?;
-            self.conv("mono.out", h, w, a, i8s(raw), scr)?;
+            let raw = i8s(raw);
+            self.conv("mono.out", h, w, a, raw, scr)?;
+            obs.tensor("mono.raw", Probe::I8(raw, self.q("mono.out")?));
         }
         let mq = self.q("mono.out")?;
         // U < thr ⇔ (u + 128)/256 < thr ⇔ u < ceil(256·thr) − 128.
@@ -604,11 +615,13 @@ impl<'m> Ops<'m> {
         let [raw, d4, u4, dm] = arena.regions([MONO_RAW, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U), DISP_MONO])?;
         let raw = i8s(raw);
         let ss = k::fit_scale_shift(raw, mq.zero_point, disps(d4)?, i8s(u4), u_threshold, &fit)?;
-        k::apply_scale_shift(raw, mq.zero_point, ss, disps(dm)?)?;
+        let dm = disps(dm)?;
+        k::apply_scale_shift(raw, mq.zero_point, ss, dm)?;
+        obs.tensor("mono.aligned", Probe::Disp(dm));
         Ok(())
     }
 
-    fn mutual(&self, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+    fn mutual(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let f4 = self.cfg.stages[2].feat as usize;
@@ -619,7 +632,7 @@ impl<'m> Ops<'m> {
         let dn = DispQuant::new(norm, in_q)?;
         let (sq, mq) = (self.q("mutual.stereo1")?, self.q("mutual.mono1")?);
         let (sm, mm) = (disp_dequant(sq)?, disp_dequant(mq)?);
-        for _ in 0..self.cfg.mutual_iters {
+        for t in 1..=self.cfg.mutual_iters {
             {
                 let [fl, fr, ds, dm, inp] = arena.regions([F4L, F4R, gru_buf(Scale::S4, G_DISP), DISP_MONO, MUT_IN])?;
                 let (fl, fr, ds, dm, inp) = (i8s(fl), i8s(fr), disps(ds)?, disps(dm)?, i8s(inp));
@@ -647,11 +660,17 @@ impl<'m> Ops<'m> {
                 ds[i] = ds[i].saturating_add(Disp::from_bits(mbqm(out[i] as i32 - sq.zero_point, sm)));
                 dm[i] = dm[i].saturating_add(Disp::from_bits(mbqm(out[px + i] as i32 - mq.zero_point, mm)));
             }
+            let mut n = Name::new();
+            let _ = core::fmt::write(&mut n, format_args!("mutual.stereo{t}"));
+            obs.tensor(&n, Probe::Disp(ds));
+            let mut n = Name::new();
+            let _ = core::fmt::write(&mut n, format_args!("mutual.mono{t}"));
+            obs.tensor(&n, Probe::Disp(dm));
         }
         Ok(())
     }
 
-    fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8]) -> Result<(), EngineError> {
+    fn dem(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8]) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let f4 = self.cfg.stages[2].feat as usize;
@@ -669,8 +688,10 @@ impl<'m> Ops<'m> {
         let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
         let sd = disps(sd)?;
         k::dequantize_to_disp(sq.zero_point, disp_dequant(sq)?, i8s(slant), sd)?;
+        obs.tensor("dem.slant", Probe::Disp(sd));
         let (sx, sy) = sd.split_at(px);
         k::dem_expand(h, w, disps(ds)?, sx, sy, disparity)?;
+        obs.tensor("disp.full", Probe::Disp(disparity));
         // U_full = up4(U4) at the sigmoid parameters; u8 output = q + 128 = U·256.
         let out: &mut [i8] = bytemuck::cast_slice_mut(uncertainty);
         k::upsample_bilinear(SIGMOID_ZP, 1, h, w, 4, i8s(u4), out)?;

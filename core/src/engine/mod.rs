@@ -70,6 +70,9 @@ impl Stage {
 pub enum Probe<'a> {
     F16(&'a [half::f16]),
     F32(&'a [f32]),
+    /// int8 values with their site's parameters.
+    I8(&'a [i8], crate::quant::QParams),
+    Disp(&'a [crate::kernels::Disp]),
 }
 
 /// Hooks at stage boundaries and at the named stage outputs of `docs/NETWORK.md`.
