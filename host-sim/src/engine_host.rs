@@ -110,34 +110,56 @@ fn engine_err(e: urs_core::engine::EngineError) -> HostError {
     HostError::Input(format!("engine: {e}"))
 }
 
-/// Runs a firmware blob (int8 or fp16) on padded images.
-pub fn run_blob(blob_bytes: &[u8], left: &Image, right: &Image) -> Result<EngineFrame, HostError> {
-    let aligned = AlignedBlob::new(blob_bytes);
-    let blob = urs_core::blob::Blob::parse(aligned.bytes()).map_err(|e| HostError::Input(format!("model blob: {e}")))?;
+/// Runs a firmware blob (int8 or fp16) on padded images, reporting to `obs`; returns the
+/// disparity, the uncertainty and the arena size.
+pub fn run_blob_with(blob_bytes: &[u8], left: &Image, right: &Image, obs: &mut dyn Observer) -> Result<(Tensor, Tensor, usize), HostError> {
+    let aligned;
+    // Parse in place when already aligned (bench loops), else from an aligned copy.
+    let bytes = if blob_bytes.as_ptr().align_offset(16) == 0 {
+        blob_bytes
+    } else {
+        aligned = AlignedBlob::new(blob_bytes);
+        aligned.bytes()
+    };
+    let blob = urs_core::blob::Blob::parse(bytes).map_err(|e| HostError::Input(format!("model blob: {e}")))?;
     let (w, h) = (left.width, left.height);
     let cfg = blob.config();
     let mut disp = vec![Disp::ZERO; w * h];
     let mut unc = vec![0u8; w * h];
-    let mut obs = StageCollector::default();
     let size;
     match blob.precision() {
         urs_core::blob::BlobPrecision::Int8 => {
             size = arena_size(&cfg, w, h, EnginePrecision::Int8);
             let mut arena = vec![0u8; size];
             let mut e = urs_core::engine::int8::Int8Engine::new(blob, w, h, &mut arena).map_err(engine_err)?;
-            e.run_observed(&left.data, &right.data, &mut disp, &mut unc, &mut obs).map_err(engine_err)?;
+            e.run_observed(&left.data, &right.data, &mut disp, &mut unc, obs).map_err(engine_err)?;
         }
         urs_core::blob::BlobPrecision::Fp16 => {
             size = arena_size(&cfg, w, h, EnginePrecision::Fp16);
             let mut arena = vec![0u8; size];
             let mut e = Fp16Engine::new(&blob, cfg, w, h, &mut arena).map_err(engine_err)?;
-            e.run_observed(&left.data, &right.data, &mut disp, &mut unc, &mut obs).map_err(engine_err)?;
+            e.run_observed(&left.data, &right.data, &mut disp, &mut unc, obs).map_err(engine_err)?;
         }
     }
-    Ok(EngineFrame {
-        disparity: Tensor { c: 1, h, w, data: disp.iter().map(|d| d.to_num::<f32>()).collect() },
-        uncertainty: Tensor { c: 1, h, w, data: unc.iter().map(|&u| u as f32 / 256.0).collect() },
-        stages: obs.stages,
-        arena_bytes: size,
-    })
+    Ok((
+        Tensor { c: 1, h, w, data: disp.iter().map(|d| d.to_num::<f32>()).collect() },
+        Tensor { c: 1, h, w, data: unc.iter().map(|&u| u as f32 / 256.0).collect() },
+        size,
+    ))
+}
+
+/// Runs a blob and collects its stage outputs.
+pub fn run_blob(blob_bytes: &[u8], left: &Image, right: &Image) -> Result<EngineFrame, HostError> {
+    let mut obs = StageCollector::default();
+    let (disparity, uncertainty, arena_bytes) = run_blob_with(blob_bytes, left, right, &mut obs)?;
+    Ok(EngineFrame { disparity, uncertainty, stages: obs.stages, arena_bytes })
+}
+
+/// Runs a blob once, timing the frame and its stages.
+pub fn run_blob_timed(blob_bytes: &[u8], left: &Image, right: &Image) -> Result<(f64, crate::bench::StageTimer), HostError> {
+    let mut timer = crate::bench::StageTimer::default();
+    run_blob_with(blob_bytes, left, right, &mut timer)?;
+    // The frame is the sum of its stages: engine creation (validation) is not timed.
+    let ms = timer.ms.iter().sum();
+    Ok((ms, timer))
 }

@@ -16,3 +16,4 @@ pub mod engine_host;
 pub mod blob_writer;
 pub mod quantize;
 pub mod audit;
+pub mod bench;

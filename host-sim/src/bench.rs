@@ -1,0 +1,115 @@
+//! `host-sim bench`: median time per frame and per stage for the f32 reference and the
+//! core engine (fp16, int8), measured side by side in one run, with MACs and GMAC/s.
+//! Times are for comparison on the machine that runs it; nothing asserts them.
+
+use std::time::Instant;
+
+use serde_json::json;
+use urs_core::engine::{Observer, Stage};
+use urs_core::network::module_costs;
+use urs_core::FrameShape;
+
+use crate::engine_host::{run_blob_timed, AlignedBlob};
+use crate::error::HostError;
+use crate::model::Model;
+use crate::pipeline::normalise;
+use crate::reference::{forward, ForwardOptions};
+
+/// Wall time per stage of one frame.
+#[derive(Default)]
+pub struct StageTimer {
+    started: Vec<(Stage, Instant)>,
+    pub ms: [f64; 11],
+}
+
+impl Observer for StageTimer {
+    fn stage_begin(&mut self, stage: Stage) {
+        self.started.push((stage, Instant::now()));
+    }
+    fn stage_end(&mut self, stage: Stage) {
+        if let Some(pos) = self.started.iter().rposition(|(s, _)| *s == stage) {
+            let (_, t0) = self.started.remove(pos);
+            let i = Stage::ALL.iter().position(|s| *s == stage).unwrap_or(0);
+            self.ms[i] += t0.elapsed().as_secs_f64() * 1e3;
+        }
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() {
+        0.0
+    } else {
+        v[v.len() / 2]
+    }
+}
+
+pub struct PrecisionBench {
+    pub precision: &'static str,
+    pub frame_ms: f64,
+    /// Median ms per stage (engine paths only).
+    pub stage_ms: Option<[f64; 11]>,
+}
+
+/// Runs `repeats` frames per path on a procedural pair of the given size.
+pub fn bench(model: &Model, int8: &[u8], fp16: &[u8], width: usize, height: usize, repeats: usize) -> Result<Vec<PrecisionBench>, HostError> {
+    let shape = FrameShape::new(width, height);
+    let (l, r, _) = crate::procedural::render_pair(shape.padded_width, shape.padded_height, 1, model.config.c_in as usize);
+    let mut out = Vec::new();
+    let (ln, rn) = (normalise(&l), normalise(&r));
+    let mut times = Vec::new();
+    for _ in 0..repeats {
+        let t0 = Instant::now();
+        let _ = forward(model, &ln, &rn, ForwardOptions::default());
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    out.push(PrecisionBench { precision: "f32", frame_ms: median(&mut times), stage_ms: None });
+    for (name, blob) in [("fp16", fp16), ("int8", int8)] {
+        let aligned = AlignedBlob::new(blob);
+        let mut frames = Vec::new();
+        let mut per_stage: Vec<[f64; 11]> = Vec::new();
+        for _ in 0..repeats {
+            let (ms, timer) = run_blob_timed(aligned.bytes(), &l, &r)?;
+            frames.push(ms);
+            per_stage.push(timer.ms);
+        }
+        let mut st = [0.0; 11];
+        for (i, v) in st.iter_mut().enumerate() {
+            let mut col: Vec<f64> = per_stage.iter().map(|s| s[i]).collect();
+            *v = median(&mut col);
+        }
+        out.push(PrecisionBench { precision: name, frame_ms: median(&mut frames), stage_ms: Some(st) });
+    }
+    Ok(out)
+}
+
+/// Table and JSON of a bench run.
+pub fn report(model: &Model, width: usize, height: usize, repeats: usize, rows: &[PrecisionBench]) -> (String, serde_json::Value) {
+    let shape = FrameShape::new(width, height);
+    let costs = module_costs(&model.config, &shape);
+    let total_macs: u64 = costs.iter().map(|c| c.macs).sum();
+    let mut t = format!(
+        "bench {}x{} (padded {}x{}), median of {repeats} frames, one thread\n{:<10} {:<10} {:>10} {:>10} {:>8}\n",
+        width, height, shape.padded_width, shape.padded_height, "precision", "stage", "ms", "MMAC", "GMAC/s"
+    );
+    let mut js = Vec::new();
+    for r in rows {
+        let mut stages = Vec::new();
+        if let Some(st) = r.stage_ms {
+            for (i, s) in Stage::ALL.iter().enumerate() {
+                let macs = costs[i].macs;
+                let g = if st[i] > 0.0 { macs as f64 / (st[i] * 1e6) } else { 0.0 };
+                t.push_str(&format!("{:<10} {:<10} {:>10.2} {:>10.2} {:>8.2}\n", r.precision, s.name(), st[i], macs as f64 / 1e6, g));
+                stages.push(json!({"stage": s.name(), "ms": st[i], "macs": macs, "gmacs": g}));
+            }
+        }
+        let g = total_macs as f64 / (r.frame_ms * 1e6);
+        t.push_str(&format!("{:<10} {:<10} {:>10.2} {:>10.2} {:>8.2}\n", r.precision, "frame", r.frame_ms, total_macs as f64 / 1e6, g));
+        js.push(json!({"precision": r.precision, "frame_ms": r.frame_ms, "macs": total_macs, "gmacs": g, "stages": stages}));
+    }
+    let f32_ms = rows.first().map(|r| r.frame_ms).unwrap_or(0.0);
+    for r in rows.iter().skip(1) {
+        t.push_str(&format!("speed-up of {} over the f32 reference: {:.2}x\n", r.precision, f32_ms / r.frame_ms));
+    }
+    (t, json!({"width": width, "height": height, "repeats": repeats, "results": js}))
+}
