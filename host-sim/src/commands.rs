@@ -16,7 +16,7 @@ use crate::image_io::{self, Image};
 use crate::io_error::IoError;
 use crate::metrics::{self, Metrics};
 use crate::model::{self, config_to_json, Model, DEFAULT_SEED};
-use crate::pipeline::{self, Precision, PredictOptions};
+use crate::pipeline::{self, ModelSet, Precision, PredictOptions};
 use crate::procedural;
 use crate::scenes;
 
@@ -42,6 +42,44 @@ pub fn load_model(path: Option<&Path>) -> Result<(Model, String), HostError> {
         eprintln!("note: model {} is not trained — {}", m.name, m.origin);
     }
     Ok((m, label))
+}
+
+/// Loads what a precision needs: the float model and/or a firmware blob. Without `--model`,
+/// the embedded default and its embedded blobs; a `.urs` file is a blob; a safetensors file
+/// is quantised on the fly for int8 / fp16 (procedural calibration, said on stderr).
+pub fn load_models(path: Option<&Path>, precision: Precision) -> Result<ModelSet, HostError> {
+    if let Some(p) = path.filter(|p| p.extension().is_some_and(|e| e == "urs")) {
+        let bytes = std::fs::read(p).map_err(|e| HostError::Io(IoError::from_io(p, e)))?;
+        let aligned = crate::engine_host::AlignedBlob::new(&bytes);
+        let blob = urs_core::blob::Blob::parse(aligned.bytes()).map_err(|e| HostError::Input(format!("model blob {}: {e}", p.display())))?;
+        let label = format!("{} ({} blob)", p.display(), match blob.precision() {
+            urs_core::blob::BlobPrecision::Int8 => "int8",
+            urs_core::blob::BlobPrecision::Fp16 => "fp16",
+        });
+        let config = blob.config();
+        let (int8, fp16) = match blob.precision() {
+            urs_core::blob::BlobPrecision::Int8 => (Some(bytes), None),
+            urs_core::blob::BlobPrecision::Fp16 => (None, Some(bytes)),
+        };
+        return Ok(ModelSet { config, label, float: None, int8, fp16 });
+    }
+    let (m, label) = load_model(path)?;
+    let (mut int8, mut fp16) = (None, None);
+    if path.is_none() {
+        int8 = Some(model::DEFAULT_INT8_BLOB.to_vec());
+        fp16 = Some(model::DEFAULT_FP16_BLOB.to_vec());
+    } else {
+        use crate::quantize::{quantize_model, CalibSource, QuantPrecision};
+        match precision {
+            Precision::Int8 => {
+                eprintln!("note: quantising {label} to int8 with procedural calibration (8 frames); `host-sim quantize` makes a reusable blob");
+                int8 = Some(quantize_model(&m, QuantPrecision::Int8, &CalibSource::default())?);
+            }
+            Precision::Fp16 => fp16 = Some(quantize_model(&m, QuantPrecision::Fp16, &CalibSource::default())?),
+            Precision::F32 => {}
+        }
+    }
+    Ok(ModelSet { config: m.config, label, float: Some(m), int8, fp16 })
 }
 
 pub struct RunArgs {
@@ -71,11 +109,12 @@ fn colour_max(d: &DispMap, gt: Option<&DispMap>) -> f32 {
 
 pub fn run(a: &RunArgs) -> Result<(), HostError> {
     let precision = Precision::parse(&a.precision)?;
-    let (model, label) = load_model(a.model.as_deref())?;
+    let models = load_models(a.model.as_deref(), precision)?;
+    let label = models.label.clone();
     let left = image_io::read_image(&a.left)?;
     let right = image_io::read_image(&a.right)?;
     let opt = PredictOptions { precision, max_width: a.max_width, ..Default::default() };
-    let p = pipeline::predict(&model, &left, &right, &opt)?;
+    let p = pipeline::predict(&models, &left, &right, &opt)?;
     write_disparity(&a.out, &p.disparity)?;
     if let Some(png) = &a.png {
         image_io::write_png(png, &colormap::disparity_to_rgb(&p.disparity, colour_max(&p.disparity, None)))?;
@@ -145,7 +184,8 @@ pub fn eval(a: &EvalArgs) -> Result<(), HostError> {
 
 pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
     let precision = Precision::parse(&a.precision)?;
-    let (model, label) = load_model(a.model.as_deref())?;
+    let models = load_models(a.model.as_deref(), precision)?;
+    let label = models.label.clone();
     let mut list = scenes::read_scenes(&a.data)?;
     if let Some(f) = &a.filter {
         list.retain(|s| s.dir.contains(f.as_str()));
@@ -166,7 +206,7 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
     for s in &list {
         bar.set_message(s.dir.clone());
         let data = scenes::load_scene(&a.data, s)?;
-        let p = pipeline::predict(&model, &data.left, &data.right, &opt)?;
+        let p = pipeline::predict(&models, &data.left, &data.right, &opt)?;
         let m = metrics::evaluate(&p.disparity, &data.gt)?;
         if let Some(dir) = &a.pictures {
             let max = colour_max(&p.disparity, Some(&data.gt));
@@ -308,10 +348,11 @@ pub fn demo(a: &DemoArgs) -> Result<(), HostError> {
         return Err(HostError::Input("demo size must be between 32 and 4096 pixels per side".into()));
     }
     let precision = Precision::parse(&a.precision)?;
-    let (model, label) = load_model(a.model.as_deref())?;
-    let (left, right, gt) = procedural::render_pair(a.width, a.height, a.seed, model.config.c_in as usize);
+    let models = load_models(a.model.as_deref(), precision)?;
+    let label = models.label.clone();
+    let (left, right, gt) = procedural::render_pair(a.width, a.height, a.seed, models.config.c_in as usize);
     let opt = PredictOptions { precision, ..Default::default() };
-    let p = pipeline::predict(&model, &left, &right, &opt)?;
+    let p = pipeline::predict(&models, &left, &right, &opt)?;
     let m = metrics::evaluate(&p.disparity, &gt)?;
     create_dir(&a.out)?;
     let max = colour_max(&p.disparity, Some(&gt));

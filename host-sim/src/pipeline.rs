@@ -94,12 +94,23 @@ pub fn check_pair(left: &Image, right: &Image) -> Result<(), HostError> {
     Ok(())
 }
 
-pub fn predict(model: &Model, left: &Image, right: &Image, opt: &PredictOptions) -> Result<Prediction, HostError> {
+/// A pair prepared for the network: channel-converted, optionally down-scaled, padded.
+pub struct Prepared {
+    pub left: Image,
+    pub right: Image,
+    /// Size the network sees before padding (after `--max-width`).
+    pub run_width: usize,
+    pub run_height: usize,
+    /// Input size, which the outputs are brought back to.
+    pub width: usize,
+    pub height: usize,
+}
+
+pub fn prepare(c_in: usize, left: &Image, right: &Image, max_width: Option<usize>) -> Result<Prepared, HostError> {
     check_pair(left, right)?;
-    let c_in = model.config.c_in as usize;
     let (mut l, mut r) = (to_channels(left, c_in), to_channels(right, c_in));
     let (w0, h0) = (left.width, left.height);
-    if let Some(mw) = opt.max_width {
+    if let Some(mw) = max_width {
         if mw < 16 {
             return Err(HostError::Input(format!("--max-width {mw} is below 16")));
         }
@@ -110,30 +121,77 @@ pub fn predict(model: &Model, left: &Image, right: &Image, opt: &PredictOptions)
         }
     }
     let shape = FrameShape::new(l.width, l.height);
-    let (lp, rp) = (l.pad_replicate(shape.padded_width, shape.padded_height), r.pad_replicate(shape.padded_width, shape.padded_height));
+    Ok(Prepared {
+        run_width: l.width,
+        run_height: l.height,
+        left: l.pad_replicate(shape.padded_width, shape.padded_height),
+        right: r.pad_replicate(shape.padded_width, shape.padded_height),
+        width: w0,
+        height: h0,
+    })
+}
+
+/// Crops padded outputs and brings them back to the input resolution.
+pub fn finish(p: &Prepared, disparity: &Tensor, uncertainty: &Tensor) -> (DispMap, DispMap) {
+    let as_map = |t: &Tensor| DispMap { width: t.w, height: t.h, data: t.data.clone() };
+    let mut d = as_map(disparity).crop(p.run_width, p.run_height);
+    let mut u = as_map(uncertainty).crop(p.run_width, p.run_height);
+    if (p.run_width, p.run_height) != (p.width, p.height) {
+        d = d.resize_bilinear_scaled(p.width, p.height);
+        // Uncertainty is a probability-like map: resample without scaling the values.
+        let s = u.width as f32 / p.width as f32;
+        u = u.resize_bilinear_scaled(p.width, p.height);
+        u.data.iter_mut().for_each(|v| *v = (*v * s).clamp(0.0, 1.0));
+    }
+    (d, u)
+}
+
+/// The float model and/or the firmware blobs that run it on the engine.
+pub struct ModelSet {
+    pub config: urs_core::Config,
+    pub label: String,
+    pub float: Option<Model>,
+    pub int8: Option<Vec<u8>>,
+    pub fp16: Option<Vec<u8>>,
+}
+
+impl ModelSet {
+    /// The float model, or why this set has none.
+    pub fn float(&self) -> Result<&Model, HostError> {
+        self.float.as_ref().ok_or_else(|| HostError::Input(format!("{} is a firmware blob: precision f32 needs a safetensors model", self.label)))
+    }
+    /// The blob of an engine precision, or why this set has none.
+    pub fn blob(&self, p: Precision) -> Result<&[u8], HostError> {
+        let b = match p {
+            Precision::F32 => None,
+            Precision::Int8 => self.int8.as_deref(),
+            Precision::Fp16 => self.fp16.as_deref(),
+        };
+        b.ok_or_else(|| HostError::Input(format!("{} has no {} form: quantize it with `host-sim quantize --precision {}`", self.label, p.name(), p.name())))
+    }
+}
+
+/// Runs a prepared pair on one path; returns padded disparity / uncertainty and the stages.
+pub fn run_prepared(models: &ModelSet, p: &Prepared, precision: Precision, forward_opt: ForwardOptions) -> Result<(reference::Outputs, f64), HostError> {
     let t0 = Instant::now();
-    let out = match opt.precision {
-        Precision::F32 => reference::forward(model, &normalise(&lp), &normalise(&rp), opt.forward),
-        Precision::Fp16 => {
-            let f = crate::engine_host::run_fp16(model, &lp, &rp)?;
-            reference::Outputs { stages: Vec::new(), disparity: f.disparity, uncertainty: f.uncertainty }
-        }
-        Precision::Int8 => {
-            return Err(HostError::Unsupported(
-                "precision int8 needs the quantized engine, which this build does not have yet; use --precision f32 or fp16".into(),
-            ))
+    let out = match precision {
+        Precision::F32 => reference::forward(models.float()?, &normalise(&p.left), &normalise(&p.right), forward_opt),
+        _ => {
+            let blob = models.blob(precision)?;
+            let f = crate::engine_host::run_blob(blob, &p.left, &p.right)?;
+            let stages = f.stages.into_iter().map(|(n, v)| {
+                let t = Tensor { c: 1, h: 1, w: v.len(), data: v };
+                (n, t)
+            });
+            reference::Outputs { stages: stages.collect(), disparity: f.disparity, uncertainty: f.uncertainty }
         }
     };
-    let ms = t0.elapsed().as_secs_f64() * 1e3;
-    let as_map = |t: &Tensor| DispMap { width: t.w, height: t.h, data: t.data.clone() };
-    let mut disparity = as_map(&out.disparity).crop(l.width, l.height);
-    let mut uncertainty = as_map(&out.uncertainty).crop(l.width, l.height);
-    if (l.width, l.height) != (w0, h0) {
-        disparity = disparity.resize_bilinear_scaled(w0, h0);
-        // Uncertainty is a probability-like map: resample without scaling the values.
-        let s = uncertainty.width as f32 / w0 as f32;
-        uncertainty = uncertainty.resize_bilinear_scaled(w0, h0);
-        uncertainty.data.iter_mut().for_each(|v| *v = (*v * s).clamp(0.0, 1.0));
-    }
+    Ok((out, t0.elapsed().as_secs_f64() * 1e3))
+}
+
+pub fn predict(models: &ModelSet, left: &Image, right: &Image, opt: &PredictOptions) -> Result<Prediction, HostError> {
+    let p = prepare(models.config.c_in as usize, left, right, opt.max_width)?;
+    let (out, ms) = run_prepared(models, &p, opt.precision, opt.forward)?;
+    let (disparity, uncertainty) = finish(&p, &out.disparity, &out.uncertainty);
     Ok(Prediction { disparity, uncertainty, ms })
 }

@@ -197,6 +197,11 @@ fn decode_floats(t: &TensorView) -> Option<Vec<f32>> {
 /// The embedded default model compiled into the binary (`models/default.safetensors`).
 pub const DEFAULT_MODEL_BYTES: &[u8] = include_bytes!("../../../models/default.safetensors");
 
+/// The embedded default model's firmware blobs (made by `host-sim quantize` from it; a test
+/// checks they are what quantising the embedded float model gives today).
+pub const DEFAULT_INT8_BLOB: &[u8] = include_bytes!("../../../models/default.int8.urs");
+pub const DEFAULT_FP16_BLOB: &[u8] = include_bytes!("../../../models/default.fp16.urs");
+
 pub fn default_model() -> Result<Model, ModelError> {
     Model::from_safetensors(DEFAULT_MODEL_BYTES)
 }
