@@ -48,6 +48,11 @@ pub fn load_model(path: Option<&Path>) -> Result<(Model, String), HostError> {
 /// the embedded default and its embedded blobs; a `.urs` file is a blob; a safetensors file
 /// is quantised on the fly for int8 / fp16 (procedural calibration, said on stderr).
 pub fn load_models(path: Option<&Path>, precision: Precision) -> Result<ModelSet, HostError> {
+    load_models_for(path, &[precision])
+}
+
+/// [`load_models`] for several precisions at once.
+pub fn load_models_for(path: Option<&Path>, precisions: &[Precision]) -> Result<ModelSet, HostError> {
     if let Some(p) = path.filter(|p| p.extension().is_some_and(|e| e == "urs")) {
         let bytes = std::fs::read(p).map_err(|e| HostError::Io(IoError::from_io(p, e)))?;
         let aligned = crate::engine_host::AlignedBlob::new(&bytes);
@@ -70,13 +75,15 @@ pub fn load_models(path: Option<&Path>, precision: Precision) -> Result<ModelSet
         fp16 = Some(model::DEFAULT_FP16_BLOB.to_vec());
     } else {
         use crate::quantize::{quantize_model, CalibSource, QuantPrecision};
-        match precision {
-            Precision::Int8 => {
-                eprintln!("note: quantising {label} to int8 with procedural calibration (8 frames); `host-sim quantize` makes a reusable blob");
-                int8 = Some(quantize_model(&m, QuantPrecision::Int8, &CalibSource::default())?);
+        for precision in precisions {
+            match precision {
+                Precision::Int8 => {
+                    eprintln!("note: quantising {label} to int8 with procedural calibration (8 frames); `host-sim quantize` makes a reusable blob");
+                    int8 = Some(quantize_model(&m, QuantPrecision::Int8, &CalibSource::default())?);
+                }
+                Precision::Fp16 => fp16 = Some(quantize_model(&m, QuantPrecision::Fp16, &CalibSource::default())?),
+                Precision::F32 => {}
             }
-            Precision::Fp16 => fp16 = Some(quantize_model(&m, QuantPrecision::Fp16, &CalibSource::default())?),
-            Precision::F32 => {}
         }
     }
     Ok(ModelSet { config: m.config, label, float: Some(m), int8, fp16 })
@@ -410,5 +417,100 @@ pub fn quantize(a: &QuantizeArgs) -> Result<(), HostError> {
     let out = quantize_model_report(&model, precision, &calib)?;
     std::fs::write(&a.out, &out.blob).map_err(|e| HostError::Io(IoError::from_io(&a.out, e)))?;
     println!("{}", summary(&out, &label, &a.out));
+    Ok(())
+}
+
+pub struct CompareArgs {
+    pub data: PathBuf,
+    pub model: Option<PathBuf>,
+    pub json: Option<PathBuf>,
+    pub max_width: Option<usize>,
+    pub filter: Option<String>,
+}
+
+/// `host-sim compare`: int8 and fp16 against the f32 reference.
+pub fn compare(a: &CompareArgs) -> Result<(), HostError> {
+    let models = load_models_for(a.model.as_deref(), &[Precision::F32, Precision::Int8, Precision::Fp16])?;
+    let report = crate::compare::compare(&models, &a.data, a.max_width, a.filter.as_deref())?;
+    if let Some(j) = &a.json {
+        write_file(j, &serde_json::to_string_pretty(&report).unwrap_or_default())?;
+        println!("wrote {}", j.display());
+    }
+    Ok(())
+}
+
+pub struct MemoryArgs {
+    pub width: usize,
+    pub height: usize,
+    pub precision: String,
+    pub model: Option<PathBuf>,
+    pub json: bool,
+    pub png: Option<PathBuf>,
+}
+
+fn engine_precision(p: Precision) -> Result<urs_core::engine::Precision, HostError> {
+    match p {
+        Precision::Int8 => Ok(urs_core::engine::Precision::Int8),
+        Precision::Fp16 => Ok(urs_core::engine::Precision::Fp16),
+        Precision::F32 => Err(HostError::Input("memory plans the engine's arena: --precision int8 or fp16 (the f32 reference's buffers: `host-sim info --buffers`)".into())),
+    }
+}
+
+/// `host-sim memory`: the arena plan of a frame.
+pub fn memory(a: &MemoryArgs) -> Result<(), HostError> {
+    if a.width == 0 || a.height == 0 || a.width > 4096 || a.height > 4096 {
+        return Err(HostError::Input("--width and --height must be between 1 and 4096".into()));
+    }
+    let p = engine_precision(Precision::parse(&a.precision)?)?;
+    let cfg = match &a.model {
+        None => model::default_model().map_err(|err| HostError::Model { path: "<embedded default>".into(), err })?.config,
+        Some(_) => load_models_for(a.model.as_deref(), &[])?.config,
+    };
+    let v = crate::audit::memory_json(&cfg, a.width, a.height, p);
+    if let Some(png) = &a.png {
+        image_io::write_png(png, &crate::audit::arena_picture(&cfg, a.width, a.height, p))?;
+        eprintln!("arena picture: {} (x: schedule step, y: offset)", png.display());
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+        return Ok(());
+    }
+    println!(
+        "{}x{} {}: arena {} bytes ({:.1} KiB), lower bound {} bytes, arena/bound {:.3}, weights {} bytes",
+        a.width,
+        a.height,
+        p.name(),
+        v["arena_bytes"],
+        v["arena_bytes"].as_f64().unwrap_or(0.0) / 1024.0,
+        v["lower_bound_bytes"],
+        v["planned_bytes"].as_f64().unwrap_or(0.0) / v["lower_bound_bytes"].as_f64().unwrap_or(1.0),
+        v["weights_bytes"]
+    );
+    print!("{}", crate::audit::buffers_table(&cfg, a.width, a.height, p));
+    Ok(())
+}
+
+pub struct BenchArgs {
+    pub width: usize,
+    pub height: usize,
+    pub json: Option<PathBuf>,
+    pub repeats: usize,
+    pub model: Option<PathBuf>,
+}
+
+/// `host-sim bench`: f32 reference, fp16 and int8 engine side by side.
+pub fn bench(a: &BenchArgs) -> Result<(), HostError> {
+    if a.width < 16 || a.height < 16 || a.width > 4096 || a.height > 4096 || a.repeats == 0 {
+        return Err(HostError::Input("bench needs 16..=4096 pixels per side and --repeats >= 1".into()));
+    }
+    let models = load_models_for(a.model.as_deref(), &[Precision::F32, Precision::Int8, Precision::Fp16])?;
+    let rows = crate::bench::bench(models.float()?, models.blob(Precision::Int8)?, models.blob(Precision::Fp16)?, a.width, a.height, a.repeats)?;
+    let (table, v) = crate::bench::report(models.float()?, a.width, a.height, a.repeats, &rows);
+    println!("model {}", models.label);
+    print!("{table}");
+    if let Some(j) = &a.json {
+        write_file(j, &serde_json::to_string_pretty(&v).unwrap_or_default())?;
+        println!("wrote {}", j.display());
+    }
     Ok(())
 }

@@ -17,3 +17,4 @@ pub mod blob_writer;
 pub mod quantize;
 pub mod audit;
 pub mod bench;
+pub mod compare;

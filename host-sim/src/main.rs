@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use host_sim::commands::{self, DemoArgs, EvalArgs, InfoArgs, QuantizeArgs, RunArgs};
+use host_sim::commands::{self, BenchArgs, CompareArgs, DemoArgs, EvalArgs, InfoArgs, MemoryArgs, QuantizeArgs, RunArgs};
 
 #[derive(Parser)]
 #[command(name = "host-sim", version, about = "URS-Stereo host simulator: float reference, evaluation, model audits")]
@@ -91,6 +91,48 @@ enum Cmd {
         #[arg(long, default_value_t = 240)]
         height: usize,
     },
+    /// int8 and fp16 (the core engine) against the f32 reference on every scene.
+    Compare {
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long)]
+        json: Option<PathBuf>,
+        #[arg(long)]
+        max_width: Option<usize>,
+        #[arg(long)]
+        filter: Option<String>,
+    },
+    /// The engine's arena plan for a frame: sizes, lower bound, buffers, picture.
+    Memory {
+        #[arg(long, default_value_t = 320)]
+        width: usize,
+        #[arg(long, default_value_t = 240)]
+        height: usize,
+        #[arg(long, default_value = "int8")]
+        precision: String,
+        #[arg(long)]
+        model: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+        /// PNG of the arena over time (x: schedule step, y: offset).
+        #[arg(long)]
+        png: Option<PathBuf>,
+    },
+    /// Median ms per frame and per stage: f32 reference, fp16 and int8 engine, side by side.
+    Bench {
+        #[arg(long, default_value_t = 320)]
+        width: usize,
+        #[arg(long, default_value_t = 240)]
+        height: usize,
+        #[arg(long)]
+        json: Option<PathBuf>,
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        #[arg(long)]
+        model: Option<PathBuf>,
+    },
     /// Write the documented seeded initialisation of the default config as safetensors.
     InitModel {
         #[arg(long)]
@@ -142,6 +184,9 @@ fn main() -> ExitCode {
         Cmd::Demo { model, precision, out, seed, width, height } => {
             commands::demo(&DemoArgs { model, precision, out, seed, width, height })
         }
+        Cmd::Compare { data, model, json, max_width, filter } => commands::compare(&CompareArgs { data, model, json, max_width, filter }),
+        Cmd::Memory { width, height, precision, model, json, png } => commands::memory(&MemoryArgs { width, height, precision, model, json, png }),
+        Cmd::Bench { width, height, json, repeats, model } => commands::bench(&BenchArgs { width, height, json, repeats, model }),
         Cmd::InitModel { out, seed } => commands::init_model(&out, seed),
         Cmd::Quantize { model, calib, precision, out } => commands::quantize(&QuantizeArgs { model, calib, precision, out }),
     };

@@ -1,0 +1,126 @@
+//! `host-sim compare`: int8 and fp16 (the core engine) against the f32 reference on every
+//! scene, disparities compared at full (input) resolution, plus SQNR per stage output.
+
+use std::collections::BTreeMap;
+
+use serde_json::json;
+
+use crate::error::HostError;
+use crate::pipeline::{finish, prepare, run_prepared, ModelSet, Precision};
+use crate::reference::ForwardOptions;
+use crate::scenes;
+
+/// Deviation of one path from the reference on one scene.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Deviation {
+    pub epe_vs_f32: f64,
+    pub bad1_vs_f32: f64,
+    pub max_abs_vs_f32: f64,
+}
+
+impl Deviation {
+    fn json(&self) -> serde_json::Value {
+        json!({"epe_vs_f32": self.epe_vs_f32, "bad1_vs_f32": self.bad1_vs_f32, "max_abs_vs_f32": self.max_abs_vs_f32})
+    }
+}
+
+fn deviation(a: &[f32], reference: &[f32]) -> Deviation {
+    let n = a.len().max(1) as f64;
+    let (mut sum, mut bad, mut max) = (0f64, 0usize, 0f64);
+    for (&x, &r) in a.iter().zip(reference) {
+        let e = (x as f64 - r as f64).abs();
+        sum += e;
+        max = max.max(e);
+        if e > 1.0 {
+            bad += 1;
+        }
+    }
+    Deviation { epe_vs_f32: sum / n, bad1_vs_f32: 100.0 * bad as f64 / n, max_abs_vs_f32: max }
+}
+
+/// Signal and noise energy per stage, accumulated over scenes.
+#[derive(Default)]
+struct Sqnr {
+    signal: f64,
+    noise: [f64; 2],
+}
+
+pub fn compare(models: &ModelSet, data: &std::path::Path, max_width: Option<usize>, filter: Option<&str>) -> Result<serde_json::Value, HostError> {
+    let mut list = scenes::read_scenes(data)?;
+    if let Some(f) = filter {
+        list.retain(|s| s.dir.contains(f));
+    }
+    if list.is_empty() {
+        return Err(HostError::Input(format!("no scenes to compare in {}", data.display())));
+    }
+    let bar = indicatif::ProgressBar::new(list.len() as u64);
+    let mut rows = Vec::new();
+    let mut sums = [Deviation::default(); 2];
+    let mut sqnr: BTreeMap<String, Sqnr> = BTreeMap::new();
+    let mut order: Vec<String> = Vec::new();
+    for s in &list {
+        bar.set_message(s.dir.clone());
+        let d = scenes::load_scene(data, s)?;
+        let p = prepare(models.config.c_in as usize, &d.left, &d.right, max_width)?;
+        let (reference, _) = run_prepared(models, &p, Precision::F32, ForwardOptions::default())?;
+        let (ref_full, _) = finish(&p, &reference.disparity, &reference.uncertainty);
+        let mut devs = [Deviation::default(); 2];
+        for (k, prec) in [Precision::Int8, Precision::Fp16].into_iter().enumerate() {
+            let (out, _) = run_prepared(models, &p, prec, ForwardOptions::default())?;
+            let (full, _) = finish(&p, &out.disparity, &out.uncertainty);
+            devs[k] = deviation(&full.data, &ref_full.data);
+            for (name, t) in &out.stages {
+                let Some(r) = reference.stage(name) else { continue };
+                if r.data.len() != t.data.len() {
+                    continue;
+                }
+                if !order.contains(name) {
+                    order.push(name.clone());
+                }
+                let e = sqnr.entry(name.clone()).or_default();
+                if k == 0 {
+                    e.signal += r.data.iter().map(|v| (*v as f64).powi(2)).sum::<f64>();
+                }
+                e.noise[k] += r.data.iter().zip(&t.data).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>();
+            }
+        }
+        for k in 0..2 {
+            sums[k].epe_vs_f32 += devs[k].epe_vs_f32;
+            sums[k].bad1_vs_f32 += devs[k].bad1_vs_f32;
+            sums[k].max_abs_vs_f32 = sums[k].max_abs_vs_f32.max(devs[k].max_abs_vs_f32);
+        }
+        println!(
+            "{:<28} int8 EPE {:.4} px, bad-1 {:.3} %, max {:.2} px | fp16 EPE {:.4} px, max {:.2} px",
+            s.dir, devs[0].epe_vs_f32, devs[0].bad1_vs_f32, devs[0].max_abs_vs_f32, devs[1].epe_vs_f32, devs[1].max_abs_vs_f32
+        );
+        rows.push(json!({"scene": s.dir, "int8": devs[0].json(), "fp16": devs[1].json()}));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let n = list.len() as f64;
+    let mean = |d: Deviation| Deviation { epe_vs_f32: d.epe_vs_f32 / n, bad1_vs_f32: d.bad1_vs_f32 / n, max_abs_vs_f32: d.max_abs_vs_f32 };
+    let (m8, m16) = (mean(sums[0]), mean(sums[1]));
+    println!(
+        "mean over {} scenes: int8 EPE {:.4} px, bad-1 {:.3} % | fp16 EPE {:.4} px, bad-1 {:.3} %",
+        list.len(),
+        m8.epe_vs_f32,
+        m8.bad1_vs_f32,
+        m16.epe_vs_f32,
+        m16.bad1_vs_f32
+    );
+    // Identical outputs are reported as 200 dB (JSON has no infinity).
+    let db = |signal: f64, noise: f64| if noise > 0.0 { (10.0 * (signal / noise).log10()).min(200.0) } else { 200.0 };
+    let layers: Vec<_> = order
+        .iter()
+        .map(|name| {
+            let e = &sqnr[name];
+            json!({"name": name, "sqnr_db_int8": db(e.signal, e.noise[0]), "sqnr_db_fp16": db(e.signal, e.noise[1])})
+        })
+        .collect();
+    Ok(json!({
+        "model": models.label,
+        "scenes": rows,
+        "mean": {"int8": m8.json(), "fp16": m16.json()},
+        "layers": layers,
+    }))
+}
