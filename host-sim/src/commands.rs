@@ -446,6 +446,7 @@ pub struct MemoryArgs {
     pub model: Option<PathBuf>,
     pub json: bool,
     pub png: Option<PathBuf>,
+    pub budget: bool,
 }
 
 fn engine_precision(p: Precision) -> Result<urs_core::engine::Precision, HostError> {
@@ -466,6 +467,10 @@ pub fn memory(a: &MemoryArgs) -> Result<(), HostError> {
         None => model::default_model().map_err(|err| HostError::Model { path: "<embedded default>".into(), err })?.config,
         Some(_) => load_models_for(a.model.as_deref(), &[])?.config,
     };
+    if a.budget {
+        print!("{}", crate::audit::budget_table(&cfg));
+        return Ok(());
+    }
     let v = crate::audit::memory_json(&cfg, a.width, a.height, p);
     if let Some(png) = &a.png {
         image_io::write_png(png, &crate::audit::arena_picture(&cfg, a.width, a.height, p))?;

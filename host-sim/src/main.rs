@@ -119,6 +119,9 @@ enum Cmd {
         /// PNG of the arena over time (x: schedule step, y: offset).
         #[arg(long)]
         png: Option<PathBuf>,
+        /// Print the budget table of memory-layout.md (three frame sizes × Dmax × precision).
+        #[arg(long)]
+        budget: bool,
     },
     /// Median ms per frame and per stage: f32 reference, fp16 and int8 engine, side by side.
     Bench {
@@ -185,7 +188,7 @@ fn main() -> ExitCode {
             commands::demo(&DemoArgs { model, precision, out, seed, width, height })
         }
         Cmd::Compare { data, model, json, max_width, filter } => commands::compare(&CompareArgs { data, model, json, max_width, filter }),
-        Cmd::Memory { width, height, precision, model, json, png } => commands::memory(&MemoryArgs { width, height, precision, model, json, png }),
+        Cmd::Memory { width, height, precision, model, json, png, budget } => commands::memory(&MemoryArgs { width, height, precision, model, json, png, budget }),
         Cmd::Bench { width, height, json, repeats, model } => commands::bench(&BenchArgs { width, height, json, repeats, model }),
         Cmd::InitModel { out, seed } => commands::init_model(&out, seed),
         Cmd::Quantize { model, calib, precision, out } => commands::quantize(&QuantizeArgs { model, calib, precision, out }),

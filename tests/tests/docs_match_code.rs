@@ -40,3 +40,19 @@ fn tensor_table_matches_the_layer_table() {
         "docs/MODEL-FILES.md is stale: regenerate with `host-sim info --tensors`"
     );
 }
+
+#[test]
+fn memory_layout_arena_tables_match_the_engine_plan() {
+    use urs_core::engine::plan::Precision;
+    let doc = read("memory-layout.md");
+    assert_eq!(
+        section(&doc, "arena-budget"),
+        host_sim::audit::budget_table(&Config::DEFAULT),
+        "memory-layout.md is stale: regenerate with `host-sim memory --budget`"
+    );
+    assert_eq!(
+        section(&doc, "arena-plan-320x240-int8"),
+        host_sim::audit::buffers_table(&Config::DEFAULT, 320, 240, Precision::Int8),
+        "memory-layout.md is stale: regenerate with `host-sim memory --width 320 --height 240 --precision int8`"
+    );
+}

@@ -33,5 +33,59 @@ fn int8_engine_runs_and_tracks_the_float_reference() {
     }
     let b = run_blob(&blob, &l, &r).unwrap();
     assert_eq!(a.disparity.data, b.disparity.data, "int8 output must be bit-identical across runs");
-    assert!(epe.is_finite());
+    // Regression guard on this small seeded model (measured 0.44 px when written); the
+    // product targets are measured by `host-sim compare` on the shared scenes.
+    assert!(epe.is_finite() && epe < 0.6, "int8 vs f32 EPE {epe}");
+}
+
+#[test]
+fn optimized_and_reference_kernel_sets_give_identical_frames() {
+    use host_sim::engine_host::AlignedBlob;
+    use urs_core::blob::Blob;
+    use urs_core::engine::int8::{Int8Engine, KernelSet};
+    use urs_core::engine::{arena_size, Precision};
+    use urs_core::kernels::Disp;
+
+    let m = fixture_model();
+    let bytes = quantize_model(&m, QuantPrecision::Int8, &CalibSource::Procedural(1)).unwrap();
+    let aligned = AlignedBlob::new(&bytes);
+    let (l, r, _) = host_sim::procedural::render_pair(96, 64, 11, 1);
+    let mut outputs = Vec::new();
+    for ks in [KernelSet::Optimized, KernelSet::Reference] {
+        let blob = Blob::parse(aligned.bytes()).unwrap();
+        let mut arena = vec![0u8; arena_size(&blob.config(), 96, 64, Precision::Int8)];
+        let mut e = Int8Engine::new(blob, 96, 64, &mut arena).unwrap();
+        e.set_kernels(ks);
+        let mut d = vec![Disp::ZERO; 96 * 64];
+        let mut u = vec![0u8; 96 * 64];
+        e.run(&l.data, &r.data, &mut d, &mut u).unwrap();
+        outputs.push((d, u));
+    }
+    assert!(outputs[0] == outputs[1], "optimised and reference int8 kernels disagree on a whole frame");
+}
+
+#[test]
+fn int8_engine_refuses_bad_blobs_and_arenas() {
+    use host_sim::engine_host::AlignedBlob;
+    use urs_core::blob::Blob;
+    use urs_core::engine::int8::Int8Engine;
+    use urs_core::engine::{arena_size, EngineError, Precision};
+
+    let m = fixture_model();
+    let fp16 = quantize_model(&m, QuantPrecision::Fp16, &CalibSource::Procedural(1)).unwrap();
+    let a16 = AlignedBlob::new(&fp16);
+    let mut arena = vec![0u8; 1 << 20];
+    assert!(matches!(Int8Engine::new(Blob::parse(a16.bytes()).unwrap(), 64, 48, &mut arena), Err(EngineError::WrongPrecision)));
+    let int8 = quantize_model(&m, QuantPrecision::Int8, &CalibSource::Procedural(1)).unwrap();
+    let a8 = AlignedBlob::new(&int8);
+    let need = arena_size(&m.config, 64, 48, Precision::Int8);
+    let mut small = vec![0u8; need - 64];
+    assert!(matches!(Int8Engine::new(Blob::parse(a8.bytes()).unwrap(), 64, 48, &mut small), Err(EngineError::ArenaTooSmall { .. })));
+    assert!(matches!(Int8Engine::new(Blob::parse(a8.bytes()).unwrap(), 65, 48, &mut arena), Err(EngineError::FrameSize { .. })));
+    // A truncated or corrupted blob never reaches the engine.
+    assert!(Blob::parse(&a8.bytes()[..a8.bytes().len() / 2]).is_err());
+    let mut bad = a8.bytes().to_vec();
+    let n = bad.len();
+    bad[n - 100] ^= 0x40;
+    assert!(Blob::parse(AlignedBlob::new(&bad).bytes()).is_err());
 }

@@ -107,7 +107,18 @@ fn disp_dequant(p: QParams) -> Result<QuantMultiplier, EngineError> {
     quantize_multiplier(p.scale as f64 * 65536.0).map_err(qerr)
 }
 
+/// Which int8 kernel implementations the engine calls.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum KernelSet {
+    /// The dispatching optimised kernels (`kernels::int8::conv2d`, `conv3d_direct`).
+    Optimized,
+    /// The readable reference kernels; bit-identical by construction and by test.
+    Reference,
+}
+
 struct Ops<'m> {
+    kernels: KernelSet,
     blob: Blob<'m>,
     cfg: Config,
     shape: FrameShape,
@@ -184,7 +195,7 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
         let delta = cfg.stages.map(|s| Disp::saturating_from_num(s.delta));
         let plan = plan(&cfg, width, height, Precision::Int8);
         let arena = Arena::new(arena, plan)?;
-        Ok(Int8Engine { ops: Ops { blob, cfg, shape, exp, omax, delta }, arena })
+        Ok(Int8Engine { ops: Ops { kernels: KernelSet::Optimized, blob, cfg, shape, exp, omax, delta }, arena })
     }
 
     pub fn plan(&self) -> &Plan {
@@ -193,6 +204,11 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
 
     pub fn config(&self) -> &Config {
         &self.ops.cfg
+    }
+
+    /// Selects the kernel implementations (the optimised set by default).
+    pub fn set_kernels(&mut self, k: KernelSet) {
+        self.ops.kernels = k;
     }
 
     /// Runs one frame: HWC u8 images with `c_in` channels at the engine's size in,
@@ -294,7 +310,10 @@ impl<'m> Ops<'m> {
         let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: l.c_out, kernel: l.kernel, stride: l.stride, groups: l.groups };
         let inp = input.get(..shape.input_len()).ok_or(EngineError::Align)?;
         let out = output.get_mut(..shape.output_len()).ok_or(EngineError::Align)?;
-        k::conv2d(&shape, &q, inp, wt, scratch, out)?;
+        match self.kernels {
+            KernelSet::Optimized => k::conv2d(&shape, &q, inp, wt, scratch, out)?,
+            KernelSet::Reference => k::conv2d_reference(&shape, &q, inp, wt, out)?,
+        }
         Ok(())
     }
 
@@ -390,7 +409,11 @@ impl<'m> Ops<'m> {
             q.multipliers = &mults[..l.c_out];
             let shape = Conv3dShape { c_in: l.c_in, d: d16, h, w, c_out: l.c_out, kernel: l.kernel };
             let n = shape.output_len();
-            k::conv3d_direct(&shape, &q, input.get(..shape.input_len()).ok_or(EngineError::Align)?, wt, out.get_mut(..n).ok_or(EngineError::Align)?)?;
+            let (inp, out) = (input.get(..shape.input_len()).ok_or(EngineError::Align)?, out.get_mut(..n).ok_or(EngineError::Align)?);
+            match self.kernels {
+                KernelSet::Optimized => k::conv3d_direct(&shape, &q, inp, wt, out)?,
+                KernelSet::Reference => k::conv3d_reference(&shape, &q, inp, wt, out)?,
+            }
             Ok(())
         };
         {
