@@ -112,6 +112,14 @@ pub enum EngineError {
     /// Two buffers in use together share bytes (a bug, never input).
     PlanConflict(u8, u8),
     Kernel(KernelError),
+    /// The model blob was refused by the parser.
+    Blob(crate::blob::BlobError),
+}
+
+impl From<crate::blob::BlobError> for EngineError {
+    fn from(e: crate::blob::BlobError) -> Self {
+        EngineError::Blob(e)
+    }
 }
 
 impl From<KernelError> for EngineError {
@@ -137,6 +145,7 @@ impl core::fmt::Display for EngineError {
             EngineError::MissingBuffer(id) => write!(f, "plan has no buffer {id} (engine bug)"),
             EngineError::PlanConflict(a, b) => write!(f, "buffers {a} and {b} overlap while both in use (engine bug)"),
             EngineError::Kernel(e) => write!(f, "kernel: {e}"),
+            EngineError::Blob(e) => write!(f, "model blob: {e}"),
         }
     }
 }
