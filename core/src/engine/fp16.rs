@@ -7,7 +7,7 @@ use half::f16;
 use super::arena::Arena;
 use super::plan::*;
 use super::sites::{conv_sites, gru_prefix, SiteName};
-use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Stage};
+use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
 use crate::config::{Config, FrameShape, Scale};
 use crate::kernels::fp16 as k;
 use crate::kernels::{Conv2dShape, Conv3dShape, Disp};
@@ -128,55 +128,7 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
     }
 
     pub fn run_observed(&mut self, left: &[u8], right: &[u8], disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (ops, arena) = (&self.ops, &mut self.arena);
-        let npx = ops.shape.pixels_at(1);
-        let img_len = npx * ops.cfg.c_in as usize;
-        for (what, len) in [("left image", left.len()), ("right image", right.len())] {
-            if len != img_len {
-                return Err(EngineError::Io { what, expected: img_len, actual: len });
-            }
-        }
-        for (what, len) in [("disparity output", disparity.len()), ("uncertainty output", uncertainty.len())] {
-            if len != npx {
-                return Err(EngineError::Io { what, expected: npx, actual: len });
-            }
-        }
-        obs.stage_begin(Stage::Features);
-        ops.features(arena, right, false, obs)?;
-        ops.features(arena, left, true, obs)?;
-        obs.stage_end(Stage::Features);
-        obs.stage_begin(Stage::Context);
-        ops.context(arena, obs)?;
-        obs.stage_end(Stage::Context);
-        obs.stage_begin(Stage::Volume16);
-        ops.volume16(arena, obs)?;
-        obs.stage_end(Stage::Volume16);
-        for s in Scale::ALL {
-            if s != Scale::S16 {
-                let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
-                obs.stage_begin(st);
-                ops.ugrsm(arena, s, obs)?;
-                obs.stage_end(st);
-            }
-            let st = match s {
-                Scale::S16 => Stage::Gru16,
-                Scale::S8 => Stage::Gru8,
-                Scale::S4 => Stage::Gru4,
-            };
-            obs.stage_begin(st);
-            ops.gru(arena, s, obs)?;
-            obs.stage_end(st);
-        }
-        obs.stage_begin(Stage::Mono);
-        ops.mono(arena, obs)?;
-        obs.stage_end(Stage::Mono);
-        obs.stage_begin(Stage::Mutual);
-        ops.mutual(arena, obs)?;
-        obs.stage_end(Stage::Mutual);
-        obs.stage_begin(Stage::Dem);
-        ops.dem(arena, disparity, uncertainty, obs)?;
-        obs.stage_end(Stage::Dem);
-        Ok(())
+        super::run_frame(&self.ops, &mut self.arena, left, right, disparity, uncertainty, obs)
     }
 
 }
@@ -217,6 +169,13 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         } else {
             self.conv(obs, base, h, w, input, output)
         }
+    }
+
+}
+
+impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
+    fn frame(&self) -> (&Config, &FrameShape) {
+        (&self.cfg, &self.shape)
     }
 
     /// §1 for one image; the left image keeps its trunks for the context.

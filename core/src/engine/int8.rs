@@ -13,7 +13,7 @@ use fixed::types::I32F32;
 use super::arena::Arena;
 use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
-use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Stage};
+use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
 use crate::blob::{Blob, BlobPrecision};
 use crate::config::{Config, FrameShape, Scale, MAX_CHANNELS};
 use crate::kernels::int8 as k;
@@ -218,55 +218,7 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
     }
 
     pub fn run_observed(&mut self, left: &[u8], right: &[u8], disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (ops, arena) = (&self.ops, &mut self.arena);
-        let npx = ops.shape.pixels_at(1);
-        let img_len = npx * ops.cfg.c_in as usize;
-        for (what, len) in [("left image", left.len()), ("right image", right.len())] {
-            if len != img_len {
-                return Err(EngineError::Io { what, expected: img_len, actual: len });
-            }
-        }
-        for (what, len) in [("disparity output", disparity.len()), ("uncertainty output", uncertainty.len())] {
-            if len != npx {
-                return Err(EngineError::Io { what, expected: npx, actual: len });
-            }
-        }
-        obs.stage_begin(Stage::Features);
-        ops.features(arena, right, false)?;
-        ops.features(arena, left, true)?;
-        obs.stage_end(Stage::Features);
-        obs.stage_begin(Stage::Context);
-        ops.context(arena)?;
-        obs.stage_end(Stage::Context);
-        obs.stage_begin(Stage::Volume16);
-        ops.volume16(obs, arena)?;
-        obs.stage_end(Stage::Volume16);
-        for s in Scale::ALL {
-            if s != Scale::S16 {
-                let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
-                obs.stage_begin(st);
-                ops.ugrsm(obs, arena, s)?;
-                obs.stage_end(st);
-            }
-            let st = match s {
-                Scale::S16 => Stage::Gru16,
-                Scale::S8 => Stage::Gru8,
-                Scale::S4 => Stage::Gru4,
-            };
-            obs.stage_begin(st);
-            ops.gru(obs, arena, s)?;
-            obs.stage_end(st);
-        }
-        obs.stage_begin(Stage::Mono);
-        ops.mono(obs, arena)?;
-        obs.stage_end(Stage::Mono);
-        obs.stage_begin(Stage::Mutual);
-        ops.mutual(obs, arena)?;
-        obs.stage_end(Stage::Mutual);
-        obs.stage_begin(Stage::Dem);
-        ops.dem(obs, arena, disparity, uncertainty)?;
-        obs.stage_end(Stage::Dem);
-        Ok(())
+        super::run_frame(&self.ops, &mut self.arena, left, right, disparity, uncertainty, obs)
     }
 }
 
@@ -330,7 +282,14 @@ impl<'m> Ops<'m> {
         }
     }
 
-    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool) -> Result<(), EngineError> {
+}
+
+impl<'m> Steps for Ops<'m> {
+    fn frame(&self) -> (&Config, &FrameShape) {
+        (&self.cfg, &self.shape)
+    }
+
+    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, _obs: &mut dyn Observer) -> Result<(), EngineError> {
         let c_in = self.cfg.c_in as usize;
         let (w1, h1) = self.shape.at(1);
         let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [FEAT_B, FEAT_B, FEAT_B, F4R, F8R, F16R] };
@@ -382,7 +341,7 @@ impl<'m> Ops<'m> {
     }
 
     /// Context per scale; `h0 = tanh` by LUT in place (those channels then carry TANH params).
-    fn context(&self, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+    fn context(&self, arena: &mut Arena<'_>, _obs: &mut dyn Observer) -> Result<(), EngineError> {
         for (s, trunk, ctx, base) in [(Scale::S16, TRUNK16L, CTX16, "cnet16"), (Scale::S8, TRUNK8L, CTX8, "cnet8"), (Scale::S4, TRUNK4L, CTX4, "cnet4")] {
             let st = *self.cfg.stage(s);
             let (w, h) = self.shape.at(s.factor());
@@ -394,7 +353,7 @@ impl<'m> Ops<'m> {
         Ok(())
     }
 
-    fn volume16(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+    fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let st = *self.cfg.stage(Scale::S16);
         let (w, h) = self.shape.at(16);
         let d16 = self.cfg.d16();
@@ -430,7 +389,7 @@ impl<'m> Ops<'m> {
         Ok(())
     }
 
-    fn ugrsm(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>, s: Scale) -> Result<(), EngineError> {
+    fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let st = *self.cfg.stage(s);
         let f = s.factor();
         let (w, h) = self.shape.at(f);
@@ -488,7 +447,7 @@ impl<'m> Ops<'m> {
         Ok(())
     }
 
-    fn gru(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>, s: Scale) -> Result<(), EngineError> {
+    fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let st = *self.cfg.stage(s);
         let f = s.factor();
         let (w, h) = self.shape.at(f);
@@ -602,7 +561,7 @@ impl<'m> Ops<'m> {
         Ok(())
     }
 
-    fn mono(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
@@ -644,7 +603,7 @@ impl<'m> Ops<'m> {
         Ok(())
     }
 
-    fn mutual(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>) -> Result<(), EngineError> {
+    fn mutual(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let f4 = self.cfg.stages[2].feat as usize;
@@ -693,7 +652,7 @@ impl<'m> Ops<'m> {
         Ok(())
     }
 
-    fn dem(&self, obs: &mut dyn Observer, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8]) -> Result<(), EngineError> {
+    fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let f4 = self.cfg.stages[2].feat as usize;

@@ -13,7 +13,9 @@ pub mod int8;
 pub mod plan;
 pub mod sites;
 
-use crate::config::{Config, FrameShape};
+use crate::config::{Config, FrameShape, Scale};
+use crate::kernels::Disp;
+use arena::Arena;
 use crate::kernels::KernelError;
 
 pub use plan::{arena_size, Plan, Precision};
@@ -161,4 +163,79 @@ pub fn check_frame(width: usize, height: usize) -> Result<FrameShape, EngineErro
 /// Validates a config for the engine.
 pub fn check_config(cfg: &Config) -> Result<(), EngineError> {
     cfg.validate().map_err(EngineError::Config)
+}
+
+/// The stages of one frame. Each executor (fp16, int8) implements them over the same plan;
+/// [`run_frame`] is the one schedule both follow.
+pub(crate) trait Steps {
+    fn frame(&self) -> (&Config, &FrameShape);
+    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    fn context(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    fn mutual(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError>;
+}
+
+/// Checks the caller's slices, then runs every stage in order, reporting stage boundaries.
+pub(crate) fn run_frame(
+    steps: &impl Steps,
+    arena: &mut Arena<'_>,
+    left: &[u8],
+    right: &[u8],
+    disparity: &mut [Disp],
+    uncertainty: &mut [u8],
+    obs: &mut dyn Observer,
+) -> Result<(), EngineError> {
+    let (cfg, shape) = steps.frame();
+    let npx = shape.pixels_at(1);
+    let img_len = npx * cfg.c_in as usize;
+    for (what, len) in [("left image", left.len()), ("right image", right.len())] {
+        if len != img_len {
+            return Err(EngineError::Io { what, expected: img_len, actual: len });
+        }
+    }
+    for (what, len) in [("disparity output", disparity.len()), ("uncertainty output", uncertainty.len())] {
+        if len != npx {
+            return Err(EngineError::Io { what, expected: npx, actual: len });
+        }
+    }
+    obs.stage_begin(Stage::Features);
+    steps.features(arena, right, false, obs)?;
+    steps.features(arena, left, true, obs)?;
+    obs.stage_end(Stage::Features);
+    obs.stage_begin(Stage::Context);
+    steps.context(arena, obs)?;
+    obs.stage_end(Stage::Context);
+    obs.stage_begin(Stage::Volume16);
+    steps.volume16(arena, obs)?;
+    obs.stage_end(Stage::Volume16);
+    for s in Scale::ALL {
+        if s != Scale::S16 {
+            let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
+            obs.stage_begin(st);
+            steps.ugrsm(arena, s, obs)?;
+            obs.stage_end(st);
+        }
+        let st = match s {
+            Scale::S16 => Stage::Gru16,
+            Scale::S8 => Stage::Gru8,
+            Scale::S4 => Stage::Gru4,
+        };
+        obs.stage_begin(st);
+        steps.gru(arena, s, obs)?;
+        obs.stage_end(st);
+    }
+    obs.stage_begin(Stage::Mono);
+    steps.mono(arena, obs)?;
+    obs.stage_end(Stage::Mono);
+    obs.stage_begin(Stage::Mutual);
+    steps.mutual(arena, obs)?;
+    obs.stage_end(Stage::Mutual);
+    obs.stage_begin(Stage::Dem);
+    steps.dem(arena, disparity, uncertainty, obs)?;
+    obs.stage_end(Stage::Dem);
+    Ok(())
 }
