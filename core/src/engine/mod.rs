@@ -20,53 +20,10 @@ use crate::kernels::KernelError;
 
 pub use plan::{arena_size, Plan, Precision};
 
-/// A stage boundary, reported to an [`Observer`] (logging, cycle counters, logic-analyser pins).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum Stage {
-    Features,
-    Context,
-    Volume16,
-    Gru16,
-    Ugrsm8,
-    Gru8,
-    Ugrsm4,
-    Gru4,
-    Mono,
-    Mutual,
-    Dem,
-}
-
-impl Stage {
-    pub const ALL: [Stage; 11] = [
-        Stage::Features,
-        Stage::Context,
-        Stage::Volume16,
-        Stage::Gru16,
-        Stage::Ugrsm8,
-        Stage::Gru8,
-        Stage::Ugrsm4,
-        Stage::Gru4,
-        Stage::Mono,
-        Stage::Mutual,
-        Stage::Dem,
-    ];
-    pub const fn name(self) -> &'static str {
-        match self {
-            Stage::Features => "features",
-            Stage::Context => "context",
-            Stage::Volume16 => "volume16",
-            Stage::Gru16 => "gru16",
-            Stage::Ugrsm8 => "ugrsm8",
-            Stage::Gru8 => "gru8",
-            Stage::Ugrsm4 => "ugrsm4",
-            Stage::Gru4 => "gru4",
-            Stage::Mono => "mono",
-            Stage::Mutual => "mutual",
-            Stage::Dem => "dem",
-        }
-    }
-}
+/// A stage boundary, reported to an [`Observer`] (logging, cycle counters, logic-analyser
+/// pins). The stages are the modules of the layer table, so per-stage times line up with the
+/// per-module MACs.
+pub type Stage = crate::network::Module;
 
 /// A view of an intermediate tensor handed to an [`Observer`].
 pub enum Probe<'a> {
