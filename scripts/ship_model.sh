@@ -38,6 +38,7 @@ echo "== bench"
 $HS bench --width 320 --height 240 --repeats 5 --json docs/results/bench.json | tee docs/results/bench.txt
 $HS memory --width 320 --height 240 --precision int8 --png docs/img/arena_320x240_int8.png > /dev/null
 
+scripts/.venv/bin/python scripts/plot_loss.py train/runs/tiny0/log.csv docs/img/loss_tiny0.png
 echo "== tables and montage"
 scripts/.venv/bin/python scripts/montage.py --pictures out/ship/pictures_int8 --sgbm-pictures docs/results/sgbm_pictures \
   --data "$DATA" --out docs/img/results_montage.png --title "URS-Tiny int8 (ours) vs OpenCV StereoSGBM"
