@@ -199,3 +199,46 @@ fn eval_json_has_the_documented_fields() {
         assert!(v["mean"][k].as_f64().unwrap().is_finite());
     }
 }
+
+#[test]
+fn memory_json_has_the_documented_fields_and_a_consistent_plan() {
+    let d = tmp("memory");
+    let png = d.join("arena.png");
+    let out = bin().args(["memory", "--width", "320", "--height", "240", "--precision", "int8", "--json", "--png"]).arg(&png).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let arena = v["arena_bytes"].as_u64().unwrap();
+    let bound = v["lower_bound_bytes"].as_u64().unwrap();
+    assert!(arena >= bound && v["weights_bytes"].as_u64().unwrap() > 100_000);
+    for b in v["buffers"].as_array().unwrap() {
+        let end = b["offset"].as_u64().unwrap() + b["bytes"].as_u64().unwrap();
+        assert!(end <= arena && b["first_step"].as_u64() <= b["last_step"].as_u64() && b["name"].is_string());
+    }
+    assert!(png.is_file());
+    let bad = bin().args(["memory", "--precision", "f32"]).output().unwrap();
+    assert_clean_failure(&bad, "int8 or fp16");
+}
+
+#[test]
+fn bench_and_compare_report_every_precision() {
+    let d = tmp("bench");
+    let j = d.join("b.json");
+    let out = bin().args(["bench", "--width", "64", "--height", "48", "--repeats", "1", "--json"]).arg(&j).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&j).unwrap()).unwrap();
+    let names: Vec<&str> = v["results"].as_array().unwrap().iter().map(|r| r["precision"].as_str().unwrap()).collect();
+    assert_eq!(names, ["f32", "fp16", "int8"]);
+    let Some(data) = host_sim::scenes::default_data_dir() else { return };
+    let c = d.join("c.json");
+    let out = bin().args(["compare", "--filter", "tsukuba", "--max-width", "128", "--data"]).arg(&data).arg("--json").arg(&c).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&c).unwrap()).unwrap();
+    for p in ["int8", "fp16"] {
+        for k in ["epe_vs_f32", "bad1_vs_f32", "max_abs_vs_f32"] {
+            assert!(v["scenes"][0][p][k].as_f64().unwrap().is_finite());
+            assert!(v["mean"][p][k].as_f64().unwrap().is_finite());
+        }
+    }
+    let layers = v["layers"].as_array().unwrap();
+    assert!(layers.iter().any(|l| l["name"] == "disp.full" && l["sqnr_db_int8"].as_f64().unwrap() > 10.0));
+}
