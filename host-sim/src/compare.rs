@@ -57,6 +57,9 @@ pub fn compare(models: &ModelSet, data: &std::path::Path, max_width: Option<usiz
     let mut rows = Vec::new();
     let mut sums = [Deviation::default(); 2];
     let mut sqnr: BTreeMap<String, Sqnr> = BTreeMap::new();
+    // int8 against fp16 at every quantisation site (the f32 reference has no site hooks;
+    // fp16 tracks it at ~70 dB, see `layers`).
+    let mut site_sqnr: BTreeMap<String, (f64, f64)> = BTreeMap::new();
     let mut order: Vec<String> = Vec::new();
     for s in &list {
         bar.set_message(s.dir.clone());
@@ -82,6 +85,18 @@ pub fn compare(models: &ModelSet, data: &std::path::Path, max_width: Option<usiz
                     e.signal += r.data.iter().map(|v| (*v as f64).powi(2)).sum::<f64>();
                 }
                 e.noise[k] += r.data.iter().zip(&t.data).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>();
+            }
+        }
+        {
+            let (mut a, mut b) = (crate::engine_host::SiteCollector::default(), crate::engine_host::SiteCollector::default());
+            crate::engine_host::run_blob_with(models.blob(Precision::Fp16)?, &p.left, &p.right, &mut a)?;
+            crate::engine_host::run_blob_with(models.blob(Precision::Int8)?, &p.left, &p.right, &mut b)?;
+            for (name, q) in &b.sites {
+                if let Some(r) = a.sites.get(name).filter(|r| r.len() == q.len()) {
+                    let e = site_sqnr.entry(name.clone()).or_default();
+                    e.0 += r.iter().map(|v| (*v as f64).powi(2)).sum::<f64>();
+                    e.1 += r.iter().zip(q).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>();
+                }
             }
         }
         for k in 0..2 {
@@ -117,8 +132,10 @@ pub fn compare(models: &ModelSet, data: &std::path::Path, max_width: Option<usiz
             json!({"name": name, "sqnr_db_int8": db(e.signal, e.noise[0]), "sqnr_db_fp16": db(e.signal, e.noise[1])})
         })
         .collect();
+    let sites: Vec<_> = site_sqnr.iter().map(|(n, (sig, noise))| json!({"name": n, "sqnr_db_int8_vs_fp16": db(*sig, *noise)})).collect();
     Ok(json!({
         "model": models.label,
+        "sites": sites,
         "scenes": rows,
         "mean": {"int8": m8.json(), "fp16": m16.json()},
         "layers": layers,

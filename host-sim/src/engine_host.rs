@@ -163,3 +163,25 @@ pub fn run_blob_timed(blob_bytes: &[u8], left: &Image, right: &Image) -> Result<
     let ms = timer.ms.iter().sum();
     Ok((ms, timer))
 }
+
+/// Collects every quantisation site an engine reports (calibration-level detail), as f32,
+/// concatenated per name in report order.
+#[derive(Default)]
+pub struct SiteCollector {
+    pub sites: std::collections::BTreeMap<String, Vec<f32>>,
+}
+
+impl Observer for SiteCollector {
+    fn wants_tensors(&self) -> bool {
+        true
+    }
+    fn tensor(&mut self, name: &str, data: Probe<'_>) {
+        let v = self.sites.entry(name.to_string()).or_default();
+        match data {
+            Probe::F16(d) => v.extend(d.iter().map(|x| x.to_f32())),
+            Probe::F32(d) => v.extend_from_slice(d),
+            Probe::I8(d, q) => v.extend(d.iter().map(|&x| q.dequantize(x))),
+            Probe::Disp(d) => v.extend(d.iter().map(|x| x.to_num::<f32>())),
+        }
+    }
+}

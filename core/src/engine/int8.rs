@@ -256,7 +256,7 @@ impl<'m> Ops<'m> {
         Ok((l, k::ConvQuant { input_zp: zp_in, output_zp: zp_out, bias: b, multipliers: &[], act_min, act_max }, w, mults))
     }
 
-    fn conv(&self, layer: &str, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
+    fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
         let (l, mut q, wt, mults) = self.layer(layer)?;
         q.multipliers = &mults[..l.c_out];
         let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: l.c_out, kernel: l.kernel, stride: l.stride, groups: l.groups };
@@ -266,19 +266,24 @@ impl<'m> Ops<'m> {
             KernelSet::Optimized => k::conv2d(&shape, &q, inp, wt, scratch, out)?,
             KernelSet::Reference => k::conv2d_reference(&shape, &q, inp, wt, out)?,
         }
+        if obs.wants_tensors() {
+            if let Some((_, site)) = super::sites::conv_sites(&self.cfg, l.name) {
+                obs.tensor(&site, Probe::I8(out, self.q(&site)?));
+            }
+        }
         Ok(())
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn block(&self, base: &str, separable: bool, h: usize, w: usize, input: &[i8], tmp: &mut [i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
+    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[i8], tmp: &mut [i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
         if separable {
             let dw = name(base, ".dw");
-            self.conv(&dw, h, w, input, tmp, scratch)?;
+            self.conv(obs, &dw, h, w, input, tmp, scratch)?;
             let l = find_layer(&self.cfg, &dw).ok_or(model_err("?"))?;
             let t = tmp.get(..l.c_out * h * w).ok_or(EngineError::Align)?;
-            self.conv(&name(base, ".pw"), h, w, t, output, scratch)
+            self.conv(obs, &name(base, ".pw"), h, w, t, output, scratch)
         } else {
-            self.conv(base, h, w, input, output, scratch)
+            self.conv(obs, base, h, w, input, output, scratch)
         }
     }
 
@@ -289,7 +294,7 @@ impl<'m> Steps for Ops<'m> {
         (&self.cfg, &self.shape)
     }
 
-    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, _obs: &mut dyn Observer) -> Result<(), EngineError> {
+    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let c_in = self.cfg.c_in as usize;
         let (w1, h1) = self.shape.at(1);
         let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [FEAT_B, FEAT_B, FEAT_B, F4R, F8R, F16R] };
@@ -302,7 +307,7 @@ impl<'m> Steps for Ops<'m> {
                     inp[c * h1 * w1 + i] = (image[i * c_in + c] as i32 - 128) as i8;
                 }
             }
-            self.conv("fnet.stem", h1, w1, inp, i8s(stem), scr)?;
+            self.conv(obs, "fnet.stem", h1, w1, inp, i8s(stem), scr)?;
         }
         let stages: [(&str, &str, &str, &str, &str, usize); 3] = [
             ("fnet.down4.dw", "fnet.down4.pw", "fnet.res4.dw", "fnet.res4.pw", "fnet.head4", 4),
@@ -316,38 +321,38 @@ impl<'m> Steps for Ops<'m> {
             let trunk_id = ids[i];
             if src_id == FEAT_B {
                 let ([a, b], scr) = arena.regions_s([FEAT_A, FEAT_B])?;
-                self.conv(down_dw, hi, wi, i8s(b), i8s(a), scr)?;
+                self.conv(obs, down_dw, hi, wi, i8s(b), i8s(a), scr)?;
             } else {
                 let ([src, a], scr) = arena.regions_s([src_id, FEAT_A])?;
-                self.conv(down_dw, hi, wi, i8s(src), i8s(a), scr)?;
+                self.conv(obs, down_dw, hi, wi, i8s(src), i8s(a), scr)?;
             }
             {
                 let ([a, b], scr) = arena.regions_s([FEAT_A, FEAT_B])?;
                 let (a, b) = (i8s(a), i8s(b));
-                self.conv(down_pw, ho, wo, a, b, scr)?;
-                self.conv(res_dw, ho, wo, b, a, scr)?;
+                self.conv(obs, down_pw, ho, wo, a, b, scr)?;
+                self.conv(obs, res_dw, ho, wo, b, a, scr)?;
                 if trunk_id == FEAT_B {
-                    self.conv(res_pw, ho, wo, a, b, scr)?;
+                    self.conv(obs, res_pw, ho, wo, a, b, scr)?;
                 }
             }
             if trunk_id != FEAT_B {
                 let ([a, t], scr) = arena.regions_s([FEAT_A, trunk_id])?;
-                self.conv(res_pw, ho, wo, i8s(a), i8s(t), scr)?;
+                self.conv(obs, res_pw, ho, wo, i8s(a), i8s(t), scr)?;
             }
             let ([t, out], scr) = arena.regions_s([trunk_id, ids[3 + i]])?;
-            self.conv(head, ho, wo, i8s(t), i8s(out), scr)?;
+            self.conv(obs, head, ho, wo, i8s(t), i8s(out), scr)?;
         }
         Ok(())
     }
 
     /// Context per scale; `h0 = tanh` by LUT in place (those channels then carry TANH params).
-    fn context(&self, arena: &mut Arena<'_>, _obs: &mut dyn Observer) -> Result<(), EngineError> {
+    fn context(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         for (s, trunk, ctx, base) in [(Scale::S16, TRUNK16L, CTX16, "cnet16"), (Scale::S8, TRUNK8L, CTX8, "cnet8"), (Scale::S4, TRUNK4L, CTX4, "cnet4")] {
             let st = *self.cfg.stage(s);
             let (w, h) = self.shape.at(s.factor());
             let ([t, c, tmp], scr) = arena.regions_s([trunk, ctx, FEAT_A])?;
             let c = i8s(c);
-            self.block(base, st.separable, h, w, i8s(t), i8s(tmp), c, scr)?;
+            self.block(obs, base, st.separable, h, w, i8s(t), i8s(tmp), c, scr)?;
             k::apply_lut_in_place(self.lut(&name("h0.", base))?, ch(c, h * w, 0, st.hidden as usize)?);
         }
         Ok(())
@@ -361,7 +366,11 @@ impl<'m> Steps for Ops<'m> {
         let cq = k::CorrQuant::new(f16q, f16q, self.q("gru16.geo")?, (st.feat / st.groups) as usize).map_err(qerr)?;
         {
             let [l, r, v] = arena.regions([F16L, F16R, VOL16])?;
-            k::correlation_full(&cq, st.groups as usize, st.feat as usize, h, w, d16, i8s(l), i8s(r), i8s(v))?;
+            let v = i8s(v);
+            k::correlation_full(&cq, st.groups as usize, st.feat as usize, h, w, d16, i8s(l), i8s(r), v)?;
+            if obs.wants_tensors() {
+                obs.tensor("gru16.geo", Probe::I8(v, self.q("gru16.geo")?));
+            }
         }
         let conv3d = |layer: &str, input: &[i8], out: &mut [i8]| -> Result<(), EngineError> {
             let (l, mut q, wt, mults) = self.layer(layer)?;
@@ -378,9 +387,15 @@ impl<'m> Steps for Ops<'m> {
         {
             let [v, a, b, lg] = arena.regions([VOL16, REG_A, REG_B, LOGITS])?;
             let (a, b) = (i8s(a), i8s(b));
+            let lg = i8s(lg);
             conv3d("reg16.conv0", i8s(v), a)?;
             conv3d("reg16.conv1", a, b)?;
-            conv3d("reg16.cls", b, i8s(lg))?;
+            conv3d("reg16.cls", b, lg)?;
+            if obs.wants_tensors() {
+                for (n, t) in [("reg16.conv0", &*a), ("reg16.conv1", &*b), ("reg16.cls", &*lg)] {
+                    obs.tensor(n, Probe::I8(t, self.q(n)?));
+                }
+            }
         }
         let [lg, d] = arena.regions([LOGITS, gru_buf(Scale::S16, G_DISP)])?;
         let d = disps(d)?;
@@ -412,7 +427,7 @@ impl<'m> Steps for Ops<'m> {
             let uin = i8s(uin);
             Requant::new(fq, in_q)?.copy(ch_ref(i8s(fl), px, 0, feat)?, ch(uin, px, 0, feat)?);
             DispQuant::new(norm, in_q)?.fill(disps(pred)?, ch(uin, px, feat, 1)?);
-            self.conv(&name(u_name, ".conv"), h, w, uin, i8s(uhid), scr)?;
+            self.conv(obs, &name(u_name, ".conv"), h, w, uin, i8s(uhid), scr)?;
         }
         {
             let ([uhid, u, off, pred, center, disp], scr) = arena.regions_s([
@@ -424,8 +439,8 @@ impl<'m> Steps for Ops<'m> {
                 gru_buf(s, G_DISP),
             ])?;
             let (uhid, u, off) = (i8s(uhid), i8s(u), i8s(off));
-            self.conv(&name(u_name, ".unc"), h, w, uhid, u, scr)?;
-            self.conv(&name(u_name, ".off"), h, w, uhid, off, scr)?;
+            self.conv(obs, &name(u_name, ".unc"), h, w, uhid, u, scr)?;
+            self.conv(obs, &name(u_name, ".off"), h, w, uhid, off, scr)?;
             k::apply_lut_in_place(self.lut(&name(u_name, ".unc"))?, u);
             k::apply_lut_in_place(self.lut(&name(u_name, ".off"))?, off);
             let (pred, center, disp) = (disps(pred)?, disps(center)?, disps(disp)?);
@@ -506,14 +521,14 @@ impl<'m> Steps for Ops<'m> {
             {
                 let ([geodn, hx, disp], scr) = arena.regions_s([gru_buf(s, G_GEODN), gru_buf(s, G_HX), gru_buf(s, G_DISP)])?;
                 let hx = i8s(hx);
-                self.conv(&name(p, ".enc"), h, w, i8s(geodn), ch(hx, px, hd, m)?, scr)?;
+                self.conv(obs, &name(p, ".enc"), h, w, i8s(geodn), ch(hx, px, hd, m)?, scr)?;
                 dn_hx.fill(disps(disp)?, ch(hx, px, hd + m, 1)?);
             }
             // z and 1 − z from one pre-activation.
             {
                 let ([hx, t, z, zinv, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
                 let (t, z, zinv, ctx) = (i8s(t), i8s(z), i8s(zinv), i8s(ctx));
-                self.block(&name(p, ".convz"), st.separable, h, w, i8s(hx), i8s(dw), t, scr)?;
+                self.block(obs, &name(p, ".convz"), st.separable, h, w, i8s(hx), i8s(dw), t, scr)?;
                 k::add(&add_z, t, ch_ref(ctx, px, hd, hd)?, z)?;
                 k::apply_lut(lut_zinv, z, zinv)?;
                 k::apply_lut_in_place(lut_z, z);
@@ -521,7 +536,7 @@ impl<'m> Steps for Ops<'m> {
             {
                 let ([hx, t, rhx, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_RHX), ctx_id, dw_id])?;
                 let (hx, t, rhx, ctx) = (i8s(hx), i8s(t), i8s(rhx), i8s(ctx));
-                self.block(&name(p, ".convr"), st.separable, h, w, hx, i8s(dw), t, scr)?;
+                self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, i8s(dw), t, scr)?;
                 let cr = ch_ref(ctx, px, 2 * hd, hd)?;
                 for i in 0..hd * px {
                     let r = lut_r[(add_r.apply(t[i], cr[i]) as i32 + 128) as usize];
@@ -532,7 +547,7 @@ impl<'m> Steps for Ops<'m> {
             {
                 let ([rhx, t, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_RHX), gru_buf(s, G_T), gru_buf(s, G_Q), ctx_id, dw_id])?;
                 let (t, q, ctx) = (i8s(t), i8s(q), i8s(ctx));
-                self.block(&name(p, ".convq"), st.separable, h, w, i8s(rhx), i8s(dw), t, scr)?;
+                self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(rhx), i8s(dw), t, scr)?;
                 k::add(&add_q, t, ch_ref(ctx, px, 3 * hd, hd)?, q)?;
                 k::apply_lut_in_place(lut_q, q);
             }
@@ -548,8 +563,8 @@ impl<'m> Steps for Ops<'m> {
             {
                 let ([hx, head, dd, disp, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_HEAD), gru_buf(s, G_DD), gru_buf(s, G_DISP), dw_id])?;
                 let (head, dd, disp) = (i8s(head), i8s(dd), disps(disp)?);
-                self.block(&name(p, ".head1"), st.separable, h, w, ch_ref(i8s(hx), px, 0, hd)?, i8s(dw), head, scr)?;
-                self.conv(&name(p, ".head2"), h, w, head, dd, scr)?;
+                self.block(obs, &name(p, ".head1"), st.separable, h, w, ch_ref(i8s(hx), px, 0, hd)?, i8s(dw), head, scr)?;
+                self.conv(obs, &name(p, ".head2"), h, w, head, dd, scr)?;
                 for (d, &q) in disp.iter_mut().zip(dd.iter()) {
                     *d = d.saturating_add(Disp::from_bits(mbqm(q as i32 - head2.zero_point, dd_m)));
                 }
@@ -581,11 +596,11 @@ impl<'m> Steps for Ops<'m> {
         {
             let ([mi, a, b, raw], scr) = arena.regions_s([MONO_IN, MONO_A, MONO_B, MONO_RAW])?;
             let (a, b) = (i8s(a), i8s(b));
-            self.conv("mono.conv0", h, w, i8s(mi), a, scr)?;
-            self.conv("mono.conv1", h, w, a, b, scr)?;
-            self.conv("mono.conv2", h, w, b, a, scr)?;
+            self.conv(obs, "mono.conv0", h, w, i8s(mi), a, scr)?;
+            self.conv(obs, "mono.conv1", h, w, a, b, scr)?;
+            self.conv(obs, "mono.conv2", h, w, b, a, scr)?;
             let raw = i8s(raw);
-            self.conv("mono.out", h, w, a, raw, scr)?;
+            self.conv(obs, "mono.out", h, w, a, raw, scr)?;
             obs.tensor("mono.raw", Probe::I8(raw, self.q("mono.out")?));
         }
         let mq = self.q("mono.out")?;
@@ -631,10 +646,10 @@ impl<'m> Steps for Ops<'m> {
             {
                 let ([inp, hid, out], scr) = arena.regions_s([MUT_IN, MUT_HID, MUT_OUT])?;
                 let (inp, hid, out) = (i8s(inp), i8s(hid), i8s(out));
-                self.conv("mutual.stereo0", h, w, inp, hid, scr)?;
-                self.conv("mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?, scr)?;
-                self.conv("mutual.mono0", h, w, inp, hid, scr)?;
-                self.conv("mutual.mono1", h, w, hid, ch(out, px, 1, 1)?, scr)?;
+                self.conv(obs, "mutual.stereo0", h, w, inp, hid, scr)?;
+                self.conv(obs, "mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?, scr)?;
+                self.conv(obs, "mutual.mono0", h, w, inp, hid, scr)?;
+                self.conv(obs, "mutual.mono1", h, w, hid, ch(out, px, 1, 1)?, scr)?;
             }
             let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
             let (out, ds, dm) = (i8s(out), disps(ds)?, disps(dm)?);
@@ -663,8 +678,8 @@ impl<'m> Steps for Ops<'m> {
             let (inp, hid, slant) = (i8s(inp), i8s(hid), i8s(slant));
             Requant::new(self.q("fnet.head4")?, in_q)?.copy(ch_ref(i8s(fl), px, 0, f4)?, ch(inp, px, 0, f4)?);
             DispQuant::new(norm, in_q)?.fill(disps(ds)?, ch(inp, px, f4, 1)?);
-            self.conv("dem.conv0", h, w, inp, hid, scr)?;
-            self.conv("dem.slant", h, w, hid, slant, scr)?;
+            self.conv(obs, "dem.conv0", h, w, inp, hid, scr)?;
+            self.conv(obs, "dem.slant", h, w, hid, slant, scr)?;
         }
         let sq = self.q("dem.slant")?;
         let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
