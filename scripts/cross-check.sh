@@ -71,7 +71,97 @@ setup() {
   log "tree ready at $XROOT"
 }
 
+# ---------------------------------------------------------------------------------------
+BUILD_STD="-Z build-std=core -Z build-std-features=compiler-builtins-mem"
+TREE_ENV="export CARGO_TARGET_DIR=/src/target/xroot RUSTC_BOOTSTRAP=1 CARGO_TERM_COLOR=never"
+LOGS="$REPO/target/xroot/cross-check"
+PASS=0; FAIL=0
+check() { # check NAME OK(0|1) DETAIL
+  if [ "$2" = 0 ]; then PASS=$((PASS + 1)); echo "PASS $1${3:+: $3}"; else FAIL=$((FAIL + 1)); echo "FAIL $1${3:+: $3}"; fi
+}
+elf() { echo "$REPO/target/xroot/$1/release/urs-firmware"; }
+
+# build TARGET: the firmware (release; urs-core without default features, linked), and
+# urs-core with defmt (cargo check; URS_CROSS_FULL=1 for a full build of both variants).
+build_target() {
+  local t="$1" log="$LOGS/build-$1.log" rc=0
+  in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --target $t $BUILD_STD" >"$log" 2>&1 || rc=1
+  check "build firmware $t" $rc "$( [ $rc = 0 ] && echo "$(du -b "$(elf "$t")" | cut -f1) bytes ELF" || echo "see $log")"
+  local verb=check; [ "${URS_CROSS_FULL:-0}" = 1 ] && verb=build
+  rc=0; log="$LOGS/core-$t.log"
+  in_tree "$TREE_ENV; cd /src && timeout 1200 cargo $verb -p urs-core --no-default-features --target $t $BUILD_STD \
+    && timeout 1200 cargo $verb -p urs-core --features defmt --target $t $BUILD_STD" >"$log" 2>&1 || rc=1
+  check "urs-core $t (no default features; defmt)" $rc "cargo $verb$( [ $rc = 0 ] || echo ", see $log")"
+}
+
+# run TARGET BOARD: the firmware under QEMU; its digest must equal the host's.
+run_target() {
+  local t="$1" board="$2" qemu out="$LOGS/run-$1-$2.log" rc=0
+  if [ ! -f "$(elf "$t")" ]; then check "run $t on $board" 1 "no ELF (build failed)"; return; fi
+  case "$t" in
+    riscv32*) qemu="qemu-system-riscv32 -M $board -bios none" ;;
+    *) qemu="qemu-system-arm -M $board" ;;
+  esac
+  in_tree "cd /src && timeout $TIMEOUT_QEMU $qemu -display none -serial none -monitor none \
+    -semihosting-config enable=on,target=native -kernel target/xroot/$t/release/urs-firmware" >"$out" 2>&1 || rc=$?
+  local got; got=$(grep -m1 '^digest ' "$out" | sed -E 's/^digest (disp=[0-9a-f]+ unc=[0-9a-f]+).*/\1/' || true)
+  if [ "$rc" = 0 ] && [ -n "$got" ] && [ "$got" = "$HOST_DIGEST" ]; then
+    check "run $t on $board" 0 "$got (= host), exit 0"
+  else
+    check "run $t on $board" 1 "exit $rc, got '${got:-no digest}', host '$HOST_DIGEST'; see $out"
+  fi
+}
+
+# sizes: per target, text (code + read-only data + the model, in flash), data (initialised
+# RAM), bss (zeroed RAM: arena, outputs), from the ELF's sections (llvm-size -A on the host).
+sizes() {
+  local tool; tool=$(command -v llvm-size || true)
+  [ -n "$tool" ] || { echo "llvm-size not found on the host: no sizes"; return 0; }
+  printf '%-30s %8s %8s %8s %9s\n' target text data bss "model"
+  for t in $TARGETS; do
+    [ -f "$(elf "$t")" ] || continue
+    "$tool" -A "$(elf "$t")" | awk -v t="$t" -v m="$(stat -c %s "$REPO/models/default.int8.urs")" '
+      $1 ~ /^\.(vector_table|text|init|rodata|gnu\.sgstubs)/ { text += $2 }
+      $1 ~ /^\.data/ { data += $2 }
+      $1 ~ /^\.(bss|uninit)/ { bss += $2 }
+      END { printf "%-30s %8d %8d %8d %9d\n", t, text, data, bss, m }'
+  done
+}
+
+all() {
+  local t0=$SECONDS
+  setup
+  mkdir -p "$LOGS"
+  local w h
+  w=$(sed -nE 's/^pub const WIDTH: usize = ([0-9]+);/\1/p' "$REPO/firmware/src/lib.rs")
+  h=$(sed -nE 's/^pub const HEIGHT: usize = ([0-9]+);/\1/p' "$REPO/firmware/src/lib.rs")
+  log "host reference: int8 engine, models/default.int8.urs, firmware/data ${w}x${h}"
+  HOST_DIGEST=""
+  local hout
+  if hout=$(cd "$REPO" && cargo run --release -q -p host-sim --example firmware_digest -- digest models/default.int8.urs firmware/data "$w" "$h" 2>"$LOGS/host.log"); then
+    HOST_DIGEST=$(echo "$hout" | sed -nE 's/^digest (disp=[0-9a-f]+ unc=[0-9a-f]+).*/\1/p')
+  fi
+  check "host x86-64 reference digest" "$([ -n "$HOST_DIGEST" ] && echo 0 || echo 1)" "${hout:-see $LOGS/host.log}"
+  for t in $TARGETS; do
+    log "building $t"
+    build_target "$t"
+  done
+  run_target thumbv7em-none-eabihf mps2-an386
+  run_target thumbv7em-none-eabihf mps2-an500
+  run_target thumbv8m.main-none-eabihf mps3-an547
+  run_target riscv32imac-unknown-none-elf virt
+  echo "== sizes (text data bss, bytes)"
+  sizes
+  log "done in $((SECONDS - t0)) s; logs in $LOGS"
+  echo "$PASS passed, $FAIL failed"
+  [ "$FAIL" = 0 ]
+}
+
 case "${1:-all}" in
-  setup) setup; exit 0 ;;
-  shell) setup; in_tree "cd /src && exec bash -i" ; exit 0 ;;
+  all) all ;;
+  sizes) sizes ;;
+
+  setup) setup ;;
+  shell) setup; in_tree "cd /src && exec bash -i" ;;
+  *) echo "usage: $0 [all|setup|shell|sizes]" >&2; exit 2 ;;
 esac
