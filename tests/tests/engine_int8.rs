@@ -89,3 +89,15 @@ fn int8_engine_refuses_bad_blobs_and_arenas() {
     bad[n - 100] ^= 0x40;
     assert!(Blob::parse(AlignedBlob::new(&bad).bytes()).is_err());
 }
+
+#[test]
+fn frames_whose_scales_have_odd_pixel_counts_run_on_both_engines() {
+    // 80×48: 15 pixels at 1/16, 60 at 1/8 — region lengths are not multiples of 16 bytes.
+    let m = fixture_model();
+    let (l, r, _) = host_sim::procedural::render_pair(80, 48, 5, 1);
+    for p in [QuantPrecision::Int8, QuantPrecision::Fp16] {
+        let blob = quantize_model(&m, p, &CalibSource::Procedural(1)).unwrap();
+        let out = run_blob(&blob, &l, &r).unwrap();
+        assert!(out.disparity.data.iter().all(|v| v.is_finite()));
+    }
+}

@@ -23,7 +23,7 @@ impl<'a> Arena<'a> {
         let (bytes, scratch) = match plan.entry(super::plan::SCRATCH) {
             Some(e) => {
                 let (b, s) = rest.split_at_mut(e.offset);
-                (b, &mut s[..e.bytes])
+                (b, &mut s[..e.len])
             }
             None => (rest, &mut [][..]),
         };
@@ -51,7 +51,7 @@ impl<'a> Arena<'a> {
         let mut ranges = [(0usize, 0usize, 0usize); N]; // (offset, len, request index)
         for (i, id) in ids.iter().enumerate() {
             let e = plan.entry(*id).ok_or(EngineError::MissingBuffer(*id))?;
-            ranges[i] = (e.offset, e.bytes, i);
+            ranges[i] = (e.offset, e.len, i);
         }
         ranges.sort_unstable_by_key(|r| r.0);
         for w in ranges.windows(2) {

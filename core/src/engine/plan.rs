@@ -138,7 +138,10 @@ pub const STEP_COUNT: u16 = 88;
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct PlanEntry {
     pub id: u8,
+    /// Footprint in the arena (the length rounded up to [`ALIGN`]).
     pub bytes: usize,
+    /// Exact length the schedule uses (regions are handed out with this length).
+    pub len: usize,
     pub offset: usize,
     pub first_step: u16,
     pub last_step: u16,
@@ -154,7 +157,7 @@ pub struct Plan {
     pub lower_bound: usize,
 }
 
-const EMPTY: PlanEntry = PlanEntry { id: 0, bytes: 0, offset: 0, first_step: 0, last_step: 0 };
+const EMPTY: PlanEntry = PlanEntry { id: 0, bytes: 0, len: 0, offset: 0, first_step: 0, last_step: 0 };
 
 /// Pixels of a padded frame at down-sampling factor `f`.
 const fn pixels(width: usize, height: usize, f: usize) -> usize {
@@ -183,7 +186,7 @@ impl Builder {
         if bytes == 0 || self.count >= MAX_BUFFERS {
             return;
         }
-        self.entries[self.count] = PlanEntry { id, bytes: align_up(bytes), offset: 0, first_step: first, last_step: last };
+        self.entries[self.count] = PlanEntry { id, bytes: align_up(bytes), len: bytes, offset: 0, first_step: first, last_step: last };
         self.count += 1;
     }
 }
@@ -290,7 +293,7 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
         b.push(gru_buf(s, G_Q), h * px * e, g + 4, g + 5);
         // Depthwise scratch of the separable blocks (a token 16 bytes for full convs, so
         // the schedule can name it uniformly).
-        b.push(gru_buf(s, G_DWTMP), if st.separable { gin * px * e } else { 1 }, g + 2, g + 6);
+        b.push(gru_buf(s, G_DWTMP), if st.separable { gin * px * e } else { ALIGN }, g + 2, g + 6);
         b.push(gru_buf(s, G_HEAD), cfg.head as usize * px * e, g + 6, g + 6);
         b.push(gru_buf(s, G_DD), px * e, g + 6, g + 6);
         if i > 0 {
