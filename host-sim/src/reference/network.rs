@@ -50,9 +50,11 @@ struct Context {
 }
 
 impl Net<'_> {
-    fn conv(&self, name: &str, x: &Tensor) -> Tensor {
+    /// The table's shape and the model's tensors of one layer (the model was validated
+    /// against the table when it was loaded, so a miss is a bug).
+    fn params(&self, name: &str) -> ConvParams<'_> {
         let l = find_layer(self.cfg, name).unwrap_or_else(|| panic!("layer {name} not in the table"));
-        let p = ConvParams {
+        ConvParams {
             weight: self.m.weight(name),
             bias: self.m.bias(name),
             c_in: l.c_in,
@@ -60,8 +62,11 @@ impl Net<'_> {
             kernel: l.kernel,
             stride: l.stride,
             groups: l.groups,
-        };
-        ops::conv2d(x, &p)
+        }
+    }
+
+    fn conv(&self, name: &str, x: &Tensor) -> Tensor {
+        ops::conv2d(x, &self.params(name))
     }
 
     fn conv_relu(&self, name: &str, x: &Tensor) -> Tensor {
@@ -69,17 +74,7 @@ impl Net<'_> {
     }
 
     fn conv3d(&self, name: &str, v: &Volume) -> Volume {
-        let l = find_layer(self.cfg, name).unwrap_or_else(|| panic!("layer {name} not in the table"));
-        let p = ConvParams {
-            weight: self.m.weight(name),
-            bias: self.m.bias(name),
-            c_in: l.c_in,
-            c_out: l.c_out,
-            kernel: l.kernel,
-            stride: 1,
-            groups: 1,
-        };
-        ops::conv3d(v, &p)
+        ops::conv3d(v, &self.params(name))
     }
 
     /// A full 3×3 conv, or linear depthwise 3×3 then pointwise 1×1.
