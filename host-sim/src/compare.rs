@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use serde_json::json;
 
 use crate::error::HostError;
+use crate::engine_host::{run_blob_with, SiteCollector};
 use crate::pipeline::{finish, prepare, run_prepared, ModelSet, Precision};
 use crate::reference::ForwardOptions;
 use crate::scenes;
@@ -68,15 +69,15 @@ pub fn compare(models: &ModelSet, data: &std::path::Path, max_width: Option<usiz
         let (reference, _) = run_prepared(models, &p, Precision::F32, ForwardOptions::default())?;
         let (ref_full, _) = finish(&p, &reference.disparity, &reference.uncertainty);
         let mut devs = [Deviation::default(); 2];
+        // One engine run per precision gives the output, the stage outputs and every site.
+        let mut collected = Vec::new();
         for (k, prec) in [Precision::Int8, Precision::Fp16].into_iter().enumerate() {
-            let (out, _) = run_prepared(models, &p, prec, ForwardOptions::default())?;
-            let (full, _) = finish(&p, &out.disparity, &out.uncertainty);
+            let mut col = SiteCollector::default();
+            let (disparity, uncertainty, _) = run_blob_with(models.blob(prec)?, &p.left, &p.right, &mut col)?;
+            let (full, _) = finish(&p, &disparity, &uncertainty);
             devs[k] = deviation(&full.data, &ref_full.data);
-            for (name, t) in &out.stages {
-                let Some(r) = reference.stage(name) else { continue };
-                if r.data.len() != t.data.len() {
-                    continue;
-                }
+            for (name, r) in &reference.stages {
+                let Some(t) = col.sites.get(name).filter(|t| t.len() == r.data.len()) else { continue };
                 if !order.contains(name) {
                     order.push(name.clone());
                 }
@@ -84,19 +85,16 @@ pub fn compare(models: &ModelSet, data: &std::path::Path, max_width: Option<usiz
                 if k == 0 {
                     e.signal += r.data.iter().map(|v| (*v as f64).powi(2)).sum::<f64>();
                 }
-                e.noise[k] += r.data.iter().zip(&t.data).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>();
+                e.noise[k] += r.data.iter().zip(t).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum::<f64>();
             }
+            collected.push(col);
         }
-        {
-            let (mut a, mut b) = (crate::engine_host::SiteCollector::default(), crate::engine_host::SiteCollector::default());
-            crate::engine_host::run_blob_with(models.blob(Precision::Fp16)?, &p.left, &p.right, &mut a)?;
-            crate::engine_host::run_blob_with(models.blob(Precision::Int8)?, &p.left, &p.right, &mut b)?;
-            for (name, q) in &b.sites {
-                if let Some(r) = a.sites.get(name).filter(|r| r.len() == q.len()) {
-                    let e = site_sqnr.entry(name.clone()).or_default();
-                    e.0 += r.iter().map(|v| (*v as f64).powi(2)).sum::<f64>();
-                    e.1 += r.iter().zip(q).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>();
-                }
+        let (int8, fp16) = (&collected[0], &collected[1]);
+        for (name, q) in &int8.sites {
+            if let Some(r) = fp16.sites.get(name).filter(|r| r.len() == q.len()) {
+                let e = site_sqnr.entry(name.clone()).or_default();
+                e.0 += r.iter().map(|v| (*v as f64).powi(2)).sum::<f64>();
+                e.1 += r.iter().zip(q).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>();
             }
         }
         for k in 0..2 {

@@ -62,10 +62,6 @@ pub struct EngineFrame {
     pub arena_bytes: usize,
 }
 
-fn to_hwc(img: &Image) -> Vec<u8> {
-    img.data.clone()
-}
-
 /// Runs the fp16 engine on padded images (multiples of 16, `c_in` channels).
 pub fn run_fp16(model: &Model, left: &Image, right: &Image) -> Result<EngineFrame, HostError> {
     let weights = HostFp16Weights::from_model(model);
@@ -77,7 +73,7 @@ pub fn run_fp16(model: &Model, left: &Image, right: &Image) -> Result<EngineFram
     let mut unc = vec![0u8; w * h];
     let mut obs = StageCollector::default();
     engine
-        .run_observed(&to_hwc(left), &to_hwc(right), &mut disp, &mut unc, &mut obs)
+        .run_observed(&left.data, &right.data, &mut disp, &mut unc, &mut obs)
         .map_err(|e| HostError::Input(format!("engine: {e}")))?;
     Ok(EngineFrame {
         disparity: Tensor { c: 1, h, w, data: disp.iter().map(|d| d.to_num::<f32>()).collect() },
