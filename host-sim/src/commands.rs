@@ -399,6 +399,8 @@ pub struct QuantizeArgs {
     pub calib: Option<String>,
     pub precision: String,
     pub out: PathBuf,
+    /// int8: cross-layer equalisation of the feature extractor (default on).
+    pub equalize: bool,
 }
 
 /// `host-sim quantize`: writes an fp16 or int8 firmware blob (see `crate::quantize`).
@@ -414,7 +416,7 @@ pub fn quantize(a: &QuantizeArgs) -> Result<(), HostError> {
         None => CalibSource::default(),
     };
     let (model, label) = load_model(a.model.as_deref())?;
-    let out = quantize_model_report(&model, precision, &calib)?;
+    let out = quantize_model_report(&model, precision, &calib, a.equalize)?;
     std::fs::write(&a.out, &out.blob).map_err(|e| HostError::Io(IoError::from_io(&a.out, e)))?;
     println!("{}", summary(&out, &label, &a.out));
     Ok(())

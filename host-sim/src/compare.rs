@@ -1,5 +1,9 @@
 //! `host-sim compare`: int8 and fp16 (the core engine) against the f32 reference on every
 //! scene, disparities compared at full (input) resolution, plus SQNR per stage output.
+//!
+//! It also reports how far the f32 reference itself moves under ±1 grey level of random
+//! input noise (`f32_input_noise`): the model's own sensitivity, a floor that no
+//! quantised path can be expected to beat, since its rounding noise is of that size.
 
 use std::collections::BTreeMap;
 
@@ -25,7 +29,18 @@ impl Deviation {
     }
 }
 
-fn deviation(a: &[f32], reference: &[f32]) -> Deviation {
+/// `img` with ±1 grey level of uniform noise on every sample (deterministic per seed).
+pub fn with_input_noise(img: &crate::image_io::Image, seed: u64) -> crate::image_io::Image {
+    let mut rng = crate::model::SplitMix64(seed);
+    let mut out = img.clone();
+    for v in out.data.iter_mut() {
+        let r = (rng.next_u64() % 3) as i32 - 1;
+        *v = (*v as i32 + r).clamp(0, 255) as u8;
+    }
+    out
+}
+
+pub fn deviation_of(a: &[f32], reference: &[f32]) -> Deviation {
     let n = a.len().max(1) as f64;
     let (mut sum, mut bad, mut max) = (0f64, 0usize, 0f64);
     for (&x, &r) in a.iter().zip(reference) {
@@ -56,7 +71,7 @@ pub fn compare(models: &ModelSet, data: &std::path::Path, max_width: Option<usiz
     }
     let bar = indicatif::ProgressBar::new(list.len() as u64);
     let mut rows = Vec::new();
-    let mut sums = [Deviation::default(); 2];
+    let mut sums = [Deviation::default(); 3];
     let mut sqnr: BTreeMap<String, Sqnr> = BTreeMap::new();
     // int8 against fp16 at every quantisation site (the f32 reference has no site hooks;
     // fp16 tracks it at ~70 dB, see `layers`).
@@ -68,14 +83,22 @@ pub fn compare(models: &ModelSet, data: &std::path::Path, max_width: Option<usiz
         let p = prepare(models.config.c_in as usize, &d.left, &d.right, max_width)?;
         let (reference, _) = run_prepared(models, &p, Precision::F32, ForwardOptions::default())?;
         let (ref_full, _) = finish(&p, &reference.disparity, &reference.uncertainty);
-        let mut devs = [Deviation::default(); 2];
+        let mut devs = [Deviation::default(); 3];
+        // The floor: the same reference on inputs with ±1 grey level of noise.
+        let noisy = crate::pipeline::Prepared {
+            left: with_input_noise(&p.left, 0x5EED_0001),
+            right: with_input_noise(&p.right, 0x5EED_0002),
+            ..p
+        };
+        let (reference_noisy, _) = run_prepared(models, &noisy, Precision::F32, ForwardOptions::default())?;
+        devs[2] = deviation_of(&finish(&noisy, &reference_noisy.disparity, &reference_noisy.uncertainty).0.data, &ref_full.data);
         // One engine run per precision gives the output, the stage outputs and every site.
         let mut collected = Vec::new();
         for (k, prec) in [Precision::Int8, Precision::Fp16].into_iter().enumerate() {
             let mut col = SiteCollector::default();
             let (disparity, uncertainty, _) = run_blob_with(models.blob(prec)?, &p.left, &p.right, &mut col)?;
             let (full, _) = finish(&p, &disparity, &uncertainty);
-            devs[k] = deviation(&full.data, &ref_full.data);
+            devs[k] = deviation_of(&full.data, &ref_full.data);
             for (name, r) in &reference.stages {
                 let Some(t) = col.sites.get(name).filter(|t| t.len() == r.data.len()) else { continue };
                 if !order.contains(name) {
@@ -97,29 +120,31 @@ pub fn compare(models: &ModelSet, data: &std::path::Path, max_width: Option<usiz
                 e.1 += r.iter().zip(q).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>();
             }
         }
-        for k in 0..2 {
+        for k in 0..3 {
             sums[k].epe_vs_f32 += devs[k].epe_vs_f32;
             sums[k].bad1_vs_f32 += devs[k].bad1_vs_f32;
             sums[k].max_abs_vs_f32 = sums[k].max_abs_vs_f32.max(devs[k].max_abs_vs_f32);
         }
         println!(
-            "{:<28} int8 EPE {:.4} px, bad-1 {:.3} %, max {:.2} px | fp16 EPE {:.4} px, max {:.2} px",
-            s.dir, devs[0].epe_vs_f32, devs[0].bad1_vs_f32, devs[0].max_abs_vs_f32, devs[1].epe_vs_f32, devs[1].max_abs_vs_f32
+            "{:<28} int8 EPE {:.4} px, bad-1 {:.3} %, max {:.2} px | fp16 EPE {:.4} px, max {:.2} px | f32 ±1 grey EPE {:.4} px, bad-1 {:.3} %",
+            s.dir, devs[0].epe_vs_f32, devs[0].bad1_vs_f32, devs[0].max_abs_vs_f32, devs[1].epe_vs_f32, devs[1].max_abs_vs_f32, devs[2].epe_vs_f32, devs[2].bad1_vs_f32
         );
-        rows.push(json!({"scene": s.dir, "int8": devs[0].json(), "fp16": devs[1].json()}));
+        rows.push(json!({"scene": s.dir, "int8": devs[0].json(), "fp16": devs[1].json(), "f32_input_noise": devs[2].json()}));
         bar.inc(1);
     }
     bar.finish_and_clear();
     let n = list.len() as f64;
     let mean = |d: Deviation| Deviation { epe_vs_f32: d.epe_vs_f32 / n, bad1_vs_f32: d.bad1_vs_f32 / n, max_abs_vs_f32: d.max_abs_vs_f32 };
-    let (m8, m16) = (mean(sums[0]), mean(sums[1]));
+    let (m8, m16, mn) = (mean(sums[0]), mean(sums[1]), mean(sums[2]));
     println!(
-        "mean over {} scenes: int8 EPE {:.4} px, bad-1 {:.3} % | fp16 EPE {:.4} px, bad-1 {:.3} %",
+        "mean over {} scenes: int8 EPE {:.4} px, bad-1 {:.3} % | fp16 EPE {:.4} px, bad-1 {:.3} % | f32 with ±1 grey level of input noise: EPE {:.4} px, bad-1 {:.3} %",
         list.len(),
         m8.epe_vs_f32,
         m8.bad1_vs_f32,
         m16.epe_vs_f32,
-        m16.bad1_vs_f32
+        m16.bad1_vs_f32,
+        mn.epe_vs_f32,
+        mn.bad1_vs_f32
     );
     // Identical outputs are reported as 200 dB (JSON has no infinity).
     let db = |signal: f64, noise: f64| if noise > 0.0 { (10.0 * (signal / noise).log10()).min(200.0) } else { 200.0 };
@@ -135,7 +160,7 @@ pub fn compare(models: &ModelSet, data: &std::path::Path, max_width: Option<usiz
         "model": models.label,
         "sites": sites,
         "scenes": rows,
-        "mean": {"int8": m8.json(), "fp16": m16.json()},
+        "mean": {"int8": m8.json(), "fp16": m16.json(), "f32_input_noise": mn.json()},
         "layers": layers,
     }))
 }

@@ -18,3 +18,4 @@ pub mod quantize;
 pub mod audit;
 pub mod bench;
 pub mod compare;
+pub mod equalize;

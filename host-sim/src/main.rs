@@ -158,6 +158,9 @@ enum Cmd {
         /// Blob to write (`.urs`).
         #[arg(long)]
         out: PathBuf,
+        /// int8: skip the cross-layer equalisation of the feature extractor.
+        #[arg(long)]
+        no_equalize: bool,
     },
 }
 
@@ -191,7 +194,9 @@ fn main() -> ExitCode {
         Cmd::Memory { width, height, precision, model, json, png, budget } => commands::memory(&MemoryArgs { width, height, precision, model, json, png, budget }),
         Cmd::Bench { width, height, json, repeats, model } => commands::bench(&BenchArgs { width, height, json, repeats, model }),
         Cmd::InitModel { out, seed } => commands::init_model(&out, seed),
-        Cmd::Quantize { model, calib, precision, out } => commands::quantize(&QuantizeArgs { model, calib, precision, out }),
+        Cmd::Quantize { model, calib, precision, out, no_equalize } => {
+            commands::quantize(&QuantizeArgs { model, calib, precision, out, equalize: !no_equalize })
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

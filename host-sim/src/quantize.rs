@@ -65,10 +65,13 @@ pub const MIN_RANGE: f32 = 1e-3;
 pub const CALIB_SEED0: u64 = 100;
 /// Default number of procedural calibration pairs.
 pub const DEFAULT_CALIB_FRAMES: usize = 8;
-/// Size of the procedural calibration pairs.
-pub const CALIB_SIZE: (usize, usize) = (320, 240);
+/// Sizes of the procedural calibration pairs, used in turn (pair `i` has size
+/// `CALIB_SIZES[i % 3]`). The renderer's disparities scale with the width (4–48 px at 320),
+/// so the three sizes cover 4–182 px of the 192 px search range: calibrating at 320×240
+/// alone left the refinement residuals of real scenes with large disparities clipped.
+pub const CALIB_SIZES: [(usize, usize); 3] = [(320, 240), (640, 480), (1216, 368)];
 /// Calibration pairs wider than this are down-scaled first (area average).
-pub const CALIB_MAX_WIDTH: usize = 640;
+pub const CALIB_MAX_WIDTH: usize = 1280;
 /// Scale and zero point of the normalised input `(p − 128)/128`.
 pub const INPUT_QPARAMS: QParams = QParams::new(1.0 / 128.0, 0);
 
@@ -104,7 +107,7 @@ impl QuantPrecision {
 /// Where calibration frames come from.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum CalibSource {
-    /// `n` procedural pairs, seeds `CALIB_SEED0 .. CALIB_SEED0 + n`, 320×240.
+    /// `n` procedural pairs, seeds `CALIB_SEED0 .. CALIB_SEED0 + n`, sizes [`CALIB_SIZES`].
     Procedural(usize),
     /// Every `left.png` + `right.png` pair in the directories below this one.
     Dir(PathBuf),
@@ -136,13 +139,10 @@ impl CalibSource {
 
     pub fn describe(&self) -> String {
         match self {
-            CalibSource::Procedural(n) => format!(
-                "procedural {}x{}, seeds {}..{}",
-                CALIB_SIZE.0,
-                CALIB_SIZE.1,
-                CALIB_SEED0,
-                CALIB_SEED0 + *n as u64 - 1
-            ),
+            CalibSource::Procedural(n) => {
+                let sizes: Vec<String> = CALIB_SIZES.iter().take(*n).map(|(w, h)| format!("{w}x{h}")).collect();
+                format!("procedural {}, seeds {}..{}", sizes.join(" / "), CALIB_SEED0, CALIB_SEED0 + *n as u64 - 1)
+            }
             CalibSource::Dir(d) => format!("pairs below {}", d.display()),
         }
     }
@@ -215,7 +215,8 @@ pub fn load_calib_frames(source: &CalibSource, c_in: usize) -> Result<Vec<CalibF
             Ok((0..*n as u64)
                 .map(|i| {
                     let seed = CALIB_SEED0 + i;
-                    let (left, right, _) = procedural::render_pair(CALIB_SIZE.0, CALIB_SIZE.1, seed, c_in);
+                    let (w, h) = CALIB_SIZES[i as usize % CALIB_SIZES.len()];
+                    let (left, right, _) = procedural::render_pair(w, h, seed, c_in);
                     CalibFrame { left, right, label: format!("procedural seed {seed}") }
                 })
                 .collect())
@@ -284,12 +285,18 @@ pub fn calibrate(model: &Model, frames: &[CalibFrame]) -> Result<BTreeMap<String
     Ok(calibrate_observed(model, frames)?.ranges)
 }
 
-fn calibrate_observed(model: &Model, frames: &[CalibFrame]) -> Result<RangeObserver, HostError> {
+pub fn calibrate_observed(model: &Model, frames: &[CalibFrame]) -> Result<RangeObserver, HostError> {
+    let mut obs = RangeObserver::default();
+    run_fp16_frames(model, frames, &mut obs)?;
+    Ok(obs)
+}
+
+/// Runs the fp16 engine (the int8 engine's schedule) on every frame, reporting to `obs`.
+pub fn run_fp16_frames(model: &Model, frames: &[CalibFrame], obs: &mut dyn Observer) -> Result<(), HostError> {
     if frames.is_empty() {
         return Err(HostError::Input("calibration needs at least one frame".into()));
     }
     let weights = HostFp16Weights::from_model(model);
-    let mut obs = RangeObserver::default();
     let mut arena: Vec<u8> = Vec::new();
     for f in frames {
         let (w, h) = (f.left.width, f.left.height);
@@ -302,10 +309,10 @@ fn calibrate_observed(model: &Model, frames: &[CalibFrame]) -> Result<RangeObser
         let mut disp = vec![Disp::ZERO; w * h];
         let mut unc = vec![0u8; w * h];
         engine
-            .run_observed(&f.left.data, &f.right.data, &mut disp, &mut unc, &mut obs)
+            .run_observed(&f.left.data, &f.right.data, &mut disp, &mut unc, obs)
             .map_err(|e| HostError::Input(format!("calibration frame {}: engine: {e}", f.label)))?;
     }
-    Ok(obs)
+    Ok(())
 }
 
 /// Affine parameters of a calibrated range: widened to contain 0 and to [`MIN_RANGE`].
@@ -448,6 +455,8 @@ pub struct QuantizeOutput {
     pub tensors: usize,
     /// Bytes of the `L.w` tensors.
     pub weight_bytes: usize,
+    /// Feature-extractor layers equalised before calibration (int8 only).
+    pub equalised: Vec<crate::equalize::Equalised>,
 }
 
 fn write_err(e: BlobWriteError) -> HostError {
@@ -472,17 +481,18 @@ fn check_layers(model: &Model) -> Result<(), HostError> {
 
 /// fp16 or int8 blob of `model` (int8 calibrated on `calib`); the bytes only.
 pub fn quantize_model(model: &Model, precision: QuantPrecision, calib: &CalibSource) -> Result<Vec<u8>, HostError> {
-    Ok(quantize_model_report(model, precision, calib)?.blob)
+    Ok(quantize_model_report(model, precision, calib, true)?.blob)
 }
 
-/// Like [`quantize_model`], with what the summary prints.
-pub fn quantize_model_report(model: &Model, precision: QuantPrecision, calib: &CalibSource) -> Result<QuantizeOutput, HostError> {
+/// Like [`quantize_model`], with what the summary prints; `equalize` (int8) runs the
+/// cross-layer equalisation of the feature extractor first (`crate::equalize`).
+pub fn quantize_model_report(model: &Model, precision: QuantPrecision, calib: &CalibSource, equalize: bool) -> Result<QuantizeOutput, HostError> {
     check_layers(model)?;
     match precision {
         QuantPrecision::Fp16 => fp16_blob(model),
         QuantPrecision::Int8 => {
             let frames = load_calib_frames(calib, model.config.c_in as usize)?;
-            int8_blob_from_frames(model, &frames, calib.describe())
+            int8_blob_with(model, &frames, calib.describe(), equalize)
         }
     }
 }
@@ -522,14 +532,40 @@ fn fp16_blob(model: &Model) -> Result<QuantizeOutput, HostError> {
         non_finite: Vec::new(),
         tensors,
         weight_bytes,
+        equalised: Vec::new(),
     })
 }
 
 /// int8 blob from already prepared calibration frames (`source` names them in the report).
 pub fn int8_blob_from_frames(model: &Model, frames: &[CalibFrame], source: String) -> Result<QuantizeOutput, HostError> {
+    int8_blob_with(model, frames, source, true)
+}
+
+/// As [`int8_blob_from_frames`]; `equalize = false` skips the cross-layer equalisation of
+/// the feature extractor (for comparisons).
+pub fn int8_blob_with(model: &Model, frames: &[CalibFrame], source: String, equalize: bool) -> Result<QuantizeOutput, HostError> {
+    let (model, equalised) = if equalize {
+        let (m, r) = crate::equalize::equalize_features(model, |m, obs| run_fp16_frames(m, frames, obs))?;
+        (m, r)
+    } else {
+        (model.clone(), Vec::new())
+    };
+    let obs = calibrate_observed(&model, frames)?;
+    let mut out = int8_blob_from_ranges(&model, &obs.ranges, obs.non_finite.into_iter().collect(), (source, frames.len()))?;
+    out.equalised = equalised;
+    Ok(out)
+}
+
+/// The int8 blob for given site ranges (`calib` = the calibration source and frame count,
+/// for the summary).
+pub fn int8_blob_from_ranges(
+    model: &Model,
+    ranges: &BTreeMap<String, (f32, f32)>,
+    non_finite: Vec<(String, u64)>,
+    calib: (String, usize),
+) -> Result<QuantizeOutput, HostError> {
     check_layers(model)?;
     let cfg = model.config;
-    let obs = calibrate_observed(model, frames)?;
 
     // Sites.
     let mut site_params: BTreeMap<String, QParams> = BTreeMap::new();
@@ -538,7 +574,7 @@ pub fn int8_blob_from_frames(model: &Model, frames: &[CalibFrame], source: Strin
     for (name, kind) in sites(&cfg) {
         let (observed, qp) = match kind {
             SiteKind::Input => (None, INPUT_QPARAMS),
-            SiteKind::Calibrated => match obs.ranges.get(&name) {
+            SiteKind::Calibrated => match ranges.get(&name) {
                 Some(&(lo, hi)) => {
                     let qp = qparams_for_range(lo, hi).map_err(|e| HostError::Input(format!("site {name} [{lo}, {hi}]: {e}")))?;
                     (Some((lo, hi)), qp)
@@ -607,11 +643,12 @@ pub fn int8_blob_from_frames(model: &Model, frames: &[CalibFrame], source: Strin
     Ok(QuantizeOutput {
         blob,
         precision: QuantPrecision::Int8,
-        calib: Some((source, frames.len())),
+        calib: Some(calib),
         sites: site_list,
-        non_finite: obs.non_finite.into_iter().collect(),
+        non_finite,
         tensors,
         weight_bytes,
+        equalised: Vec::new(),
     })
 }
 
@@ -646,6 +683,15 @@ pub fn summary(out: &QuantizeOutput, model_label: &str, path: &Path) -> String {
             s.push_str(&line(r));
         }
         s.pop();
+    }
+    if !out.equalised.is_empty() {
+        let worst = out.equalised.iter().fold(0f32, |m, e| m.max(e.spread_before));
+        s.push_str(&format!(
+            "\n  cross-layer equalisation: {} feature layers, largest channel-range spread {:.1}x before, {:.2}x after",
+            out.equalised.len(),
+            worst,
+            out.equalised.iter().fold(0f32, |m, e| m.max(e.spread_after))
+        ));
     }
     for (n, c) in &out.non_finite {
         s.push_str(&format!("\n  warning: {c} non-finite value(s) at {n} during calibration (ignored)"));

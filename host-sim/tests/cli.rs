@@ -233,7 +233,7 @@ fn bench_and_compare_report_every_precision() {
     let out = bin().args(["compare", "--filter", "tsukuba", "--max-width", "128", "--data"]).arg(&data).arg("--json").arg(&c).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&c).unwrap()).unwrap();
-    for p in ["int8", "fp16"] {
+    for p in ["int8", "fp16", "f32_input_noise"] {
         for k in ["epe_vs_f32", "bad1_vs_f32", "max_abs_vs_f32"] {
             assert!(v["scenes"][0][p][k].as_f64().unwrap().is_finite());
             assert!(v["mean"][p][k].as_f64().unwrap().is_finite());

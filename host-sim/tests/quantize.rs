@@ -11,7 +11,7 @@ use half::f16;
 use host_sim::image_io::write_png;
 use host_sim::model::{Model, DEFAULT_SEED};
 use host_sim::quantize::{
-    self, int8_blob_from_frames, load_calib_frames, lut_output_qparams, qparams_for_range, quantize_layer, quantize_model,
+    self, load_calib_frames, lut_output_qparams, qparams_for_range, quantize_layer, quantize_model,
     CalibSource, QuantPrecision, QuantizeOutput, MIN_RANGE,
 };
 use urs_core::blob::{Blob, BlobPrecision};
@@ -26,13 +26,15 @@ fn model() -> &'static Model {
     M.get_or_init(|| Model::seeded(Config::DEFAULT, DEFAULT_SEED))
 }
 
-/// Calibrated once for the whole file (two procedural frames keep it quick).
+/// Calibrated once for the whole file (two procedural frames keep it quick). Without the
+/// cross-layer equalisation, so the stored numbers can be recomputed from the model's own
+/// weights (`equalisation_keeps_the_float_function` covers the equalised weights).
 fn int8() -> &'static QuantizeOutput {
     static Q: OnceLock<QuantizeOutput> = OnceLock::new();
     Q.get_or_init(|| {
         let src = CalibSource::Procedural(2);
         let frames = load_calib_frames(&src, model().config.c_in as usize).unwrap();
-        int8_blob_from_frames(model(), &frames, src.describe()).unwrap_or_else(|e| panic!("{e}"))
+        quantize::int8_blob_with(model(), &frames, src.describe(), false).unwrap_or_else(|e| panic!("{e}"))
     })
 }
 
@@ -284,7 +286,7 @@ fn cli_bad_calibration_is_one_line() {
 #[test]
 fn calibration_directories_are_padded_and_scaled() {
     let d = tmp("dir");
-    for (scene, w, h) in [("b/small", 50, 37), ("a", 700, 300)] {
+    for (scene, w, h) in [("b/small", 50, 37), ("a", 1400, 600)] {
         std::fs::create_dir_all(d.join(scene)).unwrap();
         let (l, r, _) = host_sim::procedural::render_pair(w, h, 5, 3);
         write_png(&d.join(scene).join("left.png"), &l).unwrap();
@@ -292,8 +294,8 @@ fn calibration_directories_are_padded_and_scaled() {
     }
     let frames = load_calib_frames(&CalibSource::Dir(d.clone()), 1).unwrap();
     let sizes: Vec<(usize, usize, usize)> = frames.iter().map(|f| (f.left.width, f.left.height, f.left.channels)).collect();
-    // 700×300 → 640×274 → padded 640×288; 50×37 → 64×48; sorted by path; gray.
-    assert_eq!(sizes, [(640, 288, 1), (64, 48, 1)]);
+    // 1400×600 → 1280×549 → padded 1280×560; 50×37 → 64×48; sorted by path; gray.
+    assert_eq!(sizes, [(1280, 560, 1), (64, 48, 1)]);
     assert!(frames.iter().all(|f| f.right.width == f.left.width && f.right.height == f.left.height));
 }
 
@@ -320,4 +322,30 @@ fn procedural_source_parses() {
     assert_eq!(f.len(), 2);
     assert_eq!((f[0].left.width, f[0].left.height, f[0].left.channels), (320, 240, 3));
     assert_ne!(f[0].left, f[1].left);
+}
+
+/// Cross-layer equalisation changes the weights but not the float function, and leaves the
+/// feature channels' ranges even.
+#[test]
+fn equalisation_keeps_the_float_function() {
+    use host_sim::equalize::equalize_features;
+    use host_sim::pipeline::normalise;
+    use host_sim::reference::{forward, ForwardOptions};
+    let m = host_sim::model::default_model().unwrap();
+    let (l, r, _) = host_sim::procedural::render_pair(128, 96, 3, m.config.c_in as usize);
+    let frames = vec![quantize::CalibFrame { left: l.clone(), right: r.clone(), label: "t".into() }];
+    let (eq, report) = equalize_features(&m, |m, obs| quantize::run_fp16_frames(m, &frames, obs)).unwrap();
+    assert_eq!(report.len(), host_sim::equalize::FEATURE_PAIRS.len());
+    // The spread of channel ranges never grows, and shrinks to about its square root
+    // (ALPHA = 0.5) where no channel sits at the floor.
+    assert!(report.iter().all(|e| e.spread_after <= e.spread_before * 1.0001), "{report:?}");
+    assert!(report.iter().filter(|e| e.spread_before > 1.5).all(|e| e.spread_after < 0.75 * e.spread_before), "{report:?}");
+    assert!(m.weight("fnet.stem") != eq.weight("fnet.stem"));
+    let (lt, rt) = (normalise(&l), normalise(&r));
+    let a = forward(&m, &lt, &rt, ForwardOptions::default());
+    let b = forward(&eq, &lt, &rt, ForwardOptions::default());
+    for ((name, x), (_, y)) in a.stages.iter().zip(&b.stages) {
+        let d = x.data.iter().zip(&y.data).fold(0f32, |m, (p, q)| m.max((p - q).abs()));
+        assert!(d < 2e-3, "{name}: max difference {d}");
+    }
 }

@@ -1,0 +1,199 @@
+//! Cross-layer equalisation of the feature extractor before int8 calibration.
+//!
+//! The int8 engine quantises each activation tensor with one scale (spec §3), so a channel
+//! whose values span a tenth of the tensor's range keeps only ~25 of the 256 levels. Between
+//! a conv and the layers that read its output there is only a ReLU (or nothing), and
+//! `relu(x / s) = relu(x) / s` for `s > 0`: dividing output channel `c` of the producer
+//! (weights and bias) by `s_c` and multiplying what every consumer reads from channel `c`
+//! by `s_c` leaves the float network's function unchanged while giving every channel the
+//! same range. A depthwise consumer scales its filter `c`; a dense one its input column `c`.
+//! The idea is Nagel et al.'s data-free quantisation (2019), applied to calibrated
+//! activation ranges instead of weight ranges, because the weights are already quantised
+//! per output channel.
+//!
+//! Applied to the feature extractor (`fnet.*`, whose noise dominates the int8 error, see
+//! `docs/QUANTIZATION.md`): each conv output feeds only the listed consumers, which the
+//! layer table and `docs/NETWORK.md` define. The shipped float model is not changed; only
+//! the weights that go into the int8 blob are.
+
+use std::collections::BTreeMap;
+
+use urs_core::config::Config;
+use urs_core::engine::Observer;
+use urs_core::engine::Probe;
+use urs_core::network::find_layer;
+
+use crate::error::HostError;
+use crate::model::Model;
+
+/// `(producer, consumers)` of the feature extractor, producers in execution order. A
+/// consumer named without `.dw` that is a separable block in this config reads through its
+/// depthwise half.
+pub const FEATURE_PAIRS: [(&str, &[&str]); 13] = [
+    ("fnet.stem", &["fnet.down4.dw"]),
+    ("fnet.down4.dw", &["fnet.down4.pw"]),
+    ("fnet.down4.pw", &["fnet.res4.dw"]),
+    ("fnet.res4.dw", &["fnet.res4.pw"]),
+    ("fnet.res4.pw", &["fnet.head4", "fnet.down8.dw", "cnet4"]),
+    ("fnet.down8.dw", &["fnet.down8.pw"]),
+    ("fnet.down8.pw", &["fnet.res8.dw"]),
+    ("fnet.res8.dw", &["fnet.res8.pw"]),
+    ("fnet.res8.pw", &["fnet.head8", "fnet.down16.dw", "cnet8"]),
+    ("fnet.down16.dw", &["fnet.down16.pw"]),
+    ("fnet.down16.pw", &["fnet.res16.dw"]),
+    ("fnet.res16.dw", &["fnet.res16.pw"]),
+    ("fnet.res16.pw", &["fnet.head16", "cnet16"]),
+];
+
+/// Channels below this fraction of the largest channel's range are not scaled up beyond
+/// it (dead or nearly dead channels would otherwise get huge factors).
+pub const FLOOR: f32 = 0.1;
+/// How far the ranges are evened out: channel `c` is divided by `(r_c / mean)^ALPHA`, so
+/// the spread of the ranges shrinks from `k` to `k^(1 − ALPHA)`. Full equalisation (1.0)
+/// over-fits the calibration frames: a channel that is small on them but not on a real
+/// scene then saturates the tensor. On the shared scenes (int8 vs f32 EPE, default model):
+/// none 1.186 px, 0.3 → 1.118, 0.5 → 1.087, 0.7 → 1.092, 1.0 with floor 0.01 → 1.382.
+pub const ALPHA: f32 = 0.5;
+
+/// Per-channel maximum of the named conv outputs (channel-planar tensors), over every
+/// report. Values are post-activation, as the engine quantises them.
+#[derive(Default)]
+pub struct ChannelRangeObserver {
+    pub channels: BTreeMap<String, usize>,
+    pub max: BTreeMap<String, Vec<f32>>,
+}
+
+impl ChannelRangeObserver {
+    fn record(&mut self, name: &str, values: &mut dyn Iterator<Item = f32>, len: usize) {
+        let Some(&c) = self.channels.get(name) else { return };
+        if c == 0 || len % c != 0 {
+            return;
+        }
+        let px = len / c;
+        let m = self.max.entry(name.to_string()).or_insert_with(|| vec![0.0; c]);
+        for (i, v) in values.enumerate() {
+            let a = v.abs();
+            if a.is_finite() && a > m[i / px] {
+                m[i / px] = a;
+            }
+        }
+    }
+}
+
+impl Observer for ChannelRangeObserver {
+    fn tensor(&mut self, name: &str, data: Probe<'_>) {
+        match data {
+            Probe::F16(d) => self.record(name, &mut d.iter().map(|v| v.to_f32()), d.len()),
+            Probe::F32(d) => self.record(name, &mut d.iter().copied(), d.len()),
+            Probe::I8(..) | Probe::Disp(..) => {}
+        }
+    }
+    fn wants_tensors(&self) -> bool {
+        true
+    }
+}
+
+/// The consumer's layer name in this config (`cnet4` → `cnet4.dw` when separable).
+fn resolve(cfg: &Config, name: &str) -> Result<String, HostError> {
+    if find_layer(cfg, name).is_some() {
+        return Ok(name.to_string());
+    }
+    let dw = format!("{name}.dw");
+    if find_layer(cfg, &dw).is_some() {
+        return Ok(dw);
+    }
+    Err(HostError::Input(format!("equalisation: layer {name} is not in the layer table")))
+}
+
+/// One equalised producer: its channel-range spread (max / min over channels, after the
+/// floor) before and after.
+#[derive(Clone, Debug)]
+pub struct Equalised {
+    pub producer: String,
+    pub spread_before: f32,
+    pub spread_after: f32,
+}
+
+/// The scale of every producer channel: its range (floored at [`FLOOR`] of the largest)
+/// to the power [`ALPHA`], over the mean of those (so the tensor's magnitude stays).
+pub fn channel_scales(range: &[f32]) -> Vec<f32> {
+    let hi = range.iter().fold(0f32, |m, &v| m.max(v));
+    if hi <= 0.0 {
+        return vec![1.0; range.len()];
+    }
+    let r: Vec<f32> = range.iter().map(|&v| v.max(hi * FLOOR).powf(ALPHA)).collect();
+    let mean = r.iter().sum::<f32>() / r.len() as f32;
+    r.iter().map(|&v| v / mean).collect()
+}
+
+/// Divides output channel `c` of `producer` by `s[c]` and multiplies what each consumer
+/// reads from channel `c` by `s[c]`. The float function is unchanged (up to rounding).
+pub fn apply_scales(model: &mut Model, producer: &str, consumers: &[String], s: &[f32]) -> Result<(), HostError> {
+    let cfg = model.config;
+    let p = find_layer(&cfg, producer).ok_or_else(|| HostError::Input(format!("equalisation: no layer {producer}")))?;
+    if p.c_out != s.len() || s.iter().any(|&v| !(v.is_finite() && v > 0.0)) {
+        return Err(HostError::Input(format!("equalisation of {producer}: bad channel scales")));
+    }
+    let per_out = p.weight_len() / p.c_out;
+    let w = model.tensors.get_mut(&format!("{producer}.weight")).ok_or_else(|| HostError::Input(format!("no tensor {producer}.weight")))?;
+    for (c, row) in w.chunks_mut(per_out).enumerate() {
+        row.iter_mut().for_each(|v| *v /= s[c]);
+    }
+    let b = model.tensors.get_mut(&format!("{producer}.bias")).ok_or_else(|| HostError::Input(format!("no tensor {producer}.bias")))?;
+    b.iter_mut().zip(s).for_each(|(v, &sc)| *v /= sc);
+    for name in consumers {
+        let l = find_layer(&cfg, name).ok_or_else(|| HostError::Input(format!("equalisation: no layer {name}")))?;
+        if l.c_in != s.len() || l.is_3d {
+            return Err(HostError::Input(format!("equalisation: {name} does not read the {} channels of {producer}", s.len())));
+        }
+        let w = model.tensors.get_mut(&format!("{name}.weight")).ok_or_else(|| HostError::Input(format!("no tensor {name}.weight")))?;
+        let taps = l.kernel * l.kernel;
+        if l.groups == l.c_in && l.c_out == l.c_in {
+            // Depthwise: filter c reads channel c only.
+            for (c, f) in w.chunks_mut(taps).enumerate() {
+                f.iter_mut().for_each(|v| *v *= s[c]);
+            }
+        } else if l.groups == 1 {
+            // Dense OIHW: column c of every output row.
+            for row in w.chunks_mut(l.c_in * taps) {
+                for (c, f) in row.chunks_mut(taps).enumerate() {
+                    f.iter_mut().for_each(|v| *v *= s[c]);
+                }
+            }
+        } else {
+            return Err(HostError::Input(format!("equalisation: grouped consumer {name} is not supported")));
+        }
+    }
+    Ok(())
+}
+
+/// Equalises the feature extractor of `model` on the per-channel ranges measured by
+/// `measure` (which runs the fp16 engine on the calibration frames with the observer).
+pub fn equalize_features(
+    model: &Model,
+    measure: impl FnOnce(&Model, &mut ChannelRangeObserver) -> Result<(), HostError>,
+) -> Result<(Model, Vec<Equalised>), HostError> {
+    let cfg = model.config;
+    let mut obs = ChannelRangeObserver::default();
+    for (p, _) in FEATURE_PAIRS {
+        let l = find_layer(&cfg, p).ok_or_else(|| HostError::Input(format!("equalisation: no layer {p}")))?;
+        obs.channels.insert(p.to_string(), l.c_out);
+    }
+    measure(model, &mut obs)?;
+    let mut out = model.clone();
+    let mut report = Vec::new();
+    for (p, consumers) in FEATURE_PAIRS {
+        let consumers: Vec<String> = consumers.iter().map(|c| resolve(&cfg, c)).collect::<Result<_, _>>()?;
+        let range = obs.max.get(p).ok_or_else(|| HostError::Input(format!("equalisation: calibration never reported {p}")))?;
+        let s = channel_scales(range);
+        let spread = |r: &[f32]| {
+            let hi = r.iter().fold(0f32, |m, &v| m.max(v));
+            let lo = r.iter().fold(f32::INFINITY, |m, &v| m.min(v.max(hi * FLOOR)));
+            if lo > 0.0 { hi / lo } else { 1.0 }
+        };
+        let after: Vec<f32> = range.iter().zip(&s).map(|(&r, &sc)| r / sc).collect();
+        report.push(Equalised { producer: p.to_string(), spread_before: spread(range), spread_after: spread(&after) });
+        apply_scales(&mut out, p, &consumers, &s)?;
+    }
+    Ok((out, report))
+}
