@@ -398,52 +398,54 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 self.conv(obs, &name(prefix, ".enc"), h, w, geodn, ch(hx, px, hd, m)?)?;
                 ch(hx, px, hd + m, 1)?.copy_from_slice(ch_ref(geodn, px, geo, 1)?);
             }
-            // +2 z = σ(convz(hx) + cz).
+            // +2 z = σ(convz(hx) + cz), the conv output turned into z in place.
             {
-                let [hx, t, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_Z), ctx_id, dw_id])?;
-                let (t, z, ctx) = (f16s(t)?, f16s(z)?, f16s(ctx)?);
+                let [hx, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
+                let (z, ctx) = (f16s(z)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, t)?;
+                self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, z)?;
                 let cz = ch_ref(ctx, px, hd, hd)?;
-                report_with(obs, &site(prefix, ".zpre"), hd * px, |i| t[i].to_f32() + cz[i].to_f32());
+                report_with(obs, &site(prefix, ".zpre"), hd * px, |i| z[i].to_f32() + cz[i].to_f32());
                 for i in 0..hd * px {
-                    z[i] = f16::from_f32(sigmoid(t[i].to_f32() + cz[i].to_f32()));
+                    z[i] = f16::from_f32(sigmoid(z[i].to_f32() + cz[i].to_f32()));
                 }
             }
-            // +3 r = σ(convr(hx) + cr); rhx = [r ⊙ h | m | Dn].
+            // +3 r = σ(convr(hx) + cr) (conv output in the q buffer, free until +4); the old h
+            // moves to h_prev and hx becomes [r ⊙ h | m | Dn], the input of convq.
             {
-                let [hx, t, rhx, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_RHX), ctx_id, dw_id])?;
-                let (hx, t, rhx, ctx) = (f16s(hx)?, f16s(t)?, f16s(rhx)?, f16s(ctx)?);
+                let [hx, q, hp, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), gru_buf(s, G_HPREV), ctx_id, dw_id])?;
+                let (hx, q, hp, ctx) = (f16s(hx)?, f16s(q)?, f16s(hp)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, t)?;
+                self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q)?;
                 let cr = ch_ref(ctx, px, 2 * hd, hd)?;
-                report_with(obs, &site(prefix, ".rpre"), hd * px, |i| t[i].to_f32() + cr[i].to_f32());
+                report_with(obs, &site(prefix, ".rpre"), hd * px, |i| q[i].to_f32() + cr[i].to_f32());
                 for i in 0..hd * px {
-                    let r = sigmoid(t[i].to_f32() + cr[i].to_f32());
-                    rhx[i] = f16::from_f32(r * hx[i].to_f32());
+                    let r = sigmoid(q[i].to_f32() + cr[i].to_f32());
+                    hp[i] = hx[i];
+                    hx[i] = f16::from_f32(r * hp[i].to_f32());
                 }
-                report(obs, &site(prefix, ".hx"), ch_ref(rhx, px, 0, hd)?);
-                ch(rhx, px, hd, m + 1)?.copy_from_slice(ch_ref(hx, px, hd, m + 1)?);
+                report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
             }
-            // +4 q = tanh(convq(rhx) + cq).
+            // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
             {
-                let [rhx, t, q, ctx, dw] = arena.regions([gru_buf(s, G_RHX), gru_buf(s, G_T), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                let (t, q, ctx) = (f16s(t)?, f16s(q)?, f16s(ctx)?);
+                let [hx, q, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                let (q, ctx) = (f16s(q)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(rhx)?, dwb, t)?;
+                self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q)?;
                 let cq = ch_ref(ctx, px, 3 * hd, hd)?;
-                report_with(obs, &site(prefix, ".qpre"), hd * px, |i| t[i].to_f32() + cq[i].to_f32());
+                report_with(obs, &site(prefix, ".qpre"), hd * px, |i| q[i].to_f32() + cq[i].to_f32());
                 for i in 0..hd * px {
-                    q[i] = f16::from_f32(k::tanh_f32(t[i].to_f32() + cq[i].to_f32()));
+                    q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq[i].to_f32()));
                 }
             }
-            // +5 h = (1 − z) h + z q.
+            // +5 h = (1 − z) h + z q, from the saved h into hx.
             {
-                let [z, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
-                let (z, q, hx) = (f16s(z)?, f16s(q)?, f16s(hx)?);
-                report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hx[i].to_f32());
+                let [z, q, hp, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HPREV), gru_buf(s, G_HX)])?;
+                let (z, q, hp, hx) = (f16s(z)?, f16s(q)?, f16s(hp)?, f16s(hx)?);
+                report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hp[i].to_f32());
                 report_with(obs, &site(prefix, ".upd_b"), hd * px, |i| z[i].to_f32() * q[i].to_f32());
-                k::gru_update(z, q, ch(hx, px, 0, hd)?)?;
+                k::gru_update(z, q, hp)?;
+                ch(hx, px, 0, hd)?.copy_from_slice(hp);
                 report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
             }
             // +6 ΔD = head2(relu(head1(h))), D += ΔD.

@@ -524,40 +524,46 @@ impl<'m> Steps for Ops<'m> {
                 self.conv(obs, &name(p, ".enc"), h, w, i8s(geodn), ch(hx, px, hd, m)?, scr)?;
                 dn_hx.fill(disps(disp)?, ch(hx, px, hd + m, 1)?);
             }
-            // z and 1 − z from one pre-activation.
+            // +2 z, and a = (1 − z) ⊙ h while h is still intact (the update needs nothing
+            // else of the old h, so r ⊙ h can then overwrite it in place).
             {
-                let ([hx, t, z, zinv, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
-                let (t, z, zinv, ctx) = (i8s(t), i8s(z), i8s(zinv), i8s(ctx));
-                self.block(obs, &name(p, ".convz"), st.separable, h, w, i8s(hx), i8s(dw), t, scr)?;
-                k::add(&add_z, t, ch_ref(ctx, px, hd, hd)?, z)?;
-                k::apply_lut(lut_zinv, z, zinv)?;
-                k::apply_lut_in_place(lut_z, z);
+                let ([hx, z, za, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
+                let (hx, z, za, ctx) = (i8s(hx), i8s(z), i8s(za), i8s(ctx));
+                self.block(obs, &name(p, ".convz"), st.separable, h, w, hx, i8s(dw), z, scr)?;
+                let cz = ch_ref(ctx, px, hd, hd)?;
+                for i in 0..hd * px {
+                    let pre = add_z.apply(z[i], cz[i]);
+                    za[i] = mul_a.apply(lut_zinv[pre as u8 as usize], hx[i]);
+                    z[i] = lut_z[pre as u8 as usize];
+                }
             }
+            // +3 r (conv output in the q buffer, free until +4); hx becomes [r ⊙ h | m | Dn].
             {
-                let ([hx, t, rhx, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_RHX), ctx_id, dw_id])?;
-                let (hx, t, rhx, ctx) = (i8s(hx), i8s(t), i8s(rhx), i8s(ctx));
-                self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, i8s(dw), t, scr)?;
+                let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                let (hx, q, ctx) = (i8s(hx), i8s(q), i8s(ctx));
+                self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, i8s(dw), q, scr)?;
                 let cr = ch_ref(ctx, px, 2 * hd, hd)?;
                 for i in 0..hd * px {
-                    let r = lut_r[(add_r.apply(t[i], cr[i]) as i32 + 128) as usize];
-                    rhx[i] = mul_rh.apply(r, hx[i]);
+                    let r = lut_r[(add_r.apply(q[i], cr[i]) as i32 + 128) as usize];
+                    hx[i] = mul_rh.apply(r, hx[i]);
                 }
-                ch(rhx, px, hd, m + 1)?.copy_from_slice(ch_ref(hx, px, hd, m + 1)?);
             }
+            // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
             {
-                let ([rhx, t, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_RHX), gru_buf(s, G_T), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                let (t, q, ctx) = (i8s(t), i8s(q), i8s(ctx));
-                self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(rhx), i8s(dw), t, scr)?;
-                k::add(&add_q, t, ch_ref(ctx, px, 3 * hd, hd)?, q)?;
-                k::apply_lut_in_place(lut_q, q);
-            }
-            {
-                let [z, zinv, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
-                let (z, zinv, q, hx) = (i8s(z), i8s(zinv), i8s(q), i8s(hx));
+                let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                let (q, ctx) = (i8s(q), i8s(ctx));
+                self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(hx), i8s(dw), q, scr)?;
+                let cq = ch_ref(ctx, px, 3 * hd, hd)?;
                 for i in 0..hd * px {
-                    let a = mul_a.apply(zinv[i], hx[i]);
-                    let b = mul_b.apply(z[i], q[i]);
-                    hx[i] = add_h.apply(a, b);
+                    q[i] = lut_q[add_q.apply(q[i], cq[i]) as u8 as usize];
+                }
+            }
+            // +5 h = a + z ⊙ q.
+            {
+                let [z, za, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
+                let (z, za, q, hx) = (i8s(z), i8s(za), i8s(q), i8s(hx));
+                for i in 0..hd * px {
+                    hx[i] = add_h.apply(za[i], mul_b.apply(z[i], q[i]));
                 }
             }
             {

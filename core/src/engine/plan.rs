@@ -82,11 +82,13 @@ pub const GRU_BASE: u8 = 40;
 pub const GRU_COUNT: u8 = 19;
 pub const G_DISP: u8 = 0;
 pub const G_HX: u8 = 1;
-pub const G_RHX: u8 = 2;
+/// fp16: the old h while hx holds `r ⊙ h` (steps +3..+5).
+pub const G_HPREV: u8 = 2;
 pub const G_GEODN: u8 = 3;
 pub const G_POS: u8 = 4;
-pub const G_T: u8 = 5;
+/// Slot 5 is free (it held the gate conv output before the gates wrote in place).
 pub const G_Z: u8 = 6;
+/// int8: `(1 − z) ⊙ h`, the update's first term (steps +2..+5).
 pub const G_ZINV: u8 = 7;
 pub const G_Q: u8 = 8;
 pub const G_DWTMP: u8 = 9;
@@ -282,15 +284,16 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
         };
         b.push(gru_buf(s, G_DISP), px * DISP_BYTES, disp_first, disp_last);
         b.push(gru_buf(s, G_HX), gin * px * e, g, g + 6);
-        b.push(gru_buf(s, G_RHX), gin * px * e, g + 3, g + 4);
         b.push(gru_buf(s, G_GEODN), (cfg.geo_channels(s) + 1) * px * e, g, g + 1);
         b.push(gru_buf(s, G_POS), px * DISP_BYTES, g, g);
-        b.push(gru_buf(s, G_T), h * px * e, g + 2, g + 4);
+        // The gates write their conv outputs in place: z, r (into q's buffer, before q),
+        // q; hx holds [r ⊙ h | x] for convq, so the update keeps one more h-sized term.
         b.push(gru_buf(s, G_Z), h * px * e, g + 2, g + 5);
-        if let Precision::Int8 = precision {
-            b.push(gru_buf(s, G_ZINV), h * px * e, g + 2, g + 5);
+        match precision {
+            Precision::Int8 => b.push(gru_buf(s, G_ZINV), h * px * e, g + 2, g + 5),
+            Precision::Fp16 => b.push(gru_buf(s, G_HPREV), h * px * e, g + 3, g + 5),
         }
-        b.push(gru_buf(s, G_Q), h * px * e, g + 4, g + 5);
+        b.push(gru_buf(s, G_Q), h * px * e, g + 3, g + 5);
         // Depthwise scratch of the separable blocks (a token 16 bytes for full convs, so
         // the schedule can name it uniformly).
         b.push(gru_buf(s, G_DWTMP), if st.separable { gin * px * e } else { ALIGN }, g + 2, g + 6);
@@ -453,7 +456,7 @@ pub fn buffer_name(id: u8) -> (&'static str, Option<Scale>) {
         "mutual.input", "mutual.hidden", "mutual.delta", "dem.input", "dem.hidden", "dem.slant", "dem.slant.fixed",
     ];
     const PER_SCALE: [&str; GRU_COUNT as usize] = [
-        "disparity", "gru.hx", "gru.rhx", "gru.geometry", "gru.positions", "gru.conv", "gru.z", "gru.one_minus_z",
+        "disparity", "gru.hx", "gru.h_prev", "gru.geometry", "gru.positions", "gru.unused5", "gru.z", "gru.one_minus_z_h",
         "gru.q", "gru.dw", "gru.head", "gru.delta", "ugrsm.pred", "ugrsm.input", "ugrsm.hidden", "uncertainty",
         "ugrsm.offset", "ugrsm.center", "local_volume",
     ];
