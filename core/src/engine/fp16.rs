@@ -5,6 +5,7 @@
 use half::f16;
 
 use super::arena::Arena;
+use super::band::{band_len, bands, compact, gather, scatter};
 use super::plan::*;
 use super::sites::{conv_sites, gru_prefix, SiteName};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -142,6 +143,13 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
 
     /// One conv of the table on an input of `h × w` (the input's own size).
     fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<(), EngineError> {
+        let n = self.conv_quiet(layer, h, w, input, output)?;
+        report_conv(&self.cfg, obs, layer, &output[..n]);
+        Ok(())
+    }
+
+    /// The conv without its site report; returns the output length.
+    fn conv_quiet(&self, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<usize, EngineError> {
         let (l, wt, b) = self.spec(layer)?;
         let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: l.c_out, kernel: l.kernel, stride: l.stride, groups: l.groups };
         let n_in = shape.input_len();
@@ -149,28 +157,47 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         let inp = input.get(..n_in).ok_or(EngineError::Align)?;
         let out = output.get_mut(..n_out).ok_or(EngineError::Align)?;
         k::conv2d(&shape, inp, wt, b, l.act, out)?;
-        if obs.wants_tensors() {
-            if let Some((_, site)) = conv_sites(&self.cfg, l.name) {
-                obs.tensor(&site, Probe::F16(out));
-            }
+        Ok(n_out)
+    }
+
+    /// A 3×3 block: one full conv, or (separable) depthwise + pointwise in row bands
+    /// through `band` (see [`super::band`]; sites are reported band by band).
+    #[allow(clippy::too_many_arguments)]
+    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[f16], band: &mut [f16], output: &mut [f16]) -> Result<(), EngineError> {
+        if !separable {
+            return self.conv(obs, base, h, w, input, output);
+        }
+        let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
+        let (ld, _, _) = self.spec(&dw)?;
+        let (lp, _, _) = self.spec(&pw)?;
+        let (c, co, px) = (ld.c_in, lp.c_out, h * w);
+        if ld.stride != 1 || input.len() < c * px || output.len() < co * px {
+            return Err(EngineError::Align);
+        }
+        for b in bands(h, ld.kernel / 2) {
+            let need = band_len(c, co, ld.kernel, w);
+            let (bin, rest) = band.get_mut(..need).ok_or(EngineError::Align)?.split_at_mut(c * b.n * w);
+            let (bdw, bout) = rest.split_at_mut(c * b.n * w);
+            gather(input, c, px, b.top * w, b.n * w, bin);
+            self.conv_quiet(&dw, b.n, w, bin, bdw)?;
+            compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
+            let bdw = &bdw[..c * b.rows * w];
+            report_conv(&self.cfg, obs, &dw, bdw);
+            let n = self.conv_quiet(&pw, b.rows, w, bdw, bout)?;
+            report_conv(&self.cfg, obs, &pw, &bout[..n]);
+            scatter(bout, co, b.rows * w, output, px, b.y0 * w);
         }
         Ok(())
     }
+}
 
-    /// A 3×3 block: full conv, or depthwise into `tmp` then pointwise.
-    #[allow(clippy::too_many_arguments)]
-    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[f16], tmp: &mut [f16], output: &mut [f16]) -> Result<(), EngineError> {
-        if separable {
-            let dw = name(base, ".dw");
-            self.conv(obs, &dw, h, w, input, tmp)?;
-            let (l, _, _) = self.spec(&dw)?;
-            let t = tmp.get(..l.c_out * h * w).ok_or(EngineError::Align)?;
-            self.conv(obs, &name(base, ".pw"), h, w, t, output)
-        } else {
-            self.conv(obs, base, h, w, input, output)
+/// Reports (part of) a conv's output at its site, for observers that want every site.
+fn report_conv(cfg: &Config, obs: &mut dyn Observer, layer: &str, out: &[f16]) {
+    if obs.wants_tensors() {
+        if let Some((_, site)) = conv_sites(cfg, layer) {
+            obs.tensor(&site, Probe::F16(out));
         }
     }
-
 }
 
 impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
@@ -237,7 +264,7 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         for (s, trunk, ctx, base) in [(Scale::S16, TRUNK16L, CTX16, "cnet16"), (Scale::S8, TRUNK8L, CTX8, "cnet8"), (Scale::S4, TRUNK4L, CTX4, "cnet4")] {
             let st = *self.cfg.stage(s);
             let (w, h) = self.shape.at(s.factor());
-            let [t, c, tmp] = arena.regions([trunk, ctx, FEAT_A])?;
+            let [t, c, tmp] = arena.regions([trunk, ctx, CTX_BAND])?;
             let c = f16s(c)?;
             self.block(obs, base, st.separable, h, w, f16s(t)?, f16s(tmp)?, c)?;
             for v in ch(c, h * w, 0, st.hidden as usize)? {

@@ -11,6 +11,7 @@
 use fixed::types::I32F32;
 
 use super::arena::Arena;
+use super::band::{band_len, bands, compact, gather, scatter};
 use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -257,6 +258,12 @@ impl<'m> Ops<'m> {
     }
 
     fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
+        let n = self.conv_quiet(layer, h, w, input, output, scratch)?;
+        self.report_conv(obs, layer, &output[..n])
+    }
+
+    /// The conv without its site report; returns the output length.
+    fn conv_quiet(&self, layer: &str, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<usize, EngineError> {
         let (l, mut q, wt, mults) = self.layer(layer)?;
         q.multipliers = &mults[..l.c_out];
         let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: l.c_out, kernel: l.kernel, stride: l.stride, groups: l.groups };
@@ -266,27 +273,48 @@ impl<'m> Ops<'m> {
             KernelSet::Optimized => k::conv2d(&shape, &q, inp, wt, scratch, out)?,
             KernelSet::Reference => k::conv2d_reference(&shape, &q, inp, wt, out)?,
         }
+        Ok(shape.output_len())
+    }
+
+    /// Reports (part of) a conv's output at its site, for observers that want every site.
+    fn report_conv(&self, obs: &mut dyn Observer, layer: &str, out: &[i8]) -> Result<(), EngineError> {
         if obs.wants_tensors() {
-            if let Some((_, site)) = super::sites::conv_sites(&self.cfg, l.name) {
+            if let Some((_, site)) = super::sites::conv_sites(&self.cfg, layer) {
                 obs.tensor(&site, Probe::I8(out, self.q(&site)?));
             }
         }
         Ok(())
     }
 
+    /// A block: one full conv, or (separable) depthwise + pointwise in row bands through
+    /// `band` (see [`super::band`]; sites are reported band by band).
     #[allow(clippy::too_many_arguments)]
-    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[i8], tmp: &mut [i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
-        if separable {
-            let dw = name(base, ".dw");
-            self.conv(obs, &dw, h, w, input, tmp, scratch)?;
-            let l = find_layer(&self.cfg, &dw).ok_or(model_err("?"))?;
-            let t = tmp.get(..l.c_out * h * w).ok_or(EngineError::Align)?;
-            self.conv(obs, &name(base, ".pw"), h, w, t, output, scratch)
-        } else {
-            self.conv(obs, base, h, w, input, output, scratch)
+    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[i8], band: &mut [i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
+        if !separable {
+            return self.conv(obs, base, h, w, input, output, scratch);
         }
+        let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
+        let ld = find_layer(&self.cfg, &dw).ok_or(model_err("?"))?;
+        let lp = find_layer(&self.cfg, &pw).ok_or(model_err("?"))?;
+        let (c, co, px) = (ld.c_in, lp.c_out, h * w);
+        if ld.stride != 1 || input.len() < c * px || output.len() < co * px {
+            return Err(EngineError::Align);
+        }
+        for b in bands(h, ld.kernel / 2) {
+            let need = band_len(c, co, ld.kernel, w);
+            let (bin, rest) = band.get_mut(..need).ok_or(EngineError::Align)?.split_at_mut(c * b.n * w);
+            let (bdw, bout) = rest.split_at_mut(c * b.n * w);
+            gather(input, c, px, b.top * w, b.n * w, bin);
+            self.conv_quiet(&dw, b.n, w, bin, bdw, scratch)?;
+            compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
+            let bdw = &bdw[..c * b.rows * w];
+            self.report_conv(obs, &dw, bdw)?;
+            let n = self.conv_quiet(&pw, b.rows, w, bdw, bout, scratch)?;
+            self.report_conv(obs, &pw, &bout[..n])?;
+            scatter(bout, co, b.rows * w, output, px, b.y0 * w);
+        }
+        Ok(())
     }
-
 }
 
 impl<'m> Steps for Ops<'m> {
@@ -350,7 +378,7 @@ impl<'m> Steps for Ops<'m> {
         for (s, trunk, ctx, base) in [(Scale::S16, TRUNK16L, CTX16, "cnet16"), (Scale::S8, TRUNK8L, CTX8, "cnet8"), (Scale::S4, TRUNK4L, CTX4, "cnet4")] {
             let st = *self.cfg.stage(s);
             let (w, h) = self.shape.at(s.factor());
-            let ([t, c, tmp], scr) = arena.regions_s([trunk, ctx, FEAT_A])?;
+            let ([t, c, tmp], scr) = arena.regions_s([trunk, ctx, CTX_BAND])?;
             let c = i8s(c);
             self.block(obs, base, st.separable, h, w, i8s(t), i8s(tmp), c, scr)?;
             k::apply_lut_in_place(self.lut(&name("h0.", base))?, ch(c, h * w, 0, st.hidden as usize)?);

@@ -8,6 +8,7 @@
 //! `run` then executes the fixed schedule of `plan` and cannot run out of memory.
 
 pub mod arena;
+pub mod band;
 pub mod fp16;
 pub mod int8;
 pub mod plan;

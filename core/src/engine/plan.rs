@@ -9,6 +9,7 @@
 //! not collide with an already placed buffer live at an overlapping step: TFLite-Micro's
 //! greedy planner idea. `lower_bound` is the largest total of buffers live at one step.
 
+use super::band::band_len;
 use crate::config::{Config, Scale};
 
 /// Numeric path of the engine.
@@ -77,6 +78,8 @@ pub const DEM_IN: u8 = 29;
 pub const DEM_HID: u8 = 30;
 pub const SLANT: u8 = 31;
 pub const SLANT_D: u8 = 32;
+/// Row bands of the separable context blocks (see [`super::band`]).
+pub const CTX_BAND: u8 = 33;
 /// Per-scale buffers: `GRU_BASE + scale_index * GRU_COUNT + GRU_*`.
 pub const GRU_BASE: u8 = 40;
 pub const GRU_COUNT: u8 = 19;
@@ -238,8 +241,7 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
     let mut ping = max(cfg.stem as usize * pixels(width, height, 4), t4 * pixels(width, height, 4));
     ping = max(ping, max(t4 * pixels(width, height, 8), t8 * pixels(width, height, 8)));
     ping = max(ping, max(t8 * pixels(width, height, 16), t16 * pixels(width, height, 16)));
-    // FEAT_A also serves as the context's depthwise scratch.
-    b.push(FEAT_A, ping * e, STEP_FEAT_R, STEP_CONTEXT);
+    b.push(FEAT_A, ping * e, STEP_FEAT_R, feat_last);
     b.push(FEAT_B, ping * e, STEP_FEAT_R, feat_last);
     b.push(TRUNK4L, t4 * pixels(width, height, 4) * e, STEP_FEAT_L, STEP_CONTEXT);
     b.push(TRUNK8L, t8 * pixels(width, height, 8) * e, STEP_FEAT_L, STEP_CONTEXT);
@@ -255,6 +257,17 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
     b.push(CTX16, 4 * s16.hidden as usize * pixels(width, height, 16) * e, STEP_CONTEXT, step_gru(Scale::S16) + 6);
     b.push(CTX8, 4 * s8.hidden as usize * pixels(width, height, 8) * e, STEP_CONTEXT, step_gru(Scale::S8) + 6);
     b.push(CTX4, 4 * s4.hidden as usize * pixels(width, height, 4) * e, STEP_CONTEXT, step_gru(Scale::S4) + 6);
+    let mut ctx_band = 0;
+    let mut i = 0;
+    while i < 3 {
+        let st = &cfg.stages[i];
+        if st.separable {
+            let w = width / Scale::ALL[i].factor();
+            ctx_band = max(ctx_band, band_len(st.trunk as usize, 4 * st.hidden as usize, 3, w));
+        }
+        i += 1;
+    }
+    b.push(CTX_BAND, max(ctx_band * e, ALIGN), STEP_CONTEXT, STEP_CONTEXT);
 
     // 1/16 volume and its regularisation.
     let d16 = cfg.d16();
@@ -294,9 +307,11 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
             Precision::Fp16 => b.push(gru_buf(s, G_HPREV), h * px * e, g + 3, g + 5),
         }
         b.push(gru_buf(s, G_Q), h * px * e, g + 3, g + 5);
-        // Depthwise scratch of the separable blocks (a token 16 bytes for full convs, so
-        // the schedule can name it uniformly).
-        b.push(gru_buf(s, G_DWTMP), if st.separable { gin * px * e } else { ALIGN }, g + 2, g + 6);
+        // Row bands of the separable gate and head blocks (a token 16 bytes for full convs,
+        // so the schedule can name it uniformly).
+        let w = width / s.factor();
+        let band = max(band_len(gin, h, 3, w), band_len(h, cfg.head as usize, 3, w));
+        b.push(gru_buf(s, G_DWTMP), if st.separable { band * e } else { ALIGN }, g + 2, g + 6);
         b.push(gru_buf(s, G_HEAD), cfg.head as usize * px * e, g + 6, g + 6);
         b.push(gru_buf(s, G_DD), px * e, g + 6, g + 6);
         if i > 0 {
@@ -449,15 +464,16 @@ impl Plan {
 
 /// Human-readable buffer names (for audits, `host-sim memory`).
 pub fn buffer_name(id: u8) -> (&'static str, Option<Scale>) {
-    const GLOBAL: [&str; 33] = [
+    const GLOBAL: [&str; 34] = [
         "input", "stem", "features.ping", "features.pong", "trunk4.L", "trunk8.L", "trunk16.L", "feat16.R", "feat8.R",
         "feat4.R", "feat16.L", "feat8.L", "feat4.L", "context16", "context8", "context4", "volume16", "reg16.a",
         "reg16.b", "reg16.logits", "conv.scratch", "mono.input", "mono.a", "mono.b", "mono.raw", "mono.disparity",
         "mutual.input", "mutual.hidden", "mutual.delta", "dem.input", "dem.hidden", "dem.slant", "dem.slant.fixed",
+        "context.band",
     ];
     const PER_SCALE: [&str; GRU_COUNT as usize] = [
         "disparity", "gru.hx", "gru.h_prev", "gru.geometry", "gru.positions", "gru.unused5", "gru.z", "gru.one_minus_z_h",
-        "gru.q", "gru.dw", "gru.head", "gru.delta", "ugrsm.pred", "ugrsm.input", "ugrsm.hidden", "uncertainty",
+        "gru.q", "gru.band", "gru.head", "gru.delta", "ugrsm.pred", "ugrsm.input", "ugrsm.hidden", "uncertainty",
         "ugrsm.offset", "ugrsm.center", "local_volume",
     ];
     if (id as usize) < GLOBAL.len() {
