@@ -150,8 +150,20 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
 
     /// The conv without its site report; returns the output length.
     fn conv_quiet(&self, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<usize, EngineError> {
+        self.conv_range(layer, None, h, w, input, output)
+    }
+
+    /// Like [`Self::conv_quiet`], optionally for output channels `[o0, o0 + n)` only
+    /// (groups 1): each output channel is its own weights and bias.
+    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<usize, EngineError> {
         let (l, wt, b) = self.spec(layer)?;
-        let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: l.c_out, kernel: l.kernel, stride: l.stride, groups: l.groups };
+        let (o0, n) = range.unwrap_or((0, l.c_out));
+        let fan = l.weight_len() / l.c_out;
+        if o0 + n > l.c_out || (n != l.c_out && l.groups != 1) || wt.len() < (o0 + n) * fan || b.len() < o0 + n {
+            return Err(EngineError::Align);
+        }
+        let (wt, b) = (&wt[o0 * fan..(o0 + n) * fan], &b[o0..o0 + n]);
+        let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: n, kernel: l.kernel, stride: l.stride, groups: l.groups };
         let n_in = shape.input_len();
         let n_out = shape.output_len();
         let inp = input.get(..n_in).ok_or(EngineError::Align)?;
@@ -188,6 +200,61 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
             scatter(bout, co, b.rows * w, output, px, b.y0 * w);
         }
         Ok(())
+    }
+
+    /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,
+    /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
+    /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
+    /// stored as its depthwise output and its pointwise rows are computed here, band by band
+    /// through `band`, so the 4·hidden-channel map never exists; `report` reports them at the
+    /// context's site (once per frame and part).
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_part(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[f16], band: &mut [f16], mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[f16])) -> Result<(), EngineError> {
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let (px, hd) = (w * h, st.hidden as usize);
+        if !st.separable {
+            sink(obs, 0, h, ch_ref(ctx, px, part * hd, hd)?);
+            return Ok(());
+        }
+        let pw = name(cnet_name(s), ".pw");
+        let c = st.trunk as usize;
+        for b in bands(h, 0) {
+            let (bin, bout) = band.split_at_mut(c * b.rows * w);
+            let bout = bout.get_mut(..hd * b.rows * w).ok_or(EngineError::Align)?;
+            gather(ch_ref(ctx, px, 0, c)?, c, px, b.y0 * w, b.rows * w, bin);
+            self.conv_range(&pw, Some((part * hd, hd)), b.rows, w, bin, bout)?;
+            if report {
+                report_conv(&self.cfg, obs, &pw, bout);
+            }
+            sink(obs, b.y0, b.rows, bout);
+        }
+        Ok(())
+    }
+}
+
+fn cnet_name(s: Scale) -> &'static str {
+    match s {
+        Scale::S16 => "cnet16",
+        Scale::S8 => "cnet8",
+        Scale::S4 => "cnet4",
+    }
+}
+
+/// The whole-frame CHW index of element `j` of a packed band (`len` values per channel,
+/// starting at offset `at` of each `px`-pixel plane).
+fn band_index(j: usize, len: usize, px: usize, at: usize) -> usize {
+    j / len * px + at + j % len
+}
+
+/// `f(i, v)` for every value `v` of a packed band `hd × rows × w` from [`Ops::ctx_part`],
+/// `i` its index in the whole-frame CHW map of `px` pixels per channel.
+fn for_band(hd: usize, y0: usize, rows: usize, w: usize, px: usize, vals: &[f16], mut f: impl FnMut(usize, f16)) {
+    let len = rows * w;
+    for c in 0..hd {
+        for (j, &v) in vals[c * len..][..len].iter().enumerate() {
+            f(c * px + y0 * w + j, v);
+        }
     }
 }
 
@@ -259,19 +326,17 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         Ok(())
     }
 
-    /// §2: context per scale; `h0 = tanh` applied in place to the first `h` channels.
-    fn context(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        for (s, trunk, ctx, base) in [(Scale::S16, TRUNK16L, CTX16, "cnet16"), (Scale::S8, TRUNK8L, CTX8, "cnet8"), (Scale::S4, TRUNK4L, CTX4, "cnet4")] {
-            let st = *self.cfg.stage(s);
-            let (w, h) = self.shape.at(s.factor());
-            let [t, c, tmp] = arena.regions([trunk, ctx, CTX_BAND])?;
-            let c = f16s(c)?;
-            self.block(obs, base, st.separable, h, w, f16s(t)?, f16s(tmp)?, c)?;
-            for v in ch(c, h * w, 0, st.hidden as usize)? {
-                *v = f16::from_f32(k::tanh_f32(v.to_f32()));
-            }
-        }
-        Ok(())
+    /// §2: the context of one scale from its left trunk: a full conv stores
+    /// `[h0 | cz | cr | cq]`; a separable block only its depthwise output (see `ctx_part`).
+    fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let trunk = [TRUNK16L, TRUNK8L, TRUNK4L][s.index()];
+        let ctx = [CTX16, CTX8, CTX4][s.index()];
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let [t, c] = arena.regions([trunk, ctx])?;
+        let base = cnet_name(s);
+        let layer = if st.separable { name(base, ".dw") } else { name(base, "") };
+        self.conv(obs, &layer, h, w, f16s(t)?, f16s(c)?)
     }
 
     /// §3: full volume, 3D regularisation, softmax regression.
@@ -389,11 +454,13 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
             Scale::S4 => "gru4",
         };
         let dw_id = gru_buf(s, G_DWTMP);
-        // h = h0.
+        // h = h0 = tanh(c[0:h]).
         {
-            let [ctx, hx] = arena.regions([ctx_id, gru_buf(s, G_HX)])?;
+            let [ctx, hx, band] = arena.regions([ctx_id, gru_buf(s, G_HX), dw_id])?;
             let hx = f16s(hx)?;
-            ch(hx, px, 0, hd)?.copy_from_slice(ch_ref(f16s(ctx)?, px, 0, hd)?);
+            self.ctx_part(obs, s, 0, true, f16s(ctx)?, f16s(band)?, |_, y0, rows, v| {
+                for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = f16::from_f32(k::tanh_f32(c.to_f32())))
+            })?;
             report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
         }
         for it in 1..=st.iters as usize {
@@ -431,11 +498,11 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 let (z, ctx) = (f16s(z)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
                 self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, z)?;
-                let cz = ch_ref(ctx, px, hd, hd)?;
-                report_with(obs, &site(prefix, ".zpre"), hd * px, |i| z[i].to_f32() + cz[i].to_f32());
-                for i in 0..hd * px {
-                    z[i] = f16::from_f32(sigmoid(z[i].to_f32() + cz[i].to_f32()));
-                }
+                let zpre = site(prefix, ".zpre");
+                self.ctx_part(obs, s, 1, it == 1, ctx, dwb, |obs, y0, rows, v| {
+                    report_with(obs, &zpre, hd * rows * w, |j| z[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    for_band(hd, y0, rows, w, px, v, |i, cz| z[i] = f16::from_f32(sigmoid(z[i].to_f32() + cz.to_f32())))
+                })?;
             }
             // +3 r = σ(convr(hx) + cr) (conv output in the q buffer, free until +4); the old h
             // moves to h_prev and hx becomes [r ⊙ h | m | Dn], the input of convq.
@@ -444,13 +511,15 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 let (hx, q, hp, ctx) = (f16s(hx)?, f16s(q)?, f16s(hp)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
                 self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q)?;
-                let cr = ch_ref(ctx, px, 2 * hd, hd)?;
-                report_with(obs, &site(prefix, ".rpre"), hd * px, |i| q[i].to_f32() + cr[i].to_f32());
-                for i in 0..hd * px {
-                    let r = sigmoid(q[i].to_f32() + cr[i].to_f32());
-                    hp[i] = hx[i];
-                    hx[i] = f16::from_f32(r * hp[i].to_f32());
-                }
+                let rpre = site(prefix, ".rpre");
+                self.ctx_part(obs, s, 2, it == 1, ctx, dwb, |obs, y0, rows, v| {
+                    report_with(obs, &rpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    for_band(hd, y0, rows, w, px, v, |i, cr| {
+                        let r = sigmoid(q[i].to_f32() + cr.to_f32());
+                        hp[i] = hx[i];
+                        hx[i] = f16::from_f32(r * hp[i].to_f32());
+                    })
+                })?;
                 report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
             }
             // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
@@ -459,11 +528,11 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 let (q, ctx) = (f16s(q)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
                 self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q)?;
-                let cq = ch_ref(ctx, px, 3 * hd, hd)?;
-                report_with(obs, &site(prefix, ".qpre"), hd * px, |i| q[i].to_f32() + cq[i].to_f32());
-                for i in 0..hd * px {
-                    q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq[i].to_f32()));
-                }
+                let qpre = site(prefix, ".qpre");
+                self.ctx_part(obs, s, 3, it == 1, ctx, dwb, |obs, y0, rows, v| {
+                    report_with(obs, &qpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq.to_f32())))
+                })?;
             }
             // +5 h = (1 − z) h + z q, from the saved h into hx.
             {

@@ -264,9 +264,23 @@ impl<'m> Ops<'m> {
 
     /// The conv without its site report; returns the output length.
     fn conv_quiet(&self, layer: &str, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<usize, EngineError> {
+        self.conv_range(layer, None, h, w, input, output, scratch)
+    }
+
+    /// Like [`Self::conv_quiet`], optionally for output channels `[o0, o0 + n)` only
+    /// (groups 1): each output channel is its own weights, bias and multiplier.
+    #[allow(clippy::too_many_arguments)]
+    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<usize, EngineError> {
         let (l, mut q, wt, mults) = self.layer(layer)?;
-        q.multipliers = &mults[..l.c_out];
-        let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: l.c_out, kernel: l.kernel, stride: l.stride, groups: l.groups };
+        let (o0, n) = range.unwrap_or((0, l.c_out));
+        let fan = l.weight_len() / l.c_out;
+        if o0 + n > l.c_out || (n != l.c_out && l.groups != 1) {
+            return Err(EngineError::Align);
+        }
+        q.multipliers = &mults[o0..o0 + n];
+        q.bias = &q.bias[o0..o0 + n];
+        let wt = &wt[o0 * fan..(o0 + n) * fan];
+        let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: n, kernel: l.kernel, stride: l.stride, groups: l.groups };
         let inp = input.get(..shape.input_len()).ok_or(EngineError::Align)?;
         let out = output.get_mut(..shape.output_len()).ok_or(EngineError::Align)?;
         match self.kernels {
@@ -314,6 +328,55 @@ impl<'m> Ops<'m> {
             scatter(bout, co, b.rows * w, output, px, b.y0 * w);
         }
         Ok(())
+    }
+
+    /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,
+    /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
+    /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
+    /// stored as its depthwise output and its pointwise rows are computed here, band by band
+    /// through `band`, so the 4·hidden-channel map never exists; `report` reports them at the
+    /// context's site (once per frame and part).
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_part(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[i8], band: &mut [i8], scratch: &mut [i8], mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[i8])) -> Result<(), EngineError> {
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let (px, hd) = (w * h, st.hidden as usize);
+        if !st.separable {
+            sink(obs, 0, h, ch_ref(ctx, px, part * hd, hd)?);
+            return Ok(());
+        }
+        let pw = name(cnet_name(s), ".pw");
+        let c = st.trunk as usize;
+        for b in bands(h, 0) {
+            let (bin, bout) = band.split_at_mut(c * b.rows * w);
+            let bout = bout.get_mut(..hd * b.rows * w).ok_or(EngineError::Align)?;
+            gather(ch_ref(ctx, px, 0, c)?, c, px, b.y0 * w, b.rows * w, bin);
+            self.conv_range(&pw, Some((part * hd, hd)), b.rows, w, bin, bout, scratch)?;
+            if report {
+                self.report_conv(obs, &pw, bout)?;
+            }
+            sink(obs, b.y0, b.rows, bout);
+        }
+        Ok(())
+    }
+}
+
+fn cnet_name(s: Scale) -> &'static str {
+    match s {
+        Scale::S16 => "cnet16",
+        Scale::S8 => "cnet8",
+        Scale::S4 => "cnet4",
+    }
+}
+
+/// `f(i, v)` for every value `v` of a packed band `hd × rows × w` from [`Ops::ctx_part`],
+/// `i` its index in the whole-frame CHW map of `px` pixels per channel.
+fn for_band(hd: usize, y0: usize, rows: usize, w: usize, px: usize, vals: &[i8], mut f: impl FnMut(usize, i8)) {
+    let len = rows * w;
+    for c in 0..hd {
+        for (j, &v) in vals[c * len..][..len].iter().enumerate() {
+            f(c * px + y0 * w + j, v);
+        }
     }
 }
 
@@ -373,17 +436,17 @@ impl<'m> Steps for Ops<'m> {
         Ok(())
     }
 
-    /// Context per scale; `h0 = tanh` by LUT in place (those channels then carry TANH params).
-    fn context(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        for (s, trunk, ctx, base) in [(Scale::S16, TRUNK16L, CTX16, "cnet16"), (Scale::S8, TRUNK8L, CTX8, "cnet8"), (Scale::S4, TRUNK4L, CTX4, "cnet4")] {
-            let st = *self.cfg.stage(s);
-            let (w, h) = self.shape.at(s.factor());
-            let ([t, c, tmp], scr) = arena.regions_s([trunk, ctx, CTX_BAND])?;
-            let c = i8s(c);
-            self.block(obs, base, st.separable, h, w, i8s(t), i8s(tmp), c, scr)?;
-            k::apply_lut_in_place(self.lut(&name("h0.", base))?, ch(c, h * w, 0, st.hidden as usize)?);
-        }
-        Ok(())
+    /// Context of one scale from its left trunk: a full conv stores `[h0 | cz | cr | cq]`;
+    /// a separable block stores only its depthwise output (see [`Ops::ctx_part`]).
+    fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let trunk = [TRUNK16L, TRUNK8L, TRUNK4L][s.index()];
+        let ctx = [CTX16, CTX8, CTX4][s.index()];
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let ([t, c], scr) = arena.regions_s([trunk, ctx])?;
+        let base = cnet_name(s);
+        let layer = if st.separable { name(base, ".dw") } else { name(base, "") };
+        self.conv(obs, &layer, h, w, i8s(t), i8s(c), scr)
     }
 
     fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
@@ -523,9 +586,13 @@ impl<'m> Steps for Ops<'m> {
         let (lut_z, lut_zinv, lut_r, lut_q) = (self.lut(&site(p, ".z"))?, self.lut(&site(p, ".zinv"))?, self.lut(&site(p, ".r"))?, self.lut(&site(p, ".q"))?);
         let head2 = self.q(&site(p, ".head2"))?;
         let dd_m = disp_dequant(head2)?;
+        // h = h0 = tanh(c[0:h]) by LUT, requantised to hx.
         {
-            let [ctx, hx] = arena.regions([ctx_id, gru_buf(s, G_HX)])?;
-            Requant::new(TANH, hx_q)?.copy(ch_ref(i8s(ctx), px, 0, hd)?, ch(i8s(hx), px, 0, hd)?);
+            let ([ctx, hx, band], scr) = arena.regions_s([ctx_id, gru_buf(s, G_HX), dw_id])?;
+            let (hx, rq, lut_h0) = (i8s(hx), Requant::new(TANH, hx_q)?, self.lut(&name("h0.", cnet))?);
+            self.ctx_part(obs, s, 0, true, i8s(ctx), i8s(band), scr, |_, y0, rows, v| {
+                for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = rq.apply(lut_h0[c as u8 as usize]))
+            })?;
         }
         for it in 1..=st.iters {
             if s != Scale::S16 {
@@ -556,35 +623,36 @@ impl<'m> Steps for Ops<'m> {
             // else of the old h, so r ⊙ h can then overwrite it in place).
             {
                 let ([hx, z, za, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
-                let (hx, z, za, ctx) = (i8s(hx), i8s(z), i8s(za), i8s(ctx));
-                self.block(obs, &name(p, ".convz"), st.separable, h, w, hx, i8s(dw), z, scr)?;
-                let cz = ch_ref(ctx, px, hd, hd)?;
-                for i in 0..hd * px {
-                    let pre = add_z.apply(z[i], cz[i]);
-                    za[i] = mul_a.apply(lut_zinv[pre as u8 as usize], hx[i]);
-                    z[i] = lut_z[pre as u8 as usize];
-                }
+                let (hx, z, za, ctx, dw) = (i8s(hx), i8s(z), i8s(za), i8s(ctx), i8s(dw));
+                self.block(obs, &name(p, ".convz"), st.separable, h, w, hx, dw, z, scr)?;
+                self.ctx_part(obs, s, 1, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                    for_band(hd, y0, rows, w, px, v, |i, cz| {
+                        let pre = add_z.apply(z[i], cz);
+                        za[i] = mul_a.apply(lut_zinv[pre as u8 as usize], hx[i]);
+                        z[i] = lut_z[pre as u8 as usize];
+                    })
+                })?;
             }
             // +3 r (conv output in the q buffer, free until +4); hx becomes [r ⊙ h | m | Dn].
             {
                 let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                let (hx, q, ctx) = (i8s(hx), i8s(q), i8s(ctx));
-                self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, i8s(dw), q, scr)?;
-                let cr = ch_ref(ctx, px, 2 * hd, hd)?;
-                for i in 0..hd * px {
-                    let r = lut_r[(add_r.apply(q[i], cr[i]) as i32 + 128) as usize];
-                    hx[i] = mul_rh.apply(r, hx[i]);
-                }
+                let (hx, q, ctx, dw) = (i8s(hx), i8s(q), i8s(ctx), i8s(dw));
+                self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, dw, q, scr)?;
+                self.ctx_part(obs, s, 2, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                    for_band(hd, y0, rows, w, px, v, |i, cr| {
+                        let r = lut_r[(add_r.apply(q[i], cr) as i32 + 128) as usize];
+                        hx[i] = mul_rh.apply(r, hx[i]);
+                    })
+                })?;
             }
             // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
             {
                 let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                let (q, ctx) = (i8s(q), i8s(ctx));
-                self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(hx), i8s(dw), q, scr)?;
-                let cq = ch_ref(ctx, px, 3 * hd, hd)?;
-                for i in 0..hd * px {
-                    q[i] = lut_q[add_q.apply(q[i], cq[i]) as u8 as usize];
-                }
+                let (q, ctx, dw) = (i8s(q), i8s(ctx), i8s(dw));
+                self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(hx), dw, q, scr)?;
+                self.ctx_part(obs, s, 3, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                    for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = lut_q[add_q.apply(q[i], cq) as u8 as usize])
+                })?;
             }
             // +5 h = a + z ⊙ q.
             {

@@ -128,7 +128,8 @@ pub fn check_config(cfg: &Config) -> Result<(), EngineError> {
 pub(crate) trait Steps {
     fn frame(&self) -> (&Config, &FrameShape);
     fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    fn context(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    /// The context of one scale, just before its GRU.
+    fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
@@ -164,9 +165,6 @@ pub(crate) fn run_frame(
     steps.features(arena, right, false, obs)?;
     steps.features(arena, left, true, obs)?;
     obs.stage_end(Stage::Features);
-    obs.stage_begin(Stage::Context);
-    steps.context(arena, obs)?;
-    obs.stage_end(Stage::Context);
     obs.stage_begin(Stage::Volume16);
     steps.volume16(arena, obs)?;
     obs.stage_end(Stage::Volume16);
@@ -177,6 +175,10 @@ pub(crate) fn run_frame(
             steps.ugrsm(arena, s, obs)?;
             obs.stage_end(st);
         }
+        // The context stage runs once per scale (observers add up repeated stages).
+        obs.stage_begin(Stage::Context);
+        steps.context(arena, s, obs)?;
+        obs.stage_end(Stage::Context);
         let st = match s {
             Scale::S16 => Stage::Gru16,
             Scale::S8 => Stage::Gru8,

@@ -9,7 +9,7 @@
 //! not collide with an already placed buffer live at an overlapping step: TFLite-Micro's
 //! greedy planner idea. `lower_bound` is the largest total of buffers live at one step.
 
-use super::band::band_len;
+use super::band::{band_len, BAND_ROWS};
 use crate::config::{Config, Scale};
 
 /// Numeric path of the engine.
@@ -78,8 +78,7 @@ pub const DEM_IN: u8 = 29;
 pub const DEM_HID: u8 = 30;
 pub const SLANT: u8 = 31;
 pub const SLANT_D: u8 = 32;
-/// Row bands of the separable context blocks (see [`super::band`]).
-pub const CTX_BAND: u8 = 33;
+
 /// Per-scale buffers: `GRU_BASE + scale_index * GRU_COUNT + GRU_*`.
 pub const GRU_BASE: u8 = 40;
 pub const GRU_COUNT: u8 = 19;
@@ -113,7 +112,6 @@ pub const fn gru_buf(s: Scale, k: u8) -> u8 {
 /// Feature pass of the right image (sub-steps 0..8), then of the left image.
 pub const STEP_FEAT_R: u16 = 0;
 pub const STEP_FEAT_L: u16 = 8;
-pub const STEP_CONTEXT: u16 = 16;
 pub const STEP_VOL: u16 = 17;
 pub const STEP_REG: u16 = 18;
 pub const STEP_SOFTMAX: u16 = 19;
@@ -124,6 +122,11 @@ pub const fn step_ugrsm(s: Scale) -> u16 {
         Scale::S8 => 32,
         Scale::S4 => 48,
     }
+}
+/// The context of a scale, computed just before its ConvGRU (the trunk it reads stays
+/// live until then, the context only for that GRU).
+pub const fn step_context(s: Scale) -> u16 {
+    step_gru(s) - 1
 }
 /// ConvGRU at a scale; sub-steps of one iteration: +0 lookup, +1 motion encoder, +2 z,
 /// +3 r, +4 q, +5 update, +6 head. Temporaries never cross iterations.
@@ -243,9 +246,9 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
     ping = max(ping, max(t8 * pixels(width, height, 16), t16 * pixels(width, height, 16)));
     b.push(FEAT_A, ping * e, STEP_FEAT_R, feat_last);
     b.push(FEAT_B, ping * e, STEP_FEAT_R, feat_last);
-    b.push(TRUNK4L, t4 * pixels(width, height, 4) * e, STEP_FEAT_L, STEP_CONTEXT);
-    b.push(TRUNK8L, t8 * pixels(width, height, 8) * e, STEP_FEAT_L, STEP_CONTEXT);
-    b.push(TRUNK16L, t16 * pixels(width, height, 16) * e, STEP_FEAT_L, STEP_CONTEXT);
+    b.push(TRUNK4L, t4 * pixels(width, height, 4) * e, STEP_FEAT_L, step_context(Scale::S4));
+    b.push(TRUNK8L, t8 * pixels(width, height, 8) * e, STEP_FEAT_L, step_context(Scale::S8));
+    b.push(TRUNK16L, t16 * pixels(width, height, 16) * e, STEP_FEAT_L, step_context(Scale::S16));
     b.push(F16R, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_R, STEP_VOL);
     b.push(F8R, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_R, step_ugrsm(Scale::S8) + 4);
     b.push(F4R, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_R, STEP_MUTUAL + 2);
@@ -253,21 +256,17 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
     b.push(F8L, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_L, STEP_MONO);
     b.push(F4L, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_L, STEP_DEM + 1);
 
-    // Context [h0 | cz | cr | cq] per scale, read by that scale's GRU.
-    b.push(CTX16, 4 * s16.hidden as usize * pixels(width, height, 16) * e, STEP_CONTEXT, step_gru(Scale::S16) + 6);
-    b.push(CTX8, 4 * s8.hidden as usize * pixels(width, height, 8) * e, STEP_CONTEXT, step_gru(Scale::S8) + 6);
-    b.push(CTX4, 4 * s4.hidden as usize * pixels(width, height, 4) * e, STEP_CONTEXT, step_gru(Scale::S4) + 6);
-    let mut ctx_band = 0;
+    // Context per scale, read by that scale's GRU: [h0 | cz | cr | cq] after a full conv;
+    // after a separable block only its depthwise output (trunk channels), the pointwise
+    // rows of each part being applied when a gate reads them.
     let mut i = 0;
     while i < 3 {
+        let s = Scale::ALL[i];
         let st = &cfg.stages[i];
-        if st.separable {
-            let w = width / Scale::ALL[i].factor();
-            ctx_band = max(ctx_band, band_len(st.trunk as usize, 4 * st.hidden as usize, 3, w));
-        }
+        let c = if st.separable { st.trunk as usize } else { 4 * st.hidden as usize };
+        b.push(CTX16 + i as u8, c * pixels(width, height, s.factor()) * e, step_context(s), step_gru(s) + 6);
         i += 1;
     }
-    b.push(CTX_BAND, max(ctx_band * e, ALIGN), STEP_CONTEXT, STEP_CONTEXT);
 
     // 1/16 volume and its regularisation.
     let d16 = cfg.d16();
@@ -307,11 +306,12 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
             Precision::Fp16 => b.push(gru_buf(s, G_HPREV), h * px * e, g + 3, g + 5),
         }
         b.push(gru_buf(s, G_Q), h * px * e, g + 3, g + 5);
-        // Row bands of the separable gate and head blocks (a token 16 bytes for full convs,
-        // so the schedule can name it uniformly).
+        // Row bands of the separable gate and head blocks and of the context's pointwise
+        // parts (a token 16 bytes for full convs, so the schedule can name it uniformly).
         let w = width / s.factor();
-        let band = max(band_len(gin, h, 3, w), band_len(h, cfg.head as usize, 3, w));
-        b.push(gru_buf(s, G_DWTMP), if st.separable { band * e } else { ALIGN }, g + 2, g + 6);
+        let mut band = max(band_len(gin, h, 3, w), band_len(h, cfg.head as usize, 3, w));
+        band = max(band, (st.trunk as usize + h) * BAND_ROWS * w);
+        b.push(gru_buf(s, G_DWTMP), if st.separable { band * e } else { ALIGN }, g, g + 6);
         b.push(gru_buf(s, G_HEAD), cfg.head as usize * px * e, g + 6, g + 6);
         b.push(gru_buf(s, G_DD), px * e, g + 6, g + 6);
         if i > 0 {
@@ -464,12 +464,11 @@ impl Plan {
 
 /// Human-readable buffer names (for audits, `host-sim memory`).
 pub fn buffer_name(id: u8) -> (&'static str, Option<Scale>) {
-    const GLOBAL: [&str; 34] = [
+    const GLOBAL: [&str; 33] = [
         "input", "stem", "features.ping", "features.pong", "trunk4.L", "trunk8.L", "trunk16.L", "feat16.R", "feat8.R",
         "feat4.R", "feat16.L", "feat8.L", "feat4.L", "context16", "context8", "context4", "volume16", "reg16.a",
         "reg16.b", "reg16.logits", "conv.scratch", "mono.input", "mono.a", "mono.b", "mono.raw", "mono.disparity",
         "mutual.input", "mutual.hidden", "mutual.delta", "dem.input", "dem.hidden", "dem.slant", "dem.slant.fixed",
-        "context.band",
     ];
     const PER_SCALE: [&str; GRU_COUNT as usize] = [
         "disparity", "gru.hx", "gru.h_prev", "gru.geometry", "gru.positions", "gru.unused5", "gru.z", "gru.one_minus_z_h",
