@@ -276,9 +276,12 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
     fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let c_in = self.cfg.c_in as usize;
         let (w1, h1) = self.shape.at(1);
-        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [FEAT_B, FEAT_B, FEAT_B, F4R, F8R, F16R] };
+        // Each image has its own input, stem and ping-pong buffers, so each is live only
+        // during its own pass.
+        let (input_id, stem_id, a_id, b_id) = if left { (INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L) } else { (INPUT, STEM, FEAT_A, FEAT_B) };
+        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [b_id, b_id, b_id, F4R, F8R, F16R] };
         {
-            let [inp, stem] = arena.regions([INPUT, STEM])?;
+            let [inp, stem] = arena.regions([input_id, stem_id])?;
             let inp = f16s(inp)?;
             // x = (p − 128) / 128, HWC → CHW.
             for c in 0..c_in {
@@ -297,27 +300,27 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         for (i, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
             let (wi, hi) = self.shape.at(f / 2);
             let (wo, ho) = self.shape.at(f);
-            let src_id = if i == 0 { STEM } else { ids[i - 1] };
+            let src_id = if i == 0 { stem_id } else { ids[i - 1] };
             let trunk_id = ids[i];
             // down.dw: src → A (src is the previous trunk, or the stem).
-            if src_id == FEAT_B {
-                let [a, b] = arena.regions([FEAT_A, FEAT_B])?;
+            if src_id == b_id {
+                let [a, b] = arena.regions([a_id, b_id])?;
                 self.conv(obs, down_dw, hi, wi, f16s(b)?, f16s(a)?)?;
             } else {
-                let [src, a] = arena.regions([src_id, FEAT_A])?;
+                let [src, a] = arena.regions([src_id, a_id])?;
                 self.conv(obs, down_dw, hi, wi, f16s(src)?, f16s(a)?)?;
             }
             {
-                let [a, b] = arena.regions([FEAT_A, FEAT_B])?;
+                let [a, b] = arena.regions([a_id, b_id])?;
                 let (a, b) = (f16s(a)?, f16s(b)?);
                 self.conv(obs, down_pw, ho, wo, a, b)?;
                 self.conv(obs, res_dw, ho, wo, b, a)?;
-                if trunk_id == FEAT_B {
+                if trunk_id == b_id {
                     self.conv(obs, res_pw, ho, wo, a, b)?;
                 }
             }
-            if trunk_id != FEAT_B {
-                let [a, t] = arena.regions([FEAT_A, trunk_id])?;
+            if trunk_id != b_id {
+                let [a, t] = arena.regions([a_id, trunk_id])?;
                 self.conv(obs, res_pw, ho, wo, f16s(a)?, f16s(t)?)?;
             }
             let [t, out] = arena.regions([trunk_id, ids[3 + i]])?;

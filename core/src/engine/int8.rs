@@ -388,9 +388,12 @@ impl<'m> Steps for Ops<'m> {
     fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let c_in = self.cfg.c_in as usize;
         let (w1, h1) = self.shape.at(1);
-        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [FEAT_B, FEAT_B, FEAT_B, F4R, F8R, F16R] };
+        // Each image has its own input, stem and ping-pong buffers, so each is live only
+        // during its own pass.
+        let (input_id, stem_id, a_id, b_id) = if left { (INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L) } else { (INPUT, STEM, FEAT_A, FEAT_B) };
+        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [b_id, b_id, b_id, F4R, F8R, F16R] };
         {
-            let ([inp, stem], scr) = arena.regions_s([INPUT, STEM])?;
+            let ([inp, stem], scr) = arena.regions_s([input_id, stem_id])?;
             let inp = i8s(inp);
             // x = (p − 128)/128 at scale 1/128, zero point 0: exactly p − 128.
             for c in 0..c_in {
@@ -408,26 +411,26 @@ impl<'m> Steps for Ops<'m> {
         for (i, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
             let (wi, hi) = self.shape.at(f / 2);
             let (wo, ho) = self.shape.at(f);
-            let src_id = if i == 0 { STEM } else { ids[i - 1] };
+            let src_id = if i == 0 { stem_id } else { ids[i - 1] };
             let trunk_id = ids[i];
-            if src_id == FEAT_B {
-                let ([a, b], scr) = arena.regions_s([FEAT_A, FEAT_B])?;
+            if src_id == b_id {
+                let ([a, b], scr) = arena.regions_s([a_id, b_id])?;
                 self.conv(obs, down_dw, hi, wi, i8s(b), i8s(a), scr)?;
             } else {
-                let ([src, a], scr) = arena.regions_s([src_id, FEAT_A])?;
+                let ([src, a], scr) = arena.regions_s([src_id, a_id])?;
                 self.conv(obs, down_dw, hi, wi, i8s(src), i8s(a), scr)?;
             }
             {
-                let ([a, b], scr) = arena.regions_s([FEAT_A, FEAT_B])?;
+                let ([a, b], scr) = arena.regions_s([a_id, b_id])?;
                 let (a, b) = (i8s(a), i8s(b));
                 self.conv(obs, down_pw, ho, wo, a, b, scr)?;
                 self.conv(obs, res_dw, ho, wo, b, a, scr)?;
-                if trunk_id == FEAT_B {
+                if trunk_id == b_id {
                     self.conv(obs, res_pw, ho, wo, a, b, scr)?;
                 }
             }
-            if trunk_id != FEAT_B {
-                let ([a, t], scr) = arena.regions_s([FEAT_A, trunk_id])?;
+            if trunk_id != b_id {
+                let ([a, t], scr) = arena.regions_s([a_id, trunk_id])?;
                 self.conv(obs, res_pw, ho, wo, i8s(a), i8s(t), scr)?;
             }
             let ([t, out], scr) = arena.regions_s([trunk_id, ids[3 + i]])?;

@@ -42,7 +42,7 @@ pub const ALIGN: usize = 16;
 /// Bytes of one fixed-point (int8 path) or f32 (fp16 path) disparity element.
 pub const DISP_BYTES: usize = 4;
 /// Capacity of the plan.
-pub const MAX_BUFFERS: usize = 96;
+pub const MAX_BUFFERS: usize = 104;
 
 // ---- Buffer ids ------------------------------------------------------------------------
 pub const INPUT: u8 = 0;
@@ -78,6 +78,11 @@ pub const DEM_IN: u8 = 29;
 pub const DEM_HID: u8 = 30;
 pub const SLANT: u8 = 31;
 pub const SLANT_D: u8 = 32;
+/// The left image's feature-pass buffers (`INPUT`, `STEM`, `FEAT_A`, `FEAT_B` serve the right).
+pub const INPUT_L: u8 = 33;
+pub const STEM_L: u8 = 34;
+pub const FEAT_A_L: u8 = 35;
+pub const FEAT_B_L: u8 = 36;
 
 /// Per-scale buffers: `GRU_BASE + scale_index * GRU_COUNT + GRU_*`.
 pub const GRU_BASE: u8 = 40;
@@ -109,7 +114,9 @@ pub const fn gru_buf(s: Scale, k: u8) -> u8 {
 }
 
 // ---- Schedule steps --------------------------------------------------------------------
-/// Feature pass of the right image (sub-steps 0..8), then of the left image.
+/// Feature pass of the right image (sub-steps 0..8), then of the left image: +0 stem,
+/// then per scale 4, 8, 16: +1/+3/+5 the down block's depthwise conv (stride 2), +2/+4/+6
+/// its pointwise conv, the res block, the trunk and the head.
 pub const STEP_FEAT_R: u16 = 0;
 pub const STEP_FEAT_L: u16 = 8;
 pub const STEP_VOL: u16 = 17;
@@ -238,23 +245,27 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
     let (t4, t8, t16) = (s4.trunk as usize, s8.trunk as usize, s16.trunk as usize);
 
     // Feature passes: right image first (its trunk is transient), then the left image.
-    let feat_last = STEP_FEAT_L + 7;
-    b.push(INPUT, c_in * pixels(width, height, 1) * e, STEP_FEAT_R, feat_last);
-    b.push(STEM, cfg.stem as usize * pixels(width, height, 2) * e, STEP_FEAT_R, feat_last);
     let mut ping = max(cfg.stem as usize * pixels(width, height, 4), t4 * pixels(width, height, 4));
     ping = max(ping, max(t4 * pixels(width, height, 8), t8 * pixels(width, height, 8)));
     ping = max(ping, max(t8 * pixels(width, height, 16), t16 * pixels(width, height, 16)));
-    b.push(FEAT_A, ping * e, STEP_FEAT_R, feat_last);
-    b.push(FEAT_B, ping * e, STEP_FEAT_R, feat_last);
-    b.push(TRUNK4L, t4 * pixels(width, height, 4) * e, STEP_FEAT_L, step_context(Scale::S4));
-    b.push(TRUNK8L, t8 * pixels(width, height, 8) * e, STEP_FEAT_L, step_context(Scale::S8));
-    b.push(TRUNK16L, t16 * pixels(width, height, 16) * e, STEP_FEAT_L, step_context(Scale::S16));
-    b.push(F16R, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_R, STEP_VOL);
-    b.push(F8R, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_R, step_ugrsm(Scale::S8) + 4);
-    b.push(F4R, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_R, STEP_MUTUAL + 2);
-    b.push(F16L, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_L, STEP_VOL);
-    b.push(F8L, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_L, STEP_MONO);
-    b.push(F4L, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_L, STEP_DEM + 1);
+    let mut k = 0;
+    while k < 2 {
+        let (f0, ids) = if k == 0 { (STEP_FEAT_R, [INPUT, STEM, FEAT_A, FEAT_B]) } else { (STEP_FEAT_L, [INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L]) };
+        b.push(ids[0], c_in * pixels(width, height, 1) * e, f0, f0);
+        b.push(ids[1], cfg.stem as usize * pixels(width, height, 2) * e, f0, f0 + 1);
+        b.push(ids[2], ping * e, f0 + 1, f0 + 6);
+        b.push(ids[3], ping * e, f0 + 2, f0 + 6);
+        k += 1;
+    }
+    b.push(TRUNK4L, t4 * pixels(width, height, 4) * e, STEP_FEAT_L + 2, step_context(Scale::S4));
+    b.push(TRUNK8L, t8 * pixels(width, height, 8) * e, STEP_FEAT_L + 4, step_context(Scale::S8));
+    b.push(TRUNK16L, t16 * pixels(width, height, 16) * e, STEP_FEAT_L + 6, step_context(Scale::S16));
+    b.push(F16R, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_R + 6, STEP_VOL);
+    b.push(F8R, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_R + 4, step_ugrsm(Scale::S8) + 4);
+    b.push(F4R, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_R + 2, STEP_MUTUAL + 2);
+    b.push(F16L, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_L + 6, STEP_VOL);
+    b.push(F8L, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_L + 4, STEP_MONO);
+    b.push(F4L, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_L + 2, STEP_DEM + 1);
 
     // Context per scale, read by that scale's GRU: [h0 | cz | cr | cq] after a full conv;
     // after a separable block only its depthwise output (trunk channels), the pointwise
@@ -464,11 +475,12 @@ impl Plan {
 
 /// Human-readable buffer names (for audits, `host-sim memory`).
 pub fn buffer_name(id: u8) -> (&'static str, Option<Scale>) {
-    const GLOBAL: [&str; 33] = [
-        "input", "stem", "features.ping", "features.pong", "trunk4.L", "trunk8.L", "trunk16.L", "feat16.R", "feat8.R",
+    const GLOBAL: [&str; 37] = [
+        "input.R", "stem.R", "features.ping.R", "features.pong.R", "trunk4.L", "trunk8.L", "trunk16.L", "feat16.R", "feat8.R",
         "feat4.R", "feat16.L", "feat8.L", "feat4.L", "context16", "context8", "context4", "volume16", "reg16.a",
         "reg16.b", "reg16.logits", "conv.scratch", "mono.input", "mono.a", "mono.b", "mono.raw", "mono.disparity",
         "mutual.input", "mutual.hidden", "mutual.delta", "dem.input", "dem.hidden", "dem.slant", "dem.slant.fixed",
+        "input.L", "stem.L", "features.ping.L", "features.pong.L",
     ];
     const PER_SCALE: [&str; GRU_COUNT as usize] = [
         "disparity", "gru.hx", "gru.h_prev", "gru.geometry", "gru.positions", "gru.unused5", "gru.z", "gru.one_minus_z_h",
