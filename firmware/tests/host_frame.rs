@@ -28,9 +28,12 @@ fn frame_runs_from_static_arena_with_probe() {
     let mut unc = vec![0u8; PIXELS];
     let mut probe = StageProbe::new(Ticks(0), CountingPin::default());
     let d = run_frame(MODEL, LEFT, RIGHT, &mut arena.0, &mut disp, &mut unc, &mut probe).expect("frame");
-    assert_eq!(probe.pin.edges, 2 * STAGES as u32);
+    // Every stage once, except the context: once per scale, just before that scale's GRU.
+    let ctx = urs_firmware::probe::stage_index(urs_core::engine::Stage::Context);
+    let reports = STAGES as u32 - 1 + urs_core::Scale::ALL.len() as u32;
+    assert_eq!(probe.pin.edges, 2 * reports);
     assert!(!probe.pin.high);
-    assert!(probe.cycles.iter().all(|&c| c == 7));
+    assert!(probe.cycles.iter().enumerate().all(|(i, &c)| c == if i == ctx { 7 * urs_core::Scale::ALL.len() as u32 } else { 7 }));
 
     // The same frame straight through the engine, on a heap arena.
     let blob = urs_core::blob::Blob::parse(MODEL).unwrap();
@@ -38,6 +41,7 @@ fn frame_runs_from_static_arena_with_probe() {
     let (mut d2, mut u2) = (vec![Disp::ZERO; PIXELS], vec![0u8; PIXELS]);
     urs_core::engine::int8::Int8Engine::new(blob, WIDTH, HEIGHT, &mut heap).unwrap().run(LEFT, RIGHT, &mut d2, &mut u2).unwrap();
     assert_eq!(d, urs_firmware::digest(&d2, &u2));
+    println!("{d}");
     assert!(disp.iter().any(|v| *v != Disp::ZERO));
     assert!(ARENA.take().is_none());
 }
