@@ -179,25 +179,55 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         if !separable {
             return self.conv(obs, base, h, w, input, output);
         }
+        let (ld, _, _) = self.spec(&name(base, ".dw"))?;
+        let px = h * w;
+        let input = input.get(..ld.c_in * px).ok_or(EngineError::Align)?;
+        self.block_bands(obs, base, h, w, &[input], band, |_, y0, rows, v| {
+            let co = v.len() / (rows * w);
+            let out = output.get_mut(..co * px).ok_or(EngineError::Align)?;
+            scatter(v, co, rows * w, out, px, y0 * w);
+            Ok(())
+        })
+    }
+
+    /// A separable block over the channels of `srcs` in order (whole CHW maps of `h × w`),
+    /// in row bands through `band`: `sink(obs, first_row, rows, out)` receives each band's
+    /// output packed `c_out × rows × w`.
+    #[allow(clippy::too_many_arguments)]
+    fn block_bands(
+        &self,
+        obs: &mut dyn Observer,
+        base: &str,
+        h: usize,
+        w: usize,
+        srcs: &[&[f16]],
+        band: &mut [f16],
+        mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[f16]) -> Result<(), EngineError>,
+    ) -> Result<(), EngineError> {
         let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
         let (ld, _, _) = self.spec(&dw)?;
         let (lp, _, _) = self.spec(&pw)?;
         let (c, co, px) = (ld.c_in, lp.c_out, h * w);
-        if ld.stride != 1 || input.len() < c * px || output.len() < co * px {
+        if ld.stride != 1 || srcs.iter().map(|s| s.len()).sum::<usize>() != c * px || srcs.iter().any(|s| s.len() % px != 0) {
             return Err(EngineError::Align);
         }
         for b in bands(h, ld.kernel / 2) {
             let need = band_len(c, co, ld.kernel, w);
             let (bin, rest) = band.get_mut(..need).ok_or(EngineError::Align)?.split_at_mut(c * b.n * w);
             let (bdw, bout) = rest.split_at_mut(c * b.n * w);
-            gather(input, c, px, b.top * w, b.n * w, bin);
+            let mut at = 0;
+            for src in srcs {
+                let ck = src.len() / px;
+                gather(src, ck, px, b.top * w, b.n * w, &mut bin[at..]);
+                at += ck * b.n * w;
+            }
             self.conv_quiet(&dw, b.n, w, bin, bdw)?;
             compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
             let bdw = &bdw[..c * b.rows * w];
             report_conv(&self.cfg, obs, &dw, bdw);
             let n = self.conv_quiet(&pw, b.rows, w, bdw, bout)?;
             report_conv(&self.cfg, obs, &pw, &bout[..n]);
-            scatter(bout, co, b.rows * w, output, px, b.y0 * w);
+            sink(obs, b.y0, b.rows, &bout[..n])?;
         }
         Ok(())
     }
@@ -206,8 +236,7 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
     /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
     /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
     /// stored as its depthwise output and its pointwise rows are computed here, band by band
-    /// through `band`, so the 4·hidden-channel map never exists; `report` reports them at the
-    /// context's site (once per frame and part).
+    /// (see [`Self::ctx_rows`]), so the 4·hidden-channel map never exists.
     #[allow(clippy::too_many_arguments)]
     fn ctx_part(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[f16], band: &mut [f16], mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[f16])) -> Result<(), EngineError> {
         let st = *self.cfg.stage(s);
@@ -217,19 +246,29 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
             sink(obs, 0, h, ch_ref(ctx, px, part * hd, hd)?);
             return Ok(());
         }
-        let pw = name(cnet_name(s), ".pw");
-        let c = st.trunk as usize;
         for b in bands(h, 0) {
-            let (bin, bout) = band.split_at_mut(c * b.rows * w);
-            let bout = bout.get_mut(..hd * b.rows * w).ok_or(EngineError::Align)?;
-            gather(ch_ref(ctx, px, 0, c)?, c, px, b.y0 * w, b.rows * w, bin);
-            self.conv_range(&pw, Some((part * hd, hd)), b.rows, w, bin, bout)?;
-            if report {
-                report_conv(&self.cfg, obs, &pw, bout);
-            }
-            sink(obs, b.y0, b.rows, bout);
+            let v = self.ctx_rows(obs, s, part, report, ctx, band, b.y0, b.rows)?;
+            sink(obs, b.y0, b.rows, v);
         }
         Ok(())
+    }
+
+    /// Rows `[y0, y0 + rows)` of part `part` of a separable context (stored as its depthwise
+    /// output), packed `hidden × rows × w` in `band`; `report` reports them at the context's
+    /// site (once per frame and part).
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_rows<'b>(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[f16], band: &'b mut [f16], y0: usize, rows: usize) -> Result<&'b [f16], EngineError> {
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
+        let pw = name(cnet_name(s), ".pw");
+        let (bin, bout) = band.get_mut(..(c + hd) * rows * w).ok_or(EngineError::Align)?.split_at_mut(c * rows * w);
+        gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
+        self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout)?;
+        if report {
+            report_conv(&self.cfg, obs, &pw, bout);
+        }
+        Ok(bout)
     }
 }
 
@@ -507,45 +546,85 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                     for_band(hd, y0, rows, w, px, v, |i, cz| z[i] = f16::from_f32(sigmoid(z[i].to_f32() + cz.to_f32())))
                 })?;
             }
-            // +3 r = σ(convr(hx) + cr) (conv output in the q buffer, free until +4); the old h
-            // moves to h_prev and hx becomes [r ⊙ h | m | Dn], the input of convq.
-            {
-                let [hx, q, hp, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), gru_buf(s, G_HPREV), ctx_id, dw_id])?;
-                let (hx, q, hp, ctx) = (f16s(hx)?, f16s(q)?, f16s(hp)?, f16s(ctx)?);
-                let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q)?;
-                let rpre = site(prefix, ".rpre");
-                self.ctx_part(obs, s, 2, it == 1, ctx, dwb, |obs, y0, rows, v| {
-                    report_with(obs, &rpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
-                    for_band(hd, y0, rows, w, px, v, |i, cr| {
-                        let r = sigmoid(q[i].to_f32() + cr.to_f32());
-                        hp[i] = hx[i];
-                        hx[i] = f16::from_f32(r * hp[i].to_f32());
-                    })
-                })?;
-                report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
-            }
-            // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
-            {
-                let [hx, q, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                let (q, ctx) = (f16s(q)?, f16s(ctx)?);
-                let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q)?;
-                let qpre = site(prefix, ".qpre");
-                self.ctx_part(obs, s, 3, it == 1, ctx, dwb, |obs, y0, rows, v| {
-                    report_with(obs, &qpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
-                    for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq.to_f32())))
-                })?;
-            }
-            // +5 h = (1 − z) h + z q, from the saved h into hx.
-            {
-                let [z, q, hp, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HPREV), gru_buf(s, G_HX)])?;
-                let (z, q, hp, hx) = (f16s(z)?, f16s(q)?, f16s(hp)?, f16s(hx)?);
-                report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hp[i].to_f32());
-                report_with(obs, &site(prefix, ".upd_b"), hd * px, |i| z[i].to_f32() * q[i].to_f32());
-                k::gru_update(z, q, hp)?;
-                ch(hx, px, 0, hd)?.copy_from_slice(hp);
-                report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+            if st.separable {
+                // Row-band path: r ⊙ h has its own map (hx keeps h) and convq's bands go
+                // straight into the update, so neither q nor the old h is kept whole.
+                {
+                    let [hx, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                    let (hx, rh, ctx, band) = (f16s(hx)?, f16s(rh)?, f16s(ctx)?, f16s(band)?);
+                    self.block(obs, &name(prefix, ".convr"), true, h, w, hx, band, rh)?;
+                    let rpre = site(prefix, ".rpre");
+                    self.ctx_part(obs, s, 2, it == 1, ctx, band, |obs, y0, rows, v| {
+                        report_with(obs, &rpre, hd * rows * w, |j| rh[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                        for_band(hd, y0, rows, w, px, v, |i, cr| rh[i] = f16::from_f32(sigmoid(rh[i].to_f32() + cr.to_f32()) * hx[i].to_f32()))
+                    })?;
+                    report(obs, &site(prefix, ".hx"), rh);
+                }
+                {
+                    let [hx, z, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                    let (hx, z, ctx, band) = (f16s(hx)?, f16s(z)?, f16s(ctx)?, f16s(band)?);
+                    let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
+                    let (qpre, upd_a, upd_b) = (site(prefix, ".qpre"), site(prefix, ".upd_a"), site(prefix, ".upd_b"));
+                    // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
+                    let (h_part, x_part) = hx.split_at_mut(hd * px);
+                    self.block_bands(obs, &name(prefix, ".convq"), h, w, &[&*f16s(rh)?, &*x_part], band, |obs, y0, rows, qv| {
+                        let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, y0, rows)?;
+                        let (len, n) = (rows * w, qv.len());
+                        let at = |j: usize| band_index(j, len, px, y0 * w);
+                        let q = |j: usize| f16::from_f32(k::tanh_f32(qv[j].to_f32() + cq[j].to_f32())).to_f32();
+                        report_with(obs, &qpre, n, |j| qv[j].to_f32() + cq[j].to_f32());
+                        report_with(obs, &upd_a, n, |j| (1.0 - z[at(j)].to_f32()) * h_part[at(j)].to_f32());
+                        report_with(obs, &upd_b, n, |j| z[at(j)].to_f32() * q(j));
+                        for j in 0..n {
+                            let i = at(j);
+                            let (zf, hf) = (z[i].to_f32(), h_part[i].to_f32());
+                            h_part[i] = f16::from_f32(hf + zf * (q(j) - hf));
+                        }
+                        Ok(())
+                    })?;
+                    report(obs, &site(prefix, ".hx"), h_part);
+                }
+            } else {
+                // +3 r = σ(convr(hx) + cr) (conv output in the q buffer, free until +4); the old h
+                // moves to h_prev and hx becomes [r ⊙ h | m | Dn], the input of convq.
+                {
+                    let [hx, q, hp, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), gru_buf(s, G_HPREV), ctx_id, dw_id])?;
+                    let (hx, q, hp, ctx) = (f16s(hx)?, f16s(q)?, f16s(hp)?, f16s(ctx)?);
+                    let dwb = f16s(dw)?;
+                    self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q)?;
+                    let rpre = site(prefix, ".rpre");
+                    self.ctx_part(obs, s, 2, it == 1, ctx, dwb, |obs, y0, rows, v| {
+                        report_with(obs, &rpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                        for_band(hd, y0, rows, w, px, v, |i, cr| {
+                            let r = sigmoid(q[i].to_f32() + cr.to_f32());
+                            hp[i] = hx[i];
+                            hx[i] = f16::from_f32(r * hp[i].to_f32());
+                        })
+                    })?;
+                    report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+                }
+                // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
+                {
+                    let [hx, q, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                    let (q, ctx) = (f16s(q)?, f16s(ctx)?);
+                    let dwb = f16s(dw)?;
+                    self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q)?;
+                    let qpre = site(prefix, ".qpre");
+                    self.ctx_part(obs, s, 3, it == 1, ctx, dwb, |obs, y0, rows, v| {
+                        report_with(obs, &qpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                        for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq.to_f32())))
+                    })?;
+                }
+                // +5 h = (1 − z) h + z q, from the saved h into hx.
+                {
+                    let [z, q, hp, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HPREV), gru_buf(s, G_HX)])?;
+                    let (z, q, hp, hx) = (f16s(z)?, f16s(q)?, f16s(hp)?, f16s(hx)?);
+                    report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hp[i].to_f32());
+                    report_with(obs, &site(prefix, ".upd_b"), hd * px, |i| z[i].to_f32() * q[i].to_f32());
+                    k::gru_update(z, q, hp)?;
+                    ch(hx, px, 0, hd)?.copy_from_slice(hp);
+                    report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+                }
             }
             // +6 ΔD = head2(relu(head1(h))), D += ΔD.
             {

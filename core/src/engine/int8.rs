@@ -307,25 +307,56 @@ impl<'m> Ops<'m> {
         if !separable {
             return self.conv(obs, base, h, w, input, output, scratch);
         }
+        let c = find_layer(&self.cfg, &name(base, ".dw")).ok_or(model_err("?"))?.c_in;
+        let px = h * w;
+        let input = input.get(..c * px).ok_or(EngineError::Align)?;
+        self.block_bands(obs, base, h, w, &[input], band, scratch, |_, _, y0, rows, v| {
+            let co = v.len() / (rows * w);
+            let out = output.get_mut(..co * px).ok_or(EngineError::Align)?;
+            scatter(v, co, rows * w, out, px, y0 * w);
+            Ok(())
+        })
+    }
+
+    /// A separable block over the channels of `srcs` in order (whole CHW maps of `h × w`),
+    /// in row bands through `band`: `sink(obs, scratch, first_row, rows, out)` receives each
+    /// band's output packed `c_out × rows × w`.
+    #[allow(clippy::too_many_arguments)]
+    fn block_bands(
+        &self,
+        obs: &mut dyn Observer,
+        base: &str,
+        h: usize,
+        w: usize,
+        srcs: &[&[i8]],
+        band: &mut [i8],
+        scratch: &mut [i8],
+        mut sink: impl FnMut(&mut dyn Observer, &mut [i8], usize, usize, &[i8]) -> Result<(), EngineError>,
+    ) -> Result<(), EngineError> {
         let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
         let ld = find_layer(&self.cfg, &dw).ok_or(model_err("?"))?;
         let lp = find_layer(&self.cfg, &pw).ok_or(model_err("?"))?;
         let (c, co, px) = (ld.c_in, lp.c_out, h * w);
-        if ld.stride != 1 || input.len() < c * px || output.len() < co * px {
+        if ld.stride != 1 || srcs.iter().map(|s| s.len()).sum::<usize>() != c * px || srcs.iter().any(|s| s.len() % px != 0) {
             return Err(EngineError::Align);
         }
         for b in bands(h, ld.kernel / 2) {
             let need = band_len(c, co, ld.kernel, w);
             let (bin, rest) = band.get_mut(..need).ok_or(EngineError::Align)?.split_at_mut(c * b.n * w);
             let (bdw, bout) = rest.split_at_mut(c * b.n * w);
-            gather(input, c, px, b.top * w, b.n * w, bin);
+            let mut at = 0;
+            for src in srcs {
+                let ck = src.len() / px;
+                gather(src, ck, px, b.top * w, b.n * w, &mut bin[at..]);
+                at += ck * b.n * w;
+            }
             self.conv_quiet(&dw, b.n, w, bin, bdw, scratch)?;
             compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
             let bdw = &bdw[..c * b.rows * w];
             self.report_conv(obs, &dw, bdw)?;
             let n = self.conv_quiet(&pw, b.rows, w, bdw, bout, scratch)?;
             self.report_conv(obs, &pw, &bout[..n])?;
-            scatter(bout, co, b.rows * w, output, px, b.y0 * w);
+            sink(obs, scratch, b.y0, b.rows, &bout[..n])?;
         }
         Ok(())
     }
@@ -334,8 +365,7 @@ impl<'m> Ops<'m> {
     /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
     /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
     /// stored as its depthwise output and its pointwise rows are computed here, band by band
-    /// through `band`, so the 4·hidden-channel map never exists; `report` reports them at the
-    /// context's site (once per frame and part).
+    /// (see [`Self::ctx_rows`]), so the 4·hidden-channel map never exists.
     #[allow(clippy::too_many_arguments)]
     fn ctx_part(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[i8], band: &mut [i8], scratch: &mut [i8], mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[i8])) -> Result<(), EngineError> {
         let st = *self.cfg.stage(s);
@@ -345,19 +375,29 @@ impl<'m> Ops<'m> {
             sink(obs, 0, h, ch_ref(ctx, px, part * hd, hd)?);
             return Ok(());
         }
-        let pw = name(cnet_name(s), ".pw");
-        let c = st.trunk as usize;
         for b in bands(h, 0) {
-            let (bin, bout) = band.split_at_mut(c * b.rows * w);
-            let bout = bout.get_mut(..hd * b.rows * w).ok_or(EngineError::Align)?;
-            gather(ch_ref(ctx, px, 0, c)?, c, px, b.y0 * w, b.rows * w, bin);
-            self.conv_range(&pw, Some((part * hd, hd)), b.rows, w, bin, bout, scratch)?;
-            if report {
-                self.report_conv(obs, &pw, bout)?;
-            }
-            sink(obs, b.y0, b.rows, bout);
+            let v = self.ctx_rows(obs, s, part, report, ctx, band, scratch, b.y0, b.rows)?;
+            sink(obs, b.y0, b.rows, v);
         }
         Ok(())
+    }
+
+    /// Rows `[y0, y0 + rows)` of part `part` of a separable context (stored as its depthwise
+    /// output), packed `hidden × rows × w` in `band`; `report` reports them at the context's
+    /// site (once per frame and part).
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_rows<'b>(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[i8], band: &'b mut [i8], scratch: &mut [i8], y0: usize, rows: usize) -> Result<&'b [i8], EngineError> {
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
+        let pw = name(cnet_name(s), ".pw");
+        let (bin, bout) = band.get_mut(..(c + hd) * rows * w).ok_or(EngineError::Align)?.split_at_mut(c * rows * w);
+        gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
+        self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout, scratch)?;
+        if report {
+            self.report_conv(obs, &pw, bout)?;
+        }
+        Ok(bout)
     }
 }
 
@@ -622,47 +662,88 @@ impl<'m> Steps for Ops<'m> {
                 self.conv(obs, &name(p, ".enc"), h, w, i8s(geodn), ch(hx, px, hd, m)?, scr)?;
                 dn_hx.fill(disps(disp)?, ch(hx, px, hd + m, 1)?);
             }
-            // +2 z, and a = (1 − z) ⊙ h while h is still intact (the update needs nothing
-            // else of the old h, so r ⊙ h can then overwrite it in place).
-            {
-                let ([hx, z, za, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
-                let (hx, z, za, ctx, dw) = (i8s(hx), i8s(z), i8s(za), i8s(ctx), i8s(dw));
-                self.block(obs, &name(p, ".convz"), st.separable, h, w, hx, dw, z, scr)?;
-                self.ctx_part(obs, s, 1, it == 1, ctx, dw, scr, |_, y0, rows, v| {
-                    for_band(hd, y0, rows, w, px, v, |i, cz| {
-                        let pre = add_z.apply(z[i], cz);
-                        za[i] = mul_a.apply(lut_zinv[pre as u8 as usize], hx[i]);
-                        z[i] = lut_z[pre as u8 as usize];
-                    })
-                })?;
-            }
-            // +3 r (conv output in the q buffer, free until +4); hx becomes [r ⊙ h | m | Dn].
-            {
-                let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                let (hx, q, ctx, dw) = (i8s(hx), i8s(q), i8s(ctx), i8s(dw));
-                self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, dw, q, scr)?;
-                self.ctx_part(obs, s, 2, it == 1, ctx, dw, scr, |_, y0, rows, v| {
-                    for_band(hd, y0, rows, w, px, v, |i, cr| {
-                        let r = lut_r[(add_r.apply(q[i], cr) as i32 + 128) as usize];
-                        hx[i] = mul_rh.apply(r, hx[i]);
-                    })
-                })?;
-            }
-            // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
-            {
-                let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                let (q, ctx, dw) = (i8s(q), i8s(ctx), i8s(dw));
-                self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(hx), dw, q, scr)?;
-                self.ctx_part(obs, s, 3, it == 1, ctx, dw, scr, |_, y0, rows, v| {
-                    for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = lut_q[add_q.apply(q[i], cq) as u8 as usize])
-                })?;
-            }
-            // +5 h = a + z ⊙ q.
-            {
-                let [z, za, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
-                let (z, za, q, hx) = (i8s(z), i8s(za), i8s(q), i8s(hx));
-                for i in 0..hd * px {
-                    hx[i] = add_h.apply(za[i], mul_b.apply(z[i], q[i]));
+            if st.separable {
+                // Row-band path: z keeps its pre-activation (both LUTs of the update read it),
+                // r ⊙ h has its own map (hx keeps h), and convq's bands go straight into the
+                // update, so neither q nor (1 − z) ⊙ h exists for the whole frame.
+                {
+                    let ([hx, zp, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
+                    let (zp, ctx, band) = (i8s(zp), i8s(ctx), i8s(band));
+                    self.block(obs, &name(p, ".convz"), true, h, w, i8s(hx), band, zp, scr)?;
+                    self.ctx_part(obs, s, 1, it == 1, ctx, band, scr, |_, y0, rows, v| for_band(hd, y0, rows, w, px, v, |i, cz| zp[i] = add_z.apply(zp[i], cz)))?;
+                }
+                {
+                    let ([hx, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                    let (hx, rh, ctx, band) = (i8s(hx), i8s(rh), i8s(ctx), i8s(band));
+                    self.block(obs, &name(p, ".convr"), true, h, w, hx, band, rh, scr)?;
+                    self.ctx_part(obs, s, 2, it == 1, ctx, band, scr, |_, y0, rows, v| {
+                        for_band(hd, y0, rows, w, px, v, |i, cr| {
+                            let r = lut_r[(add_r.apply(rh[i], cr) as i32 + 128) as usize];
+                            rh[i] = mul_rh.apply(r, hx[i]);
+                        })
+                    })?;
+                }
+                {
+                    let ([hx, zp, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                    let (hx, zp, ctx, band) = (i8s(hx), i8s(zp), i8s(ctx), i8s(band));
+                    let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
+                    // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
+                    let (h_part, x_part) = hx.split_at_mut(hd * px);
+                    self.block_bands(obs, &name(p, ".convq"), h, w, &[&*i8s(rh), &*x_part], band, scr, |obs, scr, y0, rows, qv| {
+                        let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, scr, y0, rows)?;
+                        let len = rows * w;
+                        for (j, (&qc, &c)) in qv.iter().zip(cq).enumerate() {
+                            let i = j / len * px + y0 * w + j % len;
+                            let q = lut_q[add_q.apply(qc, c) as u8 as usize];
+                            let pre = zp[i] as u8 as usize;
+                            h_part[i] = add_h.apply(mul_a.apply(lut_zinv[pre], h_part[i]), mul_b.apply(lut_z[pre], q));
+                        }
+                        Ok(())
+                    })?;
+                }
+            } else {
+                // +2 z, and a = (1 − z) ⊙ h while h is still intact (the update needs nothing
+                // else of the old h, so r ⊙ h can then overwrite it in place).
+                {
+                    let ([hx, z, za, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
+                    let (hx, z, za, ctx, dw) = (i8s(hx), i8s(z), i8s(za), i8s(ctx), i8s(dw));
+                    self.block(obs, &name(p, ".convz"), st.separable, h, w, hx, dw, z, scr)?;
+                    self.ctx_part(obs, s, 1, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                        for_band(hd, y0, rows, w, px, v, |i, cz| {
+                            let pre = add_z.apply(z[i], cz);
+                            za[i] = mul_a.apply(lut_zinv[pre as u8 as usize], hx[i]);
+                            z[i] = lut_z[pre as u8 as usize];
+                        })
+                    })?;
+                }
+                // +3 r (conv output in the q buffer, free until +4); hx becomes [r ⊙ h | m | Dn].
+                {
+                    let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                    let (hx, q, ctx, dw) = (i8s(hx), i8s(q), i8s(ctx), i8s(dw));
+                    self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, dw, q, scr)?;
+                    self.ctx_part(obs, s, 2, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                        for_band(hd, y0, rows, w, px, v, |i, cr| {
+                            let r = lut_r[(add_r.apply(q[i], cr) as i32 + 128) as usize];
+                            hx[i] = mul_rh.apply(r, hx[i]);
+                        })
+                    })?;
+                }
+                // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
+                {
+                    let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                    let (q, ctx, dw) = (i8s(q), i8s(ctx), i8s(dw));
+                    self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(hx), dw, q, scr)?;
+                    self.ctx_part(obs, s, 3, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                        for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = lut_q[add_q.apply(q[i], cq) as u8 as usize])
+                    })?;
+                }
+                // +5 h = a + z ⊙ q.
+                {
+                    let [z, za, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
+                    let (z, za, q, hx) = (i8s(z), i8s(za), i8s(q), i8s(hx));
+                    for i in 0..hd * px {
+                        hx[i] = add_h.apply(za[i], mul_b.apply(z[i], q[i]));
+                    }
                 }
             }
             {

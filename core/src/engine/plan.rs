@@ -93,7 +93,8 @@ pub const G_HX: u8 = 1;
 pub const G_HPREV: u8 = 2;
 pub const G_GEODN: u8 = 3;
 pub const G_POS: u8 = 4;
-/// Slot 5 is free (it held the gate conv output before the gates wrote in place).
+/// Separable scales: `r ⊙ h` (hx keeps h; convq's bands feed the update directly).
+pub const G_RH: u8 = 5;
 pub const G_Z: u8 = 6;
 /// int8: `(1 − z) ⊙ h`, the update's first term (steps +2..+5).
 pub const G_ZINV: u8 = 7;
@@ -311,17 +312,22 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
         b.push(gru_buf(s, G_POS), px * DISP_BYTES, g, g);
         // The gates write their conv outputs in place: z, r (into q's buffer, before q),
         // q; hx holds [r ⊙ h | x] for convq, so the update keeps one more h-sized term.
+        // Separable scales run in row bands: z (int8: its pre-activation) and r ⊙ h only.
         b.push(gru_buf(s, G_Z), h * px * e, g + 2, g + 5);
-        match precision {
-            Precision::Int8 => b.push(gru_buf(s, G_ZINV), h * px * e, g + 2, g + 5),
-            Precision::Fp16 => b.push(gru_buf(s, G_HPREV), h * px * e, g + 3, g + 5),
+        if st.separable {
+            b.push(gru_buf(s, G_RH), h * px * e, g + 3, g + 5);
+        } else {
+            match precision {
+                Precision::Int8 => b.push(gru_buf(s, G_ZINV), h * px * e, g + 2, g + 5),
+                Precision::Fp16 => b.push(gru_buf(s, G_HPREV), h * px * e, g + 3, g + 5),
+            }
+            b.push(gru_buf(s, G_Q), h * px * e, g + 3, g + 5);
         }
-        b.push(gru_buf(s, G_Q), h * px * e, g + 3, g + 5);
         // Row bands of the separable gate and head blocks and of the context's pointwise
         // parts (a token 16 bytes for full convs, so the schedule can name it uniformly).
         let w = width / s.factor();
-        let mut band = max(band_len(gin, h, 3, w), band_len(h, cfg.head as usize, 3, w));
-        band = max(band, (st.trunk as usize + h) * BAND_ROWS * w);
+        // convq's bands and the context rows its update reads are used together.
+        let band = max(band_len(gin, h, 3, w), band_len(h, cfg.head as usize, 3, w)) + (st.trunk as usize + h) * BAND_ROWS * w;
         b.push(gru_buf(s, G_DWTMP), if st.separable { band * e } else { ALIGN }, g, g + 6);
         b.push(gru_buf(s, G_HEAD), cfg.head as usize * px * e, g + 6, g + 6);
         b.push(gru_buf(s, G_DD), px * e, g + 6, g + 6);
@@ -483,7 +489,7 @@ pub fn buffer_name(id: u8) -> (&'static str, Option<Scale>) {
         "input.L", "stem.L", "features.ping.L", "features.pong.L",
     ];
     const PER_SCALE: [&str; GRU_COUNT as usize] = [
-        "disparity", "gru.hx", "gru.h_prev", "gru.geometry", "gru.positions", "gru.unused5", "gru.z", "gru.one_minus_z_h",
+        "disparity", "gru.hx", "gru.h_prev", "gru.geometry", "gru.positions", "gru.rh", "gru.z", "gru.one_minus_z_h",
         "gru.q", "gru.band", "gru.head", "gru.delta", "ugrsm.pred", "ugrsm.input", "ugrsm.hidden", "uncertainty",
         "ugrsm.offset", "ugrsm.center", "local_volume",
     ];
