@@ -28,12 +28,19 @@ fn frame_runs_from_static_arena_with_probe() {
     let mut unc = vec![0u8; PIXELS];
     let mut probe = StageProbe::new(Ticks(0), CountingPin::default());
     let d = run_frame(MODEL, LEFT, RIGHT, &mut arena.0, &mut disp, &mut unc, &mut probe).expect("frame");
-    // Every stage once, except the context: once per scale, just before that scale's GRU.
-    let ctx = urs_firmware::probe::stage_index(urs_core::engine::Stage::Context);
-    let reports = STAGES as u32 - 1 + urs_core::Scale::ALL.len() as u32;
+    // Every stage once, except the context (once per scale, just before that scale's GRU)
+    // and the mono stage (its head before the 1/4 stage, its fit after).
+    use urs_core::engine::Stage;
+    let times = |s: Stage| match s {
+        Stage::Context => urs_core::Scale::ALL.len() as u32,
+        Stage::Mono => 2,
+        _ => 1,
+    };
+    let reports: u32 = Stage::ALL.iter().map(|&s| times(s)).sum();
     assert_eq!(probe.pin.edges, 2 * reports);
     assert!(!probe.pin.high);
-    assert!(probe.cycles.iter().enumerate().all(|(i, &c)| c == if i == ctx { 7 * urs_core::Scale::ALL.len() as u32 } else { 7 }));
+    assert!(Stage::ALL.iter().all(|&s| probe.cycles[urs_firmware::probe::stage_index(s)] == 7 * times(s)));
+    assert_eq!(probe.cycles.len(), STAGES);
 
     // The same frame straight through the engine, on a heap arena.
     let blob = urs_core::blob::Blob::parse(MODEL).unwrap();

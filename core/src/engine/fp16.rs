@@ -645,8 +645,9 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         Ok(())
     }
 
-    /// §6 first half: mono head and least-squares alignment against the stereo disparity.
-    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    /// §6 first half: the mono head M (features only, so it runs before the 1/4 stage,
+    /// and F8L is then free).
+    fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
@@ -667,6 +668,13 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
             self.conv(obs, "mono.out", h, w, a, raw)?;
             obs.tensor("mono.raw", Probe::F16(raw));
         }
+        Ok(())
+    }
+
+    /// §6 first half, end: least-squares alignment of M against the stereo disparity.
+    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let px = w * h;
         let [raw, d4, u4, dm, tmp] = arena.regions([MONO_RAW, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U), DISP_MONO, MUT_IN])?;
         // The fit takes f32 views: widen M and U into the (not yet used) mutual input.
         let tmp = f32s(tmp)?;

@@ -762,7 +762,7 @@ impl<'m> Steps for Ops<'m> {
         Ok(())
     }
 
-    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
@@ -789,6 +789,10 @@ impl<'m> Steps for Ops<'m> {
             self.conv(obs, "mono.out", h, w, a, raw, scr)?;
             obs.tensor("mono.raw", Probe::I8(raw, self.q("mono.out")?));
         }
+        Ok(())
+    }
+
+    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let mq = self.q("mono.out")?;
         // U < thr ⇔ (u + 128)/256 < thr ⇔ u < ceil(256·thr) − 128.
         let thr = 256.0 * self.cfg.conf_threshold as f64;

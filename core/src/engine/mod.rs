@@ -133,6 +133,9 @@ pub(crate) trait Steps {
     fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    /// The mono head (features only), run before the 1/4 stage.
+    fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    /// The alignment of the mono head's output, after the 1/4 stage.
     fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn mutual(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError>;
@@ -169,6 +172,13 @@ pub(crate) fn run_frame(
     steps.volume16(arena, obs)?;
     obs.stage_end(Stage::Volume16);
     for s in Scale::ALL {
+        if s == Scale::S4 {
+            // The mono head needs only features: run it while the 1/4 stage's buffers are
+            // not yet live (the mono stage is reported twice, head and fit).
+            obs.stage_begin(Stage::Mono);
+            steps.mono_head(arena, obs)?;
+            obs.stage_end(Stage::Mono);
+        }
         if s != Scale::S16 {
             let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
             obs.stage_begin(st);

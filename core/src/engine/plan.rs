@@ -145,6 +145,9 @@ pub const fn step_gru(s: Scale) -> u16 {
         Scale::S4 => 56,
     }
 }
+/// The mono head, between the 1/8 and the 1/4 stages (it reads features only).
+pub const STEP_MONO_HEAD: u16 = 47;
+/// The mono fit is `STEP_MONO + 5`.
 pub const STEP_MONO: u16 = 64;
 pub const STEP_MUTUAL: u16 = 72;
 pub const STEP_DEM: u16 = 80;
@@ -265,7 +268,7 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
     b.push(F8R, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_R + 4, step_ugrsm(Scale::S8) + 4);
     b.push(F4R, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_R + 2, STEP_MUTUAL + 2);
     b.push(F16L, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_L + 6, STEP_VOL);
-    b.push(F8L, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_L + 4, STEP_MONO);
+    b.push(F8L, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_L + 4, STEP_MONO_HEAD);
     b.push(F4L, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_L + 2, STEP_DEM + 1);
 
     // Context per scale, read by that scale's GRU: [h0 | cz | cr | cq] after a full conv;
@@ -344,14 +347,15 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
         i += 1;
     }
 
-    // Mono head (+0 input, +1..+4 convs, +5 fit), mutual refinement, DEM.
+    // Mono head (one step between the 1/8 and 1/4 stages; its output lives to the fit at
+    // STEP_MONO + 5), mutual refinement, DEM.
     let p4 = pixels(width, height, 4);
     let f4 = s4.feat as usize;
     // The mono head's convs run back to back on regions borrowed together.
-    b.push(MONO_IN, cfg.mono_in() * p4 * e, STEP_MONO, STEP_MONO + 4);
-    b.push(MONO_A, max(cfg.mono[0] as usize, cfg.mono[2] as usize) * p4 * e, STEP_MONO, STEP_MONO + 4);
-    b.push(MONO_B, cfg.mono[1] as usize * p4 * e, STEP_MONO, STEP_MONO + 4);
-    b.push(MONO_RAW, p4 * e, STEP_MONO, STEP_MONO + 5);
+    b.push(MONO_IN, cfg.mono_in() * p4 * e, STEP_MONO_HEAD, STEP_MONO_HEAD);
+    b.push(MONO_A, max(cfg.mono[0] as usize, cfg.mono[2] as usize) * p4 * e, STEP_MONO_HEAD, STEP_MONO_HEAD);
+    b.push(MONO_B, cfg.mono[1] as usize * p4 * e, STEP_MONO_HEAD, STEP_MONO_HEAD);
+    b.push(MONO_RAW, p4 * e, STEP_MONO_HEAD, STEP_MONO + 5);
     b.push(DISP_MONO, p4 * DISP_BYTES, STEP_MONO + 5, STEP_MUTUAL + 2);
     // MUT_IN is also the f32 scratch of the mono fit (+5).
     b.push(MUT_IN, max((2 * f4 + 2) * p4 * e, 2 * p4 * DISP_BYTES), STEP_MONO + 5, STEP_MUTUAL + 1);
