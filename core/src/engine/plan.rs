@@ -202,9 +202,12 @@ struct Builder {
 
 impl Builder {
     const fn push(&mut self, id: u8, bytes: usize, first: u16, last: u16) {
-        if bytes == 0 || self.count >= MAX_BUFFERS {
+        if bytes == 0 {
             return;
         }
+        // A plan that outgrew its capacity is an engine bug: fail loudly (at compile time
+        // where `arena_size` sizes a static) rather than drop a buffer.
+        assert!(self.count < MAX_BUFFERS, "plan: raise MAX_BUFFERS");
         self.entries[self.count] = PlanEntry { id, bytes: align_up(bytes), len: bytes, offset: 0, first_step: first, last_step: last };
         self.count += 1;
     }
