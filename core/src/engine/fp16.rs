@@ -5,6 +5,7 @@
 use half::f16;
 
 use super::arena::Arena;
+use super::band::{band_len, bands, compact, gather, scatter};
 use super::plan::*;
 use super::sites::{conv_sites, gru_prefix, SiteName};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -142,35 +143,167 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
 
     /// One conv of the table on an input of `h × w` (the input's own size).
     fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<(), EngineError> {
+        let n = self.conv_quiet(layer, h, w, input, output)?;
+        report_conv(&self.cfg, obs, layer, &output[..n]);
+        Ok(())
+    }
+
+    /// The conv without its site report; returns the output length.
+    fn conv_quiet(&self, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<usize, EngineError> {
+        self.conv_range(layer, None, h, w, input, output)
+    }
+
+    /// Like [`Self::conv_quiet`], optionally for output channels `[o0, o0 + n)` only
+    /// (groups 1): each output channel is its own weights and bias.
+    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<usize, EngineError> {
         let (l, wt, b) = self.spec(layer)?;
-        let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: l.c_out, kernel: l.kernel, stride: l.stride, groups: l.groups };
+        let (o0, n) = range.unwrap_or((0, l.c_out));
+        let fan = l.weight_len() / l.c_out;
+        if o0 + n > l.c_out || (n != l.c_out && l.groups != 1) || wt.len() < (o0 + n) * fan || b.len() < o0 + n {
+            return Err(EngineError::Align);
+        }
+        let (wt, b) = (&wt[o0 * fan..(o0 + n) * fan], &b[o0..o0 + n]);
+        let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: n, kernel: l.kernel, stride: l.stride, groups: l.groups };
         let n_in = shape.input_len();
         let n_out = shape.output_len();
         let inp = input.get(..n_in).ok_or(EngineError::Align)?;
         let out = output.get_mut(..n_out).ok_or(EngineError::Align)?;
         k::conv2d(&shape, inp, wt, b, l.act, out)?;
-        if obs.wants_tensors() {
-            if let Some((_, site)) = conv_sites(&self.cfg, l.name) {
-                obs.tensor(&site, Probe::F16(out));
+        Ok(n_out)
+    }
+
+    /// A 3×3 block: one full conv, or (separable) depthwise + pointwise in row bands
+    /// through `band` (see [`super::band`]; sites are reported band by band).
+    #[allow(clippy::too_many_arguments)]
+    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[f16], band: &mut [f16], output: &mut [f16]) -> Result<(), EngineError> {
+        if !separable {
+            return self.conv(obs, base, h, w, input, output);
+        }
+        let (ld, _, _) = self.spec(&name(base, ".dw"))?;
+        let px = h * w;
+        let input = input.get(..ld.c_in * px).ok_or(EngineError::Align)?;
+        self.block_bands(obs, base, h, w, &[input], band, |_, y0, rows, v| {
+            let co = v.len() / (rows * w);
+            let out = output.get_mut(..co * px).ok_or(EngineError::Align)?;
+            scatter(v, co, rows * w, out, px, y0 * w);
+            Ok(())
+        })
+    }
+
+    /// A separable block over the channels of `srcs` in order (whole CHW maps of `h × w`),
+    /// in row bands through `band`: `sink(obs, first_row, rows, out)` receives each band's
+    /// output packed `c_out × rows × w`.
+    #[allow(clippy::too_many_arguments)]
+    fn block_bands(
+        &self,
+        obs: &mut dyn Observer,
+        base: &str,
+        h: usize,
+        w: usize,
+        srcs: &[&[f16]],
+        band: &mut [f16],
+        mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[f16]) -> Result<(), EngineError>,
+    ) -> Result<(), EngineError> {
+        let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
+        let (ld, _, _) = self.spec(&dw)?;
+        let (lp, _, _) = self.spec(&pw)?;
+        let (c, co, px) = (ld.c_in, lp.c_out, h * w);
+        if ld.stride != 1 || srcs.iter().map(|s| s.len()).sum::<usize>() != c * px || srcs.iter().any(|s| s.len() % px != 0) {
+            return Err(EngineError::Align);
+        }
+        for b in bands(h, ld.kernel / 2) {
+            let need = band_len(c, co, ld.kernel, w);
+            let (bin, rest) = band.get_mut(..need).ok_or(EngineError::Align)?.split_at_mut(c * b.n * w);
+            let (bdw, bout) = rest.split_at_mut(c * b.n * w);
+            let mut at = 0;
+            for src in srcs {
+                let ck = src.len() / px;
+                gather(src, ck, px, b.top * w, b.n * w, &mut bin[at..]);
+                at += ck * b.n * w;
             }
+            self.conv_quiet(&dw, b.n, w, bin, bdw)?;
+            compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
+            let bdw = &bdw[..c * b.rows * w];
+            report_conv(&self.cfg, obs, &dw, bdw);
+            let n = self.conv_quiet(&pw, b.rows, w, bdw, bout)?;
+            report_conv(&self.cfg, obs, &pw, &bout[..n]);
+            sink(obs, b.y0, b.rows, &bout[..n])?;
         }
         Ok(())
     }
 
-    /// A 3×3 block: full conv, or depthwise into `tmp` then pointwise.
+    /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,
+    /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
+    /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
+    /// stored as its depthwise output and its pointwise rows are computed here, band by band
+    /// (see [`Self::ctx_rows`]), so the 4·hidden-channel map never exists.
     #[allow(clippy::too_many_arguments)]
-    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[f16], tmp: &mut [f16], output: &mut [f16]) -> Result<(), EngineError> {
-        if separable {
-            let dw = name(base, ".dw");
-            self.conv(obs, &dw, h, w, input, tmp)?;
-            let (l, _, _) = self.spec(&dw)?;
-            let t = tmp.get(..l.c_out * h * w).ok_or(EngineError::Align)?;
-            self.conv(obs, &name(base, ".pw"), h, w, t, output)
-        } else {
-            self.conv(obs, base, h, w, input, output)
+    fn ctx_part(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[f16], band: &mut [f16], mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[f16])) -> Result<(), EngineError> {
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let (px, hd) = (w * h, st.hidden as usize);
+        if !st.separable {
+            sink(obs, 0, h, ch_ref(ctx, px, part * hd, hd)?);
+            return Ok(());
         }
+        for b in bands(h, 0) {
+            let v = self.ctx_rows(obs, s, part, report, ctx, band, b.y0, b.rows)?;
+            sink(obs, b.y0, b.rows, v);
+        }
+        Ok(())
     }
 
+    /// Rows `[y0, y0 + rows)` of part `part` of a separable context (stored as its depthwise
+    /// output), packed `hidden × rows × w` in `band`; `report` reports them at the context's
+    /// site (once per frame and part).
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_rows<'b>(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[f16], band: &'b mut [f16], y0: usize, rows: usize) -> Result<&'b [f16], EngineError> {
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
+        let pw = name(cnet_name(s), ".pw");
+        let (bin, bout) = band.get_mut(..(c + hd) * rows * w).ok_or(EngineError::Align)?.split_at_mut(c * rows * w);
+        gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
+        self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout)?;
+        if report {
+            report_conv(&self.cfg, obs, &pw, bout);
+        }
+        Ok(bout)
+    }
+}
+
+fn cnet_name(s: Scale) -> &'static str {
+    match s {
+        Scale::S16 => "cnet16",
+        Scale::S8 => "cnet8",
+        Scale::S4 => "cnet4",
+    }
+}
+
+/// The whole-frame CHW index of element `j` of a packed band (`len` values per channel,
+/// starting at offset `at` of each `px`-pixel plane).
+fn band_index(j: usize, len: usize, px: usize, at: usize) -> usize {
+    j / len * px + at + j % len
+}
+
+/// `f(i, v)` for every value `v` of a packed band `hd × rows × w` from [`Ops::ctx_part`],
+/// `i` its index in the whole-frame CHW map of `px` pixels per channel.
+fn for_band(hd: usize, y0: usize, rows: usize, w: usize, px: usize, vals: &[f16], mut f: impl FnMut(usize, f16)) {
+    let len = rows * w;
+    for c in 0..hd {
+        for (j, &v) in vals[c * len..][..len].iter().enumerate() {
+            f(c * px + y0 * w + j, v);
+        }
+    }
+}
+
+/// Reports (part of) a conv's output at its site, for observers that want every site.
+fn report_conv(cfg: &Config, obs: &mut dyn Observer, layer: &str, out: &[f16]) {
+    if obs.wants_tensors() {
+        if let Some((_, site)) = conv_sites(cfg, layer) {
+            obs.tensor(&site, Probe::F16(out));
+        }
+    }
 }
 
 impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
@@ -182,9 +315,12 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
     fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let c_in = self.cfg.c_in as usize;
         let (w1, h1) = self.shape.at(1);
-        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [FEAT_B, FEAT_B, FEAT_B, F4R, F8R, F16R] };
+        // Each image has its own input, stem and ping-pong buffers, so each is live only
+        // during its own pass.
+        let (input_id, stem_id, a_id, b_id) = if left { (INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L) } else { (INPUT, STEM, FEAT_A, FEAT_B) };
+        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [b_id, b_id, b_id, F4R, F8R, F16R] };
         {
-            let [inp, stem] = arena.regions([INPUT, STEM])?;
+            let [inp, stem] = arena.regions([input_id, stem_id])?;
             let inp = f16s(inp)?;
             // x = (p − 128) / 128, HWC → CHW.
             for c in 0..c_in {
@@ -203,27 +339,27 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         for (i, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
             let (wi, hi) = self.shape.at(f / 2);
             let (wo, ho) = self.shape.at(f);
-            let src_id = if i == 0 { STEM } else { ids[i - 1] };
+            let src_id = if i == 0 { stem_id } else { ids[i - 1] };
             let trunk_id = ids[i];
             // down.dw: src → A (src is the previous trunk, or the stem).
-            if src_id == FEAT_B {
-                let [a, b] = arena.regions([FEAT_A, FEAT_B])?;
+            if src_id == b_id {
+                let [a, b] = arena.regions([a_id, b_id])?;
                 self.conv(obs, down_dw, hi, wi, f16s(b)?, f16s(a)?)?;
             } else {
-                let [src, a] = arena.regions([src_id, FEAT_A])?;
+                let [src, a] = arena.regions([src_id, a_id])?;
                 self.conv(obs, down_dw, hi, wi, f16s(src)?, f16s(a)?)?;
             }
             {
-                let [a, b] = arena.regions([FEAT_A, FEAT_B])?;
+                let [a, b] = arena.regions([a_id, b_id])?;
                 let (a, b) = (f16s(a)?, f16s(b)?);
                 self.conv(obs, down_pw, ho, wo, a, b)?;
                 self.conv(obs, res_dw, ho, wo, b, a)?;
-                if trunk_id == FEAT_B {
+                if trunk_id == b_id {
                     self.conv(obs, res_pw, ho, wo, a, b)?;
                 }
             }
-            if trunk_id != FEAT_B {
-                let [a, t] = arena.regions([FEAT_A, trunk_id])?;
+            if trunk_id != b_id {
+                let [a, t] = arena.regions([a_id, trunk_id])?;
                 self.conv(obs, res_pw, ho, wo, f16s(a)?, f16s(t)?)?;
             }
             let [t, out] = arena.regions([trunk_id, ids[3 + i]])?;
@@ -232,19 +368,17 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         Ok(())
     }
 
-    /// §2: context per scale; `h0 = tanh` applied in place to the first `h` channels.
-    fn context(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        for (s, trunk, ctx, base) in [(Scale::S16, TRUNK16L, CTX16, "cnet16"), (Scale::S8, TRUNK8L, CTX8, "cnet8"), (Scale::S4, TRUNK4L, CTX4, "cnet4")] {
-            let st = *self.cfg.stage(s);
-            let (w, h) = self.shape.at(s.factor());
-            let [t, c, tmp] = arena.regions([trunk, ctx, FEAT_A])?;
-            let c = f16s(c)?;
-            self.block(obs, base, st.separable, h, w, f16s(t)?, f16s(tmp)?, c)?;
-            for v in ch(c, h * w, 0, st.hidden as usize)? {
-                *v = f16::from_f32(k::tanh_f32(v.to_f32()));
-            }
-        }
-        Ok(())
+    /// §2: the context of one scale from its left trunk: a full conv stores
+    /// `[h0 | cz | cr | cq]`; a separable block only its depthwise output (see `ctx_part`).
+    fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let trunk = [TRUNK16L, TRUNK8L, TRUNK4L][s.index()];
+        let ctx = [CTX16, CTX8, CTX4][s.index()];
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let [t, c] = arena.regions([trunk, ctx])?;
+        let base = cnet_name(s);
+        let layer = if st.separable { name(base, ".dw") } else { name(base, "") };
+        self.conv(obs, &layer, h, w, f16s(t)?, f16s(c)?)
     }
 
     /// §3: full volume, 3D regularisation, softmax regression.
@@ -362,11 +496,13 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
             Scale::S4 => "gru4",
         };
         let dw_id = gru_buf(s, G_DWTMP);
-        // h = h0.
+        // h = h0 = tanh(c[0:h]).
         {
-            let [ctx, hx] = arena.regions([ctx_id, gru_buf(s, G_HX)])?;
+            let [ctx, hx, band] = arena.regions([ctx_id, gru_buf(s, G_HX), dw_id])?;
             let hx = f16s(hx)?;
-            ch(hx, px, 0, hd)?.copy_from_slice(ch_ref(f16s(ctx)?, px, 0, hd)?);
+            self.ctx_part(obs, s, 0, true, f16s(ctx)?, f16s(band)?, |_, y0, rows, v| {
+                for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = f16::from_f32(k::tanh_f32(c.to_f32())))
+            })?;
             report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
         }
         for it in 1..=st.iters as usize {
@@ -398,53 +534,97 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 self.conv(obs, &name(prefix, ".enc"), h, w, geodn, ch(hx, px, hd, m)?)?;
                 ch(hx, px, hd + m, 1)?.copy_from_slice(ch_ref(geodn, px, geo, 1)?);
             }
-            // +2 z = σ(convz(hx) + cz).
+            // +2 z = σ(convz(hx) + cz), the conv output turned into z in place.
             {
-                let [hx, t, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_Z), ctx_id, dw_id])?;
-                let (t, z, ctx) = (f16s(t)?, f16s(z)?, f16s(ctx)?);
+                let [hx, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
+                let (z, ctx) = (f16s(z)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, t)?;
-                let cz = ch_ref(ctx, px, hd, hd)?;
-                report_with(obs, &site(prefix, ".zpre"), hd * px, |i| t[i].to_f32() + cz[i].to_f32());
-                for i in 0..hd * px {
-                    z[i] = f16::from_f32(sigmoid(t[i].to_f32() + cz[i].to_f32()));
-                }
+                self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, z)?;
+                let zpre = site(prefix, ".zpre");
+                self.ctx_part(obs, s, 1, it == 1, ctx, dwb, |obs, y0, rows, v| {
+                    report_with(obs, &zpre, hd * rows * w, |j| z[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    for_band(hd, y0, rows, w, px, v, |i, cz| z[i] = f16::from_f32(sigmoid(z[i].to_f32() + cz.to_f32())))
+                })?;
             }
-            // +3 r = σ(convr(hx) + cr); rhx = [r ⊙ h | m | Dn].
-            {
-                let [hx, t, rhx, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_RHX), ctx_id, dw_id])?;
-                let (hx, t, rhx, ctx) = (f16s(hx)?, f16s(t)?, f16s(rhx)?, f16s(ctx)?);
-                let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, t)?;
-                let cr = ch_ref(ctx, px, 2 * hd, hd)?;
-                report_with(obs, &site(prefix, ".rpre"), hd * px, |i| t[i].to_f32() + cr[i].to_f32());
-                for i in 0..hd * px {
-                    let r = sigmoid(t[i].to_f32() + cr[i].to_f32());
-                    rhx[i] = f16::from_f32(r * hx[i].to_f32());
+            if st.separable {
+                // Row-band path: r ⊙ h has its own map (hx keeps h) and convq's bands go
+                // straight into the update, so neither q nor the old h is kept whole.
+                {
+                    let [hx, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                    let (hx, rh, ctx, band) = (f16s(hx)?, f16s(rh)?, f16s(ctx)?, f16s(band)?);
+                    self.block(obs, &name(prefix, ".convr"), true, h, w, hx, band, rh)?;
+                    let rpre = site(prefix, ".rpre");
+                    self.ctx_part(obs, s, 2, it == 1, ctx, band, |obs, y0, rows, v| {
+                        report_with(obs, &rpre, hd * rows * w, |j| rh[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                        for_band(hd, y0, rows, w, px, v, |i, cr| rh[i] = f16::from_f32(sigmoid(rh[i].to_f32() + cr.to_f32()) * hx[i].to_f32()))
+                    })?;
+                    report(obs, &site(prefix, ".hx"), rh);
                 }
-                report(obs, &site(prefix, ".hx"), ch_ref(rhx, px, 0, hd)?);
-                ch(rhx, px, hd, m + 1)?.copy_from_slice(ch_ref(hx, px, hd, m + 1)?);
-            }
-            // +4 q = tanh(convq(rhx) + cq).
-            {
-                let [rhx, t, q, ctx, dw] = arena.regions([gru_buf(s, G_RHX), gru_buf(s, G_T), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                let (t, q, ctx) = (f16s(t)?, f16s(q)?, f16s(ctx)?);
-                let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(rhx)?, dwb, t)?;
-                let cq = ch_ref(ctx, px, 3 * hd, hd)?;
-                report_with(obs, &site(prefix, ".qpre"), hd * px, |i| t[i].to_f32() + cq[i].to_f32());
-                for i in 0..hd * px {
-                    q[i] = f16::from_f32(k::tanh_f32(t[i].to_f32() + cq[i].to_f32()));
+                {
+                    let [hx, z, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                    let (hx, z, ctx, band) = (f16s(hx)?, f16s(z)?, f16s(ctx)?, f16s(band)?);
+                    let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
+                    let (qpre, upd_a, upd_b) = (site(prefix, ".qpre"), site(prefix, ".upd_a"), site(prefix, ".upd_b"));
+                    // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
+                    let (h_part, x_part) = hx.split_at_mut(hd * px);
+                    self.block_bands(obs, &name(prefix, ".convq"), h, w, &[&*f16s(rh)?, &*x_part], band, |obs, y0, rows, qv| {
+                        let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, y0, rows)?;
+                        let (len, n) = (rows * w, qv.len());
+                        let at = |j: usize| band_index(j, len, px, y0 * w);
+                        let q = |j: usize| f16::from_f32(k::tanh_f32(qv[j].to_f32() + cq[j].to_f32())).to_f32();
+                        report_with(obs, &qpre, n, |j| qv[j].to_f32() + cq[j].to_f32());
+                        report_with(obs, &upd_a, n, |j| (1.0 - z[at(j)].to_f32()) * h_part[at(j)].to_f32());
+                        report_with(obs, &upd_b, n, |j| z[at(j)].to_f32() * q(j));
+                        for j in 0..n {
+                            let i = at(j);
+                            let (zf, hf) = (z[i].to_f32(), h_part[i].to_f32());
+                            h_part[i] = f16::from_f32(hf + zf * (q(j) - hf));
+                        }
+                        Ok(())
+                    })?;
+                    report(obs, &site(prefix, ".hx"), h_part);
                 }
-            }
-            // +5 h = (1 − z) h + z q.
-            {
-                let [z, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
-                let (z, q, hx) = (f16s(z)?, f16s(q)?, f16s(hx)?);
-                report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hx[i].to_f32());
-                report_with(obs, &site(prefix, ".upd_b"), hd * px, |i| z[i].to_f32() * q[i].to_f32());
-                k::gru_update(z, q, ch(hx, px, 0, hd)?)?;
-                report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+            } else {
+                // +3 r = σ(convr(hx) + cr) (conv output in the q buffer, free until +4); the old h
+                // moves to h_prev and hx becomes [r ⊙ h | m | Dn], the input of convq.
+                {
+                    let [hx, q, hp, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), gru_buf(s, G_HPREV), ctx_id, dw_id])?;
+                    let (hx, q, hp, ctx) = (f16s(hx)?, f16s(q)?, f16s(hp)?, f16s(ctx)?);
+                    let dwb = f16s(dw)?;
+                    self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q)?;
+                    let rpre = site(prefix, ".rpre");
+                    self.ctx_part(obs, s, 2, it == 1, ctx, dwb, |obs, y0, rows, v| {
+                        report_with(obs, &rpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                        for_band(hd, y0, rows, w, px, v, |i, cr| {
+                            let r = sigmoid(q[i].to_f32() + cr.to_f32());
+                            hp[i] = hx[i];
+                            hx[i] = f16::from_f32(r * hp[i].to_f32());
+                        })
+                    })?;
+                    report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+                }
+                // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
+                {
+                    let [hx, q, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                    let (q, ctx) = (f16s(q)?, f16s(ctx)?);
+                    let dwb = f16s(dw)?;
+                    self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q)?;
+                    let qpre = site(prefix, ".qpre");
+                    self.ctx_part(obs, s, 3, it == 1, ctx, dwb, |obs, y0, rows, v| {
+                        report_with(obs, &qpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                        for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq.to_f32())))
+                    })?;
+                }
+                // +5 h = (1 − z) h + z q, from the saved h into hx.
+                {
+                    let [z, q, hp, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HPREV), gru_buf(s, G_HX)])?;
+                    let (z, q, hp, hx) = (f16s(z)?, f16s(q)?, f16s(hp)?, f16s(hx)?);
+                    report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hp[i].to_f32());
+                    report_with(obs, &site(prefix, ".upd_b"), hd * px, |i| z[i].to_f32() * q[i].to_f32());
+                    k::gru_update(z, q, hp)?;
+                    ch(hx, px, 0, hd)?.copy_from_slice(hp);
+                    report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+                }
             }
             // +6 ΔD = head2(relu(head1(h))), D += ΔD.
             {
@@ -465,8 +645,9 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         Ok(())
     }
 
-    /// §6 first half: mono head and least-squares alignment against the stereo disparity.
-    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    /// §6 first half: the mono head M (features only, so it runs before the 1/4 stage,
+    /// and F8L is then free).
+    fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
@@ -487,6 +668,13 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
             self.conv(obs, "mono.out", h, w, a, raw)?;
             obs.tensor("mono.raw", Probe::F16(raw));
         }
+        Ok(())
+    }
+
+    /// §6 first half, end: least-squares alignment of M against the stereo disparity.
+    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let px = w * h;
         let [raw, d4, u4, dm, tmp] = arena.regions([MONO_RAW, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U), DISP_MONO, MUT_IN])?;
         // The fit takes f32 views: widen M and U into the (not yet used) mutual input.
         let tmp = f32s(tmp)?;

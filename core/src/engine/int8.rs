@@ -11,6 +11,7 @@
 use fixed::types::I32F32;
 
 use super::arena::Arena;
+use super::band::{band_len, bands, compact, gather, scatter};
 use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -257,36 +258,166 @@ impl<'m> Ops<'m> {
     }
 
     fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
+        let n = self.conv_quiet(layer, h, w, input, output, scratch)?;
+        self.report_conv(obs, layer, &output[..n])
+    }
+
+    /// The conv without its site report; returns the output length.
+    fn conv_quiet(&self, layer: &str, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<usize, EngineError> {
+        self.conv_range(layer, None, h, w, input, output, scratch)
+    }
+
+    /// Like [`Self::conv_quiet`], optionally for output channels `[o0, o0 + n)` only
+    /// (groups 1): each output channel is its own weights, bias and multiplier.
+    #[allow(clippy::too_many_arguments)]
+    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<usize, EngineError> {
         let (l, mut q, wt, mults) = self.layer(layer)?;
-        q.multipliers = &mults[..l.c_out];
-        let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: l.c_out, kernel: l.kernel, stride: l.stride, groups: l.groups };
+        let (o0, n) = range.unwrap_or((0, l.c_out));
+        let fan = l.weight_len() / l.c_out;
+        if o0 + n > l.c_out || (n != l.c_out && l.groups != 1) {
+            return Err(EngineError::Align);
+        }
+        q.multipliers = &mults[o0..o0 + n];
+        q.bias = &q.bias[o0..o0 + n];
+        let wt = &wt[o0 * fan..(o0 + n) * fan];
+        let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: n, kernel: l.kernel, stride: l.stride, groups: l.groups };
         let inp = input.get(..shape.input_len()).ok_or(EngineError::Align)?;
         let out = output.get_mut(..shape.output_len()).ok_or(EngineError::Align)?;
         match self.kernels {
             KernelSet::Optimized => k::conv2d(&shape, &q, inp, wt, scratch, out)?,
             KernelSet::Reference => k::conv2d_reference(&shape, &q, inp, wt, out)?,
         }
+        Ok(shape.output_len())
+    }
+
+    /// Reports (part of) a conv's output at its site, for observers that want every site.
+    fn report_conv(&self, obs: &mut dyn Observer, layer: &str, out: &[i8]) -> Result<(), EngineError> {
         if obs.wants_tensors() {
-            if let Some((_, site)) = super::sites::conv_sites(&self.cfg, l.name) {
+            if let Some((_, site)) = super::sites::conv_sites(&self.cfg, layer) {
                 obs.tensor(&site, Probe::I8(out, self.q(&site)?));
             }
         }
         Ok(())
     }
 
+    /// A block: one full conv, or (separable) depthwise + pointwise in row bands through
+    /// `band` (see [`super::band`]; sites are reported band by band).
     #[allow(clippy::too_many_arguments)]
-    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[i8], tmp: &mut [i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
-        if separable {
-            let dw = name(base, ".dw");
-            self.conv(obs, &dw, h, w, input, tmp, scratch)?;
-            let l = find_layer(&self.cfg, &dw).ok_or(model_err("?"))?;
-            let t = tmp.get(..l.c_out * h * w).ok_or(EngineError::Align)?;
-            self.conv(obs, &name(base, ".pw"), h, w, t, output, scratch)
-        } else {
-            self.conv(obs, base, h, w, input, output, scratch)
+    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[i8], band: &mut [i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
+        if !separable {
+            return self.conv(obs, base, h, w, input, output, scratch);
         }
+        let c = find_layer(&self.cfg, &name(base, ".dw")).ok_or(model_err("?"))?.c_in;
+        let px = h * w;
+        let input = input.get(..c * px).ok_or(EngineError::Align)?;
+        self.block_bands(obs, base, h, w, &[input], band, scratch, |_, _, y0, rows, v| {
+            let co = v.len() / (rows * w);
+            let out = output.get_mut(..co * px).ok_or(EngineError::Align)?;
+            scatter(v, co, rows * w, out, px, y0 * w);
+            Ok(())
+        })
     }
 
+    /// A separable block over the channels of `srcs` in order (whole CHW maps of `h × w`),
+    /// in row bands through `band`: `sink(obs, scratch, first_row, rows, out)` receives each
+    /// band's output packed `c_out × rows × w`.
+    #[allow(clippy::too_many_arguments)]
+    fn block_bands(
+        &self,
+        obs: &mut dyn Observer,
+        base: &str,
+        h: usize,
+        w: usize,
+        srcs: &[&[i8]],
+        band: &mut [i8],
+        scratch: &mut [i8],
+        mut sink: impl FnMut(&mut dyn Observer, &mut [i8], usize, usize, &[i8]) -> Result<(), EngineError>,
+    ) -> Result<(), EngineError> {
+        let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
+        let ld = find_layer(&self.cfg, &dw).ok_or(model_err("?"))?;
+        let lp = find_layer(&self.cfg, &pw).ok_or(model_err("?"))?;
+        let (c, co, px) = (ld.c_in, lp.c_out, h * w);
+        if ld.stride != 1 || srcs.iter().map(|s| s.len()).sum::<usize>() != c * px || srcs.iter().any(|s| s.len() % px != 0) {
+            return Err(EngineError::Align);
+        }
+        for b in bands(h, ld.kernel / 2) {
+            let need = band_len(c, co, ld.kernel, w);
+            let (bin, rest) = band.get_mut(..need).ok_or(EngineError::Align)?.split_at_mut(c * b.n * w);
+            let (bdw, bout) = rest.split_at_mut(c * b.n * w);
+            let mut at = 0;
+            for src in srcs {
+                let ck = src.len() / px;
+                gather(src, ck, px, b.top * w, b.n * w, &mut bin[at..]);
+                at += ck * b.n * w;
+            }
+            self.conv_quiet(&dw, b.n, w, bin, bdw, scratch)?;
+            compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
+            let bdw = &bdw[..c * b.rows * w];
+            self.report_conv(obs, &dw, bdw)?;
+            let n = self.conv_quiet(&pw, b.rows, w, bdw, bout, scratch)?;
+            self.report_conv(obs, &pw, &bout[..n])?;
+            sink(obs, scratch, b.y0, b.rows, &bout[..n])?;
+        }
+        Ok(())
+    }
+
+    /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,
+    /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
+    /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
+    /// stored as its depthwise output and its pointwise rows are computed here, band by band
+    /// (see [`Self::ctx_rows`]), so the 4·hidden-channel map never exists.
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_part(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[i8], band: &mut [i8], scratch: &mut [i8], mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[i8])) -> Result<(), EngineError> {
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let (px, hd) = (w * h, st.hidden as usize);
+        if !st.separable {
+            sink(obs, 0, h, ch_ref(ctx, px, part * hd, hd)?);
+            return Ok(());
+        }
+        for b in bands(h, 0) {
+            let v = self.ctx_rows(obs, s, part, report, ctx, band, scratch, b.y0, b.rows)?;
+            sink(obs, b.y0, b.rows, v);
+        }
+        Ok(())
+    }
+
+    /// Rows `[y0, y0 + rows)` of part `part` of a separable context (stored as its depthwise
+    /// output), packed `hidden × rows × w` in `band`; `report` reports them at the context's
+    /// site (once per frame and part).
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_rows<'b>(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[i8], band: &'b mut [i8], scratch: &mut [i8], y0: usize, rows: usize) -> Result<&'b [i8], EngineError> {
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
+        let pw = name(cnet_name(s), ".pw");
+        let (bin, bout) = band.get_mut(..(c + hd) * rows * w).ok_or(EngineError::Align)?.split_at_mut(c * rows * w);
+        gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
+        self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout, scratch)?;
+        if report {
+            self.report_conv(obs, &pw, bout)?;
+        }
+        Ok(bout)
+    }
+}
+
+fn cnet_name(s: Scale) -> &'static str {
+    match s {
+        Scale::S16 => "cnet16",
+        Scale::S8 => "cnet8",
+        Scale::S4 => "cnet4",
+    }
+}
+
+/// `f(i, v)` for every value `v` of a packed band `hd × rows × w` from [`Ops::ctx_part`],
+/// `i` its index in the whole-frame CHW map of `px` pixels per channel.
+fn for_band(hd: usize, y0: usize, rows: usize, w: usize, px: usize, vals: &[i8], mut f: impl FnMut(usize, i8)) {
+    let len = rows * w;
+    for c in 0..hd {
+        for (j, &v) in vals[c * len..][..len].iter().enumerate() {
+            f(c * px + y0 * w + j, v);
+        }
+    }
 }
 
 impl<'m> Steps for Ops<'m> {
@@ -297,9 +428,12 @@ impl<'m> Steps for Ops<'m> {
     fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let c_in = self.cfg.c_in as usize;
         let (w1, h1) = self.shape.at(1);
-        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [FEAT_B, FEAT_B, FEAT_B, F4R, F8R, F16R] };
+        // Each image has its own input, stem and ping-pong buffers, so each is live only
+        // during its own pass.
+        let (input_id, stem_id, a_id, b_id) = if left { (INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L) } else { (INPUT, STEM, FEAT_A, FEAT_B) };
+        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [b_id, b_id, b_id, F4R, F8R, F16R] };
         {
-            let ([inp, stem], scr) = arena.regions_s([INPUT, STEM])?;
+            let ([inp, stem], scr) = arena.regions_s([input_id, stem_id])?;
             let inp = i8s(inp);
             // x = (p − 128)/128 at scale 1/128, zero point 0: exactly p − 128.
             for c in 0..c_in {
@@ -317,26 +451,26 @@ impl<'m> Steps for Ops<'m> {
         for (i, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
             let (wi, hi) = self.shape.at(f / 2);
             let (wo, ho) = self.shape.at(f);
-            let src_id = if i == 0 { STEM } else { ids[i - 1] };
+            let src_id = if i == 0 { stem_id } else { ids[i - 1] };
             let trunk_id = ids[i];
-            if src_id == FEAT_B {
-                let ([a, b], scr) = arena.regions_s([FEAT_A, FEAT_B])?;
+            if src_id == b_id {
+                let ([a, b], scr) = arena.regions_s([a_id, b_id])?;
                 self.conv(obs, down_dw, hi, wi, i8s(b), i8s(a), scr)?;
             } else {
-                let ([src, a], scr) = arena.regions_s([src_id, FEAT_A])?;
+                let ([src, a], scr) = arena.regions_s([src_id, a_id])?;
                 self.conv(obs, down_dw, hi, wi, i8s(src), i8s(a), scr)?;
             }
             {
-                let ([a, b], scr) = arena.regions_s([FEAT_A, FEAT_B])?;
+                let ([a, b], scr) = arena.regions_s([a_id, b_id])?;
                 let (a, b) = (i8s(a), i8s(b));
                 self.conv(obs, down_pw, ho, wo, a, b, scr)?;
                 self.conv(obs, res_dw, ho, wo, b, a, scr)?;
-                if trunk_id == FEAT_B {
+                if trunk_id == b_id {
                     self.conv(obs, res_pw, ho, wo, a, b, scr)?;
                 }
             }
-            if trunk_id != FEAT_B {
-                let ([a, t], scr) = arena.regions_s([FEAT_A, trunk_id])?;
+            if trunk_id != b_id {
+                let ([a, t], scr) = arena.regions_s([a_id, trunk_id])?;
                 self.conv(obs, res_pw, ho, wo, i8s(a), i8s(t), scr)?;
             }
             let ([t, out], scr) = arena.regions_s([trunk_id, ids[3 + i]])?;
@@ -345,17 +479,17 @@ impl<'m> Steps for Ops<'m> {
         Ok(())
     }
 
-    /// Context per scale; `h0 = tanh` by LUT in place (those channels then carry TANH params).
-    fn context(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        for (s, trunk, ctx, base) in [(Scale::S16, TRUNK16L, CTX16, "cnet16"), (Scale::S8, TRUNK8L, CTX8, "cnet8"), (Scale::S4, TRUNK4L, CTX4, "cnet4")] {
-            let st = *self.cfg.stage(s);
-            let (w, h) = self.shape.at(s.factor());
-            let ([t, c, tmp], scr) = arena.regions_s([trunk, ctx, FEAT_A])?;
-            let c = i8s(c);
-            self.block(obs, base, st.separable, h, w, i8s(t), i8s(tmp), c, scr)?;
-            k::apply_lut_in_place(self.lut(&name("h0.", base))?, ch(c, h * w, 0, st.hidden as usize)?);
-        }
-        Ok(())
+    /// Context of one scale from its left trunk: a full conv stores `[h0 | cz | cr | cq]`;
+    /// a separable block stores only its depthwise output (see [`Ops::ctx_part`]).
+    fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let trunk = [TRUNK16L, TRUNK8L, TRUNK4L][s.index()];
+        let ctx = [CTX16, CTX8, CTX4][s.index()];
+        let st = *self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let ([t, c], scr) = arena.regions_s([trunk, ctx])?;
+        let base = cnet_name(s);
+        let layer = if st.separable { name(base, ".dw") } else { name(base, "") };
+        self.conv(obs, &layer, h, w, i8s(t), i8s(c), scr)
     }
 
     fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
@@ -495,9 +629,13 @@ impl<'m> Steps for Ops<'m> {
         let (lut_z, lut_zinv, lut_r, lut_q) = (self.lut(&site(p, ".z"))?, self.lut(&site(p, ".zinv"))?, self.lut(&site(p, ".r"))?, self.lut(&site(p, ".q"))?);
         let head2 = self.q(&site(p, ".head2"))?;
         let dd_m = disp_dequant(head2)?;
+        // h = h0 = tanh(c[0:h]) by LUT, requantised to hx.
         {
-            let [ctx, hx] = arena.regions([ctx_id, gru_buf(s, G_HX)])?;
-            Requant::new(TANH, hx_q)?.copy(ch_ref(i8s(ctx), px, 0, hd)?, ch(i8s(hx), px, 0, hd)?);
+            let ([ctx, hx, band], scr) = arena.regions_s([ctx_id, gru_buf(s, G_HX), dw_id])?;
+            let (hx, rq, lut_h0) = (i8s(hx), Requant::new(TANH, hx_q)?, self.lut(&name("h0.", cnet))?);
+            self.ctx_part(obs, s, 0, true, i8s(ctx), i8s(band), scr, |_, y0, rows, v| {
+                for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = rq.apply(lut_h0[c as u8 as usize]))
+            })?;
         }
         for it in 1..=st.iters {
             if s != Scale::S16 {
@@ -524,40 +662,88 @@ impl<'m> Steps for Ops<'m> {
                 self.conv(obs, &name(p, ".enc"), h, w, i8s(geodn), ch(hx, px, hd, m)?, scr)?;
                 dn_hx.fill(disps(disp)?, ch(hx, px, hd + m, 1)?);
             }
-            // z and 1 − z from one pre-activation.
-            {
-                let ([hx, t, z, zinv, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
-                let (t, z, zinv, ctx) = (i8s(t), i8s(z), i8s(zinv), i8s(ctx));
-                self.block(obs, &name(p, ".convz"), st.separable, h, w, i8s(hx), i8s(dw), t, scr)?;
-                k::add(&add_z, t, ch_ref(ctx, px, hd, hd)?, z)?;
-                k::apply_lut(lut_zinv, z, zinv)?;
-                k::apply_lut_in_place(lut_z, z);
-            }
-            {
-                let ([hx, t, rhx, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_T), gru_buf(s, G_RHX), ctx_id, dw_id])?;
-                let (hx, t, rhx, ctx) = (i8s(hx), i8s(t), i8s(rhx), i8s(ctx));
-                self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, i8s(dw), t, scr)?;
-                let cr = ch_ref(ctx, px, 2 * hd, hd)?;
-                for i in 0..hd * px {
-                    let r = lut_r[(add_r.apply(t[i], cr[i]) as i32 + 128) as usize];
-                    rhx[i] = mul_rh.apply(r, hx[i]);
+            if st.separable {
+                // Row-band path: z keeps its pre-activation (both LUTs of the update read it),
+                // r ⊙ h has its own map (hx keeps h), and convq's bands go straight into the
+                // update, so neither q nor (1 − z) ⊙ h exists for the whole frame.
+                {
+                    let ([hx, zp, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
+                    let (zp, ctx, band) = (i8s(zp), i8s(ctx), i8s(band));
+                    self.block(obs, &name(p, ".convz"), true, h, w, i8s(hx), band, zp, scr)?;
+                    self.ctx_part(obs, s, 1, it == 1, ctx, band, scr, |_, y0, rows, v| for_band(hd, y0, rows, w, px, v, |i, cz| zp[i] = add_z.apply(zp[i], cz)))?;
                 }
-                ch(rhx, px, hd, m + 1)?.copy_from_slice(ch_ref(hx, px, hd, m + 1)?);
-            }
-            {
-                let ([rhx, t, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_RHX), gru_buf(s, G_T), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                let (t, q, ctx) = (i8s(t), i8s(q), i8s(ctx));
-                self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(rhx), i8s(dw), t, scr)?;
-                k::add(&add_q, t, ch_ref(ctx, px, 3 * hd, hd)?, q)?;
-                k::apply_lut_in_place(lut_q, q);
-            }
-            {
-                let [z, zinv, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
-                let (z, zinv, q, hx) = (i8s(z), i8s(zinv), i8s(q), i8s(hx));
-                for i in 0..hd * px {
-                    let a = mul_a.apply(zinv[i], hx[i]);
-                    let b = mul_b.apply(z[i], q[i]);
-                    hx[i] = add_h.apply(a, b);
+                {
+                    let ([hx, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                    let (hx, rh, ctx, band) = (i8s(hx), i8s(rh), i8s(ctx), i8s(band));
+                    self.block(obs, &name(p, ".convr"), true, h, w, hx, band, rh, scr)?;
+                    self.ctx_part(obs, s, 2, it == 1, ctx, band, scr, |_, y0, rows, v| {
+                        for_band(hd, y0, rows, w, px, v, |i, cr| {
+                            let r = lut_r[(add_r.apply(rh[i], cr) as i32 + 128) as usize];
+                            rh[i] = mul_rh.apply(r, hx[i]);
+                        })
+                    })?;
+                }
+                {
+                    let ([hx, zp, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                    let (hx, zp, ctx, band) = (i8s(hx), i8s(zp), i8s(ctx), i8s(band));
+                    let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
+                    // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
+                    let (h_part, x_part) = hx.split_at_mut(hd * px);
+                    self.block_bands(obs, &name(p, ".convq"), h, w, &[&*i8s(rh), &*x_part], band, scr, |obs, scr, y0, rows, qv| {
+                        let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, scr, y0, rows)?;
+                        let len = rows * w;
+                        for (j, (&qc, &c)) in qv.iter().zip(cq).enumerate() {
+                            let i = j / len * px + y0 * w + j % len;
+                            let q = lut_q[add_q.apply(qc, c) as u8 as usize];
+                            let pre = zp[i] as u8 as usize;
+                            h_part[i] = add_h.apply(mul_a.apply(lut_zinv[pre], h_part[i]), mul_b.apply(lut_z[pre], q));
+                        }
+                        Ok(())
+                    })?;
+                }
+            } else {
+                // +2 z, and a = (1 − z) ⊙ h while h is still intact (the update needs nothing
+                // else of the old h, so r ⊙ h can then overwrite it in place).
+                {
+                    let ([hx, z, za, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
+                    let (hx, z, za, ctx, dw) = (i8s(hx), i8s(z), i8s(za), i8s(ctx), i8s(dw));
+                    self.block(obs, &name(p, ".convz"), st.separable, h, w, hx, dw, z, scr)?;
+                    self.ctx_part(obs, s, 1, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                        for_band(hd, y0, rows, w, px, v, |i, cz| {
+                            let pre = add_z.apply(z[i], cz);
+                            za[i] = mul_a.apply(lut_zinv[pre as u8 as usize], hx[i]);
+                            z[i] = lut_z[pre as u8 as usize];
+                        })
+                    })?;
+                }
+                // +3 r (conv output in the q buffer, free until +4); hx becomes [r ⊙ h | m | Dn].
+                {
+                    let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                    let (hx, q, ctx, dw) = (i8s(hx), i8s(q), i8s(ctx), i8s(dw));
+                    self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, dw, q, scr)?;
+                    self.ctx_part(obs, s, 2, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                        for_band(hd, y0, rows, w, px, v, |i, cr| {
+                            let r = lut_r[(add_r.apply(q[i], cr) as i32 + 128) as usize];
+                            hx[i] = mul_rh.apply(r, hx[i]);
+                        })
+                    })?;
+                }
+                // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
+                {
+                    let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                    let (q, ctx, dw) = (i8s(q), i8s(ctx), i8s(dw));
+                    self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(hx), dw, q, scr)?;
+                    self.ctx_part(obs, s, 3, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                        for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = lut_q[add_q.apply(q[i], cq) as u8 as usize])
+                    })?;
+                }
+                // +5 h = a + z ⊙ q.
+                {
+                    let [z, za, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
+                    let (z, za, q, hx) = (i8s(z), i8s(za), i8s(q), i8s(hx));
+                    for i in 0..hd * px {
+                        hx[i] = add_h.apply(za[i], mul_b.apply(z[i], q[i]));
+                    }
                 }
             }
             {
@@ -576,7 +762,7 @@ impl<'m> Steps for Ops<'m> {
         Ok(())
     }
 
-    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
@@ -603,6 +789,10 @@ impl<'m> Steps for Ops<'m> {
             self.conv(obs, "mono.out", h, w, a, raw, scr)?;
             obs.tensor("mono.raw", Probe::I8(raw, self.q("mono.out")?));
         }
+        Ok(())
+    }
+
+    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let mq = self.q("mono.out")?;
         // U < thr ⇔ (u + 128)/256 < thr ⇔ u < ceil(256·thr) − 128.
         let thr = 256.0 * self.cfg.conf_threshold as f64;

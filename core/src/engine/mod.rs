@@ -8,6 +8,7 @@
 //! `run` then executes the fixed schedule of `plan` and cannot run out of memory.
 
 pub mod arena;
+pub mod band;
 pub mod fp16;
 pub mod int8;
 pub mod plan;
@@ -127,10 +128,14 @@ pub fn check_config(cfg: &Config) -> Result<(), EngineError> {
 pub(crate) trait Steps {
     fn frame(&self) -> (&Config, &FrameShape);
     fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    fn context(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    /// The context of one scale, just before its GRU.
+    fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    /// The mono head (features only), run before the 1/4 stage.
+    fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    /// The alignment of the mono head's output, after the 1/4 stage.
     fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn mutual(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError>;
@@ -163,19 +168,27 @@ pub(crate) fn run_frame(
     steps.features(arena, right, false, obs)?;
     steps.features(arena, left, true, obs)?;
     obs.stage_end(Stage::Features);
-    obs.stage_begin(Stage::Context);
-    steps.context(arena, obs)?;
-    obs.stage_end(Stage::Context);
     obs.stage_begin(Stage::Volume16);
     steps.volume16(arena, obs)?;
     obs.stage_end(Stage::Volume16);
     for s in Scale::ALL {
+        if s == Scale::S4 {
+            // The mono head needs only features: run it while the 1/4 stage's buffers are
+            // not yet live (the mono stage is reported twice, head and fit).
+            obs.stage_begin(Stage::Mono);
+            steps.mono_head(arena, obs)?;
+            obs.stage_end(Stage::Mono);
+        }
         if s != Scale::S16 {
             let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
             obs.stage_begin(st);
             steps.ugrsm(arena, s, obs)?;
             obs.stage_end(st);
         }
+        // The context stage runs once per scale (observers add up repeated stages).
+        obs.stage_begin(Stage::Context);
+        steps.context(arena, s, obs)?;
+        obs.stage_end(Stage::Context);
         let st = match s {
             Scale::S16 => Stage::Gru16,
             Scale::S8 => Stage::Gru8,

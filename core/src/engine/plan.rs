@@ -9,6 +9,7 @@
 //! not collide with an already placed buffer live at an overlapping step: TFLite-Micro's
 //! greedy planner idea. `lower_bound` is the largest total of buffers live at one step.
 
+use super::band::{band_len, BAND_ROWS};
 use crate::config::{Config, Scale};
 
 /// Numeric path of the engine.
@@ -41,7 +42,7 @@ pub const ALIGN: usize = 16;
 /// Bytes of one fixed-point (int8 path) or f32 (fp16 path) disparity element.
 pub const DISP_BYTES: usize = 4;
 /// Capacity of the plan.
-pub const MAX_BUFFERS: usize = 96;
+pub const MAX_BUFFERS: usize = 104;
 
 // ---- Buffer ids ------------------------------------------------------------------------
 pub const INPUT: u8 = 0;
@@ -77,16 +78,25 @@ pub const DEM_IN: u8 = 29;
 pub const DEM_HID: u8 = 30;
 pub const SLANT: u8 = 31;
 pub const SLANT_D: u8 = 32;
+/// The left image's feature-pass buffers (`INPUT`, `STEM`, `FEAT_A`, `FEAT_B` serve the right).
+pub const INPUT_L: u8 = 33;
+pub const STEM_L: u8 = 34;
+pub const FEAT_A_L: u8 = 35;
+pub const FEAT_B_L: u8 = 36;
+
 /// Per-scale buffers: `GRU_BASE + scale_index * GRU_COUNT + GRU_*`.
 pub const GRU_BASE: u8 = 40;
 pub const GRU_COUNT: u8 = 19;
 pub const G_DISP: u8 = 0;
 pub const G_HX: u8 = 1;
-pub const G_RHX: u8 = 2;
+/// fp16: the old h while hx holds `r ⊙ h` (steps +3..+5).
+pub const G_HPREV: u8 = 2;
 pub const G_GEODN: u8 = 3;
 pub const G_POS: u8 = 4;
-pub const G_T: u8 = 5;
+/// Separable scales: `r ⊙ h` (hx keeps h; convq's bands feed the update directly).
+pub const G_RH: u8 = 5;
 pub const G_Z: u8 = 6;
+/// int8: `(1 − z) ⊙ h`, the update's first term (steps +2..+5).
 pub const G_ZINV: u8 = 7;
 pub const G_Q: u8 = 8;
 pub const G_DWTMP: u8 = 9;
@@ -105,10 +115,11 @@ pub const fn gru_buf(s: Scale, k: u8) -> u8 {
 }
 
 // ---- Schedule steps --------------------------------------------------------------------
-/// Feature pass of the right image (sub-steps 0..8), then of the left image.
+/// Feature pass of the right image (sub-steps 0..8), then of the left image: +0 stem,
+/// then per scale 4, 8, 16: +1/+3/+5 the down block's depthwise conv (stride 2), +2/+4/+6
+/// its pointwise conv, the res block, the trunk and the head.
 pub const STEP_FEAT_R: u16 = 0;
 pub const STEP_FEAT_L: u16 = 8;
-pub const STEP_CONTEXT: u16 = 16;
 pub const STEP_VOL: u16 = 17;
 pub const STEP_REG: u16 = 18;
 pub const STEP_SOFTMAX: u16 = 19;
@@ -120,6 +131,11 @@ pub const fn step_ugrsm(s: Scale) -> u16 {
         Scale::S4 => 48,
     }
 }
+/// The context of a scale, computed just before its ConvGRU (the trunk it reads stays
+/// live until then, the context only for that GRU).
+pub const fn step_context(s: Scale) -> u16 {
+    step_gru(s) - 1
+}
 /// ConvGRU at a scale; sub-steps of one iteration: +0 lookup, +1 motion encoder, +2 z,
 /// +3 r, +4 q, +5 update, +6 head. Temporaries never cross iterations.
 pub const fn step_gru(s: Scale) -> u16 {
@@ -129,6 +145,9 @@ pub const fn step_gru(s: Scale) -> u16 {
         Scale::S4 => 56,
     }
 }
+/// The mono head, between the 1/8 and the 1/4 stages (it reads features only).
+pub const STEP_MONO_HEAD: u16 = 47;
+/// The mono fit is `STEP_MONO + 5`.
 pub const STEP_MONO: u16 = 64;
 pub const STEP_MUTUAL: u16 = 72;
 pub const STEP_DEM: u16 = 80;
@@ -183,9 +202,12 @@ struct Builder {
 
 impl Builder {
     const fn push(&mut self, id: u8, bytes: usize, first: u16, last: u16) {
-        if bytes == 0 || self.count >= MAX_BUFFERS {
+        if bytes == 0 {
             return;
         }
+        // A plan that outgrew its capacity is an engine bug: fail loudly (at compile time
+        // where `arena_size` sizes a static) rather than drop a buffer.
+        assert!(self.count < MAX_BUFFERS, "plan: raise MAX_BUFFERS");
         self.entries[self.count] = PlanEntry { id, bytes: align_up(bytes), len: bytes, offset: 0, first_step: first, last_step: last };
         self.count += 1;
     }
@@ -230,29 +252,39 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
     let (t4, t8, t16) = (s4.trunk as usize, s8.trunk as usize, s16.trunk as usize);
 
     // Feature passes: right image first (its trunk is transient), then the left image.
-    let feat_last = STEP_FEAT_L + 7;
-    b.push(INPUT, c_in * pixels(width, height, 1) * e, STEP_FEAT_R, feat_last);
-    b.push(STEM, cfg.stem as usize * pixels(width, height, 2) * e, STEP_FEAT_R, feat_last);
     let mut ping = max(cfg.stem as usize * pixels(width, height, 4), t4 * pixels(width, height, 4));
     ping = max(ping, max(t4 * pixels(width, height, 8), t8 * pixels(width, height, 8)));
     ping = max(ping, max(t8 * pixels(width, height, 16), t16 * pixels(width, height, 16)));
-    // FEAT_A also serves as the context's depthwise scratch.
-    b.push(FEAT_A, ping * e, STEP_FEAT_R, STEP_CONTEXT);
-    b.push(FEAT_B, ping * e, STEP_FEAT_R, feat_last);
-    b.push(TRUNK4L, t4 * pixels(width, height, 4) * e, STEP_FEAT_L, STEP_CONTEXT);
-    b.push(TRUNK8L, t8 * pixels(width, height, 8) * e, STEP_FEAT_L, STEP_CONTEXT);
-    b.push(TRUNK16L, t16 * pixels(width, height, 16) * e, STEP_FEAT_L, STEP_CONTEXT);
-    b.push(F16R, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_R, STEP_VOL);
-    b.push(F8R, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_R, step_ugrsm(Scale::S8) + 4);
-    b.push(F4R, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_R, STEP_MUTUAL + 2);
-    b.push(F16L, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_L, STEP_VOL);
-    b.push(F8L, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_L, STEP_MONO);
-    b.push(F4L, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_L, STEP_DEM + 1);
+    let mut k = 0;
+    while k < 2 {
+        let (f0, ids) = if k == 0 { (STEP_FEAT_R, [INPUT, STEM, FEAT_A, FEAT_B]) } else { (STEP_FEAT_L, [INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L]) };
+        b.push(ids[0], c_in * pixels(width, height, 1) * e, f0, f0);
+        b.push(ids[1], cfg.stem as usize * pixels(width, height, 2) * e, f0, f0 + 1);
+        b.push(ids[2], ping * e, f0 + 1, f0 + 6);
+        b.push(ids[3], ping * e, f0 + 2, f0 + 6);
+        k += 1;
+    }
+    b.push(TRUNK4L, t4 * pixels(width, height, 4) * e, STEP_FEAT_L + 2, step_context(Scale::S4));
+    b.push(TRUNK8L, t8 * pixels(width, height, 8) * e, STEP_FEAT_L + 4, step_context(Scale::S8));
+    b.push(TRUNK16L, t16 * pixels(width, height, 16) * e, STEP_FEAT_L + 6, step_context(Scale::S16));
+    b.push(F16R, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_R + 6, STEP_VOL);
+    b.push(F8R, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_R + 4, step_ugrsm(Scale::S8) + 4);
+    b.push(F4R, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_R + 2, STEP_MUTUAL + 2);
+    b.push(F16L, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_L + 6, STEP_VOL);
+    b.push(F8L, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_L + 4, STEP_MONO_HEAD);
+    b.push(F4L, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_L + 2, STEP_DEM + 1);
 
-    // Context [h0 | cz | cr | cq] per scale, read by that scale's GRU.
-    b.push(CTX16, 4 * s16.hidden as usize * pixels(width, height, 16) * e, STEP_CONTEXT, step_gru(Scale::S16) + 6);
-    b.push(CTX8, 4 * s8.hidden as usize * pixels(width, height, 8) * e, STEP_CONTEXT, step_gru(Scale::S8) + 6);
-    b.push(CTX4, 4 * s4.hidden as usize * pixels(width, height, 4) * e, STEP_CONTEXT, step_gru(Scale::S4) + 6);
+    // Context per scale, read by that scale's GRU: [h0 | cz | cr | cq] after a full conv;
+    // after a separable block only its depthwise output (trunk channels), the pointwise
+    // rows of each part being applied when a gate reads them.
+    let mut i = 0;
+    while i < 3 {
+        let s = Scale::ALL[i];
+        let st = &cfg.stages[i];
+        let c = if st.separable { st.trunk as usize } else { 4 * st.hidden as usize };
+        b.push(CTX16 + i as u8, c * pixels(width, height, s.factor()) * e, step_context(s), step_gru(s) + 6);
+        i += 1;
+    }
 
     // 1/16 volume and its regularisation.
     let d16 = cfg.d16();
@@ -282,18 +314,27 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
         };
         b.push(gru_buf(s, G_DISP), px * DISP_BYTES, disp_first, disp_last);
         b.push(gru_buf(s, G_HX), gin * px * e, g, g + 6);
-        b.push(gru_buf(s, G_RHX), gin * px * e, g + 3, g + 4);
         b.push(gru_buf(s, G_GEODN), (cfg.geo_channels(s) + 1) * px * e, g, g + 1);
         b.push(gru_buf(s, G_POS), px * DISP_BYTES, g, g);
-        b.push(gru_buf(s, G_T), h * px * e, g + 2, g + 4);
+        // The gates write their conv outputs in place: z, r (into q's buffer, before q),
+        // q; hx holds [r ⊙ h | x] for convq, so the update keeps one more h-sized term.
+        // Separable scales run in row bands: z (int8: its pre-activation) and r ⊙ h only.
         b.push(gru_buf(s, G_Z), h * px * e, g + 2, g + 5);
-        if let Precision::Int8 = precision {
-            b.push(gru_buf(s, G_ZINV), h * px * e, g + 2, g + 5);
+        if st.separable {
+            b.push(gru_buf(s, G_RH), h * px * e, g + 3, g + 5);
+        } else {
+            match precision {
+                Precision::Int8 => b.push(gru_buf(s, G_ZINV), h * px * e, g + 2, g + 5),
+                Precision::Fp16 => b.push(gru_buf(s, G_HPREV), h * px * e, g + 3, g + 5),
+            }
+            b.push(gru_buf(s, G_Q), h * px * e, g + 3, g + 5);
         }
-        b.push(gru_buf(s, G_Q), h * px * e, g + 4, g + 5);
-        // Depthwise scratch of the separable blocks (a token 16 bytes for full convs, so
-        // the schedule can name it uniformly).
-        b.push(gru_buf(s, G_DWTMP), if st.separable { gin * px * e } else { ALIGN }, g + 2, g + 6);
+        // Row bands of the separable gate and head blocks and of the context's pointwise
+        // parts (a token 16 bytes for full convs, so the schedule can name it uniformly).
+        let w = width / s.factor();
+        // convq's bands and the context rows its update reads are used together.
+        let band = max(band_len(gin, h, 3, w), band_len(h, cfg.head as usize, 3, w)) + (st.trunk as usize + h) * BAND_ROWS * w;
+        b.push(gru_buf(s, G_DWTMP), if st.separable { band * e } else { ALIGN }, g, g + 6);
         b.push(gru_buf(s, G_HEAD), cfg.head as usize * px * e, g + 6, g + 6);
         b.push(gru_buf(s, G_DD), px * e, g + 6, g + 6);
         if i > 0 {
@@ -309,14 +350,15 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
         i += 1;
     }
 
-    // Mono head (+0 input, +1..+4 convs, +5 fit), mutual refinement, DEM.
+    // Mono head (one step between the 1/8 and 1/4 stages; its output lives to the fit at
+    // STEP_MONO + 5), mutual refinement, DEM.
     let p4 = pixels(width, height, 4);
     let f4 = s4.feat as usize;
     // The mono head's convs run back to back on regions borrowed together.
-    b.push(MONO_IN, cfg.mono_in() * p4 * e, STEP_MONO, STEP_MONO + 4);
-    b.push(MONO_A, max(cfg.mono[0] as usize, cfg.mono[2] as usize) * p4 * e, STEP_MONO, STEP_MONO + 4);
-    b.push(MONO_B, cfg.mono[1] as usize * p4 * e, STEP_MONO, STEP_MONO + 4);
-    b.push(MONO_RAW, p4 * e, STEP_MONO, STEP_MONO + 5);
+    b.push(MONO_IN, cfg.mono_in() * p4 * e, STEP_MONO_HEAD, STEP_MONO_HEAD);
+    b.push(MONO_A, max(cfg.mono[0] as usize, cfg.mono[2] as usize) * p4 * e, STEP_MONO_HEAD, STEP_MONO_HEAD);
+    b.push(MONO_B, cfg.mono[1] as usize * p4 * e, STEP_MONO_HEAD, STEP_MONO_HEAD);
+    b.push(MONO_RAW, p4 * e, STEP_MONO_HEAD, STEP_MONO + 5);
     b.push(DISP_MONO, p4 * DISP_BYTES, STEP_MONO + 5, STEP_MUTUAL + 2);
     // MUT_IN is also the f32 scratch of the mono fit (+5).
     b.push(MUT_IN, max((2 * f4 + 2) * p4 * e, 2 * p4 * DISP_BYTES), STEP_MONO + 5, STEP_MUTUAL + 1);
@@ -446,15 +488,16 @@ impl Plan {
 
 /// Human-readable buffer names (for audits, `host-sim memory`).
 pub fn buffer_name(id: u8) -> (&'static str, Option<Scale>) {
-    const GLOBAL: [&str; 33] = [
-        "input", "stem", "features.ping", "features.pong", "trunk4.L", "trunk8.L", "trunk16.L", "feat16.R", "feat8.R",
+    const GLOBAL: [&str; 37] = [
+        "input.R", "stem.R", "features.ping.R", "features.pong.R", "trunk4.L", "trunk8.L", "trunk16.L", "feat16.R", "feat8.R",
         "feat4.R", "feat16.L", "feat8.L", "feat4.L", "context16", "context8", "context4", "volume16", "reg16.a",
         "reg16.b", "reg16.logits", "conv.scratch", "mono.input", "mono.a", "mono.b", "mono.raw", "mono.disparity",
         "mutual.input", "mutual.hidden", "mutual.delta", "dem.input", "dem.hidden", "dem.slant", "dem.slant.fixed",
+        "input.L", "stem.L", "features.ping.L", "features.pong.L",
     ];
     const PER_SCALE: [&str; GRU_COUNT as usize] = [
-        "disparity", "gru.hx", "gru.rhx", "gru.geometry", "gru.positions", "gru.conv", "gru.z", "gru.one_minus_z",
-        "gru.q", "gru.dw", "gru.head", "gru.delta", "ugrsm.pred", "ugrsm.input", "ugrsm.hidden", "uncertainty",
+        "disparity", "gru.hx", "gru.h_prev", "gru.geometry", "gru.positions", "gru.rh", "gru.z", "gru.one_minus_z_h",
+        "gru.q", "gru.band", "gru.head", "gru.delta", "ugrsm.pred", "ugrsm.input", "ugrsm.hidden", "uncertainty",
         "ugrsm.offset", "ugrsm.center", "local_volume",
     ];
     if (id as usize) < GLOBAL.len() {
