@@ -188,14 +188,13 @@ mod firmware {
             static _stack_start: u32;
         }
 
+        // Taking the address of a linker symbol (never reading it) needs no `unsafe`.
         fn bottom() -> usize {
-            // SAFETY: only the address of the linker symbol is taken.
-            (unsafe { core::ptr::addr_of!(__euninit) } as usize + 3) & !3
+            (core::ptr::addr_of!(__euninit) as usize + 3) & !3
         }
 
         pub fn top() -> usize {
-            // SAFETY: as above.
-            unsafe { core::ptr::addr_of!(_stack_start) as usize }
+            core::ptr::addr_of!(_stack_start) as usize
         }
 
         #[inline(always)]
