@@ -101,3 +101,33 @@ fn frames_whose_scales_have_odd_pixel_counts_run_on_both_engines() {
         assert!(out.disparity.data.iter().all(|v| v.is_finite()));
     }
 }
+
+/// Every int8 quantisation site against the fp16 engine's value of it, on the embedded
+/// default blobs. The GRU's convq reads r ⊙ h, so it is where a wrong gate shows: the reset
+/// gate once read its sigmoid table at code + 128 instead of the table's `q as u8` order,
+/// and gru4.convq fell to 2 dB (it is ~20 dB with the right lookup).
+#[test]
+fn int8_sites_track_the_fp16_engine() {
+    use host_sim::engine_host::{run_blob_with, SiteCollector};
+    let (l, r, _) = host_sim::procedural::render_pair(320, 240, 3, 1);
+    let mut sites = Vec::new();
+    for blob in [host_sim::model::DEFAULT_INT8_BLOB, host_sim::model::DEFAULT_FP16_BLOB] {
+        let mut col = SiteCollector::default();
+        run_blob_with(blob, &l, &r, &mut col).unwrap();
+        sites.push(col.sites);
+    }
+    let sqnr = |name: &str| {
+        let (q, f) = (&sites[0][name], &sites[1][name]);
+        assert_eq!(q.len(), f.len(), "{name}");
+        let signal: f64 = f.iter().map(|v| (*v as f64).powi(2)).sum();
+        let noise: f64 = q.iter().zip(f).map(|(a, b)| (*a as f64 - *b as f64).powi(2)).sum();
+        10.0 * (signal / noise.max(1e-30)).log10()
+    };
+    for s in ["gru16", "gru8", "gru4"] {
+        for gate in ["convz", "convr", "convq"] {
+            let db = sqnr(&format!("{s}.{gate}"));
+            eprintln!("{s}.{gate}: {db:.1} dB");
+            assert!(db > 12.0, "{s}.{gate}: int8 vs fp16 SQNR {db:.1} dB");
+        }
+    }
+}

@@ -634,7 +634,7 @@ impl<'m> Steps for Ops<'m> {
             let ([ctx, hx, band], scr) = arena.regions_s([ctx_id, gru_buf(s, G_HX), dw_id])?;
             let (hx, rq, lut_h0) = (i8s(hx), Requant::new(TANH, hx_q)?, self.lut(&name("h0.", cnet))?);
             self.ctx_part(obs, s, 0, true, i8s(ctx), i8s(band), scr, |_, y0, rows, v| {
-                for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = rq.apply(lut_h0[c as u8 as usize]))
+                for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = rq.apply(k::lookup(lut_h0, c)))
             })?;
         }
         for it in 1..=st.iters {
@@ -678,7 +678,7 @@ impl<'m> Steps for Ops<'m> {
                     self.block(obs, &name(p, ".convr"), true, h, w, hx, band, rh, scr)?;
                     self.ctx_part(obs, s, 2, it == 1, ctx, band, scr, |_, y0, rows, v| {
                         for_band(hd, y0, rows, w, px, v, |i, cr| {
-                            let r = lut_r[(add_r.apply(rh[i], cr) as i32 + 128) as usize];
+                            let r = k::lookup(lut_r, add_r.apply(rh[i], cr));
                             rh[i] = mul_rh.apply(r, hx[i]);
                         })
                     })?;
@@ -694,9 +694,9 @@ impl<'m> Steps for Ops<'m> {
                         let len = rows * w;
                         for (j, (&qc, &c)) in qv.iter().zip(cq).enumerate() {
                             let i = j / len * px + y0 * w + j % len;
-                            let q = lut_q[add_q.apply(qc, c) as u8 as usize];
-                            let pre = zp[i] as u8 as usize;
-                            h_part[i] = add_h.apply(mul_a.apply(lut_zinv[pre], h_part[i]), mul_b.apply(lut_z[pre], q));
+                            let q = k::lookup(lut_q, add_q.apply(qc, c));
+                            let pre = zp[i];
+                            h_part[i] = add_h.apply(mul_a.apply(k::lookup(lut_zinv, pre), h_part[i]), mul_b.apply(k::lookup(lut_z, pre), q));
                         }
                         Ok(())
                     })?;
@@ -711,8 +711,8 @@ impl<'m> Steps for Ops<'m> {
                     self.ctx_part(obs, s, 1, it == 1, ctx, dw, scr, |_, y0, rows, v| {
                         for_band(hd, y0, rows, w, px, v, |i, cz| {
                             let pre = add_z.apply(z[i], cz);
-                            za[i] = mul_a.apply(lut_zinv[pre as u8 as usize], hx[i]);
-                            z[i] = lut_z[pre as u8 as usize];
+                            za[i] = mul_a.apply(k::lookup(lut_zinv, pre), hx[i]);
+                            z[i] = k::lookup(lut_z, pre);
                         })
                     })?;
                 }
@@ -723,7 +723,7 @@ impl<'m> Steps for Ops<'m> {
                     self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, dw, q, scr)?;
                     self.ctx_part(obs, s, 2, it == 1, ctx, dw, scr, |_, y0, rows, v| {
                         for_band(hd, y0, rows, w, px, v, |i, cr| {
-                            let r = lut_r[(add_r.apply(q[i], cr) as i32 + 128) as usize];
+                            let r = k::lookup(lut_r, add_r.apply(q[i], cr));
                             hx[i] = mul_rh.apply(r, hx[i]);
                         })
                     })?;
@@ -734,7 +734,7 @@ impl<'m> Steps for Ops<'m> {
                     let (q, ctx, dw) = (i8s(q), i8s(ctx), i8s(dw));
                     self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(hx), dw, q, scr)?;
                     self.ctx_part(obs, s, 3, it == 1, ctx, dw, scr, |_, y0, rows, v| {
-                        for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = lut_q[add_q.apply(q[i], cq) as u8 as usize])
+                        for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = k::lookup(lut_q, add_q.apply(q[i], cq)))
                     })?;
                 }
                 // +5 h = a + z ⊙ q.

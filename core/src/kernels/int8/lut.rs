@@ -18,11 +18,17 @@ pub fn build_lut(input: QParams, output: QParams, f: fn(f32) -> f32) -> [i8; 256
     lut
 }
 
+/// The table entry of input code `q` (the one indexing convention of every LUT here).
+#[inline(always)]
+pub fn lookup(lut: &[i8; 256], q: i8) -> i8 {
+    lut[q as u8 as usize]
+}
+
 /// `dst[i] = lut[src[i]]`; lengths must match.
 pub fn apply_lut(lut: &[i8; 256], src: &[i8], dst: &mut [i8]) -> Result<(), KernelError> {
     check_len("dst", dst.len(), src.len())?;
     for (d, &s) in dst.iter_mut().zip(src) {
-        *d = lut[s as u8 as usize];
+        *d = lookup(lut, s);
     }
     Ok(())
 }
@@ -30,6 +36,6 @@ pub fn apply_lut(lut: &[i8; 256], src: &[i8], dst: &mut [i8]) -> Result<(), Kern
 /// In-place variant of [`apply_lut`].
 pub fn apply_lut_in_place(lut: &[i8; 256], data: &mut [i8]) {
     for d in data.iter_mut() {
-        *d = lut[*d as u8 as usize];
+        *d = lookup(lut, *d);
     }
 }

@@ -34,7 +34,7 @@ pub use correlation::{correlation_full, correlation_local, CorrQuant, LocalWindo
 pub use dem::{dem_expand, dequantize_to_disp};
 pub use elementwise::{add, mul, AddParams, MulParams};
 pub use lookup::volume_lookup;
-pub use lut::{apply_lut, apply_lut_in_place, build_lut};
+pub use lut::{apply_lut, apply_lut_in_place, build_lut, lookup};
 pub use softmax::{build_exp_lut, softmax_regression, ExpLut};
 pub use upsample::{upsample_bilinear, upsample_bilinear_disp};
 pub use warp::warp_horizontal;
