@@ -51,8 +51,9 @@ pub const FLOOR: f32 = 0.1;
 /// How far the ranges are evened out: channel `c` is divided by `(r_c / mean)^ALPHA`, so
 /// the spread of the ranges shrinks from `k` to `k^(1 − ALPHA)`. Full equalisation (1.0)
 /// over-fits the calibration frames: a channel that is small on them but not on a real
-/// scene then saturates the tensor. On the shared scenes (int8 vs f32 EPE, default model):
-/// none 1.186 px, 0.3 → 1.118, 0.5 → 1.087, 0.7 → 1.092, 1.0 with floor 0.01 → 1.382.
+/// scene then saturates the tensor. On the shared scenes (int8 vs f32 EPE, default model,
+/// `host-sim/examples/quant_experiment.rs`): none 0.623 px, 0.5 → 0.451, 0.75 → 0.444,
+/// 1.0 → 0.746; 0.5 stays well clear of that cliff for 2 % less.
 pub const ALPHA: f32 = 0.5;
 
 /// Per-channel maximum of the named conv outputs (channel-planar tensors), over every
