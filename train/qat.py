@@ -36,8 +36,8 @@ import torch
 from tqdm import tqdm
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from train import (ScenePool, compute_loss, evaluate, lr_at, normalise, save,  # noqa: E402
-                   sequence, val_set)
+from train import (ScenePool, evaluate, lr_at, normalise, save, sequence,  # noqa: E402
+                   train_step, val_set)
 from urs_model import ConvBN, URSStereo, fold_state_dict, plain_model  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -214,12 +214,7 @@ def main():
             k = args.input_noise
             l = (l.int() + torch.randint(-k, k + 1, l.shape, generator=noise_rng)).clamp(0, 255)
             r = (r.int() + torch.randint(-k, k + 1, r.shape, generator=noise_rng)).clamp(0, 255)
-        out = model(normalise(l), normalise(r), aux=True)
-        loss, terms = compute_loss(out, d, cfg, model.zero_unc)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-        opt.step()
+        terms = train_step(model, opt, normalise(l), normalise(r), d, cfg)
         step += 1
         now = time.time()
         elapsed += now - tic

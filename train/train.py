@@ -169,6 +169,17 @@ def evaluate(model, val, device, bs=4):
             "val_unc_corr": float(np.mean(unc_corr)) if unc_corr else float("nan")}
 
 
+def train_step(model, opt, l, r, d, cfg):
+    """One optimiser step on a normalised batch; returns the loss terms."""
+    out = model(l, r, aux=True)
+    loss, terms = compute_loss(out, d, cfg, model.zero_unc)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+    opt.step()
+    return terms
+
+
 def lr_at(frac, peak, warm=0.05):
     """One-cycle on the fraction of the time budget used: linear warm-up, cosine decay."""
     if frac < warm:
@@ -275,12 +286,7 @@ def main():
         pool.refresh()
         l, r, d = pool.batch(args.batch)
         l, r, d = normalise(l).to(device), normalise(r).to(device), d.to(device)
-        out = model(l, r, aux=True)
-        loss, terms = compute_loss(out, d, cfg, model.zero_unc)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
-        opt.step()
+        terms = train_step(model, opt, l, r, d, cfg)
         step += 1
         now = time.time()
         elapsed += now - tic

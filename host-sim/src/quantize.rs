@@ -545,8 +545,7 @@ pub fn int8_blob_from_frames(model: &Model, frames: &[CalibFrame], source: Strin
 /// the feature extractor (for comparisons).
 pub fn int8_blob_with(model: &Model, frames: &[CalibFrame], source: String, equalize: bool) -> Result<QuantizeOutput, HostError> {
     let (model, equalised) = if equalize {
-        let (m, r) = crate::equalize::equalize_features(model, |m, obs| run_fp16_frames(m, frames, obs))?;
-        (m, r)
+        crate::equalize::equalize_features(model, |m, obs| run_fp16_frames(m, frames, obs))?
     } else {
         (model.clone(), Vec::new())
     };
