@@ -15,6 +15,8 @@ view's disparity at pixel centres: `left(x, y)` matches `right(x − d, y)`.
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 # ---------------------------------------------------------------------------------------
@@ -108,9 +110,63 @@ class Texture:
 # layers
 # ---------------------------------------------------------------------------------------
 
+_BANK = None
+PHOTO_P = 0.6  # share of surfaces textured with a photograph / texture tile (when a bank exists)
+
+
+def texture_bank():
+    """The tile bank of fetch_textures.py (memory-mapped, shared by workers), or None."""
+    global _BANK
+    if _BANK is None:
+        d = os.path.join(os.path.dirname(os.path.abspath(__file__)), "cache", "textures")
+        paths = [p for p in (os.path.join(d, "bank.npy"), os.path.join(d, "bank_small.npy")) if os.path.exists(p)]
+        _BANK = np.load(paths[0], mmap_mode="r") if paths else False
+    return _BANK if _BANK is not False else None
+
+
+class PhotoTexture:
+    """A tile of a real photograph or texture, fixed to the surface: scaled (texels per
+    pixel), rotated, mirror-tiled, bilinear; RGB (each view converts to grey itself)."""
+
+    kind = "photo"
+
+    def __init__(self, rng: np.random.Generator, bank):
+        self.tile = np.asarray(bank[int(rng.integers(0, bank.shape[0]))], np.float32) / 255.0
+        self.scale = float(np.exp(rng.uniform(np.log(0.4), np.log(3.0))))  # texels per pixel
+        th = rng.uniform(0, 2 * np.pi) if rng.random() < 0.5 else 0.0
+        self.c, self.s = float(np.cos(th)), float(np.sin(th))
+        self.ox, self.oy = rng.uniform(0, 4096, 2)
+        self.gain = float(np.exp(rng.uniform(np.log(0.5), np.log(1.3))))
+        self.bias = float(rng.uniform(-0.15, 0.15))
+
+    def __call__(self, x, y):
+        n = self.tile.shape[0]
+        u = (self.c * x - self.s * y) * self.scale + self.ox
+        v = (self.s * x + self.c * y) * self.scale + self.oy
+        iu, iv = np.floor(u), np.floor(v)
+        fu, fv = (u - iu)[..., None].astype(np.float32), (v - iv)[..., None].astype(np.float32)
+
+        def mirror(i):  # reflect-tiling: period 2n, no seams
+            i = i.astype(np.int64) % (2 * n)
+            return np.where(i < n, i, 2 * n - 1 - i)
+        u0, u1, v0, v1 = mirror(iu), mirror(iu + 1), mirror(iv), mirror(iv + 1)
+        t = self.tile
+        a = t[v0, u0] * (1 - fu) + t[v0, u1] * fu
+        b = t[v1, u0] * (1 - fu) + t[v1, u1] * fu
+        rgb = a * (1 - fv) + b * fv
+        return 0.5 + (rgb - 0.5) * self.gain + self.bias
+
+
+def make_texture(rng, allow_flat):
+    bank = texture_bank()
+    if bank is not None and rng.random() < PHOTO_P:
+        return PhotoTexture(rng, bank)
+    return Texture(rng, allow_flat=allow_flat)
+
+
 class Layer:
     def __init__(self, rng, W, H, dmax, background=False, d_bg=0.0):
-        self.tex = Texture(rng, allow_flat=not background or rng.random() < 0.3)
+        self.tex = make_texture(rng, allow_flat=not background or rng.random() < 0.3)
         self.background = background
         # disparity: mostly small (log-uniform), objects in front of the background,
         # sometimes close to dmax
@@ -165,6 +221,8 @@ class Layer:
             self.blob_thr = float(rng.uniform(0.45, 0.6))
         # holes (a surface with a see-through pattern) sometimes
         self.holes = (not background) and rng.random() < 0.1
+        # colour of a procedural texture (the views weigh colours differently into grey)
+        self.tint = np.exp(rng.normal(0, 0.25, 3)).astype(np.float32)
 
     def disp(self, x, y):
         return self.a + self.b * x + self.c * y
@@ -210,13 +268,14 @@ def _render(layers, xs, ys, view, texture=True):
         best_d = np.where(win, d, best_d)
         best_i = np.where(win, i, best_i)
         best_x = np.where(win, xl, best_x)
-    img = np.zeros(xs.shape, np.float32)
+    img = np.zeros(xs.shape + (3,), np.float32)
     if not texture:
-        return img, best_d
+        return img[..., 0], best_d
     for i, ly in enumerate(layers):
         sel = best_i == i
         if sel.any():
-            img[sel] = ly.tex(best_x[sel], ys[sel])
+            t = ly.tex(best_x[sel], ys[sel])
+            img[sel] = t if t.ndim == 2 else t[:, None] * ly.tint
     return img, best_d
 
 
@@ -229,6 +288,12 @@ def _blur(img, sigma):
     p = np.pad(img, r, mode="edge")
     tmp = sum(k[i] * p[:, i:i + img.shape[1]] for i in range(2 * r + 1))
     return sum(k[i] * tmp[i:i + img.shape[0], :] for i in range(2 * r + 1))
+
+
+def _to_gray(rng, rgb):
+    """Colour to grey with this view's own channel weights (camera spectral response)."""
+    w = np.array([0.299, 0.587, 0.114]) * np.exp(rng.normal(0, 0.15, 3))
+    return rgb @ (w / w.sum()).astype(np.float32)
 
 
 def _photometric(rng, img):
@@ -270,8 +335,8 @@ def make_pair(rng: np.random.Generator, W: int = 256, H: int = 128, dmax: int = 
     xs = xs.reshape(H * ss, W * ss).copy()
     left_hr, _ = _render(layers, xs, ys, "L")
     right_hr, _ = _render(layers, xs, ys, "R")
-    left = left_hr.reshape(H, ss, W, ss).mean(axis=(1, 3))
-    right = right_hr.reshape(H, ss, W, ss).mean(axis=(1, 3))
+    left = _to_gray(rng, left_hr.reshape(H, ss, W, ss, 3).mean(axis=(1, 3)))
+    right = _to_gray(rng, right_hr.reshape(H, ss, W, ss, 3).mean(axis=(1, 3)))
     # exact GT at pixel centres
     yc, xc = np.mgrid[0:H, 0:W].astype(np.float32)
     _, disp = _render(layers, xc, yc, "L", texture=False)

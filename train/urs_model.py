@@ -179,6 +179,7 @@ class URSStereo(nn.Module):
         super().__init__()
         self.cfg = copy.deepcopy(cfg if cfg is not None else DEFAULT_CONFIG)
         self.zero_unc = zero_unc
+        self.track_gates = False
         c = self.cfg
         st = c["stages"]
         bn = set(bn_layers(c))
@@ -300,9 +301,15 @@ class URSStereo(nn.Module):
             m = F.relu(n(f"gru{s}.enc", torch.cat([geo, dn], 1)))
             x = torch.cat([m, dn], 1)
             hx = torch.cat([h, x], 1)
-            z = torch.sigmoid(self.block(f"gru{s}.convz", sep, hx) + cz)
-            r = torch.sigmoid(self.block(f"gru{s}.convr", sep, hx) + cr)
-            q = torch.tanh(self.block(f"gru{s}.convq", sep, torch.cat([r * h, x], 1)) + cq)
+            zp = self.block(f"gru{s}.convz", sep, hx) + cz
+            rp = self.block(f"gru{s}.convr", sep, hx) + cr
+            z = torch.sigmoid(zp)
+            r = torch.sigmoid(rp)
+            qp = self.block(f"gru{s}.convq", sep, torch.cat([r * h, x], 1)) + cq
+            q = torch.tanh(qp)
+            if self.track_gates:
+                # training diagnostics: gate pre-activations (a saturated GRU learns nothing)
+                out[f"_gate{s}.{i + 1}"] = torch.stack([zp, rp, qp]).detach()
             h = (1 - z) * h + z * q
             dd = n(f"gru{s}.head2", F.relu(self.block(f"gru{s}.head1", sep, h)))
             d = d + dd
@@ -396,6 +403,10 @@ class URSStereo(nn.Module):
             k = (torch.arange(2 * r + 1, dtype=left.dtype, device=left.device) - r).view(1, -1, 1, 1)
             xq = x_grid(fl) - (c_det + k * delta)  # [B,K,H,W]
             lv = gwc(fl, samp_x(fr, xq), p["groups"])
+            if aux:
+                # training only: the local volume itself, for the matching loss that gives
+                # the scale's features a gradient of their own (not only through the GRU)
+                out[f"_lv{s}"] = lv
             h0, ctx = self.context(si, tL[si])
             d = self.gru(si, lv, c_det, h0, ctx, c_det, out, f"d{s}")
 
