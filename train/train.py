@@ -425,7 +425,7 @@ def main():
         args.ref_batch = ck["args"]["batch"] if ck else args.batch
     # the schedule runs on samples seen, so a resume with another batch (a GPU) continues it
     samples = ck.get("samples", step * args.ref_batch) if ck else 0
-    lr_scale = math.sqrt(args.batch / args.ref_batch)
+    lr_scale = min(1.5, math.sqrt(args.batch / args.ref_batch))  # GRUs saturate at higher rates
     model = URSStereo(cfg, zero_unc=ck.get("zero_unc", args.zero_unc) if ck else args.zero_unc).to(device)
     model.track_gates = True
     tau = torch.nn.Parameter(torch.tensor(1.5, device=device))  # log-temperature of the matching loss

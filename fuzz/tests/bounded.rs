@@ -1,0 +1,38 @@
+//! CI's bounded fuzz run: every target, a fixed seed, a count that takes about a minute in a
+//! release-optimised test build. The long run is `cargo run --release -p urs-fuzz --bin
+//! fuzz-run -- --iterations 10000000` (docs in fuzz/README.md).
+
+use std::process::Command;
+
+fn fuzz(target: &str, iterations: u32, seed: u32) {
+    let out = Command::new(env!("CARGO_BIN_EXE_fuzz-run"))
+        .args(["--target", target, "--iterations", &iterations.to_string(), "--seed", &seed.to_string()])
+        .output()
+        .expect("runs fuzz-run");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "fuzz {target} failed:\n{text}\n{err}");
+    assert!(text.contains("no panic"), "fuzz {target} printed no summary:\n{text}");
+    // the mutator must reach the engines, not only the CRC check
+    if target == "blob" {
+        assert!(text.contains(" ran"), "{text}");
+        let ran: u64 = text.split(", ").find(|s| s.ends_with(" ran")).and_then(|s| s.trim_end_matches(" ran").trim().parse().ok()).unwrap_or(0);
+        assert!(ran > 0, "no mutated blob reached a whole frame:\n{text}");
+    }
+}
+
+#[test]
+fn blobs_never_panic() {
+    fuzz("blob", 6000, 11);
+}
+
+#[test]
+fn model_files_and_images_never_panic() {
+    fuzz("safetensors", 3000, 12);
+    fuzz("image", 1500, 13);
+}
+
+#[test]
+fn random_valid_configs_run_or_are_refused() {
+    fuzz("config", 12, 14);
+}
