@@ -33,6 +33,8 @@ W_OFF = 0.5       # D_center supervision (per scale)
 W_MONO = 0.3      # aligned mono (and mutual mono) supervision
 W_MATCH = 0.5     # matching loss on the 1/8 and 1/4 local volumes (features' own gradient)
 SAT = 6.0         # |gate pre-activation| above which sigmoid/tanh pass < 1 % of the gradient
+GATE_MARGIN = 4.0  # hinge of the gate penalty (recipe v2): no cost inside ±4
+W_GATE = 1.0      # weight of mean(relu(|pre| - GATE_MARGIN)^2) over every gate (recipe v2)
 
 
 def normalise(u8: torch.Tensor) -> torch.Tensor:
@@ -179,12 +181,32 @@ def compute_loss(out, gt, cfg, zero_unc=False, match_tau=None):
                                          s, cfg["stages"][si], match_tau)
         terms["match"] = lmatch.detach()
         total = total + W_MATCH * lmatch
-    for k in [k for k in out if k.startswith("_gate")]:
+    gate_keys = [k for k in out if k.startswith("_gate")]
+    for k in gate_keys:
         s = k[5:].split(".")[0]
-        sat = (out[k].abs() > SAT).float().mean()
+        sat = (out[k].detach().abs() > SAT).float().mean()
         terms[f"sat{s}"] = terms.get(f"sat{s}", 0.0) + sat / cfg["stages"][SCALES.index(int(s))]["iters"]
+    if gate_keys and match_tau is not None:
+        lg = sum(F.relu(out[k].abs() - GATE_MARGIN).pow(2).mean() for k in gate_keys) / len(gate_keys)
+        terms["gate"] = lg.detach()
+        total = total + W_GATE * lg
     terms["total"] = total.detach()
     return total, terms
+
+
+def ause_rel(unc, err, steps=20):
+    """Sparsification AUSE of EPE relative to a random order's (0 = oracle, 1 = random):
+    remove the most uncertain (resp. most wrong) pixels in `steps` fractions; the area
+    between the uncertainty's curve and the oracle's over that between random and oracle."""
+    n = err.numel()
+    by_u = err[torch.argsort(unc, descending=True)]
+    by_e = torch.sort(err, descending=True).values
+    fr = [int(round(n * i / steps)) for i in range(steps)]
+    cu = torch.tensor([by_u[f:].mean().item() for f in fr])
+    ce = torch.tensor([by_e[f:].mean().item() for f in fr])
+    rand = err.mean().item()
+    denom = (rand - ce).sum().item()
+    return float((cu - ce).sum().item() / denom) if denom > 0 else float("nan")
 
 
 def stage_outputs(cfg):
@@ -208,6 +230,7 @@ def evaluate(model, val, device, bs=4):
     epe, d1, n, unc_corr = 0.0, 0.0, 0.0, []
     stages = stage_outputs(model.cfg)
     bad2 = {k: 0.0 for k, _ in stages}
+    ause = []
     for i in range(0, l.shape[0], bs):
         out = model(normalise(l[i:i + bs]).to(device), normalise(r[i:i + bs]).to(device))
         gt = d[i:i + bs].to(device)
@@ -221,9 +244,14 @@ def evaluate(model, val, device, bs=4):
         ue = out["unc.full"][valid]
         if ue.numel() > 2 and ue.std() > 0:
             unc_corr.append(torch.corrcoef(torch.stack([ue, e]))[0, 1].item())
+        for j in range(gt.shape[0]):
+            vj = valid[j]
+            if vj.sum() > 100:
+                ause.append(ause_rel(out["unc.full"][j][vj], (out["disp.full"][j] - gt[j]).abs()[vj]))
     model.train(was_training)
     res = {"val_epe": epe / max(n, 1), "val_d1": d1 / max(n, 1),
-           "val_unc_corr": float(np.mean(unc_corr)) if unc_corr else float("nan")}
+           "val_unc_corr": float(np.mean(unc_corr)) if unc_corr else float("nan"),
+           "val_ause_rel": float(np.mean(ause)) if ause else float("nan")}
     res.update({f"val.{k}": 100.0 * v / max(n, 1) for k, v in bad2.items()})
     return res
 
@@ -377,7 +405,8 @@ def main():
     ap.add_argument("--gru-lr-mult", type=float, default=1.0,
                     help="lr multiplier of the GRUs and heads (recipe v2: 0.25)")
     ap.add_argument("--wd", type=float, default=1e-4)
-    ap.add_argument("--match", action="store_true", help="matching loss on the local volumes (recipe v2)")
+    ap.add_argument("--match", action="store_true",
+                    help="recipe v2: matching loss on the local volumes and the gate-saturation penalty")
     ap.add_argument("--cache", help="shard directory of make_cache.py (default: render on the fly)")
     ap.add_argument("--pool", type=int, default=256, help="rendered scenes kept in memory (no --cache)")
     ap.add_argument("--fresh", type=int, default=1, help="new scenes rendered per step (no --cache)")
@@ -460,11 +489,22 @@ def main():
     print(f"ready in {time.time() - t0:.1f}s", flush=True)
 
     log_path = os.path.join(run_dir, "log.csv")
-    fields = (["step", "samples", "elapsed_s", "lr", "total", "stereo", "offset", "unc", "mono", "match",
+    fields = (["step", "samples", "elapsed_s", "lr", "total", "stereo", "offset", "unc", "mono", "match", "gate",
                "sat16", "sat8", "sat4", "gnorm", "samples_per_s"]
-              + [f"l1.{k}" for k, _ in sequence(cfg)] + ["val_epe", "val_d1", "val_unc_corr"]
+              + [f"l1.{k}" for k, _ in sequence(cfg)] + ["val_epe", "val_d1", "val_unc_corr", "val_ause_rel"]
               + [f"val.{k}" for k, _ in stage_outputs(cfg)])
     new_log = not os.path.exists(log_path) or not args.resume
+    if not new_log:  # a log from an older trainer: rewrite it under the current columns
+        with open(log_path, newline="") as f:
+            old = csv.DictReader(f)
+            if old.fieldnames != fields:
+                rows = list(old)
+                fields += [k for k in (old.fieldnames or []) if k not in fields]
+                with open(log_path + ".tmp", "w", newline="") as g:
+                    w = csv.DictWriter(g, fieldnames=fields)
+                    w.writeheader()
+                    w.writerows(rows)
+                os.replace(log_path + ".tmp", log_path)
     logf = open(log_path, "w" if new_log else "a", newline="")
     log = csv.DictWriter(logf, fieldnames=fields, extrasaction="ignore")
     if new_log:

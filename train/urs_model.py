@@ -308,8 +308,9 @@ class URSStereo(nn.Module):
             qp = self.block(f"gru{s}.convq", sep, torch.cat([r * h, x], 1)) + cq
             q = torch.tanh(qp)
             if self.track_gates:
-                # training diagnostics: gate pre-activations (a saturated GRU learns nothing)
-                out[f"_gate{s}.{i + 1}"] = torch.stack([zp, rp, qp]).detach()
+                # gate pre-activations: logged (a saturated GRU learns nothing) and, in
+                # training, kept in sigmoid/tanh's responsive range by a hinge penalty
+                out[f"_gate{s}.{i + 1}"] = torch.stack([zp, rp, qp])
             h = (1 - z) * h + z * q
             dd = n(f"gru{s}.head2", F.relu(self.block(f"gru{s}.head1", sep, h)))
             d = d + dd
