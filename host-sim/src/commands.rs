@@ -149,6 +149,16 @@ pub struct EvalArgs {
     pub json: Option<PathBuf>,
     pub pictures: Option<PathBuf>,
     pub filter: Option<String>,
+    /// Also score every disparity stage output of the f32 reference (`crate::stages`).
+    pub stages: bool,
+}
+
+/// EPE and bad-2 of one stage output on one scene.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct StageResult {
+    pub stage: String,
+    pub epe: f64,
+    pub bad2: f64,
 }
 
 /// One scene's result as it appears in the JSON report.
@@ -162,6 +172,8 @@ pub struct SceneResult {
     pub d1: f64,
     pub valid_px: usize,
     pub ms: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stages: Option<Vec<StageResult>>,
 }
 
 fn metrics_json(m: &Metrics) -> serde_json::Value {
@@ -184,7 +196,8 @@ pub fn eval(a: &EvalArgs) -> Result<(), HostError> {
     let report = eval_report(a)?;
     if let Some(j) = &a.json {
         write_file(j, &serde_json::to_string_pretty(&report).unwrap_or_default())?;
-        println!("wrote {}", j.display());
+        // On stderr: stdout ends with the (mean) table.
+        eprintln!("wrote {}", j.display());
     }
     Ok(())
 }
@@ -207,14 +220,29 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
     bar.set_style(
         ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed_precise}]").unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let opt = PredictOptions { precision, max_width: a.max_width, ..Default::default() };
+    if a.stages && precision != Precision::F32 {
+        return Err(HostError::Input(format!("--stages scores the f32 reference's stage outputs: use --precision f32, not {}", precision.name())));
+    }
     let mut results = Vec::new();
     let mut all = Vec::new();
     for s in &list {
         bar.set_message(s.dir.clone());
         let data = scenes::load_scene(&a.data, s)?;
-        let p = pipeline::predict(&models, &data.left, &data.right, &opt)?;
+        let prep = pipeline::prepare(models.config.c_in as usize, &data.left, &data.right, a.max_width)?;
+        let (out, ms) = pipeline::run_prepared(&models, &prep, precision, Default::default())?;
+        let (disparity, uncertainty) = pipeline::finish(&prep, &out.disparity, &out.uncertainty);
+        let p = pipeline::Prediction { disparity, uncertainty, ms };
         let m = metrics::evaluate(&p.disparity, &data.gt)?;
+        let stages = if a.stages {
+            let mut v = Vec::new();
+            for (name, d) in crate::stages::stage_maps(&prep, &out) {
+                let sm = metrics::evaluate(&d, &data.gt)?;
+                v.push(StageResult { stage: name, epe: sm.epe, bad2: sm.bad2 });
+            }
+            Some(v)
+        } else {
+            None
+        };
         if let Some(dir) = &a.pictures {
             let max = colour_max(&p.disparity, Some(&data.gt));
             image_io::write_png(&dir.join(format!("{}_disparity.png", s.dir)), &colormap::disparity_to_rgb(&p.disparity, max))?;
@@ -234,6 +262,7 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
             d1: m.d1,
             valid_px: m.valid_px,
             ms: p.ms,
+            stages,
         });
         all.push(m);
         bar.inc(1);
@@ -260,12 +289,78 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
         mean.bad3,
         mean.d1
     );
-    Ok(json!({
+    let mut report = json!({
         "model": label,
         "precision": precision.name(),
         "scenes": results,
         "mean": metrics_json(&mean),
-    }))
+    });
+    if a.stages {
+        let mean_stages = stage_means(&results);
+        print_stage_tables(&mut out, &results, &mean_stages);
+        report["stages_mean"] = serde_json::to_value(&mean_stages).unwrap_or_default();
+        report["stages_protocol"] = json!("each stage output bilinearly up-sampled to the padded full resolution and multiplied by its scale factor, cropped and resized to the input size like the final output, scored on every valid GT pixel at GT resolution; bad2 in percent");
+    }
+    Ok(report)
+}
+
+/// Mean over scenes of each stage's EPE / bad-2, in pipeline order (scenes without valid
+/// GT pixels are not in `results`).
+pub fn stage_means(results: &[SceneResult]) -> Vec<StageResult> {
+    let mut order: Vec<StageResult> = Vec::new();
+    let mut counts: Vec<usize> = Vec::new();
+    for r in results {
+        for st in r.stages.iter().flatten() {
+            let i = match order.iter().position(|o| o.stage == st.stage) {
+                Some(i) => i,
+                None => {
+                    order.push(StageResult { stage: st.stage.clone(), epe: 0.0, bad2: 0.0 });
+                    counts.push(0);
+                    order.len() - 1
+                }
+            };
+            order[i].epe += st.epe;
+            order[i].bad2 += st.bad2;
+            counts[i] += 1;
+        }
+    }
+    for (o, &n) in order.iter_mut().zip(&counts) {
+        o.epe /= n.max(1) as f64;
+        o.bad2 /= n.max(1) as f64;
+    }
+    order
+}
+
+/// Per-scene bad-2 of every stage (rows scenes, columns stages), then the mean table
+/// (rows stages, columns EPE / bad-2): the mean table is the last thing printed.
+fn print_stage_tables(out: &mut impl Write, results: &[SceneResult], mean: &[StageResult]) {
+    let _ = writeln!(out);
+    let _ = writeln!(out, "bad-2 % per stage output (f32 reference, each up-sampled to full resolution)");
+    let _ = write!(out, "{:<28}", "scene");
+    for m in mean {
+        let _ = write!(out, " {:>14}", m.stage);
+    }
+    let _ = writeln!(out);
+    for r in results {
+        let _ = write!(out, "{:<28}", r.scene);
+        for m in mean {
+            match r.stages.iter().flatten().find(|s| s.stage == m.stage) {
+                Some(s) => {
+                    let _ = write!(out, " {:>14.2}", s.bad2);
+                }
+                None => {
+                    let _ = write!(out, " {:>14}", "-");
+                }
+            }
+        }
+        let _ = writeln!(out);
+    }
+    let _ = writeln!(out);
+    let _ = writeln!(out, "stage outputs, mean over {} scenes (up-sampled to full resolution, all valid GT pixels)", results.len());
+    let _ = writeln!(out, "{:<16} {:>8} {:>8}", "stage", "EPE px", "bad2%");
+    for m in mean {
+        let _ = writeln!(out, "{:<16} {:>8.3} {:>8.2}", m.stage, m.epe, m.bad2);
+    }
 }
 
 pub struct InfoArgs {

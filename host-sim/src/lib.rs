@@ -19,3 +19,4 @@ pub mod audit;
 pub mod bench;
 pub mod compare;
 pub mod equalize;
+pub mod stages;

@@ -57,6 +57,9 @@ enum Cmd {
         /// Only scenes whose directory name contains this text.
         #[arg(long)]
         filter: Option<String>,
+        /// Also score every stage output of the f32 reference (up-sampled to full resolution).
+        #[arg(long)]
+        stages: bool,
     },
     /// Config, parameters and MACs per module.
     Info {
@@ -181,8 +184,8 @@ fn main() -> ExitCode {
         Cmd::Run { left, right, model, precision, out, png, uncertainty, max_width } => {
             commands::run(&RunArgs { left, right, model, precision, out, png, uncertainty, max_width })
         }
-        Cmd::Eval { data, model, precision, max_width, json, pictures, filter } => {
-            commands::eval(&EvalArgs { data, model, precision, max_width, json, pictures, filter })
+        Cmd::Eval { data, model, precision, max_width, json, pictures, filter, stages } => {
+            commands::eval(&EvalArgs { data, model, precision, max_width, json, pictures, filter, stages })
         }
         Cmd::Info { model, width, height, tensors, buffers, json } => {
             commands::info(&InfoArgs { model, width, height, tensors, buffers, json })

@@ -131,13 +131,26 @@ pub fn prepare(c_in: usize, left: &Image, right: &Image, max_width: Option<usize
     })
 }
 
+fn as_map(t: &Tensor) -> DispMap {
+    DispMap { width: t.w, height: t.h, data: t.data.clone() }
+}
+
+/// Crops a padded full-resolution disparity and brings it back to the input resolution
+/// (values scaled with the width when `--max-width` down-scaled the pair).
+pub fn finish_disparity(p: &Prepared, disparity: &Tensor) -> DispMap {
+    let d = as_map(disparity).crop(p.run_width, p.run_height);
+    if (p.run_width, p.run_height) != (p.width, p.height) {
+        d.resize_bilinear_scaled(p.width, p.height)
+    } else {
+        d
+    }
+}
+
 /// Crops padded outputs and brings them back to the input resolution.
 pub fn finish(p: &Prepared, disparity: &Tensor, uncertainty: &Tensor) -> (DispMap, DispMap) {
-    let as_map = |t: &Tensor| DispMap { width: t.w, height: t.h, data: t.data.clone() };
-    let mut d = as_map(disparity).crop(p.run_width, p.run_height);
+    let d = finish_disparity(p, disparity);
     let mut u = as_map(uncertainty).crop(p.run_width, p.run_height);
     if (p.run_width, p.run_height) != (p.width, p.height) {
-        d = d.resize_bilinear_scaled(p.width, p.height);
         // Uncertainty is a probability-like map: resample without scaling the values.
         let s = u.width as f32 / p.width as f32;
         u = u.resize_bilinear_scaled(p.width, p.height);

@@ -201,6 +201,42 @@ fn eval_json_has_the_documented_fields() {
 }
 
 #[test]
+fn eval_stages_scores_every_stage_and_ends_with_the_mean_table() {
+    let Some(data) = host_sim::scenes::default_data_dir() else {
+        eprintln!("skipping: no shared stereo data found");
+        return;
+    };
+    let d = tmp("eval-stages");
+    let json = d.join("s.json");
+    let out = bin()
+        .args(["eval", "--stages", "--filter", "2001", "--max-width", "160", "--data"])
+        .arg(&data)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let last = stdout.lines().last().unwrap();
+    assert!(last.starts_with("disp.full"), "the mean table ends the output: {last}");
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let mean = v["stages_mean"].as_array().unwrap();
+    let names: Vec<&str> = mean.iter().map(|s| s["stage"].as_str().unwrap()).collect();
+    for n in ["d16.init", "d8.pred", "d8.center", "d4.iter1", "mono.aligned", "mutual.stereo1", "mutual.mono1", "disp.full"] {
+        assert!(names.contains(&n), "{n} in {names:?}");
+    }
+    assert!(!names.contains(&"mono.raw") && !names.contains(&"u4"));
+    // The last stage is the output the normal eval scores.
+    let full = mean.last().unwrap();
+    assert!((full["bad2"].as_f64().unwrap() - v["mean"]["bad2"].as_f64().unwrap()).abs() < 1e-9);
+    for s in v["scenes"].as_array().unwrap() {
+        assert_eq!(s["stages"].as_array().unwrap().len(), mean.len());
+    }
+    let bad = bin().args(["eval", "--stages", "--precision", "int8", "--data"]).arg(&data).output().unwrap();
+    assert_clean_failure(&bad, "--stages");
+}
+
+#[test]
 fn memory_json_has_the_documented_fields_and_a_consistent_plan() {
     let d = tmp("memory");
     let png = d.join("arena.png");

@@ -1,0 +1,77 @@
+//! `eval --stages`: accuracy of every disparity-valued stage output of the f32 reference.
+//!
+//! Protocol (the same as the final output's): a stage output at 1/f of the padded
+//! resolution is up-sampled bilinearly by f (`reference::ops::upsample_bilinear`, the
+//! network's own up-sampling) and multiplied by f, so it is in pixels of the padded
+//! frame; then it is cropped and brought back to the input size exactly as the final
+//! disparity is (`pipeline::finish`, which also undoes `--max-width`), and scored
+//! against every valid GT pixel at GT resolution.
+//!
+//! Left out: `u8`/`u4`/`unc.full` (uncertainties), `dem.slant` (slopes) and `mono.raw`
+//! (relative depth with no scale; `mono.aligned` is its metric form).
+
+use crate::disparity_io::DispMap;
+use crate::pipeline::{finish_disparity, Prepared};
+use crate::reference::{ops, Outputs, Tensor};
+
+/// Stage outputs that are not disparities in pixels of their scale.
+pub const NOT_DISPARITY: [&str; 5] = ["u8", "u4", "unc.full", "dem.slant", "mono.raw"];
+
+/// Whether a stage output is scored by `--stages`.
+pub fn is_disparity_stage(name: &str, t: &Tensor) -> bool {
+    t.c == 1 && !NOT_DISPARITY.contains(&name)
+}
+
+/// Every disparity stage of `out`, in pipeline order, at the input resolution.
+pub fn stage_maps(p: &Prepared, out: &Outputs) -> Vec<(String, DispMap)> {
+    let full_w = out.disparity.w;
+    out.stages
+        .iter()
+        .filter(|(n, t)| is_disparity_stage(n, t))
+        .filter(|(_, t)| t.w > 0 && full_w % t.w == 0)
+        .map(|(n, t)| {
+            let f = full_w / t.w;
+            let up = if f == 1 { t.clone() } else { ops::upsample_bilinear(t, f).scale(f as f32) };
+            (n.clone(), finish_disparity(p, &up))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Model;
+    use crate::pipeline::{prepare, run_prepared, ModelSet, Precision};
+    use crate::reference::ForwardOptions;
+
+    #[test]
+    fn every_disparity_stage_comes_back_at_input_size_and_the_last_is_the_output() {
+        let m = Model::seeded(urs_core::Config::DEFAULT, 3);
+        let (l, r, _) = crate::procedural::render_pair(70, 50, 4, 1);
+        let models = ModelSet { config: m.config, label: "t".into(), float: Some(m), int8: None, fp16: None };
+        let p = prepare(1, &l, &r, None).unwrap();
+        let (out, _) = run_prepared(&models, &p, Precision::F32, ForwardOptions::default()).unwrap();
+        let maps = stage_maps(&p, &out);
+        let names: Vec<&str> = maps.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names.first(), Some(&"d16.init"));
+        assert_eq!(names.last(), Some(&"disp.full"));
+        for n in ["d8.pred", "d8.center", "d4.iter1", "mono.aligned", "mutual.stereo1", "mutual.mono1"] {
+            assert!(names.contains(&n), "{n}");
+        }
+        for n in NOT_DISPARITY {
+            assert!(!names.contains(&n), "{n}");
+        }
+        for (n, d) in &maps {
+            assert_eq!((d.width, d.height), (70, 50), "{n}");
+        }
+        let (full, _) = finish(&p, &out.disparity, &out.uncertainty);
+        assert_eq!(maps.last().unwrap().1, full);
+        // d8.pred is d16.iterN up-sampled ×2: both score the same picture at full size.
+        let last16 = maps.iter().rev().find(|(n, _)| n.starts_with("d16.")).unwrap();
+        let pred8 = maps.iter().find(|(n, _)| n == "d8.pred").unwrap();
+        let mean = |d: &DispMap| d.data.iter().map(|&v| v as f64).sum::<f64>() / d.data.len() as f64;
+        assert!((mean(&last16.1) - mean(&pred8.1)).abs() < 0.05 * mean(&last16.1).abs().max(1.0));
+    }
+
+    use crate::pipeline::finish;
+}
