@@ -9,7 +9,7 @@ One row per scene: left image, GT, ours, SGBM, our error, SGBM error.
 OURS_DIR is a `host-sim eval --pictures` folder ({scene}_gt.png,
 {scene}_disparity.png, {scene}_error.png); the SGBM folder is written by
 scripts/sgbm_baseline.py --pictures ({scene}_sgbm.png, {scene}_sgbm_error.png).
-Both use the colour ramps of host-sim/src/colormap.rs with the same scale (GT
+Both use the colour ramps of host-sim/src/io/colormap.rs with the same scale (GT
 maximum), so colours compare directly. Colour-mapped tiles are downscaled by
 averaging only their non-black (valid) pixels, so sparse KITTI GT and error
 points look denser than they are. Pillow only.
@@ -36,7 +36,7 @@ COLUMNS = [
     ("our error", "ours", "{scene}_error.png"),
     ("SGBM error", "sgbm", "{scene}_sgbm_error.png"),
 ]
-# Error bands of host-sim/src/colormap.rs (ERR_BANDS), on n = min(e/3, e/(0.05 gt)).
+# Error bands of host-sim/src/io/colormap.rs (ERR_BANDS), on n = min(e/3, e/(0.05 gt)).
 ERR_BANDS = [
     ("1/16", (50, 55, 150)),
     ("1/8", (70, 115, 185)),

@@ -178,7 +178,7 @@ def main(argv=None):
         "under *Inputs*, by `scripts/results_table.py`; nothing was measured while writing this page. "
         "Regenerate it rather than editing it.",
         "",
-        "Metrics are those of `host-sim eval` (host-sim/src/metrics.rs): every pixel with valid ground truth, "
+        "Metrics are those of `host-sim eval` (host-sim/src/eval/metrics.rs): every pixel with valid ground truth, "
         "at GT resolution, no occlusion masks. EPE = mean absolute error in px; bad-2 = % of pixels with error > 2 px; "
         "D1 = % with error > 3 px and > 5 % of GT (KITTI outlier rate). Lower is better; the best value of each "
         "metric per row is in bold. Dataset rows are unweighted means over that dataset's scenes; the last row is "
@@ -205,7 +205,7 @@ def main(argv=None):
         rel = os.path.relpath(os.path.abspath(a.montage), out_dir)
         lines += ["## Pictures", "",
                   "Left image, ground truth, ours, SGBM, our error, SGBM error (error bands as in "
-                  "host-sim/src/colormap.rs: blue = small, red = large, the white/yellow boundary is the D1 threshold; "
+                  "host-sim/src/io/colormap.rs: blue = small, red = large, the white/yellow boundary is the D1 threshold; "
                   "black = no GT).", "", f"![results montage]({rel})", ""]
     os.makedirs(out_dir, exist_ok=True)
     with open(a.out, "w") as f:

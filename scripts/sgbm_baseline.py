@@ -10,7 +10,7 @@ Reproduces the configuration of BASELINE-SGBM.md:
 
 on the BGR images as stored, output / 16, invalid (< 0) pixels filled row-wise
 with the smaller of the nearest valid left and right neighbours. Metrics are
-those of `host-sim eval` (host-sim/src/metrics.rs): every pixel whose GT is
+those of `host-sim eval` (host-sim/src/eval/metrics.rs): every pixel whose GT is
 finite and > 0, no masks, at GT resolution; bad-x and D1 in percent.
 
 The JSON has the schema of `host-sim eval --json` (model, precision, scenes,
@@ -19,7 +19,7 @@ valid-GT pixels SGBM produced itself, before filling), as in BASELINE-SGBM.md.
 
 With --pictures, writes `{scene}_sgbm.png` (disparity) and
 `{scene}_sgbm_error.png` with numpy ports of `disparity_to_rgb` and
-`error_to_rgb` from host-sim/src/colormap.rs, the disparity scaled to the GT
+`error_to_rgb` from host-sim/src/io/colormap.rs, the disparity scaled to the GT
 maximum exactly as `host-sim eval --pictures` does, so pictures compare 1:1.
 
 Usage:
@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 cv2.setNumThreads(1)
 
 # --------------------------------------------------------------------------
-# Colour ramps: a port of host-sim/src/colormap.rs (keep in sync).
+# Colour ramps: a port of host-sim/src/io/colormap.rs (keep in sync).
 # --------------------------------------------------------------------------
 
 DISP_RAMP = np.array(
@@ -101,7 +101,7 @@ def ramp(table, t):
 
 
 def colour_max(gt):
-    """`colour_max(&p.disparity, Some(&gt))` of commands.rs: GT's largest finite value, at least 1."""
+    """`colour_max(&p.disparity, Some(&gt))` of host-sim/src/cli/mod.rs: GT's largest finite value, at least 1."""
     fin = gt[np.isfinite(gt)]
     return max(float(fin.max()), 1.0) if fin.size else 1.0
 
@@ -247,7 +247,7 @@ def fill_invalid(d):
 
 
 def evaluate(pred, gt):
-    """host-sim/src/metrics.rs `evaluate`: pixels with finite GT > 0; a
+    """host-sim/src/eval/metrics.rs `evaluate`: pixels with finite GT > 0; a
     non-finite prediction scores as error = GT."""
     with np.errstate(invalid="ignore"):
         ok = np.isfinite(gt) & (gt > 0)

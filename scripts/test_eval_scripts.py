@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Known-answer checks for scripts/sgbm_baseline.py: the numpy colour-map port
-against the expectations of host-sim/src/colormap.rs's unit tests, the metrics
-against host-sim/src/metrics.rs's, the hole filling and the PFM reader.
+against the expectations of host-sim/src/io/colormap.rs's unit tests, the metrics
+against host-sim/src/eval/metrics.rs's, the hole filling and the PFM reader.
 
     scripts/.venv/bin/python scripts/test_eval_scripts.py     (or: pytest scripts/)
 """

@@ -14,10 +14,10 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use host_sim::engine_host::AlignedBlob;
+use host_sim::engine::host::AlignedBlob;
 use host_sim::model::{default_model, DEFAULT_FP16_BLOB, DEFAULT_INT8_BLOB};
-use host_sim::pipeline::normalise;
-use host_sim::procedural::render_pair;
+use host_sim::engine::pipeline::normalise;
+use host_sim::data::procedural::render_pair;
 use host_sim::reference::{forward, ForwardOptions};
 use urs_core::blob::Blob;
 use urs_core::engine::fp16::Fp16Engine;

@@ -7,7 +7,7 @@ fn main() {
         let live: Vec<_> = pl.entries().iter().filter(|e| e.first_step <= s && s <= e.last_step).collect();
         let sum: usize = live.iter().map(|e| e.bytes).sum();
         if sum > 0 {
-            let mut big: Vec<_> = live.iter().map(|e| (e.bytes, host_sim::audit::buffer_label(e.id))).collect();
+            let mut big: Vec<_> = live.iter().map(|e| (e.bytes, host_sim::eval::audit::buffer_label(e.id))).collect();
             big.sort_by(|a, b| b.0.cmp(&a.0));
             println!("step {s:2}: {:7.1} KiB  {:?}", sum as f64 / 1024.0, &big[..big.len().min(5)]);
         }

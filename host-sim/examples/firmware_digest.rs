@@ -6,7 +6,7 @@
 //! cargo run --release -p host-sim --example firmware_digest -- digest models/default.int8.urs firmware/data 96 64
 //! ```
 //! `gen` writes `left.raw` and `right.raw` (gray, row-major, `W*H` bytes each) with the
-//! procedural scene of `host_sim::procedural`. `digest` runs the int8 engine on them and
+//! procedural scene of `host_sim::data::procedural`. `digest` runs the int8 engine on them and
 //! prints the same `digest` line as the firmware: CRC-32 (IEEE) of the disparity
 //! (I16F16 bits, little-endian, row-major) and of the uncertainty bytes, and the arena size.
 use std::path::Path;
@@ -31,7 +31,7 @@ fn main() {
         Some("gen") => {
             let dir = Path::new(args.get(1).unwrap_or_else(|| usage()));
             let (w, h, seed) = (num(args.get(2)), num(args.get(3)), num(args.get(4)) as u64);
-            let (l, r, _) = host_sim::procedural::render_pair(w, h, seed, 1);
+            let (l, r, _) = host_sim::data::procedural::render_pair(w, h, seed, 1);
             std::fs::create_dir_all(dir).expect("create dir");
             std::fs::write(dir.join("left.raw"), &l.data).expect("write left.raw");
             std::fs::write(dir.join("right.raw"), &r.data).expect("write right.raw");
@@ -43,7 +43,7 @@ fn main() {
             let (w, h) = (num(args.get(3)), num(args.get(4)));
             let left = std::fs::read(dir.join("left.raw")).expect("read left.raw");
             let right = std::fs::read(dir.join("right.raw")).expect("read right.raw");
-            let aligned = host_sim::engine_host::AlignedBlob::new(&blob_bytes);
+            let aligned = host_sim::engine::host::AlignedBlob::new(&blob_bytes);
             let blob = Blob::parse(aligned.bytes()).expect("parse blob");
             let cfg = blob.config();
             let size = arena_size(&cfg, w, h, Precision::Int8);

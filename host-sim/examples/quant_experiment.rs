@@ -7,12 +7,13 @@
 //! Env: `MODEL=F.safetensors` (default: the embedded model); `VERBOSE` per-scene rows;
 //! `RANGES` every site's calibrated range; `INTRINSIC` every site's own rounding + clipping
 //! SQNR on the fp16 engine's values of the first 6 scenes (which sites lose the most).
-use host_sim::compare::deviation_of;
-use host_sim::engine_host::run_blob_with;
-use host_sim::pipeline::{finish, prepare, run_prepared, ModelSet, Precision};
-use host_sim::quantize::{int8_blob_with, load_calib_frames, CalibSource};
+use host_sim::eval::compare::deviation_of;
+use host_sim::engine::host::run_blob_with;
+use host_sim::engine::pipeline::{finish, prepare, run_prepared, ModelSet};
+use host_sim::engine::Precision;
+use host_sim::quant::{int8_blob_with, load_calib_frames, CalibSource};
 use host_sim::reference::ForwardOptions;
-use host_sim::{model, scenes};
+use host_sim::{data::scenes, model};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -47,7 +48,7 @@ fn main() {
             // Each site's own rounding + clipping noise on the fp16 engine's values.
             let mut acc: std::collections::BTreeMap<String, (f64, f64, f64, usize)> = Default::default();
             for (_, p, _) in refs.iter().take(6) {
-                let mut col = host_sim::engine_host::SiteCollector::default();
+                let mut col = host_sim::engine::host::SiteCollector::default();
                 run_blob_with(model::DEFAULT_FP16_BLOB, &p.left, &p.right, &mut col).unwrap();
                 for sr in &out.sites {
                     let Some(vals) = col.sites.get(&sr.name) else { continue };
@@ -69,7 +70,7 @@ fn main() {
         }
         let (mut epe, mut bad) = (0.0, 0.0);
         for (name, p, full) in &refs {
-            let mut obs = host_sim::engine_host::StageCollector::default();
+            let mut obs = host_sim::engine::host::StageCollector::default();
             let (d, u, _) = run_blob_with(&out.blob, &p.left, &p.right, &mut obs).unwrap();
             let (f, _) = finish(p, &d, &u);
             let dev = deviation_of(&f.data, &full.data);

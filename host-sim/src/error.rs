@@ -1,6 +1,6 @@
 //! The one error type the CLI prints: a single line, never a backtrace.
 
-use crate::io_error::IoError;
+use crate::io::error::IoError;
 use crate::model::ModelError;
 
 #[derive(Debug)]

@@ -1,22 +1,23 @@
 //! host-sim: the std side of URS-Stereo.
-pub mod model;
-pub mod reference;
-pub mod image_io;
-pub mod disparity_io;
-pub mod scenes;
-pub mod metrics;
-pub mod colormap;
-pub mod procedural;
-pub mod io_error;
-pub mod commands;
+//!
+//! Layout (dependencies point downwards only):
+//!
+//! | module | what |
+//! |---|---|
+//! | [`cli`] | the commands of the `host-sim` binary, as library functions |
+//! | [`eval`] | metrics, `eval --stages`, uncertainty sparsification, `compare`, `bench`, memory audit |
+//! | [`quant`] | float model → fp16 / int8 firmware blob (calibration, equalisation, blob writer) |
+//! | [`engine`] | one frame end to end: [`engine::Precision`], input preparation, the f32 reference or the core engine, output finishing |
+//! | [`reference`] | the f32 reference network (the oracle) |
+//! | [`model`] | float models: safetensors, config JSON, the embedded default |
+//! | [`data`] | real scenes (`scenes.csv`) and the procedural renderer |
+//! | [`io`] | images, disparity maps, pictures, file errors |
+pub mod cli;
+pub mod data;
+pub mod engine;
 pub mod error;
-pub mod float_buffers;
-pub mod pipeline;
-pub mod engine_host;
-pub mod blob_writer;
-pub mod quantize;
-pub mod audit;
-pub mod bench;
-pub mod compare;
-pub mod equalize;
-pub mod stages;
+pub mod eval;
+pub mod io;
+pub mod model;
+pub mod quant;
+pub mod reference;

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use host_sim::commands::{self, BenchArgs, CompareArgs, DemoArgs, EvalArgs, InfoArgs, MemoryArgs, QuantizeArgs, RunArgs};
+use host_sim::cli::{self as commands, BenchArgs, CompareArgs, DemoArgs, EvalArgs, InfoArgs, MemoryArgs, QuantizeArgs, RunArgs};
 
 #[derive(Parser)]
 #[command(name = "host-sim", version, about = "URS-Stereo host simulator: float reference, evaluation, model audits")]
@@ -21,7 +21,7 @@ enum Cmd {
         left: PathBuf,
         #[arg(long)]
         right: PathBuf,
-        /// safetensors model (default: the embedded model).
+        /// Model: safetensors, or a `.urs` firmware blob for int8 / fp16 (default: the embedded model).
         #[arg(long)]
         model: Option<PathBuf>,
         #[arg(long, default_value = "f32")]
@@ -63,6 +63,7 @@ enum Cmd {
     },
     /// Config, parameters and MACs per module.
     Info {
+        /// safetensors model or `.urs` firmware blob (default: the embedded model).
         #[arg(long)]
         model: Option<PathBuf>,
         #[arg(long, default_value_t = 320)]
@@ -148,7 +149,7 @@ enum Cmd {
     },
     /// Convert a float model into a firmware blob (fp16, or int8 calibrated post-training).
     Quantize {
-        /// safetensors model (default: the embedded model).
+        /// safetensors model to convert (default: the embedded model).
         #[arg(long)]
         model: Option<PathBuf>,
         /// Calibration frames for int8: a directory of `*/left.png` + `*/right.png`, or

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use host_sim::image_io::{write_png, Image};
+use host_sim::io::image::{write_png, Image};
 use host_sim::model::{config_to_json, expected_tensors, Model};
 use urs_core::Config;
 
@@ -30,7 +30,7 @@ fn assert_clean_failure(out: &Output, needle: &str) {
 }
 
 fn pair(dir: &Path, w: usize, h: usize) -> (PathBuf, PathBuf) {
-    let (l, r, _) = host_sim::procedural::render_pair(w, h, 3, 1);
+    let (l, r, _) = host_sim::data::procedural::render_pair(w, h, 3, 1);
     let (lp, rp) = (dir.join("l.png"), dir.join("r.png"));
     write_png(&lp, &l).unwrap();
     write_png(&rp, &r).unwrap();
@@ -51,16 +51,16 @@ fn run_writes_pfm_kitti_png_and_pictures_at_input_size() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("embedded default"), "the output names the model: {stdout}");
-    let disp = host_sim::disparity_io::read_pfm(&d.join("d.pfm")).unwrap();
+    let disp = host_sim::io::disparity::read_pfm(&d.join("d.pfm")).unwrap();
     assert_eq!((disp.width, disp.height), (100, 70), "cropped back from the padded 112x80");
     assert!(disp.data.iter().all(|v| v.is_finite()), "dense output");
-    let pic = host_sim::image_io::read_image(&png).unwrap();
+    let pic = host_sim::io::image::read_image(&png).unwrap();
     assert_eq!((pic.width, pic.height, pic.channels), (100, 70, 3));
     assert!(unc.is_file());
     // KITTI 16-bit output by extension, with --max-width: still at the input resolution.
     let out = run_cmd(&l, &r, &d.join("d16.png"), &["--max-width", "64"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let k = host_sim::disparity_io::read_png_disparity(&d.join("d16.png"), 256.0).unwrap();
+    let k = host_sim::io::disparity::read_png_disparity(&d.join("d16.png"), 256.0).unwrap();
     assert_eq!((k.width, k.height), (100, 70));
 }
 
@@ -154,6 +154,16 @@ fn info_json_reports_budget_and_tensors() {
     assert_eq!(sum, macs);
     assert_eq!(v["tensors"].as_array().unwrap().len(), expected_tensors(&Config::DEFAULT).len());
     assert_eq!(v["config"]["dmax"], 128);
+    // A firmware blob has the same config, so `info` reads it too.
+    for blob in ["default.int8.urs", "default.fp16.urs"] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models").join(blob);
+        let out = bin().args(["info", "--json", "--model"]).arg(&path).output().unwrap();
+        assert!(out.status.success(), "{blob}: {}", String::from_utf8_lossy(&out.stderr));
+        let b: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(b["config"], v["config"], "{blob}");
+        assert_eq!(b["macs"], v["macs"], "{blob}");
+        assert!(b["origin"].as_str().unwrap().contains("firmware blob"));
+    }
 }
 
 #[test]
@@ -170,7 +180,7 @@ fn demo_writes_pictures_and_metrics() {
 
 #[test]
 fn eval_json_has_the_documented_fields() {
-    let Some(data) = host_sim::scenes::default_data_dir() else {
+    let Some(data) = host_sim::data::scenes::default_data_dir() else {
         eprintln!("skipping: no shared stereo data found");
         return;
     };
@@ -202,7 +212,7 @@ fn eval_json_has_the_documented_fields() {
 
 #[test]
 fn eval_stages_scores_every_stage_and_ends_with_the_mean_table() {
-    let Some(data) = host_sim::scenes::default_data_dir() else {
+    let Some(data) = host_sim::data::scenes::default_data_dir() else {
         eprintln!("skipping: no shared stereo data found");
         return;
     };
@@ -264,7 +274,7 @@ fn bench_and_compare_report_every_precision() {
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&j).unwrap()).unwrap();
     let names: Vec<&str> = v["results"].as_array().unwrap().iter().map(|r| r["precision"].as_str().unwrap()).collect();
     assert_eq!(names, ["f32", "fp16", "int8"]);
-    let Some(data) = host_sim::scenes::default_data_dir() else { return };
+    let Some(data) = host_sim::data::scenes::default_data_dir() else { return };
     let c = d.join("c.json");
     let out = bin().args(["compare", "--filter", "tsukuba", "--max-width", "128", "--data"]).arg(&data).arg("--json").arg(&c).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

@@ -8,11 +8,12 @@ use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 use half::f16;
-use host_sim::image_io::write_png;
+use host_sim::io::image::write_png;
+use host_sim::engine::Precision;
 use host_sim::model::{Model, DEFAULT_SEED};
-use host_sim::quantize::{
+use host_sim::quant::{
     self, load_calib_frames, lut_output_qparams, qparams_for_range, quantize_layer, quantize_model,
-    CalibSource, QuantPrecision, QuantizeOutput, MIN_RANGE,
+    CalibSource, QuantizeOutput, MIN_RANGE,
 };
 use urs_core::blob::{Blob, BlobPrecision};
 use urs_core::engine::sites::{conv_sites, LutFn, SiteKind};
@@ -34,7 +35,7 @@ fn int8() -> &'static QuantizeOutput {
     Q.get_or_init(|| {
         let src = CalibSource::Procedural(2);
         let frames = load_calib_frames(&src, model().config.c_in as usize).unwrap();
-        quantize::int8_blob_with(model(), &frames, src.describe(), false).unwrap_or_else(|e| panic!("{e}"))
+        quant::int8_blob_with(model(), &frames, src.describe(), false).unwrap_or_else(|e| panic!("{e}"))
     })
 }
 
@@ -70,7 +71,7 @@ fn qp(blob: &Blob<'_>, site: &str) -> QParams {
 
 #[test]
 fn fp16_blob_has_every_layer_and_nothing_else() {
-    let bytes = quantize_model(model(), QuantPrecision::Fp16, &CalibSource::default()).unwrap();
+    let bytes = quantize_model(model(), Precision::Fp16, &CalibSource::default()).unwrap();
     let a = Aligned::new(&bytes);
     let blob = a.blob();
     assert_eq!(blob.precision(), BlobPrecision::Fp16);
@@ -111,7 +112,7 @@ fn int8_blob_has_every_promised_entry() {
         let z = blob.i32(&format!("{}.z", l.name)).unwrap();
         assert_eq!(z, [qp(&blob, &si).zero_point, qp(&blob, &so).zero_point], "{}.z", l.name);
     });
-    for (site, kind) in quantize::sites(&cfg) {
+    for (site, kind) in quant::sites(&cfg) {
         want.insert(format!("q.{site}"));
         let p = qp(&blob, &site);
         p.validate().unwrap();
@@ -119,7 +120,7 @@ fn int8_blob_has_every_promised_entry() {
             assert_eq!(p, QParams::new(1.0 / 128.0, 0));
         }
     }
-    for (lut, input, func) in quantize::luts() {
+    for (lut, input, func) in quant::luts() {
         want.insert(format!("lut.{lut}"));
         let got = blob.i8(&format!("lut.{lut}")).unwrap();
         let f: fn(f32) -> f32 = match func {
@@ -266,15 +267,15 @@ fn cli_bad_calibration_is_one_line() {
     assert_clean_failure(&quantize_cli(d.join("nope").to_str().unwrap(), &out), "does not exist");
     // A directory with images but no left.png + right.png pair.
     std::fs::create_dir_all(d.join("empty/scene")).unwrap();
-    let (l, _, _) = host_sim::procedural::render_pair(32, 32, 1, 1);
+    let (l, _, _) = host_sim::data::procedural::render_pair(32, 32, 1, 1);
     write_png(&d.join("empty/scene/left.png"), &l).unwrap();
     assert_clean_failure(&quantize_cli(d.join("empty").to_str().unwrap(), &out), "no pairs");
     assert_clean_failure(&quantize_cli("procedural:0", &out), "procedural:N");
     assert_clean_failure(&quantize_cli("procedural:x", &out), "procedural:N");
     // A pair of two sizes.
     std::fs::create_dir_all(d.join("mixed/a")).unwrap();
-    let (l, _, _) = host_sim::procedural::render_pair(64, 48, 1, 1);
-    let (_, r, _) = host_sim::procedural::render_pair(48, 48, 1, 1);
+    let (l, _, _) = host_sim::data::procedural::render_pair(64, 48, 1, 1);
+    let (_, r, _) = host_sim::data::procedural::render_pair(48, 48, 1, 1);
     write_png(&d.join("mixed/a/left.png"), &l).unwrap();
     write_png(&d.join("mixed/a/right.png"), &r).unwrap();
     assert_clean_failure(&quantize_cli(d.join("mixed").to_str().unwrap(), &out), "one size");
@@ -288,7 +289,7 @@ fn calibration_directories_are_padded_and_scaled() {
     let d = tmp("dir");
     for (scene, w, h) in [("b/small", 50, 37), ("a", 1400, 600)] {
         std::fs::create_dir_all(d.join(scene)).unwrap();
-        let (l, r, _) = host_sim::procedural::render_pair(w, h, 5, 3);
+        let (l, r, _) = host_sim::data::procedural::render_pair(w, h, 5, 3);
         write_png(&d.join(scene).join("left.png"), &l).unwrap();
         write_png(&d.join(scene).join("right.png"), &r).unwrap();
     }
@@ -328,14 +329,14 @@ fn procedural_source_parses() {
 /// feature channels' ranges even.
 #[test]
 fn equalisation_keeps_the_float_function() {
-    use host_sim::equalize::equalize_features;
-    use host_sim::pipeline::normalise;
+    use host_sim::quant::equalize::equalize_features;
+    use host_sim::engine::pipeline::normalise;
     use host_sim::reference::{forward, ForwardOptions};
     let m = host_sim::model::default_model().unwrap();
-    let (l, r, _) = host_sim::procedural::render_pair(128, 96, 3, m.config.c_in as usize);
-    let frames = vec![quantize::CalibFrame { left: l.clone(), right: r.clone(), label: "t".into() }];
-    let (eq, report) = equalize_features(&m, |m, obs| quantize::run_fp16_frames(m, &frames, obs)).unwrap();
-    assert_eq!(report.len(), host_sim::equalize::FEATURE_PAIRS.len());
+    let (l, r, _) = host_sim::data::procedural::render_pair(128, 96, 3, m.config.c_in as usize);
+    let frames = vec![quant::CalibFrame { left: l.clone(), right: r.clone(), label: "t".into() }];
+    let (eq, report) = equalize_features(&m, |m, obs| quant::run_fp16_frames(m, &frames, obs)).unwrap();
+    assert_eq!(report.len(), host_sim::quant::equalize::FEATURE_PAIRS.len());
     // The spread of channel ranges never grows, and shrinks to about its square root
     // (ALPHA = 0.5) where no channel sits at the floor.
     assert!(report.iter().all(|e| e.spread_after <= e.spread_before * 1.0001), "{report:?}");

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use host_sim::float_buffers;
+use host_sim::engine::float_buffers;
 use host_sim::model::tensor_table_markdown;
 use urs_core::{Config, FrameShape};
 
@@ -47,12 +47,12 @@ fn memory_layout_arena_tables_match_the_engine_plan() {
     let doc = read("memory-layout.md");
     assert_eq!(
         section(&doc, "arena-budget"),
-        host_sim::audit::budget_table(&Config::DEFAULT),
+        host_sim::eval::audit::budget_table(&Config::DEFAULT),
         "memory-layout.md is stale: regenerate with `host-sim memory --budget`"
     );
     assert_eq!(
         section(&doc, "arena-plan-320x240-int8"),
-        host_sim::audit::buffers_table(&Config::DEFAULT, 320, 240, Precision::Int8),
+        host_sim::eval::audit::buffers_table(&Config::DEFAULT, 320, 240, Precision::Int8),
         "memory-layout.md is stale: regenerate with `host-sim memory --width 320 --height 240 --precision int8`"
     );
 }

@@ -3,10 +3,10 @@
 
 use std::path::PathBuf;
 
-use host_sim::engine_host::{run_fp16, HostFp16Weights};
-use host_sim::image_io::Image;
+use host_sim::engine::host::{run_fp16, HostFp16Weights};
+use host_sim::io::image::Image;
 use host_sim::model::Model;
-use host_sim::pipeline::normalise;
+use host_sim::engine::pipeline::normalise;
 use host_sim::reference::{forward, ForwardOptions};
 use urs_core::engine::fp16::Fp16Engine;
 use urs_core::engine::plan::{plan, Precision, ALIGN};
@@ -24,7 +24,7 @@ fn fixture_model() -> Model {
 }
 
 fn procedural(w: usize, h: usize) -> (Image, Image) {
-    let (l, r, _) = host_sim::procedural::render_pair(w, h, 7, 1);
+    let (l, r, _) = host_sim::data::procedural::render_pair(w, h, 7, 1);
     (l, r)
 }
 

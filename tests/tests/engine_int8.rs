@@ -2,10 +2,11 @@
 
 use std::path::PathBuf;
 
-use host_sim::engine_host::run_blob;
+use host_sim::engine::host::run_blob;
 use host_sim::model::Model;
-use host_sim::pipeline::normalise;
-use host_sim::quantize::{quantize_model, CalibSource, QuantPrecision};
+use host_sim::engine::pipeline::normalise;
+use host_sim::engine::Precision;
+use host_sim::quant::{quantize_model, CalibSource};
 use host_sim::reference::{forward, ForwardOptions};
 
 fn fixture_model() -> Model {
@@ -16,8 +17,8 @@ fn fixture_model() -> Model {
 #[test]
 fn int8_engine_runs_and_tracks_the_float_reference() {
     let m = fixture_model();
-    let blob = quantize_model(&m, QuantPrecision::Int8, &CalibSource::Procedural(2)).unwrap();
-    let (l, r, _) = host_sim::procedural::render_pair(128, 64, 7, 1);
+    let blob = quantize_model(&m, Precision::Int8, &CalibSource::Procedural(2)).unwrap();
+    let (l, r, _) = host_sim::data::procedural::render_pair(128, 64, 7, 1);
     let reference = forward(&m, &normalise(&l), &normalise(&r), ForwardOptions::default());
     let a = run_blob(&blob, &l, &r).unwrap();
     let n = a.disparity.data.len() as f32;
@@ -40,20 +41,20 @@ fn int8_engine_runs_and_tracks_the_float_reference() {
 
 #[test]
 fn optimized_and_reference_kernel_sets_give_identical_frames() {
-    use host_sim::engine_host::AlignedBlob;
+    use host_sim::engine::host::AlignedBlob;
     use urs_core::blob::Blob;
     use urs_core::engine::int8::{Int8Engine, KernelSet};
-    use urs_core::engine::{arena_size, Precision};
+    use urs_core::engine::arena_size;
     use urs_core::kernels::Disp;
 
     let m = fixture_model();
-    let bytes = quantize_model(&m, QuantPrecision::Int8, &CalibSource::Procedural(1)).unwrap();
+    let bytes = quantize_model(&m, Precision::Int8, &CalibSource::Procedural(1)).unwrap();
     let aligned = AlignedBlob::new(&bytes);
-    let (l, r, _) = host_sim::procedural::render_pair(96, 64, 11, 1);
+    let (l, r, _) = host_sim::data::procedural::render_pair(96, 64, 11, 1);
     let mut outputs = Vec::new();
     for ks in [KernelSet::Optimized, KernelSet::Reference] {
         let blob = Blob::parse(aligned.bytes()).unwrap();
-        let mut arena = vec![0u8; arena_size(&blob.config(), 96, 64, Precision::Int8)];
+        let mut arena = vec![0u8; arena_size(&blob.config(), 96, 64, urs_core::engine::Precision::Int8)];
         let mut e = Int8Engine::new(blob, 96, 64, &mut arena).unwrap();
         e.set_kernels(ks);
         let mut d = vec![Disp::ZERO; 96 * 64];
@@ -66,19 +67,19 @@ fn optimized_and_reference_kernel_sets_give_identical_frames() {
 
 #[test]
 fn int8_engine_refuses_bad_blobs_and_arenas() {
-    use host_sim::engine_host::AlignedBlob;
+    use host_sim::engine::host::AlignedBlob;
     use urs_core::blob::Blob;
     use urs_core::engine::int8::Int8Engine;
-    use urs_core::engine::{arena_size, EngineError, Precision};
+    use urs_core::engine::{arena_size, EngineError, Precision as CorePrecision};
 
     let m = fixture_model();
-    let fp16 = quantize_model(&m, QuantPrecision::Fp16, &CalibSource::Procedural(1)).unwrap();
+    let fp16 = quantize_model(&m, Precision::Fp16, &CalibSource::Procedural(1)).unwrap();
     let a16 = AlignedBlob::new(&fp16);
     let mut arena = vec![0u8; 1 << 20];
     assert!(matches!(Int8Engine::new(Blob::parse(a16.bytes()).unwrap(), 64, 48, &mut arena), Err(EngineError::WrongPrecision)));
-    let int8 = quantize_model(&m, QuantPrecision::Int8, &CalibSource::Procedural(1)).unwrap();
+    let int8 = quantize_model(&m, Precision::Int8, &CalibSource::Procedural(1)).unwrap();
     let a8 = AlignedBlob::new(&int8);
-    let need = arena_size(&m.config, 64, 48, Precision::Int8);
+    let need = arena_size(&m.config, 64, 48, CorePrecision::Int8);
     let mut small = vec![0u8; need - 64];
     assert!(matches!(Int8Engine::new(Blob::parse(a8.bytes()).unwrap(), 64, 48, &mut small), Err(EngineError::ArenaTooSmall { .. })));
     assert!(matches!(Int8Engine::new(Blob::parse(a8.bytes()).unwrap(), 65, 48, &mut arena), Err(EngineError::FrameSize { .. })));
@@ -94,8 +95,8 @@ fn int8_engine_refuses_bad_blobs_and_arenas() {
 fn frames_whose_scales_have_odd_pixel_counts_run_on_both_engines() {
     // 80×48: 15 pixels at 1/16, 60 at 1/8 — region lengths are not multiples of 16 bytes.
     let m = fixture_model();
-    let (l, r, _) = host_sim::procedural::render_pair(80, 48, 5, 1);
-    for p in [QuantPrecision::Int8, QuantPrecision::Fp16] {
+    let (l, r, _) = host_sim::data::procedural::render_pair(80, 48, 5, 1);
+    for p in [Precision::Int8, Precision::Fp16] {
         let blob = quantize_model(&m, p, &CalibSource::Procedural(1)).unwrap();
         let out = run_blob(&blob, &l, &r).unwrap();
         assert!(out.disparity.data.iter().all(|v| v.is_finite()));
@@ -108,8 +109,8 @@ fn frames_whose_scales_have_odd_pixel_counts_run_on_both_engines() {
 /// and gru4.convq fell to 2 dB (it is ~20 dB with the right lookup).
 #[test]
 fn int8_sites_track_the_fp16_engine() {
-    use host_sim::engine_host::{run_blob_with, SiteCollector};
-    let (l, r, _) = host_sim::procedural::render_pair(320, 240, 3, 1);
+    use host_sim::engine::host::{run_blob_with, SiteCollector};
+    let (l, r, _) = host_sim::data::procedural::render_pair(320, 240, 3, 1);
     let mut sites = Vec::new();
     for blob in [host_sim::model::DEFAULT_INT8_BLOB, host_sim::model::DEFAULT_FP16_BLOB] {
         let mut col = SiteCollector::default();

@@ -10,10 +10,11 @@ use std::collections::BTreeMap;
 use serde_json::json;
 
 use crate::error::HostError;
-use crate::engine_host::{run_blob_with, SiteCollector};
-use crate::pipeline::{finish, prepare, run_prepared, ModelSet, Precision};
+use crate::engine::host::{run_blob_with, SiteCollector};
+use crate::engine::pipeline::{finish, prepare, run_prepared, ModelSet};
+use crate::engine::Precision;
 use crate::reference::ForwardOptions;
-use crate::scenes;
+use crate::data::scenes;
 
 /// Deviation of one path from the reference on one scene.
 #[derive(Clone, Copy, Debug, Default)]
@@ -30,7 +31,7 @@ impl Deviation {
 }
 
 /// `img` with ±1 grey level of uniform noise on every sample (deterministic per seed).
-pub fn with_input_noise(img: &crate::image_io::Image, seed: u64) -> crate::image_io::Image {
+pub fn with_input_noise(img: &crate::io::image::Image, seed: u64) -> crate::io::image::Image {
     let mut rng = crate::model::SplitMix64(seed);
     let mut out = img.clone();
     for v in out.data.iter_mut() {
@@ -85,7 +86,7 @@ pub fn compare(models: &ModelSet, data: &std::path::Path, max_width: Option<usiz
         let (ref_full, _) = finish(&p, &reference.disparity, &reference.uncertainty);
         let mut devs = [Deviation::default(); 3];
         // The floor: the same reference on inputs with ±1 grey level of noise.
-        let noisy = crate::pipeline::Prepared {
+        let noisy = crate::engine::pipeline::Prepared {
             left: with_input_noise(&p.left, 0x5EED_0001),
             right: with_input_noise(&p.right, 0x5EED_0002),
             ..p

@@ -5,12 +5,14 @@ use std::collections::HashMap;
 
 use half::f16;
 use urs_core::engine::fp16::{Fp16Engine, Fp16Weights};
-use urs_core::engine::{arena_size, Observer, Precision as EnginePrecision, Probe};
+use std::time::Instant;
+
+use urs_core::engine::{arena_size, Observer, Precision as EnginePrecision, Probe, Stage};
 use urs_core::kernels::Disp;
 use urs_core::network::for_each_layer;
 
 use crate::error::HostError;
-use crate::image_io::Image;
+use crate::io::image::Image;
 use crate::model::Model;
 use crate::reference::Tensor;
 
@@ -152,12 +154,32 @@ pub fn run_blob(blob_bytes: &[u8], left: &Image, right: &Image) -> Result<Engine
 }
 
 /// Runs a blob once, timing the frame and its stages.
-pub fn run_blob_timed(blob_bytes: &[u8], left: &Image, right: &Image) -> Result<(f64, crate::bench::StageTimer), HostError> {
-    let mut timer = crate::bench::StageTimer::default();
+pub fn run_blob_timed(blob_bytes: &[u8], left: &Image, right: &Image) -> Result<(f64, StageTimer), HostError> {
+    let mut timer = StageTimer::default();
     run_blob_with(blob_bytes, left, right, &mut timer)?;
     // The frame is the sum of its stages: engine creation (validation) is not timed.
     let ms = timer.ms.iter().sum();
     Ok((ms, timer))
+}
+
+/// Wall time per stage of one frame.
+#[derive(Default)]
+pub struct StageTimer {
+    started: Vec<(Stage, Instant)>,
+    pub ms: [f64; 11],
+}
+
+impl Observer for StageTimer {
+    fn stage_begin(&mut self, stage: Stage) {
+        self.started.push((stage, Instant::now()));
+    }
+    fn stage_end(&mut self, stage: Stage) {
+        if let Some(pos) = self.started.iter().rposition(|(s, _)| *s == stage) {
+            let (_, t0) = self.started.remove(pos);
+            let i = Stage::ALL.iter().position(|s| *s == stage).unwrap_or(0);
+            self.ms[i] += t0.elapsed().as_secs_f64() * 1e3;
+        }
+    }
 }
 
 /// Collects every quantisation site an engine reports (calibration-level detail), as f32,

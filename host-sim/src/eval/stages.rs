@@ -10,8 +10,8 @@
 //! Left out: `u8`/`u4`/`unc.full` (uncertainties), `dem.slant` (slopes) and `mono.raw`
 //! (relative depth with no scale; `mono.aligned` is its metric form).
 
-use crate::disparity_io::DispMap;
-use crate::pipeline::{finish_disparity, Prepared};
+use crate::io::disparity::DispMap;
+use crate::engine::pipeline::{finish_disparity, Prepared};
 use crate::reference::{ops, Outputs, Tensor};
 
 /// Stage outputs that are not disparities in pixels of their scale.
@@ -41,13 +41,14 @@ pub fn stage_maps(p: &Prepared, out: &Outputs) -> Vec<(String, DispMap)> {
 mod tests {
     use super::*;
     use crate::model::Model;
-    use crate::pipeline::{prepare, run_prepared, ModelSet, Precision};
+    use crate::engine::pipeline::{prepare, run_prepared, ModelSet};
+    use crate::engine::Precision;
     use crate::reference::ForwardOptions;
 
     #[test]
     fn every_disparity_stage_comes_back_at_input_size_and_the_last_is_the_output() {
         let m = Model::seeded(urs_core::Config::DEFAULT, 3);
-        let (l, r, _) = crate::procedural::render_pair(70, 50, 4, 1);
+        let (l, r, _) = crate::data::procedural::render_pair(70, 50, 4, 1);
         let models = ModelSet { config: m.config, label: "t".into(), float: Some(m), int8: None, fp16: None };
         let p = prepare(1, &l, &r, None).unwrap();
         let (out, _) = run_prepared(&models, &p, Precision::F32, ForwardOptions::default()).unwrap();
@@ -73,5 +74,5 @@ mod tests {
         assert!((mean(&last16.1) - mean(&pred8.1)).abs() < 0.05 * mean(&last16.1).abs().max(1.0));
     }
 
-    use crate::pipeline::finish;
+    use crate::engine::pipeline::finish;
 }

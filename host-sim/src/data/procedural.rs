@@ -21,8 +21,8 @@
 //!
 //! Disparities lie in [4, 48] px at 320×240 and scale with `width / 320`.
 
-use crate::disparity_io::DispMap;
-use crate::image_io::Image;
+use crate::io::disparity::DispMap;
+use crate::io::image::Image;
 
 /// A rendered pair plus the left-view visibility mask.
 #[derive(Clone, Debug)]

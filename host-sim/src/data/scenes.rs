@@ -8,9 +8,9 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use crate::disparity_io::{read_pfm, read_png_disparity, DispMap};
-use crate::image_io::{read_image, Image};
-use crate::io_error::IoError;
+use crate::io::disparity::{read_pfm, read_png_disparity, DispMap};
+use crate::io::image::{read_image, Image};
+use crate::io::error::IoError;
 
 /// How the GT file is encoded.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -97,16 +97,20 @@ pub fn read_scenes(dir: &Path) -> Result<Vec<Scene>, IoError> {
     parse_scenes(&path, &text)
 }
 
-/// Parses scene-list text; columns are found by header name (any order,
-/// extra columns ignored). Fields must not contain commas or quotes.
+/// Parses scene-list text with the `csv` crate; columns are found by header name (any
+/// order, extra columns ignored), fields are trimmed, blank lines skipped, quoted fields
+/// allowed. Every error names its 1-based line. Two rows with the same `dir` are an error
+/// (a scene must not count twice in a mean).
 pub fn parse_scenes(path: &Path, text: &str) -> Result<Vec<Scene>, IoError> {
     let csv_err = |line: usize, detail: String| IoError::Csv { path: path.to_path_buf(), line, detail };
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
-    let (hline, header) = lines
-        .by_ref()
-        .find(|(_, l)| !l.trim().is_empty())
-        .ok_or_else(|| csv_err(1, "empty file, no header".into()))?;
-    let names: Vec<&str> = header.split(',').map(str::trim).collect();
+    let line_of = |e: &csv::Error| e.position().map_or(0, |p| p.line() as usize);
+    let mut rdr = csv::ReaderBuilder::new().trim(csv::Trim::All).flexible(true).from_reader(text.as_bytes());
+    let header = rdr.headers().map_err(|e| csv_err(line_of(&e).max(1), e.to_string()))?.clone();
+    let hline = header.position().map_or(1, |p| p.line() as usize);
+    if header.iter().all(|h| h.is_empty()) {
+        return Err(csv_err(1, "empty file, no header".into()));
+    }
+    let names: Vec<&str> = header.iter().collect();
     let mut idx = HashMap::new();
     for c in COLUMNS {
         let i = names
@@ -115,15 +119,18 @@ pub fn parse_scenes(path: &Path, text: &str) -> Result<Vec<Scene>, IoError> {
             .ok_or_else(|| csv_err(hline, format!("header lacks column {c:?}")))?;
         idx.insert(c, i);
     }
-    let mut out = Vec::new();
-    for (ln, line) in lines {
-        if line.trim().is_empty() {
+    let mut out: Vec<Scene> = Vec::new();
+    let mut first_line: HashMap<String, usize> = HashMap::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| csv_err(line_of(&e), e.to_string()))?;
+        let ln = rec.position().map_or(0, |p| p.line() as usize);
+        if rec.iter().all(|f| f.is_empty()) {
             continue;
         }
-        let f: Vec<&str> = line.split(',').map(str::trim).collect();
-        if f.len() != names.len() {
-            return Err(csv_err(ln, format!("{} fields, header has {}", f.len(), names.len())));
+        if rec.len() != names.len() {
+            return Err(csv_err(ln, format!("{} fields, header has {}", rec.len(), names.len())));
         }
+        let f: Vec<&str> = rec.iter().collect();
         let get = |c: &str| f[idx[c]];
         let num = |c: &str| -> Result<f32, IoError> {
             get(c).parse::<f32>().map_err(|_| csv_err(ln, format!("{c} = {:?} is not a number", get(c))))
@@ -171,6 +178,9 @@ pub fn parse_scenes(path: &Path, text: &str) -> Result<Vec<Scene>, IoError> {
         };
         if s.gt_file.is_empty() {
             return Err(csv_err(ln, "empty gt_file".into()));
+        }
+        if let Some(first) = first_line.insert(s.dir.clone(), ln) {
+            return Err(csv_err(ln, format!("scene {:?} is listed twice (first on line {first})", s.dir)));
         }
         out.push(s);
     }
@@ -265,19 +275,27 @@ mod tests {
             Err(IoError::Csv { line: 2, .. })
         ));
         assert!(matches!(parse_scenes(p, "dir,dataset\n"), Err(IoError::Csv { line: 1, .. })));
+        let dup = format!("{HDR}\na,d,s,1,1,g,pfm,1,inf,,,,0,1,1\nb,d,s,1,1,g,pfm,1,inf,,,,0,1,1\na,d,s,1,1,g,pfm,1,inf,,,,0,1,1\n");
+        match parse_scenes(p, &dup) {
+            Err(e @ IoError::Csv { line: 4, .. }) => assert!(e.to_string().contains("listed twice (first on line 2)"), "{e}"),
+            e => panic!("{e:?}"),
+        }
+        // Quoted fields are CSV, not an error.
+        let quoted = format!("{HDR}\n\"a\",d,\"s, t\",1,1,g,pfm,1,inf,,,,0,1,1\n");
+        assert_eq!(parse_scenes(p, &quoted).unwrap()[0].scene, "s, t");
         assert!(matches!(parse_scenes(p, ""), Err(IoError::Csv { .. })));
         assert!(matches!(read_scenes(Path::new("/nonexistent-dir")), Err(IoError::Missing { .. })));
     }
 
     #[test]
     fn size_mismatch_is_typed() {
-        let d = crate::image_io::tests::scratch("scene-size");
+        let d = crate::io::image::tests::scratch("scene-size");
         let sd = d.join("s");
         std::fs::create_dir_all(&sd).unwrap();
         let img = Image { width: 2, height: 2, channels: 1, data: vec![1; 4] };
-        crate::image_io::write_png(&sd.join("left.png"), &img).unwrap();
-        crate::image_io::write_png(&sd.join("right.png"), &img.pad_replicate(3, 2)).unwrap();
-        crate::image_io::write_png(&sd.join("disp.png"), &img).unwrap();
+        crate::io::image::write_png(&sd.join("left.png"), &img).unwrap();
+        crate::io::image::write_png(&sd.join("right.png"), &img.pad_replicate(3, 2)).unwrap();
+        crate::io::image::write_png(&sd.join("disp.png"), &img).unwrap();
         std::fs::write(d.join("scenes.csv"), format!("{HDR}\ns,x,y,2,2,disp.png,png8,1,0,,,,1,1,1\n")).unwrap();
         let scenes = read_scenes(&d).unwrap();
         match load_scene(&d, &scenes[0]) {

@@ -8,8 +8,8 @@
 
 use serde::Serialize;
 
-use crate::disparity_io::DispMap;
-use crate::io_error::IoError;
+use crate::io::disparity::DispMap;
+use crate::io::error::IoError;
 
 /// End-point error and outlier rates; `bad*` and `d1` are in percent.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]

@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use crate::io_error::IoError;
+use crate::io::error::IoError;
 
 /// An 8-bit image, `channels` is 1 (gray) or 3 (RGB), `data` is row-major HWC.
 #[derive(Clone, Debug, PartialEq, Eq)]

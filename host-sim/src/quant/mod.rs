@@ -12,9 +12,11 @@
 //!    (`wants_tensors`) and keeps, per reported name, the running min and max of the finite
 //!    values. Components of a concatenated site are reported separately under one name; the
 //!    running min/max is their union. Calibration frames: `procedural[:N]` renders N pairs
-//!    `render_pair(320, 240, seed, c_in)`, seeds `100 .. 100 + N` (never the evaluation
-//!    data), or every `*/left.png` + `*/right.png` pair below a directory (converted to
-//!    `c_in` channels, down-scaled to 640 px wide when wider, padded to multiples of 16).
+//!    `render_pair(w, h, seed, c_in)` with `(w, h)` taken in turn from [`CALIB_SIZES`]
+//!    (320×240, 640×480, 1216×368), seeds `100 .. 100 + N` (never the evaluation data), or
+//!    every `*/left.png` + `*/right.png` pair below a directory (converted to `c_in`
+//!    channels, down-scaled to [`CALIB_MAX_WIDTH`] (1280 px) wide when wider, padded to
+//!    multiples of 16).
 //! 2. **Range estimator: min/max** over all frames (no percentile clipping — the network is
 //!    small and its outputs are bounded by the activations it has seen). The range is
 //!    widened to contain 0 (zero exactly representable; padding is real 0) and to at least
@@ -33,6 +35,9 @@
 //!
 //! Host float → integer conversions round to nearest, ties away from zero (`round_f64`).
 
+pub mod blob_writer;
+pub mod equalize;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -49,14 +54,15 @@ use urs_core::network::for_each_layer;
 use urs_core::quant::{check_accumulator_headroom, quantize_multiplier, round_f64, QParams, QuantError};
 use urs_core::{Config, FrameShape};
 
-use crate::blob_writer::{BlobWriteError, BlobWriter};
-use crate::engine_host::HostFp16Weights;
+use crate::quant::blob_writer::{BlobWriteError, BlobWriter};
+use crate::engine::host::HostFp16Weights;
 use crate::error::HostError;
-use crate::image_io::{read_image, Image};
-use crate::io_error::IoError;
+use crate::io::image::{read_image, Image};
+use crate::io::error::IoError;
 use crate::model::Model;
-use crate::pipeline::{check_pair, to_channels};
-use crate::procedural;
+use crate::engine::Precision;
+use crate::engine::pipeline::{check_pair, to_channels};
+use crate::data::procedural;
 
 /// Smallest width of a calibrated range (a constant or all-zero site still gets a usable
 /// scale of `MIN_RANGE / 255`).
@@ -74,35 +80,6 @@ pub const CALIB_SIZES: [(usize, usize); 3] = [(320, 240), (640, 480), (1216, 368
 pub const CALIB_MAX_WIDTH: usize = 1280;
 /// Scale and zero point of the normalised input `(p − 128)/128`.
 pub const INPUT_QPARAMS: QParams = QParams::new(1.0 / 128.0, 0);
-
-/// Precision of the blob to write.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum QuantPrecision {
-    Int8,
-    Fp16,
-}
-
-impl QuantPrecision {
-    pub fn parse(s: &str) -> Result<QuantPrecision, HostError> {
-        match s {
-            "int8" => Ok(QuantPrecision::Int8),
-            "fp16" => Ok(QuantPrecision::Fp16),
-            _ => Err(HostError::Input(format!("unknown blob precision `{s}` (expected int8 or fp16)"))),
-        }
-    }
-    pub fn name(self) -> &'static str {
-        match self {
-            QuantPrecision::Int8 => "int8",
-            QuantPrecision::Fp16 => "fp16",
-        }
-    }
-    pub fn blob(self) -> BlobPrecision {
-        match self {
-            QuantPrecision::Int8 => BlobPrecision::Int8,
-            QuantPrecision::Fp16 => BlobPrecision::Fp16,
-        }
-    }
-}
 
 /// Where calibration frames come from.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -445,7 +422,7 @@ pub fn quantize_layer(name: &str, w: &[f32], b: &[f32], input: QParams, output: 
 #[derive(Clone, Debug)]
 pub struct QuantizeOutput {
     pub blob: Vec<u8>,
-    pub precision: QuantPrecision,
+    pub precision: Precision,
     /// Calibration source and number of frames (`None` for fp16).
     pub calib: Option<(String, usize)>,
     /// Site parameters (int8 only), in `for_each_site` order.
@@ -456,7 +433,7 @@ pub struct QuantizeOutput {
     /// Bytes of the `L.w` tensors.
     pub weight_bytes: usize,
     /// Feature-extractor layers equalised before calibration (int8 only).
-    pub equalised: Vec<crate::equalize::Equalised>,
+    pub equalised: Vec<crate::quant::equalize::Equalised>,
 }
 
 fn write_err(e: BlobWriteError) -> HostError {
@@ -480,20 +457,21 @@ fn check_layers(model: &Model) -> Result<(), HostError> {
 }
 
 /// fp16 or int8 blob of `model` (int8 calibrated on `calib`); the bytes only.
-pub fn quantize_model(model: &Model, precision: QuantPrecision, calib: &CalibSource) -> Result<Vec<u8>, HostError> {
+pub fn quantize_model(model: &Model, precision: Precision, calib: &CalibSource) -> Result<Vec<u8>, HostError> {
     Ok(quantize_model_report(model, precision, calib, true)?.blob)
 }
 
 /// Like [`quantize_model`], with what the summary prints; `equalize` (int8) runs the
-/// cross-layer equalisation of the feature extractor first (`crate::equalize`).
-pub fn quantize_model_report(model: &Model, precision: QuantPrecision, calib: &CalibSource, equalize: bool) -> Result<QuantizeOutput, HostError> {
+/// cross-layer equalisation of the feature extractor first (`crate::quant::equalize`).
+pub fn quantize_model_report(model: &Model, precision: Precision, calib: &CalibSource, equalize: bool) -> Result<QuantizeOutput, HostError> {
     check_layers(model)?;
     match precision {
-        QuantPrecision::Fp16 => fp16_blob(model),
-        QuantPrecision::Int8 => {
+        Precision::Fp16 => fp16_blob(model),
+        Precision::Int8 => {
             let frames = load_calib_frames(calib, model.config.c_in as usize)?;
             int8_blob_with(model, &frames, calib.describe(), equalize)
         }
+        Precision::F32 => Err(HostError::Input("a firmware blob is int8 or fp16, not f32".into())),
     }
 }
 
@@ -526,7 +504,7 @@ fn fp16_blob(model: &Model) -> Result<QuantizeOutput, HostError> {
     res?;
     Ok(QuantizeOutput {
         blob: bw.finish(),
-        precision: QuantPrecision::Fp16,
+        precision: Precision::Fp16,
         calib: None,
         sites: Vec::new(),
         non_finite: Vec::new(),
@@ -545,7 +523,7 @@ pub fn int8_blob_from_frames(model: &Model, frames: &[CalibFrame], source: Strin
 /// the feature extractor (for comparisons).
 pub fn int8_blob_with(model: &Model, frames: &[CalibFrame], source: String, equalize: bool) -> Result<QuantizeOutput, HostError> {
     let (model, equalised) = if equalize {
-        crate::equalize::equalize_features(model, |m, obs| run_fp16_frames(m, frames, obs))?
+        crate::quant::equalize::equalize_features(model, |m, obs| run_fp16_frames(m, frames, obs))?
     } else {
         (model.clone(), Vec::new())
     };
@@ -641,7 +619,7 @@ pub fn int8_blob_from_ranges(
     Blob::parse(&blob).map_err(|e| HostError::Input(format!("the written blob does not parse back: {e}")))?;
     Ok(QuantizeOutput {
         blob,
-        precision: QuantPrecision::Int8,
+        precision: Precision::Int8,
         calib: Some(calib),
         sites: site_list,
         non_finite,

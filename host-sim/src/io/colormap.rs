@@ -1,5 +1,5 @@
 //! False-colour pictures for people: disparity, error and uncertainty maps,
-//! all as 3-channel [`Image`]s ready for [`crate::image_io::write_png`].
+//! all as 3-channel [`Image`]s ready for [`crate::io::image::write_png`].
 //!
 //! The ramps are small hand-picked control-point tables interpolated linearly
 //! in sRGB. They were chosen for this project: a rainbow-like ramp with a dark
@@ -7,8 +7,8 @@
 //! and falls again (turbo-like), and a black-purple-orange-yellow ramp with
 //! monotonically rising lightness (inferno-like).
 
-use crate::disparity_io::DispMap;
-use crate::image_io::Image;
+use crate::io::disparity::DispMap;
+use crate::io::image::Image;
 
 /// Disparity ramp, low (far) to high (near).
 const DISP_RAMP: [[u8; 3]; 11] = [

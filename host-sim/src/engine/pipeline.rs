@@ -6,40 +6,12 @@ use std::time::Instant;
 
 use urs_core::FrameShape;
 
-use crate::disparity_io::DispMap;
+use crate::io::disparity::DispMap;
 use crate::error::HostError;
-use crate::image_io::Image;
+use crate::io::image::Image;
 use crate::model::Model;
+use super::Precision;
 use crate::reference::{self, ForwardOptions, Tensor};
-
-/// Numeric path a frame runs on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Precision {
-    /// The float reference (host-sim).
-    F32,
-    /// The core engine, f16 storage.
-    Fp16,
-    /// The core engine, int8.
-    Int8,
-}
-
-impl Precision {
-    pub fn name(self) -> &'static str {
-        match self {
-            Precision::F32 => "f32",
-            Precision::Fp16 => "fp16",
-            Precision::Int8 => "int8",
-        }
-    }
-    pub fn parse(s: &str) -> Result<Precision, HostError> {
-        match s {
-            "f32" => Ok(Precision::F32),
-            "fp16" => Ok(Precision::Fp16),
-            "int8" => Ok(Precision::Int8),
-            _ => Err(HostError::Input(format!("unknown precision `{s}` (expected f32, fp16 or int8)"))),
-        }
-    }
-}
 
 #[derive(Clone, Copy, Debug)]
 pub struct PredictOptions {
@@ -191,7 +163,7 @@ pub fn run_prepared(models: &ModelSet, p: &Prepared, precision: Precision, forwa
         Precision::F32 => reference::forward(models.float()?, &normalise(&p.left), &normalise(&p.right), forward_opt),
         _ => {
             let blob = models.blob(precision)?;
-            let f = crate::engine_host::run_blob(blob, &p.left, &p.right)?;
+            let f = crate::engine::host::run_blob(blob, &p.left, &p.right)?;
             let stages = f.stages.into_iter().map(|(n, v)| {
                 let t = Tensor { c: 1, h: 1, w: v.len(), data: v };
                 (n, t)

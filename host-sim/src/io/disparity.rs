@@ -10,8 +10,8 @@
 
 use std::path::Path;
 
-use crate::image_io::map_image_err;
-use crate::io_error::IoError;
+use crate::io::image::map_image_err;
+use crate::io::error::IoError;
 
 /// Row-major disparity map, values in pixels, `f32::NAN` = invalid.
 #[derive(Clone, Debug, PartialEq)]
@@ -270,7 +270,7 @@ pub fn kitti_encode(v: f32) -> u16 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::image_io::tests::scratch;
+    use crate::io::image::tests::scratch;
 
     fn pfm_bytes(header: &str, vals: &[f32], le: bool) -> Vec<u8> {
         let mut b = header.as_bytes().to_vec();

@@ -5,35 +5,15 @@
 use std::time::Instant;
 
 use serde_json::json;
-use urs_core::engine::{Observer, Stage};
+use urs_core::engine::Stage;
 use urs_core::network::module_costs;
 use urs_core::FrameShape;
 
-use crate::engine_host::{run_blob_timed, AlignedBlob};
+use crate::engine::host::{run_blob_timed, AlignedBlob};
 use crate::error::HostError;
 use crate::model::Model;
-use crate::pipeline::normalise;
+use crate::engine::pipeline::normalise;
 use crate::reference::{forward, ForwardOptions};
-
-/// Wall time per stage of one frame.
-#[derive(Default)]
-pub struct StageTimer {
-    started: Vec<(Stage, Instant)>,
-    pub ms: [f64; 11],
-}
-
-impl Observer for StageTimer {
-    fn stage_begin(&mut self, stage: Stage) {
-        self.started.push((stage, Instant::now()));
-    }
-    fn stage_end(&mut self, stage: Stage) {
-        if let Some(pos) = self.started.iter().rposition(|(s, _)| *s == stage) {
-            let (_, t0) = self.started.remove(pos);
-            let i = Stage::ALL.iter().position(|s| *s == stage).unwrap_or(0);
-            self.ms[i] += t0.elapsed().as_secs_f64() * 1e3;
-        }
-    }
-}
 
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
@@ -54,7 +34,7 @@ pub struct PrecisionBench {
 /// Runs `repeats` frames per path on a procedural pair of the given size.
 pub fn bench(model: &Model, int8: &[u8], fp16: &[u8], width: usize, height: usize, repeats: usize) -> Result<Vec<PrecisionBench>, HostError> {
     let shape = FrameShape::new(width, height);
-    let (l, r, _) = crate::procedural::render_pair(shape.padded_width, shape.padded_height, 1, model.config.c_in as usize);
+    let (l, r, _) = crate::data::procedural::render_pair(shape.padded_width, shape.padded_height, 1, model.config.c_in as usize);
     let mut out = Vec::new();
     let (ln, rn) = (normalise(&l), normalise(&r));
     let mut times = Vec::new();

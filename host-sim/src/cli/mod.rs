@@ -8,17 +8,18 @@ use serde_json::json;
 use urs_core::network::{for_each_layer, module_costs, total_macs, total_params, Module};
 use urs_core::FrameShape;
 
-use crate::colormap;
-use crate::disparity_io::{self, DispMap};
+use crate::io::colormap;
+use crate::io::disparity::{self as disparity_io, DispMap};
 use crate::error::HostError;
-use crate::float_buffers;
-use crate::image_io::{self, Image};
-use crate::io_error::IoError;
-use crate::metrics::{self, Metrics};
+use crate::engine::float_buffers;
+use crate::io::image::{self as image_io, Image};
+use crate::io::error::IoError;
+use crate::eval::metrics::{self, Metrics};
 use crate::model::{self, config_to_json, Model, DEFAULT_SEED};
-use crate::pipeline::{self, ModelSet, Precision, PredictOptions};
-use crate::procedural;
-use crate::scenes;
+use crate::engine::pipeline::{self, ModelSet, PredictOptions};
+use crate::engine::Precision;
+use crate::data::procedural;
+use crate::data::scenes;
 
 /// Budget of the default config (spec §2).
 pub const MAC_BUDGET: u64 = 600_000_000;
@@ -55,7 +56,7 @@ pub fn load_models(path: Option<&Path>, precision: Precision) -> Result<ModelSet
 pub fn load_models_for(path: Option<&Path>, precisions: &[Precision]) -> Result<ModelSet, HostError> {
     if let Some(p) = path.filter(|p| p.extension().is_some_and(|e| e == "urs")) {
         let bytes = std::fs::read(p).map_err(|e| HostError::Io(IoError::from_io(p, e)))?;
-        let aligned = crate::engine_host::AlignedBlob::new(&bytes);
+        let aligned = crate::engine::host::AlignedBlob::new(&bytes);
         let blob = urs_core::blob::Blob::parse(aligned.bytes()).map_err(|e| HostError::Input(format!("model blob {}: {e}", p.display())))?;
         let label = format!("{} ({} blob)", p.display(), match blob.precision() {
             urs_core::blob::BlobPrecision::Int8 => "int8",
@@ -74,14 +75,14 @@ pub fn load_models_for(path: Option<&Path>, precisions: &[Precision]) -> Result<
         int8 = Some(model::DEFAULT_INT8_BLOB.to_vec());
         fp16 = Some(model::DEFAULT_FP16_BLOB.to_vec());
     } else {
-        use crate::quantize::{quantize_model, CalibSource, QuantPrecision};
+        use crate::quant::{quantize_model, CalibSource};
         for precision in precisions {
             match precision {
                 Precision::Int8 => {
                     eprintln!("note: quantising {label} to int8 with procedural calibration (8 frames); `host-sim quantize` makes a reusable blob");
-                    int8 = Some(quantize_model(&m, QuantPrecision::Int8, &CalibSource::default())?);
+                    int8 = Some(quantize_model(&m, Precision::Int8, &CalibSource::default())?);
                 }
-                Precision::Fp16 => fp16 = Some(quantize_model(&m, QuantPrecision::Fp16, &CalibSource::default())?),
+                Precision::Fp16 => fp16 = Some(quantize_model(&m, Precision::Fp16, &CalibSource::default())?),
                 Precision::F32 => {}
             }
         }
@@ -149,7 +150,7 @@ pub struct EvalArgs {
     pub json: Option<PathBuf>,
     pub pictures: Option<PathBuf>,
     pub filter: Option<String>,
-    /// Also score every disparity stage output of the f32 reference (`crate::stages`).
+    /// Also score every disparity stage output of the f32 reference (`crate::eval::stages`).
     pub stages: bool,
 }
 
@@ -191,7 +192,7 @@ fn create_dir(dir: &Path) -> Result<(), HostError> {
     std::fs::create_dir_all(dir).map_err(|e| HostError::Io(IoError::from_io(dir, e)))
 }
 
-/// Evaluates every scene; returns the JSON report.
+/// `host-sim eval`: evaluates every scene, prints the table(s), writes `--json`.
 pub fn eval(a: &EvalArgs) -> Result<(), HostError> {
     let report = eval_report(a)?;
     if let Some(j) = &a.json {
@@ -202,6 +203,7 @@ pub fn eval(a: &EvalArgs) -> Result<(), HostError> {
     Ok(())
 }
 
+/// Evaluates every scene and prints the tables; returns the JSON report.
 pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
     let precision = Precision::parse(&a.precision)?;
     let models = load_models(a.model.as_deref(), precision)?;
@@ -235,7 +237,7 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
         let m = metrics::evaluate(&p.disparity, &data.gt)?;
         let stages = if a.stages {
             let mut v = Vec::new();
-            for (name, d) in crate::stages::stage_maps(&prep, &out) {
+            for (name, d) in crate::eval::stages::stage_maps(&prep, &out) {
                 let sm = metrics::evaluate(&d, &data.gt)?;
                 v.push(StageResult { stage: name, epe: sm.epe, bad2: sm.bad2 });
             }
@@ -376,8 +378,19 @@ pub fn info(a: &InfoArgs) -> Result<(), HostError> {
     if a.width == 0 || a.height == 0 {
         return Err(HostError::Input("--width and --height must be positive".into()));
     }
-    let (model, label) = load_model(a.model.as_deref())?;
-    let cfg = &model.config;
+    // A `.urs` firmware blob has a config but no float tensors; `info` needs only the config.
+    let (cfg, label, origin) = match a.model.as_deref() {
+        Some(p) if p.extension().is_some_and(|e| e == "urs") => {
+            let set = load_models_for(Some(p), &[])?;
+            let bytes = set.int8.as_ref().or(set.fp16.as_ref()).map_or(0, |b| b.len());
+            (set.config, set.label, format!("firmware blob, {bytes} bytes"))
+        }
+        p => {
+            let (model, label) = load_model(p)?;
+            (model.config, label, model.origin)
+        }
+    };
+    let cfg = &cfg;
     let shape = FrameShape::new(a.width, a.height);
     let costs = module_costs(cfg, &shape);
     let macs = total_macs(cfg, &shape);
@@ -395,7 +408,7 @@ pub fn info(a: &InfoArgs) -> Result<(), HostError> {
             tensors.push(json!({"name": format!("{}.bias", l.name), "shape": [l.c_out], "module": l.module.name()}));
         });
         let v = json!({
-            "model": label, "origin": model.origin, "config": config_to_json(cfg),
+            "model": label, "origin": origin, "config": config_to_json(cfg),
             "width": a.width, "height": a.height,
             "padded_width": shape.padded_width, "padded_height": shape.padded_height,
             "params": total_params(cfg), "macs": macs, "modules": modules, "tensors": tensors,
@@ -405,7 +418,7 @@ pub fn info(a: &InfoArgs) -> Result<(), HostError> {
         return Ok(());
     }
     println!("model   {label}");
-    println!("origin  {}", model.origin);
+    println!("origin  {origin}");
     println!("config  {}", config_to_json(cfg));
     println!("frame   {}x{} (padded {}x{})", a.width, a.height, shape.padded_width, shape.padded_height);
     println!();
@@ -498,12 +511,12 @@ pub struct QuantizeArgs {
     pub equalize: bool,
 }
 
-/// `host-sim quantize`: writes an fp16 or int8 firmware blob (see `crate::quantize`).
+/// `host-sim quantize`: writes an fp16 or int8 firmware blob (see `crate::quant`).
 pub fn quantize(a: &QuantizeArgs) -> Result<(), HostError> {
-    use crate::quantize::{quantize_model_report, summary, CalibSource, QuantPrecision};
-    let precision = QuantPrecision::parse(&a.precision)?;
+    use crate::quant::{quantize_model_report, summary, CalibSource};
+    let precision = Precision::parse_blob(&a.precision)?;
     let calib = match &a.calib {
-        Some(_) if precision == QuantPrecision::Fp16 => {
+        Some(_) if precision == Precision::Fp16 => {
             eprintln!("note: --calib is ignored for fp16 blobs");
             CalibSource::default()
         }
@@ -528,7 +541,7 @@ pub struct CompareArgs {
 /// `host-sim compare`: int8 and fp16 against the f32 reference.
 pub fn compare(a: &CompareArgs) -> Result<(), HostError> {
     let models = load_models_for(a.model.as_deref(), &[Precision::F32, Precision::Int8, Precision::Fp16])?;
-    let report = crate::compare::compare(&models, &a.data, a.max_width, a.filter.as_deref())?;
+    let report = crate::eval::compare::compare(&models, &a.data, a.max_width, a.filter.as_deref())?;
     if let Some(j) = &a.json {
         write_file(j, &serde_json::to_string_pretty(&report).unwrap_or_default())?;
         println!("wrote {}", j.display());
@@ -547,11 +560,7 @@ pub struct MemoryArgs {
 }
 
 fn engine_precision(p: Precision) -> Result<urs_core::engine::Precision, HostError> {
-    match p {
-        Precision::Int8 => Ok(urs_core::engine::Precision::Int8),
-        Precision::Fp16 => Ok(urs_core::engine::Precision::Fp16),
-        Precision::F32 => Err(HostError::Input("memory plans the engine's arena: --precision int8 or fp16 (the f32 reference's buffers: `host-sim info --buffers`)".into())),
-    }
+    p.engine().ok_or_else(|| HostError::Input("memory plans the engine's arena: --precision int8 or fp16 (the f32 reference's buffers: `host-sim info --buffers`)".into()))
 }
 
 /// `host-sim memory`: the arena plan of a frame.
@@ -565,12 +574,12 @@ pub fn memory(a: &MemoryArgs) -> Result<(), HostError> {
         Some(_) => load_models_for(a.model.as_deref(), &[])?.config,
     };
     if a.budget {
-        print!("{}", crate::audit::budget_table(&cfg));
+        print!("{}", crate::eval::audit::budget_table(&cfg));
         return Ok(());
     }
-    let v = crate::audit::memory_json(&cfg, a.width, a.height, p);
+    let v = crate::eval::audit::memory_json(&cfg, a.width, a.height, p);
     if let Some(png) = &a.png {
-        image_io::write_png(png, &crate::audit::arena_picture(&cfg, a.width, a.height, p))?;
+        image_io::write_png(png, &crate::eval::audit::arena_picture(&cfg, a.width, a.height, p))?;
         eprintln!("arena picture: {} (x: schedule step, y: offset)", png.display());
     }
     if a.json {
@@ -588,7 +597,7 @@ pub fn memory(a: &MemoryArgs) -> Result<(), HostError> {
         v["planned_bytes"].as_f64().unwrap_or(0.0) / v["lower_bound_bytes"].as_f64().unwrap_or(1.0),
         v["weights_bytes"]
     );
-    print!("{}", crate::audit::buffers_table(&cfg, a.width, a.height, p));
+    print!("{}", crate::eval::audit::buffers_table(&cfg, a.width, a.height, p));
     Ok(())
 }
 
@@ -606,8 +615,8 @@ pub fn bench(a: &BenchArgs) -> Result<(), HostError> {
         return Err(HostError::Input("bench needs 16..=4096 pixels per side and --repeats >= 1".into()));
     }
     let models = load_models_for(a.model.as_deref(), &[Precision::F32, Precision::Int8, Precision::Fp16])?;
-    let rows = crate::bench::bench(models.float()?, models.blob(Precision::Int8)?, models.blob(Precision::Fp16)?, a.width, a.height, a.repeats)?;
-    let (table, v) = crate::bench::report(models.float()?, a.width, a.height, a.repeats, &rows);
+    let rows = crate::eval::bench::bench(models.float()?, models.blob(Precision::Int8)?, models.blob(Precision::Fp16)?, a.width, a.height, a.repeats)?;
+    let (table, v) = crate::eval::bench::report(models.float()?, a.width, a.height, a.repeats, &rows);
     println!("model {}", models.label);
     print!("{table}");
     if let Some(j) = &a.json {

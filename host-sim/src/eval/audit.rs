@@ -7,7 +7,7 @@ use urs_core::engine::sites::{for_each_lut, for_each_site};
 use urs_core::network::for_each_layer;
 use urs_core::{Config, FrameShape};
 
-use crate::image_io::Image;
+use crate::io::image::Image;
 
 /// Bytes of tensor data in a firmware blob of this config (what goes to flash).
 pub fn weights_bytes(cfg: &Config, p: Precision) -> usize {

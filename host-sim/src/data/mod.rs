@@ -1,0 +1,3 @@
+//! Stereo data: the real scenes of `scenes.csv` and the procedural pair renderer.
+pub mod procedural;
+pub mod scenes;
