@@ -9,6 +9,10 @@ use host_sim::cli::{self as commands, BenchArgs, CompareArgs, DemoArgs, EvalArgs
 #[derive(Parser)]
 #[command(name = "host-sim", version, about = "URS-Stereo host simulator: float reference, evaluation, model audits")]
 struct Cli {
+    /// Refuse any image (input or PNG ground truth) above this many pixels, checked from the
+    /// PNG header before decoding (default 4194304 = 2048x2048).
+    #[arg(long, global = true, default_value_t = host_sim::io::image::DEFAULT_MAX_PIXELS)]
+    max_pixels: usize,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -181,6 +185,7 @@ fn main() -> ExitCode {
         eprintln!("error: internal error (please report): {msg}{at}");
     }));
     let cli = Cli::parse();
+    host_sim::io::image::set_max_pixels(cli.max_pixels);
     let result = match cli.cmd {
         Cmd::Run { left, right, model, precision, out, png, uncertainty, max_width } => {
             commands::run(&RunArgs { left, right, model, precision, out, png, uncertainty, max_width })

@@ -173,6 +173,12 @@ pub struct SceneResult {
     pub d1: f64,
     pub valid_px: usize,
     pub ms: f64,
+    /// Sparsification AUSE of EPE relative to a random order (`eval::sparsification`).
+    pub ause_rel: f64,
+    /// bad-2 (%) among the 10 % most uncertain valid pixels.
+    pub bad2_top10_unc: f64,
+    /// The sparsification curve and its oracle (fractions 0, 0.05, …, 0.95).
+    pub sparsification: serde_json::Value,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stages: Option<Vec<StageResult>>,
 }
@@ -185,7 +191,7 @@ fn write_file(path: &Path, text: &str) -> Result<(), HostError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| HostError::Io(IoError::from_io(dir, e)))?;
     }
-    std::fs::write(path, text).map_err(|e| HostError::Io(IoError::from_io(path, e)))
+    std::fs::write(path, text).map_err(|e| HostError::Io(IoError::from_write(path, e)))
 }
 
 fn create_dir(dir: &Path) -> Result<(), HostError> {
@@ -235,6 +241,12 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
         let (disparity, uncertainty) = pipeline::finish(&prep, &out.disparity, &out.uncertainty);
         let p = pipeline::Prediction { disparity, uncertainty, ms };
         let m = metrics::evaluate(&p.disparity, &data.gt)?;
+        if m.valid_px == 0 {
+            eprintln!("warning: {}: the ground truth has no valid pixel; scene left out of the results and the mean", s.dir);
+            bar.inc(1);
+            continue;
+        }
+        let sp = crate::eval::sparsification::sparsification(&p.disparity, &p.uncertainty, &data.gt)?;
         let stages = if a.stages {
             let mut v = Vec::new();
             for (name, d) in crate::eval::stages::stage_maps(&prep, &out) {
@@ -264,38 +276,63 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
             d1: m.d1,
             valid_px: m.valid_px,
             ms: p.ms,
+            ause_rel: sp.as_ref().map_or(f64::NAN, |x| x.ause_rel),
+            bad2_top10_unc: sp.as_ref().map_or(f64::NAN, |x| x.bad2_top10_unc),
+            sparsification: sp.as_ref().map_or(serde_json::Value::Null, |x| {
+                json!({"fractions": x.fractions, "curve": x.curve, "oracle": x.oracle, "ause": x.ause, "ause_random": x.ause_random, "mean_epe": m.epe})
+            }),
             stages,
         });
         all.push(m);
         bar.inc(1);
     }
     bar.finish_and_clear();
+    if results.is_empty() {
+        return Err(HostError::Input(format!("no scene in {} has a valid ground-truth pixel: nothing to evaluate", a.data.display())));
+    }
     let mean = metrics::mean(&all);
+    let finite_mean = |f: fn(&SceneResult) -> f64| {
+        let v: Vec<f64> = results.iter().map(f).filter(|x| x.is_finite()).collect();
+        if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+    };
+    let (mean_ause, mean_top) = (finite_mean(|r| r.ause_rel), finite_mean(|r| r.bad2_top10_unc));
     let mut out = std::io::stdout().lock();
     let _ = writeln!(out, "model {label}, precision {}", precision.name());
-    let _ = writeln!(out, "{:<28} {:>8} {:>7} {:>7} {:>7} {:>7} {:>9} {:>8}", "scene", "EPE px", "bad1%", "bad2%", "bad3%", "D1%", "valid px", "ms");
+    let _ = writeln!(
+        out,
+        "{:<28} {:>8} {:>7} {:>7} {:>7} {:>7} {:>9} {:>8} {:>8} {:>9}",
+        "scene", "EPE px", "bad1%", "bad2%", "bad3%", "D1%", "valid px", "ms", "AUSE/rnd", "bad2@U10%"
+    );
     for r in &results {
         let _ = writeln!(
             out,
-            "{:<28} {:>8.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>9} {:>8.0}",
-            r.scene, r.epe, r.bad1, r.bad2, r.bad3, r.d1, r.valid_px, r.ms
+            "{:<28} {:>8.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>9} {:>8.0} {:>8.3} {:>9.2}",
+            r.scene, r.epe, r.bad1, r.bad2, r.bad3, r.d1, r.valid_px, r.ms, r.ause_rel, r.bad2_top10_unc
         );
     }
     let _ = writeln!(
         out,
-        "{:<28} {:>8.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2}",
+        "{:<28} {:>8.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>9} {:>8} {:>8.3} {:>9.2}",
         format!("mean ({})", results.len()),
         mean.epe,
         mean.bad1,
         mean.bad2,
         mean.bad3,
-        mean.d1
+        mean.d1,
+        "",
+        "",
+        mean_ause,
+        mean_top
     );
+    let mut mean_json = metrics_json(&mean);
+    mean_json["ause_rel"] = json!(mean_ause);
+    mean_json["bad2_top10_unc"] = json!(mean_top);
     let mut report = json!({
         "model": label,
         "precision": precision.name(),
         "scenes": results,
-        "mean": metrics_json(&mean),
+        "mean": mean_json,
+        "sparsification_protocol": "valid GT pixels ranked by predicted uncertainty (descending), fractions 0..0.95 in 20 steps removed, mean EPE of the rest; oracle ranks by true error; ause_rel = area(curve - oracle) / area(mean EPE - oracle); bad2_top10_unc = bad-2 % among the 10 % most uncertain",
     });
     if a.stages {
         let mean_stages = stage_means(&results);
@@ -496,7 +533,7 @@ pub fn demo(a: &DemoArgs) -> Result<(), HostError> {
 pub fn init_model(out: &Path, seed: Option<u64>) -> Result<(), HostError> {
     let seed = seed.unwrap_or(DEFAULT_SEED);
     let m = Model::seeded(urs_core::Config::DEFAULT, seed);
-    std::fs::write(out, m.to_safetensors()).map_err(|e| HostError::Io(IoError::from_io(out, e)))?;
+    std::fs::write(out, m.to_safetensors()).map_err(|e| HostError::Io(IoError::from_write(out, e)))?;
     println!("wrote {} ({}, {})", out.display(), m.name, m.origin);
     Ok(())
 }
@@ -525,7 +562,7 @@ pub fn quantize(a: &QuantizeArgs) -> Result<(), HostError> {
     };
     let (model, label) = load_model(a.model.as_deref())?;
     let out = quantize_model_report(&model, precision, &calib, a.equalize)?;
-    std::fs::write(&a.out, &out.blob).map_err(|e| HostError::Io(IoError::from_io(&a.out, e)))?;
+    std::fs::write(&a.out, &out.blob).map_err(|e| HostError::Io(IoError::from_write(&a.out, e)))?;
     println!("{}", summary(&out, &label, &a.out));
     Ok(())
 }

@@ -8,7 +8,7 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use crate::io::disparity::{read_pfm, read_png_disparity, DispMap};
+use crate::io::disparity::{read_pfm, read_png_disparity_bits, DispMap};
 use crate::io::image::{read_image, Image};
 use crate::io::error::IoError;
 
@@ -209,7 +209,8 @@ pub fn load_scene(dir: &Path, s: &Scene) -> Result<SceneData, IoError> {
     let right = read_image(&rp)?;
     check_size(&rp, "right image", s, (right.width, right.height))?;
     let gt = match s.gt_format {
-        GtFormat::Png8 | GtFormat::Png16 => read_png_disparity(&gp, s.gt_divisor)?,
+        GtFormat::Png8 => read_png_disparity_bits(&gp, s.gt_divisor, Some(8))?,
+        GtFormat::Png16 => read_png_disparity_bits(&gp, s.gt_divisor, Some(16))?,
         GtFormat::Pfm => {
             let mut d = read_pfm(&gp)?;
             if s.gt_divisor != 1.0 {

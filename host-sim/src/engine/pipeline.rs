@@ -78,16 +78,32 @@ pub struct Prepared {
     pub height: usize,
 }
 
+/// Smallest width `--max-width` may ask for: 64 px gives the 1/16 level 4 columns. Below
+/// that the coarse search has almost nothing to match and the disparities, multiplied back
+/// by the down-scaling factor, are nonsense (`--max-width 16` on a 384 px pair gave
+/// 1131–1216 px). An input narrower than this is run as it is (never up-scaled).
+pub const MIN_RUN_WIDTH: usize = 64;
+/// Smallest height a `--max-width` down-scaling may produce (one 1/16 row).
+pub const MIN_RUN_HEIGHT: usize = 16;
+
 pub fn prepare(c_in: usize, left: &Image, right: &Image, max_width: Option<usize>) -> Result<Prepared, HostError> {
     check_pair(left, right)?;
     let (mut l, mut r) = (to_channels(left, c_in), to_channels(right, c_in));
     let (w0, h0) = (left.width, left.height);
     if let Some(mw) = max_width {
-        if mw < 16 {
-            return Err(HostError::Input(format!("--max-width {mw} is below 16")));
+        if mw < MIN_RUN_WIDTH {
+            return Err(HostError::Input(format!(
+                "--max-width {mw} is below {MIN_RUN_WIDTH}: the 1/16 level would have fewer than {} columns, too few to resolve any disparity (the output would be noise scaled by the down-scaling factor)",
+                MIN_RUN_WIDTH / 16
+            )));
         }
         if w0 > mw {
-            let h = ((h0 as f64 * mw as f64 / w0 as f64).round() as usize).max(16);
+            let h = (h0 as f64 * mw as f64 / w0 as f64).round() as usize;
+            if h < MIN_RUN_HEIGHT {
+                return Err(HostError::Input(format!(
+                    "--max-width {mw} shrinks the {w0}x{h0} pair to {mw}x{h}: below the {MIN_RUN_HEIGHT} rows the network needs; use a larger --max-width"
+                )));
+            }
             l = l.resize_area(mw, h);
             r = r.resize_area(mw, h);
         }

@@ -1,7 +1,9 @@
-//! Measuring: accuracy against ground truth (`metrics`, `stages`), quantised paths against
+//! Measuring: accuracy against ground truth (`metrics`, `stages`), uncertainty
+//! quality (`sparsification`), quantised paths against
 //! the reference (`compare`), speed (`bench`) and the engine's memory plan (`audit`).
 pub mod audit;
 pub mod bench;
 pub mod compare;
 pub mod metrics;
+pub mod sparsification;
 pub mod stages;

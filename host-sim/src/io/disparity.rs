@@ -196,7 +196,7 @@ pub fn write_pfm(path: &Path, d: &DispMap) -> Result<(), IoError> {
             out.extend_from_slice(&v.to_le_bytes());
         }
     }
-    std::fs::write(path, out).map_err(|e| IoError::from_io(path, e))
+    std::fs::write(path, out).map_err(|e| IoError::from_write(path, e))
 }
 
 fn check_len(path: &Path, d: &DispMap) -> Result<(), IoError> {
@@ -215,6 +215,13 @@ fn check_len(path: &Path, d: &DispMap) -> Result<(), IoError> {
 /// invalid (`NaN`). Other PNG colour types are `Unsupported`; so is a divisor
 /// that is not finite and positive.
 pub fn read_png_disparity(path: &Path, divisor: f32) -> Result<DispMap, IoError> {
+    read_png_disparity_bits(path, divisor, None)
+}
+
+/// [`read_png_disparity`] that also requires a gray PNG of exactly `bits` bits per sample
+/// (the scene list's `png8` / `png16`): an 8-bit file where a 16-bit KITTI map is expected
+/// would otherwise decode to disparities 256× too small, silently.
+pub fn read_png_disparity_bits(path: &Path, divisor: f32, bits: Option<u8>) -> Result<DispMap, IoError> {
     if !(divisor.is_finite() && divisor > 0.0) {
         return Err(IoError::Unsupported {
             path: path.to_path_buf(),
@@ -222,6 +229,18 @@ pub fn read_png_disparity(path: &Path, divisor: f32) -> Result<DispMap, IoError>
         });
     }
     let bytes = std::fs::read(path).map_err(|e| IoError::from_io(path, e))?;
+    let header = crate::io::image::png_header(path, &bytes)?;
+    if let (Some(want), Some(h)) = (bits, header) {
+        if h.bit_depth != want || h.color_type != 0 {
+            return Err(IoError::Unsupported {
+                path: path.to_path_buf(),
+                detail: format!(
+                    "disparity PNG must be {want}-bit gray here, found {}-bit colour type {}",
+                    h.bit_depth, h.color_type
+                ),
+            });
+        }
+    }
     let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
         .map_err(|e| map_image_err(path, e))?;
     let (width, height) = (img.width() as usize, img.height() as usize);
@@ -253,7 +272,7 @@ pub fn write_kitti_png(path: &Path, d: &DispMap) -> Result<(), IoError> {
     let buf = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(d.width as u32, d.height as u32, raw)
         .ok_or_else(|| IoError::Write { path: path.to_path_buf(), detail: "buffer size".into() })?;
     buf.save_with_format(path, image::ImageFormat::Png).map_err(|e| match e {
-        image::ImageError::IoError(io) => IoError::from_io(path, io),
+        image::ImageError::IoError(io) => IoError::from_write(path, io),
         other => IoError::Write { path: path.to_path_buf(), detail: other.to_string() },
     })
 }

@@ -35,6 +35,8 @@ pub enum IoError {
     Csv { path: PathBuf, line: usize, detail: String },
     /// Encoding/writing an output file failed.
     Write { path: PathBuf, detail: String },
+    /// An image above the pixel limit (`--max-pixels`), refused from its header.
+    TooLarge { path: PathBuf, width: usize, height: usize, limit: usize },
 }
 
 impl IoError {
@@ -49,7 +51,19 @@ impl IoError {
             | IoError::Truncated { path, .. }
             | IoError::SizeMismatch { path, .. }
             | IoError::Csv { path, .. }
-            | IoError::Write { path, .. } => path,
+            | IoError::Write { path, .. }
+            | IoError::TooLarge { path, .. } => path,
+        }
+    }
+
+    /// Maps the error of writing `path`: a missing parent directory is said as such (not
+    /// "missing file"); anything else is `Io`.
+    pub fn from_write(path: &Path, e: std::io::Error) -> IoError {
+        match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            Some(dir) if e.kind() == std::io::ErrorKind::NotFound && !dir.is_dir() => {
+                IoError::Write { path: path.to_path_buf(), detail: format!("directory {} does not exist", dir.display()) }
+            }
+            _ => IoError::Io { path: path.to_path_buf(), source: e },
         }
     }
 
@@ -115,6 +129,15 @@ impl fmt::Display for IoError {
             IoError::Write { path, detail } => {
                 write!(f, "cannot write {}: {}", path.display(), detail)
             }
+            IoError::TooLarge { path, width, height, limit } => write!(
+                f,
+                "{}: {}x{} is {} pixels, above the limit of {} (raise it with --max-pixels)",
+                path.display(),
+                width,
+                height,
+                width.saturating_mul(*height),
+                limit
+            ),
         }
     }
 }
@@ -152,6 +175,7 @@ mod tests {
             },
             IoError::Csv { path: "s.csv".into(), line: 7, detail: "bad width".into() },
             IoError::Write { path: "o.png".into(), detail: "disk full".into() },
+            IoError::TooLarge { path: "big.png".into(), width: 8192, height: 8192, limit: 4 << 20 },
         ];
         for e in &errs {
             let s = e.to_string();

@@ -6,6 +6,7 @@
 //! a 1-channel image, everything else a 3-channel one.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::io::error::IoError;
 
@@ -18,9 +19,89 @@ pub struct Image {
     pub data: Vec<u8>,
 }
 
-/// Reads a PNG file into an 8-bit gray or RGB [`Image`].
+/// Default limit on the pixels of any image host-sim decodes (images, PNG ground truth):
+/// 4 Mpx (2048 × 2048). The f32 reference needs about 0.5 KiB per pixel, so a frame at the
+/// limit stays near 2 GB; `--max-pixels` raises (or lowers) it.
+pub const DEFAULT_MAX_PIXELS: usize = 4 << 20;
+
+static MAX_PIXELS: AtomicUsize = AtomicUsize::new(DEFAULT_MAX_PIXELS);
+
+/// Sets the process-wide pixel limit (the CLI's `--max-pixels`).
+pub fn set_max_pixels(n: usize) {
+    MAX_PIXELS.store(n, Ordering::Relaxed);
+}
+
+/// The pixel limit in force.
+pub fn max_pixels() -> usize {
+    MAX_PIXELS.load(Ordering::Relaxed)
+}
+
+/// What a PNG's IHDR says, read before anything is decoded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PngHeader {
+    pub width: usize,
+    pub height: usize,
+    pub bit_depth: u8,
+    /// PNG colour type: 0 gray, 2 RGB, 3 palette, 4 gray+alpha, 6 RGBA.
+    pub color_type: u8,
+}
+
+/// Parses the IHDR of PNG `bytes` (`None` when they do not start with a PNG signature
+/// and an IHDR chunk) and refuses a frame above [`max_pixels`] before it is decoded.
+pub fn png_header(path: &Path, bytes: &[u8]) -> Result<Option<PngHeader>, IoError> {
+    const SIG: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
+    if bytes.len() < 33 || bytes[..8] != SIG || &bytes[12..16] != b"IHDR" {
+        return Ok(None);
+    }
+    let be = |i: usize| u32::from_be_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]) as usize;
+    let h = PngHeader { width: be(16), height: be(20), bit_depth: bytes[24], color_type: bytes[25] };
+    let limit = max_pixels();
+    if h.width.saturating_mul(h.height) > limit {
+        return Err(IoError::TooLarge { path: path.to_path_buf(), width: h.width, height: h.height, limit });
+    }
+    Ok(Some(h))
+}
+
+/// A palette PNG whose pixels index past its palette is corrupt (decoders fill such
+/// pixels with black silently): decode the raw indices and check them.
+fn check_palette_indices(path: &Path, bytes: &[u8], h: &PngHeader) -> Result<(), IoError> {
+    let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
+    dec.set_transformations(png::Transformations::IDENTITY);
+    let mut reader = dec.read_info().map_err(|e| IoError::NotImage { path: path.to_path_buf(), detail: e.to_string() })?;
+    let entries = reader.info().palette.as_ref().map_or(0, |p| p.len() / 3);
+    let bits = h.bit_depth as usize;
+    if entries >= (1usize << bits.min(8)) {
+        return Ok(());
+    }
+    let size = reader.output_buffer_size().ok_or_else(|| IoError::TooLarge { path: path.to_path_buf(), width: h.width, height: h.height, limit: max_pixels() })?;
+    let mut buf = vec![0u8; size];
+    let info = reader.next_frame(&mut buf).map_err(|e| IoError::NotImage { path: path.to_path_buf(), detail: e.to_string() })?;
+    let per_byte = 8 / bits.clamp(1, 8);
+    for row in buf.chunks(info.line_size).take(h.height) {
+        for x in 0..h.width {
+            let byte = row[x / per_byte];
+            let shift = 8 - bits * (x % per_byte + 1);
+            let idx = ((byte >> shift) as usize) & ((1usize << bits) - 1);
+            if idx >= entries {
+                return Err(IoError::Unsupported {
+                    path: path.to_path_buf(),
+                    detail: format!("palette index {idx} at x = {x} is past the palette's {entries} entries (corrupt PNG)"),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Reads a PNG file into an 8-bit gray or RGB [`Image`]. Frames above [`max_pixels`] are
+/// refused from the header, before decoding.
 pub fn read_image(path: &Path) -> Result<Image, IoError> {
     let bytes = std::fs::read(path).map_err(|e| IoError::from_io(path, e))?;
+    if let Some(h) = png_header(path, &bytes)? {
+        if h.color_type == 3 {
+            check_palette_indices(path, &bytes, &h)?;
+        }
+    }
     let reader = image::ImageReader::new(std::io::Cursor::new(&bytes))
         .with_guessed_format()
         .map_err(|e| IoError::from_io(path, e))?;
@@ -132,7 +213,7 @@ pub fn write_png(path: &Path, img: &Image) -> Result<(), IoError> {
         image::ImageFormat::Png,
     )
     .map_err(|e| match e {
-        image::ImageError::IoError(io) => IoError::from_io(path, io),
+        image::ImageError::IoError(io) => IoError::from_write(path, io),
         other => IoError::Write { path: path.to_path_buf(), detail: other.to_string() },
     })
 }
