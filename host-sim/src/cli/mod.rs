@@ -58,14 +58,12 @@ pub fn load_models_for(path: Option<&Path>, precisions: &[Precision]) -> Result<
         let bytes = std::fs::read(p).map_err(|e| HostError::Io(IoError::from_io(p, e)))?;
         let aligned = crate::engine::host::AlignedBlob::new(&bytes);
         let blob = urs_core::blob::Blob::parse(aligned.bytes()).map_err(|e| HostError::Input(format!("model blob {}: {e}", p.display())))?;
-        let label = format!("{} ({} blob)", p.display(), match blob.precision() {
-            urs_core::blob::BlobPrecision::Int8 => "int8",
-            urs_core::blob::BlobPrecision::Fp16 => "fp16",
-        });
+        let precision = Precision::from_blob(blob.precision());
+        let label = format!("{} ({} blob)", p.display(), precision.name());
         let config = blob.config();
-        let (int8, fp16) = match blob.precision() {
-            urs_core::blob::BlobPrecision::Int8 => (Some(bytes), None),
-            urs_core::blob::BlobPrecision::Fp16 => (None, Some(bytes)),
+        let (int8, fp16) = match precision {
+            Precision::Int8 => (Some(bytes), None),
+            _ => (None, Some(bytes)),
         };
         return Ok(ModelSet { config, label, float: None, int8, fp16 });
     }
@@ -327,6 +325,9 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
     let mut mean_json = metrics_json(&mean);
     mean_json["ause_rel"] = json!(mean_ause);
     mean_json["bad2_top10_unc"] = json!(mean_top);
+    // Σ AUSE / Σ AUSE_random over scenes: weighs scenes by their error (jadeplant dominates).
+    let pooled = |k: &str| results.iter().filter_map(|r| r.sparsification[k].as_f64()).sum::<f64>();
+    mean_json["ause_rel_pooled"] = json!(pooled("ause") / pooled("ause_random"));
     let mut report = json!({
         "model": label,
         "precision": precision.name(),
