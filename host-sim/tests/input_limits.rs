@@ -57,6 +57,9 @@ fn frames_above_the_pixel_limit_are_refused_before_decoding() {
     let (l, r) = pair(&d, 64, 48);
     assert!(run(&l, &r, &d.join("o.pfm"), &[]).status.success());
     assert_clean_failure(&run(&l, &r, &d.join("o.pfm"), &["--max-pixels", "3000"]), "64x48 is 3072 pixels");
+    // Rendered frames obey it too.
+    let out = bin().args(["demo", "--width", "4096", "--height", "4096", "--out"]).arg(d.join("demo")).output().unwrap();
+    assert_clean_failure(&out, "demo frame 4096x4096 is 16777216 pixels, above the limit");
 }
 
 #[test]

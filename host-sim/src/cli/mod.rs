@@ -240,7 +240,7 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
         let p = pipeline::Prediction { disparity, uncertainty, ms };
         let m = metrics::evaluate(&p.disparity, &data.gt)?;
         if m.valid_px == 0 {
-            eprintln!("warning: {}: the ground truth has no valid pixel; scene left out of the results and the mean", s.dir);
+            bar.suspend(|| eprintln!("warning: {}: the ground truth has no valid pixel; scene left out of the results and the mean", s.dir));
             bar.inc(1);
             continue;
         }
@@ -496,10 +496,20 @@ pub struct DemoArgs {
     pub height: usize,
 }
 
+/// A rendered frame obeys the same pixel limit as a decoded one (`--max-pixels`).
+fn check_frame_pixels(what: &str, w: usize, h: usize) -> Result<(), HostError> {
+    let limit = image_io::max_pixels();
+    if w.saturating_mul(h) > limit {
+        return Err(HostError::Input(format!("{what} frame {w}x{h} is {} pixels, above the limit of {limit} (raise it with --max-pixels)", w * h)));
+    }
+    Ok(())
+}
+
 pub fn demo(a: &DemoArgs) -> Result<(), HostError> {
     if a.width < 32 || a.height < 32 || a.width > 4096 || a.height > 4096 {
         return Err(HostError::Input("demo size must be between 32 and 4096 pixels per side".into()));
     }
+    check_frame_pixels("demo", a.width, a.height)?;
     let precision = Precision::parse(&a.precision)?;
     let models = load_models(a.model.as_deref(), precision)?;
     let label = models.label.clone();
@@ -652,6 +662,7 @@ pub fn bench(a: &BenchArgs) -> Result<(), HostError> {
     if a.width < 16 || a.height < 16 || a.width > 4096 || a.height > 4096 || a.repeats == 0 {
         return Err(HostError::Input("bench needs 16..=4096 pixels per side and --repeats >= 1".into()));
     }
+    check_frame_pixels("bench", a.width, a.height)?;
     let models = load_models_for(a.model.as_deref(), &[Precision::F32, Precision::Int8, Precision::Fp16])?;
     let rows = crate::eval::bench::bench(models.float()?, models.blob(Precision::Int8)?, models.blob(Precision::Fp16)?, a.width, a.height, a.repeats)?;
     let (table, v) = crate::eval::bench::report(models.float()?, a.width, a.height, a.repeats, &rows);
