@@ -210,6 +210,9 @@ pub fn eval(a: &EvalArgs) -> Result<(), HostError> {
 /// Evaluates every scene and prints the tables; returns the JSON report.
 pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
     let precision = Precision::parse(&a.precision)?;
+    if a.stages && precision != Precision::F32 {
+        return Err(HostError::Input(format!("--stages scores the f32 reference's stage outputs: use --precision f32, not {}", precision.name())));
+    }
     let models = load_models(a.model.as_deref(), precision)?;
     let label = models.label.clone();
     let mut list = scenes::read_scenes(&a.data)?;
@@ -226,9 +229,6 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
     bar.set_style(
         ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed_precise}]").unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    if a.stages && precision != Precision::F32 {
-        return Err(HostError::Input(format!("--stages scores the f32 reference's stage outputs: use --precision f32, not {}", precision.name())));
-    }
     let mut results = Vec::new();
     let mut all = Vec::new();
     for s in &list {
