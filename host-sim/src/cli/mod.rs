@@ -1,4 +1,8 @@
-//! The CLI's commands, as library functions so integration tests can call them.
+//! The CLI's commands, as library functions so integration tests can call them. `eval`
+//! (with `--stages` and the uncertainty figures) is in `cli/eval.rs`; the others are here.
+
+mod eval;
+pub use eval::{eval, eval_report, stage_means, EvalArgs, SceneResult, StageResult};
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -108,7 +112,7 @@ pub fn write_disparity(path: &Path, d: &DispMap) -> Result<(), HostError> {
     }
 }
 
-fn colour_max(d: &DispMap, gt: Option<&DispMap>) -> f32 {
+pub(crate) fn colour_max(d: &DispMap, gt: Option<&DispMap>) -> f32 {
     let src = gt.unwrap_or(d);
     src.finite_range().map(|(_, hi)| hi).unwrap_or(1.0).max(1.0)
 }
@@ -140,267 +144,15 @@ pub fn run(a: &RunArgs) -> Result<(), HostError> {
     Ok(())
 }
 
-pub struct EvalArgs {
-    pub data: PathBuf,
-    pub model: Option<PathBuf>,
-    pub precision: String,
-    pub max_width: Option<usize>,
-    pub json: Option<PathBuf>,
-    pub pictures: Option<PathBuf>,
-    pub filter: Option<String>,
-    /// Also score every disparity stage output of the f32 reference (`crate::eval::stages`).
-    pub stages: bool,
-}
-
-/// EPE and bad-2 of one stage output on one scene.
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct StageResult {
-    pub stage: String,
-    pub epe: f64,
-    pub bad2: f64,
-}
-
-/// One scene's result as it appears in the JSON report.
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct SceneResult {
-    pub scene: String,
-    pub epe: f64,
-    pub bad1: f64,
-    pub bad2: f64,
-    pub bad3: f64,
-    pub d1: f64,
-    pub valid_px: usize,
-    pub ms: f64,
-    /// Sparsification AUSE of EPE relative to a random order (`eval::sparsification`).
-    pub ause_rel: f64,
-    /// bad-2 (%) among the 10 % most uncertain valid pixels.
-    pub bad2_top10_unc: f64,
-    /// The sparsification curve and its oracle (fractions 0, 0.05, …, 0.95).
-    pub sparsification: serde_json::Value,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub stages: Option<Vec<StageResult>>,
-}
-
-fn metrics_json(m: &Metrics) -> serde_json::Value {
-    json!({"epe": m.epe, "bad1": m.bad1, "bad2": m.bad2, "bad3": m.bad3, "d1": m.d1})
-}
-
-fn write_file(path: &Path, text: &str) -> Result<(), HostError> {
+pub(crate) fn write_file(path: &Path, text: &str) -> Result<(), HostError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| HostError::Io(IoError::from_io(dir, e)))?;
     }
     std::fs::write(path, text).map_err(|e| HostError::Io(IoError::from_write(path, e)))
 }
 
-fn create_dir(dir: &Path) -> Result<(), HostError> {
+pub(crate) fn create_dir(dir: &Path) -> Result<(), HostError> {
     std::fs::create_dir_all(dir).map_err(|e| HostError::Io(IoError::from_io(dir, e)))
-}
-
-/// `host-sim eval`: evaluates every scene, prints the table(s), writes `--json`.
-pub fn eval(a: &EvalArgs) -> Result<(), HostError> {
-    let report = eval_report(a)?;
-    if let Some(j) = &a.json {
-        write_file(j, &serde_json::to_string_pretty(&report).unwrap_or_default())?;
-        // On stderr: stdout ends with the (mean) table.
-        eprintln!("wrote {}", j.display());
-    }
-    Ok(())
-}
-
-/// Evaluates every scene and prints the tables; returns the JSON report.
-pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
-    let precision = Precision::parse(&a.precision)?;
-    if a.stages && precision != Precision::F32 {
-        return Err(HostError::Input(format!("--stages scores the f32 reference's stage outputs: use --precision f32, not {}", precision.name())));
-    }
-    let models = load_models(a.model.as_deref(), precision)?;
-    let label = models.label.clone();
-    let mut list = scenes::read_scenes(&a.data)?;
-    if let Some(f) = &a.filter {
-        list.retain(|s| s.dir.contains(f.as_str()));
-    }
-    if list.is_empty() {
-        return Err(HostError::Input(format!("no scenes to evaluate in {}", a.data.display())));
-    }
-    if let Some(p) = &a.pictures {
-        create_dir(p)?;
-    }
-    let bar = ProgressBar::new(list.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed_precise}]").unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let mut results = Vec::new();
-    let mut all = Vec::new();
-    for s in &list {
-        bar.set_message(s.dir.clone());
-        let data = scenes::load_scene(&a.data, s)?;
-        let prep = pipeline::prepare(models.config.c_in as usize, &data.left, &data.right, a.max_width)?;
-        let (out, ms) = pipeline::run_prepared(&models, &prep, precision, Default::default())?;
-        let (disparity, uncertainty) = pipeline::finish(&prep, &out.disparity, &out.uncertainty);
-        let p = pipeline::Prediction { disparity, uncertainty, ms };
-        let m = metrics::evaluate(&p.disparity, &data.gt)?;
-        if m.valid_px == 0 {
-            bar.suspend(|| eprintln!("warning: {}: the ground truth has no valid pixel; scene left out of the results and the mean", s.dir));
-            bar.inc(1);
-            continue;
-        }
-        let sp = crate::eval::sparsification::sparsification(&p.disparity, &p.uncertainty, &data.gt)?;
-        let stages = if a.stages {
-            let mut v = Vec::new();
-            for (name, d) in crate::eval::stages::stage_maps(&prep, &out) {
-                let sm = metrics::evaluate(&d, &data.gt)?;
-                v.push(StageResult { stage: name, epe: sm.epe, bad2: sm.bad2 });
-            }
-            Some(v)
-        } else {
-            None
-        };
-        if let Some(dir) = &a.pictures {
-            let max = colour_max(&p.disparity, Some(&data.gt));
-            image_io::write_png(&dir.join(format!("{}_disparity.png", s.dir)), &colormap::disparity_to_rgb(&p.disparity, max))?;
-            image_io::write_png(&dir.join(format!("{}_gt.png", s.dir)), &colormap::disparity_to_rgb(&data.gt, max))?;
-            image_io::write_png(&dir.join(format!("{}_error.png", s.dir)), &colormap::error_to_rgb(&p.disparity, &data.gt))?;
-            image_io::write_png(
-                &dir.join(format!("{}_uncertainty.png", s.dir)),
-                &colormap::uncertainty_to_rgb(&p.uncertainty.data, p.uncertainty.width, p.uncertainty.height),
-            )?;
-        }
-        results.push(SceneResult {
-            scene: s.dir.clone(),
-            epe: m.epe,
-            bad1: m.bad1,
-            bad2: m.bad2,
-            bad3: m.bad3,
-            d1: m.d1,
-            valid_px: m.valid_px,
-            ms: p.ms,
-            ause_rel: sp.as_ref().map_or(f64::NAN, |x| x.ause_rel),
-            bad2_top10_unc: sp.as_ref().map_or(f64::NAN, |x| x.bad2_top10_unc),
-            sparsification: sp.as_ref().map_or(serde_json::Value::Null, |x| {
-                json!({"fractions": x.fractions, "curve": x.curve, "oracle": x.oracle, "ause": x.ause, "ause_random": x.ause_random, "mean_epe": m.epe})
-            }),
-            stages,
-        });
-        all.push(m);
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    if results.is_empty() {
-        return Err(HostError::Input(format!("no scene in {} has a valid ground-truth pixel: nothing to evaluate", a.data.display())));
-    }
-    let mean = metrics::mean(&all);
-    let finite_mean = |f: fn(&SceneResult) -> f64| {
-        let v: Vec<f64> = results.iter().map(f).filter(|x| x.is_finite()).collect();
-        if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
-    };
-    let (mean_ause, mean_top) = (finite_mean(|r| r.ause_rel), finite_mean(|r| r.bad2_top10_unc));
-    let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "model {label}, precision {}", precision.name());
-    let _ = writeln!(
-        out,
-        "{:<28} {:>8} {:>7} {:>7} {:>7} {:>7} {:>9} {:>8} {:>8} {:>9}",
-        "scene", "EPE px", "bad1%", "bad2%", "bad3%", "D1%", "valid px", "ms", "AUSE/rnd", "bad2@U10%"
-    );
-    for r in &results {
-        let _ = writeln!(
-            out,
-            "{:<28} {:>8.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>9} {:>8.0} {:>8.3} {:>9.2}",
-            r.scene, r.epe, r.bad1, r.bad2, r.bad3, r.d1, r.valid_px, r.ms, r.ause_rel, r.bad2_top10_unc
-        );
-    }
-    let _ = writeln!(
-        out,
-        "{:<28} {:>8.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>9} {:>8} {:>8.3} {:>9.2}",
-        format!("mean ({})", results.len()),
-        mean.epe,
-        mean.bad1,
-        mean.bad2,
-        mean.bad3,
-        mean.d1,
-        "",
-        "",
-        mean_ause,
-        mean_top
-    );
-    let mut mean_json = metrics_json(&mean);
-    mean_json["ause_rel"] = json!(mean_ause);
-    mean_json["bad2_top10_unc"] = json!(mean_top);
-    // Σ AUSE / Σ AUSE_random over scenes: weighs scenes by their error (jadeplant dominates).
-    let pooled = |k: &str| results.iter().filter_map(|r| r.sparsification[k].as_f64()).sum::<f64>();
-    mean_json["ause_rel_pooled"] = json!(pooled("ause") / pooled("ause_random"));
-    let mut report = json!({
-        "model": label,
-        "precision": precision.name(),
-        "scenes": results,
-        "mean": mean_json,
-        "sparsification_protocol": "valid GT pixels ranked by predicted uncertainty (descending), fractions 0..0.95 in 20 steps removed, mean EPE of the rest; oracle ranks by true error; ause_rel = area(curve - oracle) / area(mean EPE - oracle); bad2_top10_unc = bad-2 % among the 10 % most uncertain",
-    });
-    if a.stages {
-        let mean_stages = stage_means(&results);
-        print_stage_tables(&mut out, &results, &mean_stages);
-        report["stages_mean"] = serde_json::to_value(&mean_stages).unwrap_or_default();
-        report["stages_protocol"] = json!("each stage output bilinearly up-sampled to the padded full resolution and multiplied by its scale factor, cropped and resized to the input size like the final output, scored on every valid GT pixel at GT resolution; bad2 in percent");
-    }
-    Ok(report)
-}
-
-/// Mean over scenes of each stage's EPE / bad-2, in pipeline order (scenes without valid
-/// GT pixels are not in `results`).
-pub fn stage_means(results: &[SceneResult]) -> Vec<StageResult> {
-    let mut order: Vec<StageResult> = Vec::new();
-    let mut counts: Vec<usize> = Vec::new();
-    for r in results {
-        for st in r.stages.iter().flatten() {
-            let i = match order.iter().position(|o| o.stage == st.stage) {
-                Some(i) => i,
-                None => {
-                    order.push(StageResult { stage: st.stage.clone(), epe: 0.0, bad2: 0.0 });
-                    counts.push(0);
-                    order.len() - 1
-                }
-            };
-            order[i].epe += st.epe;
-            order[i].bad2 += st.bad2;
-            counts[i] += 1;
-        }
-    }
-    for (o, &n) in order.iter_mut().zip(&counts) {
-        o.epe /= n.max(1) as f64;
-        o.bad2 /= n.max(1) as f64;
-    }
-    order
-}
-
-/// Per-scene bad-2 of every stage (rows scenes, columns stages), then the mean table
-/// (rows stages, columns EPE / bad-2): the mean table is the last thing printed.
-fn print_stage_tables(out: &mut impl Write, results: &[SceneResult], mean: &[StageResult]) {
-    let _ = writeln!(out);
-    let _ = writeln!(out, "bad-2 % per stage output (f32 reference, each up-sampled to full resolution)");
-    let _ = write!(out, "{:<28}", "scene");
-    for m in mean {
-        let _ = write!(out, " {:>14}", m.stage);
-    }
-    let _ = writeln!(out);
-    for r in results {
-        let _ = write!(out, "{:<28}", r.scene);
-        for m in mean {
-            match r.stages.iter().flatten().find(|s| s.stage == m.stage) {
-                Some(s) => {
-                    let _ = write!(out, " {:>14.2}", s.bad2);
-                }
-                None => {
-                    let _ = write!(out, " {:>14}", "-");
-                }
-            }
-        }
-        let _ = writeln!(out);
-    }
-    let _ = writeln!(out);
-    let _ = writeln!(out, "stage outputs, mean over {} scenes (up-sampled to full resolution, all valid GT pixels)", results.len());
-    let _ = writeln!(out, "{:<16} {:>8} {:>8}", "stage", "EPE px", "bad2%");
-    for m in mean {
-        let _ = writeln!(out, "{:<16} {:>8.3} {:>8.2}", m.stage, m.epe, m.bad2);
-    }
 }
 
 pub struct InfoArgs {
