@@ -114,7 +114,7 @@ pub fn sparsification(pred: &DispMap, unc: &DispMap, gt: &DispMap) -> Result<Opt
     let oracle = rest(top_sums(&err, &err, &removed));
     let area = |c: &[f64]| c.iter().zip(&oracle).map(|(a, o)| a - o).sum::<f64>() / STEPS as f64;
     let ause = area(&curve);
-    let ause_random = area(&vec![mean; STEPS]);
+    let ause_random = area(&[mean; STEPS]);
     if ause_random <= 1e-12 {
         return Ok(None);
     }

@@ -28,7 +28,7 @@ pub fn stage_maps(p: &Prepared, out: &Outputs) -> Vec<(String, DispMap)> {
     out.stages
         .iter()
         .filter(|(n, t)| is_disparity_stage(n, t))
-        .filter(|(_, t)| t.w > 0 && full_w % t.w == 0)
+        .filter(|(_, t)| t.w > 0 && full_w.is_multiple_of(t.w))
         .map(|(n, t)| {
             let f = full_w / t.w;
             let up = if f == 1 { t.clone() } else { ops::upsample_bilinear(t, f).scale(f as f32) };
