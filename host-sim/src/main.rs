@@ -64,6 +64,10 @@ enum Cmd {
         /// Also score every stage output of the f32 reference (up-sampled to full resolution).
         #[arg(long)]
         stages: bool,
+        /// Scenes evaluated at once (default: the available cores; `ms` is then per scene
+        /// with the CPU shared).
+        #[arg(long)]
+        jobs: Option<usize>,
     },
     /// Config, parameters and MACs per module.
     Info {
@@ -197,8 +201,8 @@ fn main() -> ExitCode {
         Cmd::Run { left, right, model, precision, out, png, uncertainty, max_width } => {
             commands::run(&RunArgs { left, right, model, precision, out, png, uncertainty, max_width })
         }
-        Cmd::Eval { data, model, precision, max_width, json, pictures, filter, stages } => {
-            commands::eval(&EvalArgs { data, model, precision, max_width, json, pictures, filter, stages })
+        Cmd::Eval { data, model, precision, max_width, json, pictures, filter, stages, jobs } => {
+            commands::eval(&EvalArgs { data, model, precision, max_width, json, pictures, filter, stages, jobs })
         }
         Cmd::Info { model, width, height, tensors, buffers, json } => {
             commands::info(&InfoArgs { model, width, height, tensors, buffers, json })

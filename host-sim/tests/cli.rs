@@ -247,6 +247,34 @@ fn eval_stages_scores_every_stage_and_ends_with_the_mean_table() {
 }
 
 #[test]
+fn eval_in_parallel_gives_the_same_report_in_the_same_order() {
+    let Some(data) = host_sim::data::scenes::default_data_dir() else {
+        eprintln!("skipping: no shared stereo data found");
+        return;
+    };
+    let d = tmp("eval-jobs");
+    let mut reports = Vec::new();
+    for jobs in ["1", "3"] {
+        let json = d.join(format!("j{jobs}.json"));
+        let out = bin()
+            .args(["eval", "--filter", "2001", "--max-width", "128", "--jobs", jobs, "--data"])
+            .arg(&data)
+            .arg("--json")
+            .arg(&json)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+        for s in v["scenes"].as_array_mut().unwrap() {
+            s.as_object_mut().unwrap().remove("ms");
+        }
+        reports.push(v);
+    }
+    assert_eq!(reports[0], reports[1]);
+    assert_eq!(reports[0]["scenes"][0]["scene"], "middlebury2001-tsukuba");
+}
+
+#[test]
 fn memory_json_has_the_documented_fields_and_a_consistent_plan() {
     let d = tmp("memory");
     let png = d.join("arena.png");

@@ -14,6 +14,8 @@ pub struct EvalArgs {
     pub filter: Option<String>,
     /// Also score every disparity stage output of the f32 reference (`crate::eval::stages`).
     pub stages: bool,
+    /// Scenes evaluated at once (default: the available cores).
+    pub jobs: Option<usize>,
 }
 
 /// EPE and bad-2 of one stage output on one scene.
@@ -82,60 +84,41 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
     bar.set_style(
         ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed_precise}]").unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
+    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).clamp(1, list.len());
+    // Scenes are independent: `jobs` workers take them in turn; results keep the list's order.
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let slots: Vec<std::sync::Mutex<Option<Result<Option<(SceneResult, Metrics)>, HostError>>>> =
+        list.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(s) = list.get(k) else { break };
+                bar.set_message(s.dir.clone());
+                let r = eval_scene(a, &models, precision, s, &bar);
+                let failed = r.is_err();
+                if let Ok(mut slot) = slots[k].lock() {
+                    *slot = Some(r);
+                }
+                bar.inc(1);
+                if failed {
+                    // Stop handing out scenes; the first error in list order is reported.
+                    next.store(list.len(), std::sync::atomic::Ordering::Relaxed);
+                }
+            });
+        }
+    });
     let mut results = Vec::new();
     let mut all = Vec::new();
-    for s in &list {
-        bar.set_message(s.dir.clone());
-        let data = scenes::load_scene(&a.data, s)?;
-        let prep = pipeline::prepare(models.config.c_in as usize, &data.left, &data.right, a.max_width)?;
-        let (out, ms) = pipeline::run_prepared(&models, &prep, precision, Default::default())?;
-        let (disparity, uncertainty) = pipeline::finish(&prep, &out.disparity, &out.uncertainty);
-        let p = pipeline::Prediction { disparity, uncertainty, ms };
-        let m = metrics::evaluate(&p.disparity, &data.gt)?;
-        if m.valid_px == 0 {
-            bar.suspend(|| eprintln!("warning: {}: the ground truth has no valid pixel; scene left out of the results and the mean", s.dir));
-            bar.inc(1);
-            continue;
-        }
-        let sp = crate::eval::sparsification::sparsification(&p.disparity, &p.uncertainty, &data.gt)?;
-        let stages = if a.stages {
-            let mut v = Vec::new();
-            for (name, d) in crate::eval::stages::stage_maps(&prep, &out) {
-                let sm = metrics::evaluate(&d, &data.gt)?;
-                v.push(StageResult { stage: name, epe: sm.epe, bad2: sm.bad2 });
+    for slot in slots {
+        match slot.into_inner().ok().flatten() {
+            Some(Ok(Some((r, m)))) => {
+                results.push(r);
+                all.push(m);
             }
-            Some(v)
-        } else {
-            None
-        };
-        if let Some(dir) = &a.pictures {
-            let max = colour_max(&p.disparity, Some(&data.gt));
-            image_io::write_png(&dir.join(format!("{}_disparity.png", s.dir)), &colormap::disparity_to_rgb(&p.disparity, max))?;
-            image_io::write_png(&dir.join(format!("{}_gt.png", s.dir)), &colormap::disparity_to_rgb(&data.gt, max))?;
-            image_io::write_png(&dir.join(format!("{}_error.png", s.dir)), &colormap::error_to_rgb(&p.disparity, &data.gt))?;
-            image_io::write_png(
-                &dir.join(format!("{}_uncertainty.png", s.dir)),
-                &colormap::uncertainty_to_rgb(&p.uncertainty.data, p.uncertainty.width, p.uncertainty.height),
-            )?;
+            Some(Ok(None)) | None => {}
+            Some(Err(e)) => return Err(e),
         }
-        results.push(SceneResult {
-            scene: s.dir.clone(),
-            epe: m.epe,
-            bad1: m.bad1,
-            bad2: m.bad2,
-            bad3: m.bad3,
-            d1: m.d1,
-            valid_px: m.valid_px,
-            ms: p.ms,
-            ause_rel: sp.as_ref().map_or(f64::NAN, |x| x.ause_rel),
-            bad2_top10_unc: sp.as_ref().map_or(f64::NAN, |x| x.bad2_top10_unc),
-            sparsification: sp.as_ref().map_or(serde_json::Value::Null, |x| {
-                json!({"fractions": x.fractions, "curve": x.curve, "oracle": x.oracle, "ause": x.ause, "ause_random": x.ause_random, "mean_epe": m.epe})
-            }),
-            stages,
-        });
-        all.push(m);
-        bar.inc(1);
     }
     bar.finish_and_clear();
     if results.is_empty() {
@@ -195,6 +178,59 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
         report["stages_protocol"] = json!("each stage output bilinearly up-sampled to the padded full resolution and multiplied by its scale factor, cropped and resized to the input size like the final output, scored on every valid GT pixel at GT resolution; bad2 in percent");
     }
     Ok(report)
+}
+
+/// One scene: its row of the report and its metrics; `None` (with a warning) when its
+/// ground truth has no valid pixel.
+fn eval_scene(a: &EvalArgs, models: &ModelSet, precision: Precision, s: &scenes::Scene, bar: &ProgressBar) -> Result<Option<(SceneResult, Metrics)>, HostError> {
+    let data = scenes::load_scene(&a.data, s)?;
+    let prep = pipeline::prepare(models.config.c_in as usize, &data.left, &data.right, a.max_width)?;
+    let (out, ms) = pipeline::run_prepared(models, &prep, precision, Default::default())?;
+    let (disparity, uncertainty) = pipeline::finish(&prep, &out.disparity, &out.uncertainty);
+    let p = pipeline::Prediction { disparity, uncertainty, ms };
+    let m = metrics::evaluate(&p.disparity, &data.gt)?;
+    if m.valid_px == 0 {
+        bar.suspend(|| eprintln!("warning: {}: the ground truth has no valid pixel; scene left out of the results and the mean", s.dir));
+        return Ok(None);
+    }
+    let sp = crate::eval::sparsification::sparsification(&p.disparity, &p.uncertainty, &data.gt)?;
+    let stages = if a.stages {
+        let mut v = Vec::new();
+        for (name, d) in crate::eval::stages::stage_maps(&prep, &out) {
+            let sm = metrics::evaluate(&d, &data.gt)?;
+            v.push(StageResult { stage: name, epe: sm.epe, bad2: sm.bad2 });
+        }
+        Some(v)
+    } else {
+        None
+    };
+    if let Some(dir) = &a.pictures {
+        let max = colour_max(&p.disparity, Some(&data.gt));
+        image_io::write_png(&dir.join(format!("{}_disparity.png", s.dir)), &colormap::disparity_to_rgb(&p.disparity, max))?;
+        image_io::write_png(&dir.join(format!("{}_gt.png", s.dir)), &colormap::disparity_to_rgb(&data.gt, max))?;
+        image_io::write_png(&dir.join(format!("{}_error.png", s.dir)), &colormap::error_to_rgb(&p.disparity, &data.gt))?;
+        image_io::write_png(
+            &dir.join(format!("{}_uncertainty.png", s.dir)),
+            &colormap::uncertainty_to_rgb(&p.uncertainty.data, p.uncertainty.width, p.uncertainty.height),
+        )?;
+    }
+    let r = SceneResult {
+        scene: s.dir.clone(),
+        epe: m.epe,
+        bad1: m.bad1,
+        bad2: m.bad2,
+        bad3: m.bad3,
+        d1: m.d1,
+        valid_px: m.valid_px,
+        ms: p.ms,
+        ause_rel: sp.as_ref().map_or(f64::NAN, |x| x.ause_rel),
+        bad2_top10_unc: sp.as_ref().map_or(f64::NAN, |x| x.bad2_top10_unc),
+        sparsification: sp.as_ref().map_or(serde_json::Value::Null, |x| {
+            json!({"fractions": x.fractions, "curve": x.curve, "oracle": x.oracle, "ause": x.ause, "ause_random": x.ause_random, "mean_epe": m.epe})
+        }),
+        stages,
+    };
+    Ok(Some((r, m)))
 }
 
 /// Mean over scenes of each stage's EPE / bad-2, in pipeline order (scenes without valid
