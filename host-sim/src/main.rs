@@ -4,11 +4,15 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use host_sim::commands::{self, BenchArgs, CompareArgs, DemoArgs, EvalArgs, InfoArgs, MemoryArgs, QuantizeArgs, RunArgs};
+use host_sim::cli::{self as commands, BenchArgs, CompareArgs, DemoArgs, EvalArgs, InfoArgs, MemoryArgs, QuantizeArgs, RunArgs};
 
 #[derive(Parser)]
 #[command(name = "host-sim", version, about = "URS-Stereo host simulator: float reference, evaluation, model audits")]
 struct Cli {
+    /// Refuse any image (input or PNG ground truth) above this many pixels, checked from the
+    /// PNG header before decoding (default 4194304 = 2048x2048).
+    #[arg(long, global = true, default_value_t = host_sim::io::image::DEFAULT_MAX_PIXELS)]
+    max_pixels: usize,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -21,7 +25,7 @@ enum Cmd {
         left: PathBuf,
         #[arg(long)]
         right: PathBuf,
-        /// safetensors model (default: the embedded model).
+        /// Model: safetensors, or a `.urs` firmware blob for int8 / fp16 (default: the embedded model).
         #[arg(long)]
         model: Option<PathBuf>,
         #[arg(long, default_value = "f32")]
@@ -57,9 +61,17 @@ enum Cmd {
         /// Only scenes whose directory name contains this text.
         #[arg(long)]
         filter: Option<String>,
+        /// Also score every stage output of the f32 reference (up-sampled to full resolution).
+        #[arg(long)]
+        stages: bool,
+        /// Scenes evaluated at once (default: the available cores; `ms` is then per scene
+        /// with the CPU shared).
+        #[arg(long)]
+        jobs: Option<usize>,
     },
     /// Config, parameters and MACs per module.
     Info {
+        /// safetensors model or `.urs` firmware blob (default: the embedded model).
         #[arg(long)]
         model: Option<PathBuf>,
         #[arg(long, default_value_t = 320)]
@@ -145,7 +157,7 @@ enum Cmd {
     },
     /// Convert a float model into a firmware blob (fp16, or int8 calibrated post-training).
     Quantize {
-        /// safetensors model (default: the embedded model).
+        /// safetensors model to convert (default: the embedded model).
         #[arg(long)]
         model: Option<PathBuf>,
         /// Calibration frames for int8: a directory of `*/left.png` + `*/right.png`, or
@@ -165,6 +177,13 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
+    // Rust ignores SIGPIPE, so a closed stdout (`host-sim info --json | head`) would make
+    // the next println! panic; the default action ends the process quietly, as cat does.
+    #[cfg(unix)]
+    // SAFETY: called first in main, before any thread exists; SIG_DFL is a valid action.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     // A bug must still end in one line, not a backtrace.
     std::panic::set_hook(Box::new(|info| {
         let msg = info
@@ -177,12 +196,13 @@ fn main() -> ExitCode {
         eprintln!("error: internal error (please report): {msg}{at}");
     }));
     let cli = Cli::parse();
+    host_sim::io::image::set_max_pixels(cli.max_pixels);
     let result = match cli.cmd {
         Cmd::Run { left, right, model, precision, out, png, uncertainty, max_width } => {
             commands::run(&RunArgs { left, right, model, precision, out, png, uncertainty, max_width })
         }
-        Cmd::Eval { data, model, precision, max_width, json, pictures, filter } => {
-            commands::eval(&EvalArgs { data, model, precision, max_width, json, pictures, filter })
+        Cmd::Eval { data, model, precision, max_width, json, pictures, filter, stages, jobs } => {
+            commands::eval(&EvalArgs { data, model, precision, max_width, json, pictures, filter, stages, jobs })
         }
         Cmd::Info { model, width, height, tensors, buffers, json } => {
             commands::info(&InfoArgs { model, width, height, tensors, buffers, json })

@@ -1,4 +1,8 @@
-//! The CLI's commands, as library functions so integration tests can call them.
+//! The CLI's commands, as library functions so integration tests can call them. `eval`
+//! (with `--stages` and the uncertainty figures) is in `cli/eval.rs`; the others are here.
+
+mod eval;
+pub use eval::{eval, eval_report, stage_means, EvalArgs, SceneResult, StageResult};
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -8,17 +12,18 @@ use serde_json::json;
 use urs_core::network::{for_each_layer, module_costs, total_macs, total_params, Module};
 use urs_core::FrameShape;
 
-use crate::colormap;
-use crate::disparity_io::{self, DispMap};
+use crate::io::colormap;
+use crate::io::disparity::{self as disparity_io, DispMap};
 use crate::error::HostError;
-use crate::float_buffers;
-use crate::image_io::{self, Image};
-use crate::io_error::IoError;
-use crate::metrics::{self, Metrics};
+use crate::engine::float_buffers;
+use crate::io::image::{self as image_io, Image};
+use crate::io::error::IoError;
+use crate::eval::metrics::{self, Metrics};
 use crate::model::{self, config_to_json, Model, DEFAULT_SEED};
-use crate::pipeline::{self, ModelSet, Precision, PredictOptions};
-use crate::procedural;
-use crate::scenes;
+use crate::engine::pipeline::{self, ModelSet, PredictOptions};
+use crate::engine::Precision;
+use crate::data::procedural;
+use crate::data::scenes;
 
 /// Budget of the default config (spec §2).
 pub const MAC_BUDGET: u64 = 600_000_000;
@@ -55,16 +60,14 @@ pub fn load_models(path: Option<&Path>, precision: Precision) -> Result<ModelSet
 pub fn load_models_for(path: Option<&Path>, precisions: &[Precision]) -> Result<ModelSet, HostError> {
     if let Some(p) = path.filter(|p| p.extension().is_some_and(|e| e == "urs")) {
         let bytes = std::fs::read(p).map_err(|e| HostError::Io(IoError::from_io(p, e)))?;
-        let aligned = crate::engine_host::AlignedBlob::new(&bytes);
+        let aligned = crate::engine::host::AlignedBlob::new(&bytes);
         let blob = urs_core::blob::Blob::parse(aligned.bytes()).map_err(|e| HostError::Input(format!("model blob {}: {e}", p.display())))?;
-        let label = format!("{} ({} blob)", p.display(), match blob.precision() {
-            urs_core::blob::BlobPrecision::Int8 => "int8",
-            urs_core::blob::BlobPrecision::Fp16 => "fp16",
-        });
+        let precision = Precision::from_blob(blob.precision());
+        let label = format!("{} ({} blob)", p.display(), precision.name());
         let config = blob.config();
-        let (int8, fp16) = match blob.precision() {
-            urs_core::blob::BlobPrecision::Int8 => (Some(bytes), None),
-            urs_core::blob::BlobPrecision::Fp16 => (None, Some(bytes)),
+        let (int8, fp16) = match precision {
+            Precision::Int8 => (Some(bytes), None),
+            _ => (None, Some(bytes)),
         };
         return Ok(ModelSet { config, label, float: None, int8, fp16 });
     }
@@ -74,14 +77,14 @@ pub fn load_models_for(path: Option<&Path>, precisions: &[Precision]) -> Result<
         int8 = Some(model::DEFAULT_INT8_BLOB.to_vec());
         fp16 = Some(model::DEFAULT_FP16_BLOB.to_vec());
     } else {
-        use crate::quantize::{quantize_model, CalibSource, QuantPrecision};
+        use crate::quant::{quantize_model, CalibSource};
         for precision in precisions {
             match precision {
                 Precision::Int8 => {
                     eprintln!("note: quantising {label} to int8 with procedural calibration (8 frames); `host-sim quantize` makes a reusable blob");
-                    int8 = Some(quantize_model(&m, QuantPrecision::Int8, &CalibSource::default())?);
+                    int8 = Some(quantize_model(&m, Precision::Int8, &CalibSource::default())?);
                 }
-                Precision::Fp16 => fp16 = Some(quantize_model(&m, QuantPrecision::Fp16, &CalibSource::default())?),
+                Precision::Fp16 => fp16 = Some(quantize_model(&m, Precision::Fp16, &CalibSource::default())?),
                 Precision::F32 => {}
             }
         }
@@ -109,7 +112,7 @@ pub fn write_disparity(path: &Path, d: &DispMap) -> Result<(), HostError> {
     }
 }
 
-fn colour_max(d: &DispMap, gt: Option<&DispMap>) -> f32 {
+pub(crate) fn colour_max(d: &DispMap, gt: Option<&DispMap>) -> f32 {
     let src = gt.unwrap_or(d);
     src.finite_range().map(|(_, hi)| hi).unwrap_or(1.0).max(1.0)
 }
@@ -141,131 +144,15 @@ pub fn run(a: &RunArgs) -> Result<(), HostError> {
     Ok(())
 }
 
-pub struct EvalArgs {
-    pub data: PathBuf,
-    pub model: Option<PathBuf>,
-    pub precision: String,
-    pub max_width: Option<usize>,
-    pub json: Option<PathBuf>,
-    pub pictures: Option<PathBuf>,
-    pub filter: Option<String>,
-}
-
-/// One scene's result as it appears in the JSON report.
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct SceneResult {
-    pub scene: String,
-    pub epe: f64,
-    pub bad1: f64,
-    pub bad2: f64,
-    pub bad3: f64,
-    pub d1: f64,
-    pub valid_px: usize,
-    pub ms: f64,
-}
-
-fn metrics_json(m: &Metrics) -> serde_json::Value {
-    json!({"epe": m.epe, "bad1": m.bad1, "bad2": m.bad2, "bad3": m.bad3, "d1": m.d1})
-}
-
-fn write_file(path: &Path, text: &str) -> Result<(), HostError> {
+pub(crate) fn write_file(path: &Path, text: &str) -> Result<(), HostError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| HostError::Io(IoError::from_io(dir, e)))?;
     }
-    std::fs::write(path, text).map_err(|e| HostError::Io(IoError::from_io(path, e)))
+    std::fs::write(path, text).map_err(|e| HostError::Io(IoError::from_write(path, e)))
 }
 
-fn create_dir(dir: &Path) -> Result<(), HostError> {
+pub(crate) fn create_dir(dir: &Path) -> Result<(), HostError> {
     std::fs::create_dir_all(dir).map_err(|e| HostError::Io(IoError::from_io(dir, e)))
-}
-
-/// Evaluates every scene; returns the JSON report.
-pub fn eval(a: &EvalArgs) -> Result<(), HostError> {
-    let report = eval_report(a)?;
-    if let Some(j) = &a.json {
-        write_file(j, &serde_json::to_string_pretty(&report).unwrap_or_default())?;
-        println!("wrote {}", j.display());
-    }
-    Ok(())
-}
-
-pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
-    let precision = Precision::parse(&a.precision)?;
-    let models = load_models(a.model.as_deref(), precision)?;
-    let label = models.label.clone();
-    let mut list = scenes::read_scenes(&a.data)?;
-    if let Some(f) = &a.filter {
-        list.retain(|s| s.dir.contains(f.as_str()));
-    }
-    if list.is_empty() {
-        return Err(HostError::Input(format!("no scenes to evaluate in {}", a.data.display())));
-    }
-    if let Some(p) = &a.pictures {
-        create_dir(p)?;
-    }
-    let bar = ProgressBar::new(list.len() as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed_precise}]").unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    let opt = PredictOptions { precision, max_width: a.max_width, ..Default::default() };
-    let mut results = Vec::new();
-    let mut all = Vec::new();
-    for s in &list {
-        bar.set_message(s.dir.clone());
-        let data = scenes::load_scene(&a.data, s)?;
-        let p = pipeline::predict(&models, &data.left, &data.right, &opt)?;
-        let m = metrics::evaluate(&p.disparity, &data.gt)?;
-        if let Some(dir) = &a.pictures {
-            let max = colour_max(&p.disparity, Some(&data.gt));
-            image_io::write_png(&dir.join(format!("{}_disparity.png", s.dir)), &colormap::disparity_to_rgb(&p.disparity, max))?;
-            image_io::write_png(&dir.join(format!("{}_gt.png", s.dir)), &colormap::disparity_to_rgb(&data.gt, max))?;
-            image_io::write_png(&dir.join(format!("{}_error.png", s.dir)), &colormap::error_to_rgb(&p.disparity, &data.gt))?;
-            image_io::write_png(
-                &dir.join(format!("{}_uncertainty.png", s.dir)),
-                &colormap::uncertainty_to_rgb(&p.uncertainty.data, p.uncertainty.width, p.uncertainty.height),
-            )?;
-        }
-        results.push(SceneResult {
-            scene: s.dir.clone(),
-            epe: m.epe,
-            bad1: m.bad1,
-            bad2: m.bad2,
-            bad3: m.bad3,
-            d1: m.d1,
-            valid_px: m.valid_px,
-            ms: p.ms,
-        });
-        all.push(m);
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    let mean = metrics::mean(&all);
-    let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "model {label}, precision {}", precision.name());
-    let _ = writeln!(out, "{:<28} {:>8} {:>7} {:>7} {:>7} {:>7} {:>9} {:>8}", "scene", "EPE px", "bad1%", "bad2%", "bad3%", "D1%", "valid px", "ms");
-    for r in &results {
-        let _ = writeln!(
-            out,
-            "{:<28} {:>8.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>9} {:>8.0}",
-            r.scene, r.epe, r.bad1, r.bad2, r.bad3, r.d1, r.valid_px, r.ms
-        );
-    }
-    let _ = writeln!(
-        out,
-        "{:<28} {:>8.3} {:>7.2} {:>7.2} {:>7.2} {:>7.2}",
-        format!("mean ({})", results.len()),
-        mean.epe,
-        mean.bad1,
-        mean.bad2,
-        mean.bad3,
-        mean.d1
-    );
-    Ok(json!({
-        "model": label,
-        "precision": precision.name(),
-        "scenes": results,
-        "mean": metrics_json(&mean),
-    }))
 }
 
 pub struct InfoArgs {
@@ -281,8 +168,19 @@ pub fn info(a: &InfoArgs) -> Result<(), HostError> {
     if a.width == 0 || a.height == 0 {
         return Err(HostError::Input("--width and --height must be positive".into()));
     }
-    let (model, label) = load_model(a.model.as_deref())?;
-    let cfg = &model.config;
+    // A `.urs` firmware blob has a config but no float tensors; `info` needs only the config.
+    let (cfg, label, origin) = match a.model.as_deref() {
+        Some(p) if p.extension().is_some_and(|e| e == "urs") => {
+            let set = load_models_for(Some(p), &[])?;
+            let bytes = set.int8.as_ref().or(set.fp16.as_ref()).map_or(0, |b| b.len());
+            (set.config, set.label, format!("firmware blob, {bytes} bytes"))
+        }
+        p => {
+            let (model, label) = load_model(p)?;
+            (model.config, label, model.origin)
+        }
+    };
+    let cfg = &cfg;
     let shape = FrameShape::new(a.width, a.height);
     let costs = module_costs(cfg, &shape);
     let macs = total_macs(cfg, &shape);
@@ -300,7 +198,7 @@ pub fn info(a: &InfoArgs) -> Result<(), HostError> {
             tensors.push(json!({"name": format!("{}.bias", l.name), "shape": [l.c_out], "module": l.module.name()}));
         });
         let v = json!({
-            "model": label, "origin": model.origin, "config": config_to_json(cfg),
+            "model": label, "origin": origin, "config": config_to_json(cfg),
             "width": a.width, "height": a.height,
             "padded_width": shape.padded_width, "padded_height": shape.padded_height,
             "params": total_params(cfg), "macs": macs, "modules": modules, "tensors": tensors,
@@ -310,7 +208,7 @@ pub fn info(a: &InfoArgs) -> Result<(), HostError> {
         return Ok(());
     }
     println!("model   {label}");
-    println!("origin  {}", model.origin);
+    println!("origin  {origin}");
     println!("config  {}", config_to_json(cfg));
     println!("frame   {}x{} (padded {}x{})", a.width, a.height, shape.padded_width, shape.padded_height);
     println!();
@@ -350,10 +248,20 @@ pub struct DemoArgs {
     pub height: usize,
 }
 
+/// A rendered frame obeys the same pixel limit as a decoded one (`--max-pixels`).
+fn check_frame_pixels(what: &str, w: usize, h: usize) -> Result<(), HostError> {
+    let limit = image_io::max_pixels();
+    if w.saturating_mul(h) > limit {
+        return Err(HostError::Input(format!("{what} frame {w}x{h} is {} pixels, above the limit of {limit} (raise it with --max-pixels)", w * h)));
+    }
+    Ok(())
+}
+
 pub fn demo(a: &DemoArgs) -> Result<(), HostError> {
     if a.width < 32 || a.height < 32 || a.width > 4096 || a.height > 4096 {
         return Err(HostError::Input("demo size must be between 32 and 4096 pixels per side".into()));
     }
+    check_frame_pixels("demo", a.width, a.height)?;
     let precision = Precision::parse(&a.precision)?;
     let models = load_models(a.model.as_deref(), precision)?;
     let label = models.label.clone();
@@ -388,7 +296,7 @@ pub fn demo(a: &DemoArgs) -> Result<(), HostError> {
 pub fn init_model(out: &Path, seed: Option<u64>) -> Result<(), HostError> {
     let seed = seed.unwrap_or(DEFAULT_SEED);
     let m = Model::seeded(urs_core::Config::DEFAULT, seed);
-    std::fs::write(out, m.to_safetensors()).map_err(|e| HostError::Io(IoError::from_io(out, e)))?;
+    std::fs::write(out, m.to_safetensors()).map_err(|e| HostError::Io(IoError::from_write(out, e)))?;
     println!("wrote {} ({}, {})", out.display(), m.name, m.origin);
     Ok(())
 }
@@ -403,12 +311,12 @@ pub struct QuantizeArgs {
     pub equalize: bool,
 }
 
-/// `host-sim quantize`: writes an fp16 or int8 firmware blob (see `crate::quantize`).
+/// `host-sim quantize`: writes an fp16 or int8 firmware blob (see `crate::quant`).
 pub fn quantize(a: &QuantizeArgs) -> Result<(), HostError> {
-    use crate::quantize::{quantize_model_report, summary, CalibSource, QuantPrecision};
-    let precision = QuantPrecision::parse(&a.precision)?;
+    use crate::quant::{quantize_model_report, summary, CalibSource};
+    let precision = Precision::parse_blob(&a.precision)?;
     let calib = match &a.calib {
-        Some(_) if precision == QuantPrecision::Fp16 => {
+        Some(_) if precision == Precision::Fp16 => {
             eprintln!("note: --calib is ignored for fp16 blobs");
             CalibSource::default()
         }
@@ -417,7 +325,7 @@ pub fn quantize(a: &QuantizeArgs) -> Result<(), HostError> {
     };
     let (model, label) = load_model(a.model.as_deref())?;
     let out = quantize_model_report(&model, precision, &calib, a.equalize)?;
-    std::fs::write(&a.out, &out.blob).map_err(|e| HostError::Io(IoError::from_io(&a.out, e)))?;
+    std::fs::write(&a.out, &out.blob).map_err(|e| HostError::Io(IoError::from_write(&a.out, e)))?;
     println!("{}", summary(&out, &label, &a.out));
     Ok(())
 }
@@ -433,7 +341,7 @@ pub struct CompareArgs {
 /// `host-sim compare`: int8 and fp16 against the f32 reference.
 pub fn compare(a: &CompareArgs) -> Result<(), HostError> {
     let models = load_models_for(a.model.as_deref(), &[Precision::F32, Precision::Int8, Precision::Fp16])?;
-    let report = crate::compare::compare(&models, &a.data, a.max_width, a.filter.as_deref())?;
+    let report = crate::eval::compare::compare(&models, &a.data, a.max_width, a.filter.as_deref())?;
     if let Some(j) = &a.json {
         write_file(j, &serde_json::to_string_pretty(&report).unwrap_or_default())?;
         println!("wrote {}", j.display());
@@ -452,11 +360,7 @@ pub struct MemoryArgs {
 }
 
 fn engine_precision(p: Precision) -> Result<urs_core::engine::Precision, HostError> {
-    match p {
-        Precision::Int8 => Ok(urs_core::engine::Precision::Int8),
-        Precision::Fp16 => Ok(urs_core::engine::Precision::Fp16),
-        Precision::F32 => Err(HostError::Input("memory plans the engine's arena: --precision int8 or fp16 (the f32 reference's buffers: `host-sim info --buffers`)".into())),
-    }
+    p.engine().ok_or_else(|| HostError::Input("memory plans the engine's arena: --precision int8 or fp16 (the f32 reference's buffers: `host-sim info --buffers`)".into()))
 }
 
 /// `host-sim memory`: the arena plan of a frame.
@@ -470,12 +374,12 @@ pub fn memory(a: &MemoryArgs) -> Result<(), HostError> {
         Some(_) => load_models_for(a.model.as_deref(), &[])?.config,
     };
     if a.budget {
-        print!("{}", crate::audit::budget_table(&cfg));
+        print!("{}", crate::eval::audit::budget_table(&cfg));
         return Ok(());
     }
-    let v = crate::audit::memory_json(&cfg, a.width, a.height, p);
+    let v = crate::eval::audit::memory_json(&cfg, a.width, a.height, p);
     if let Some(png) = &a.png {
-        image_io::write_png(png, &crate::audit::arena_picture(&cfg, a.width, a.height, p))?;
+        image_io::write_png(png, &crate::eval::audit::arena_picture(&cfg, a.width, a.height, p))?;
         eprintln!("arena picture: {} (x: schedule step, y: offset)", png.display());
     }
     if a.json {
@@ -493,7 +397,7 @@ pub fn memory(a: &MemoryArgs) -> Result<(), HostError> {
         v["planned_bytes"].as_f64().unwrap_or(0.0) / v["lower_bound_bytes"].as_f64().unwrap_or(1.0),
         v["weights_bytes"]
     );
-    print!("{}", crate::audit::buffers_table(&cfg, a.width, a.height, p));
+    print!("{}", crate::eval::audit::buffers_table(&cfg, a.width, a.height, p));
     Ok(())
 }
 
@@ -510,9 +414,10 @@ pub fn bench(a: &BenchArgs) -> Result<(), HostError> {
     if a.width < 16 || a.height < 16 || a.width > 4096 || a.height > 4096 || a.repeats == 0 {
         return Err(HostError::Input("bench needs 16..=4096 pixels per side and --repeats >= 1".into()));
     }
+    check_frame_pixels("bench", a.width, a.height)?;
     let models = load_models_for(a.model.as_deref(), &[Precision::F32, Precision::Int8, Precision::Fp16])?;
-    let rows = crate::bench::bench(models.float()?, models.blob(Precision::Int8)?, models.blob(Precision::Fp16)?, a.width, a.height, a.repeats)?;
-    let (table, v) = crate::bench::report(models.float()?, a.width, a.height, a.repeats, &rows);
+    let rows = crate::eval::bench::bench(models.float()?, models.blob(Precision::Int8)?, models.blob(Precision::Fp16)?, a.width, a.height, a.repeats)?;
+    let (table, v) = crate::eval::bench::report(models.float()?, a.width, a.height, a.repeats, &rows);
     println!("model {}", models.label);
     print!("{table}");
     if let Some(j) = &a.json {

@@ -6,40 +6,12 @@ use std::time::Instant;
 
 use urs_core::FrameShape;
 
-use crate::disparity_io::DispMap;
+use crate::io::disparity::DispMap;
 use crate::error::HostError;
-use crate::image_io::Image;
+use crate::io::image::Image;
 use crate::model::Model;
+use super::Precision;
 use crate::reference::{self, ForwardOptions, Tensor};
-
-/// Numeric path a frame runs on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Precision {
-    /// The float reference (host-sim).
-    F32,
-    /// The core engine, f16 storage.
-    Fp16,
-    /// The core engine, int8.
-    Int8,
-}
-
-impl Precision {
-    pub fn name(self) -> &'static str {
-        match self {
-            Precision::F32 => "f32",
-            Precision::Fp16 => "fp16",
-            Precision::Int8 => "int8",
-        }
-    }
-    pub fn parse(s: &str) -> Result<Precision, HostError> {
-        match s {
-            "f32" => Ok(Precision::F32),
-            "fp16" => Ok(Precision::Fp16),
-            "int8" => Ok(Precision::Int8),
-            _ => Err(HostError::Input(format!("unknown precision `{s}` (expected f32, fp16 or int8)"))),
-        }
-    }
-}
 
 #[derive(Clone, Copy, Debug)]
 pub struct PredictOptions {
@@ -106,16 +78,32 @@ pub struct Prepared {
     pub height: usize,
 }
 
+/// Smallest width `--max-width` may ask for: 64 px gives the 1/16 level 4 columns. Below
+/// that the coarse search has almost nothing to match and the disparities, multiplied back
+/// by the down-scaling factor, are nonsense (`--max-width 16` on a 384 px pair gave
+/// 1131–1216 px). An input narrower than this is run as it is (never up-scaled).
+pub const MIN_RUN_WIDTH: usize = 64;
+/// Smallest height a `--max-width` down-scaling may produce (one 1/16 row).
+pub const MIN_RUN_HEIGHT: usize = 16;
+
 pub fn prepare(c_in: usize, left: &Image, right: &Image, max_width: Option<usize>) -> Result<Prepared, HostError> {
     check_pair(left, right)?;
     let (mut l, mut r) = (to_channels(left, c_in), to_channels(right, c_in));
     let (w0, h0) = (left.width, left.height);
     if let Some(mw) = max_width {
-        if mw < 16 {
-            return Err(HostError::Input(format!("--max-width {mw} is below 16")));
+        if mw < MIN_RUN_WIDTH {
+            return Err(HostError::Input(format!(
+                "--max-width {mw} is below {MIN_RUN_WIDTH}: the 1/16 level would have fewer than {} columns, too few to resolve any disparity (the output would be noise scaled by the down-scaling factor)",
+                MIN_RUN_WIDTH / 16
+            )));
         }
         if w0 > mw {
-            let h = ((h0 as f64 * mw as f64 / w0 as f64).round() as usize).max(16);
+            let h = (h0 as f64 * mw as f64 / w0 as f64).round() as usize;
+            if h < MIN_RUN_HEIGHT {
+                return Err(HostError::Input(format!(
+                    "--max-width {mw} shrinks the {w0}x{h0} pair to {mw}x{h}: below the {MIN_RUN_HEIGHT} rows the network needs; use a larger --max-width"
+                )));
+            }
             l = l.resize_area(mw, h);
             r = r.resize_area(mw, h);
         }
@@ -131,13 +119,26 @@ pub fn prepare(c_in: usize, left: &Image, right: &Image, max_width: Option<usize
     })
 }
 
+fn as_map(t: &Tensor) -> DispMap {
+    DispMap { width: t.w, height: t.h, data: t.data.clone() }
+}
+
+/// Crops a padded full-resolution disparity and brings it back to the input resolution
+/// (values scaled with the width when `--max-width` down-scaled the pair).
+pub fn finish_disparity(p: &Prepared, disparity: &Tensor) -> DispMap {
+    let d = as_map(disparity).crop(p.run_width, p.run_height);
+    if (p.run_width, p.run_height) != (p.width, p.height) {
+        d.resize_bilinear_scaled(p.width, p.height)
+    } else {
+        d
+    }
+}
+
 /// Crops padded outputs and brings them back to the input resolution.
 pub fn finish(p: &Prepared, disparity: &Tensor, uncertainty: &Tensor) -> (DispMap, DispMap) {
-    let as_map = |t: &Tensor| DispMap { width: t.w, height: t.h, data: t.data.clone() };
-    let mut d = as_map(disparity).crop(p.run_width, p.run_height);
+    let d = finish_disparity(p, disparity);
     let mut u = as_map(uncertainty).crop(p.run_width, p.run_height);
     if (p.run_width, p.run_height) != (p.width, p.height) {
-        d = d.resize_bilinear_scaled(p.width, p.height);
         // Uncertainty is a probability-like map: resample without scaling the values.
         let s = u.width as f32 / p.width as f32;
         u = u.resize_bilinear_scaled(p.width, p.height);
@@ -178,7 +179,7 @@ pub fn run_prepared(models: &ModelSet, p: &Prepared, precision: Precision, forwa
         Precision::F32 => reference::forward(models.float()?, &normalise(&p.left), &normalise(&p.right), forward_opt),
         _ => {
             let blob = models.blob(precision)?;
-            let f = crate::engine_host::run_blob(blob, &p.left, &p.right)?;
+            let f = crate::engine::host::run_blob(blob, &p.left, &p.right)?;
             let stages = f.stages.into_iter().map(|(n, v)| {
                 let t = Tensor { c: 1, h: 1, w: v.len(), data: v };
                 (n, t)
