@@ -119,9 +119,9 @@ pub fn image(bytes: &[u8], scratch: &std::path::Path) -> Outcome {
     if std::fs::File::create(&p).and_then(|mut f| f.write_all(bytes)).is_err() {
         return Outcome::Skipped;
     }
-    let r = host_sim::image_io::read_image(&p).is_ok() as u8
-        + host_sim::disparity_io::read_png_disparity(&p, 256.0).is_ok() as u8
-        + host_sim::disparity_io::read_pfm(&p).is_ok() as u8;
+    let r = host_sim::io::image::read_image(&p).is_ok() as u8
+        + host_sim::io::disparity::read_png_disparity(&p, 256.0).is_ok() as u8
+        + host_sim::io::disparity::read_pfm(&p).is_ok() as u8;
     if r > 0 { Outcome::Ran } else { Outcome::Refused }
 }
 
@@ -170,11 +170,10 @@ pub fn config(seed: u64) -> Outcome {
     }
     let model = Model::seeded(cfg, seed);
     let mut outcome = Outcome::Refused;
-    let (left, right, _) = host_sim::procedural::render_pair(W, H, seed, cfg.c_in as usize);
-    let frames = [host_sim::quantize::CalibFrame { left, right, label: format!("fuzz seed {seed}") }];
-    let int8 = host_sim::quantize::int8_blob_from_frames(&model, &frames, "fuzz".into()).map(|o| o.blob);
-    let fp16 = host_sim::quantize::QuantPrecision::parse("fp16")
-        .and_then(|p| host_sim::quantize::quantize_model(&model, p, &host_sim::quantize::CalibSource::Procedural(1)));
+    let (left, right, _) = host_sim::data::procedural::render_pair(W, H, seed, cfg.c_in as usize);
+    let frames = [host_sim::quant::CalibFrame { left, right, label: format!("fuzz seed {seed}") }];
+    let int8 = host_sim::quant::int8_blob_from_frames(&model, &frames, "fuzz".into()).map(|o| o.blob);
+    let fp16 = host_sim::quant::quantize_model(&model, host_sim::engine::Precision::Fp16, &host_sim::quant::CalibSource::Procedural(1));
     for bytes in [int8, fp16].into_iter().flatten() {
         let (words, len) = aligned(&bytes);
         if let Ok(blob) = Blob::parse(as_bytes(&words, len)) {

@@ -30,13 +30,15 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// Valid seeds: the shipped blobs, blobs of small seeded models of other configs, the
+/// Valid seeds: the shipped blobs, int8 and fp16 blobs of small seeded models of other configs, the
 /// shipped safetensors, a few PNG and PFM files of the repository.
 fn corpus() -> Corpus {
     let r = root();
     let read = |p: &str| std::fs::read(r.join(p)).unwrap_or_else(|e| panic!("fuzz corpus {p}: {e}"));
     let mut blobs = vec![read("models/default.int8.urs"), read("models/default.fp16.urs")];
-    for seed in 1..4u64 {
+    // small models of other configs, int8 (calibrated on one 32×32 procedural frame) and
+    // fp16: mutating a 20 KB blob is 10–30× cheaper than the shipped 300–600 KB ones
+    for seed in 1..7u64 {
         let mut rng = Rng::new(seed * 1000);
         let cfg = loop {
             let c = targets::random_config(&mut rng);
@@ -45,8 +47,12 @@ fn corpus() -> Corpus {
             }
         };
         let m = host_sim::model::Model::seeded(cfg, seed);
-        let p = host_sim::quantize::QuantPrecision::parse("fp16").expect("fp16 precision");
-        if let Ok(b) = host_sim::quantize::quantize_model(&m, p, &host_sim::quantize::CalibSource::Procedural(1)) {
+        let (left, right, _) = host_sim::data::procedural::render_pair(targets::W, targets::H, seed, cfg.c_in as usize);
+        let frames = [host_sim::quant::CalibFrame { left, right, label: format!("seed {seed}") }];
+        if let Ok(o) = host_sim::quant::int8_blob_from_frames(&m, &frames, "fuzz corpus".into()) {
+            blobs.push(o.blob);
+        }
+        if let Ok(b) = host_sim::quant::quantize_model(&m, host_sim::engine::Precision::Fp16, &host_sim::quant::CalibSource::Procedural(1)) {
             blobs.push(b);
         }
     }
@@ -56,8 +62,8 @@ fn corpus() -> Corpus {
         images.push(read(p));
     }
     let tmp = std::env::temp_dir().join(format!("urs-fuzz-seed-{}.pfm", std::process::id()));
-    let d = host_sim::disparity_io::DispMap::filled(8, 4, 1.5);
-    if host_sim::disparity_io::write_pfm(&tmp, &d).is_ok() {
+    let d = host_sim::io::disparity::DispMap::filled(8, 4, 1.5);
+    if host_sim::io::disparity::write_pfm(&tmp, &d).is_ok() {
         images.push(std::fs::read(&tmp).unwrap_or_default());
     }
     Corpus { blobs, safetensors, images }
@@ -125,9 +131,10 @@ pub fn run(target: &str, iterations: u64, seed: u64, run_every: u64) -> Result<(
         };
         let input: Vec<u8> = match pick {
             "blob" => {
-                let a = &corpus.blobs[rng.below(corpus.blobs.len())];
-                let b = &corpus.blobs[rng.below(corpus.blobs.len())];
-                mutate(&mut rng, a, b)
+                // the shipped blobs one time in eight, small ones otherwise
+                let pick = |rng: &mut Rng| if rng.chance(1, 8) { rng.below(2) } else { 2 + rng.below(corpus.blobs.len() - 2) };
+                let (i, j) = (pick(&mut rng), pick(&mut rng));
+                mutate(&mut rng, &corpus.blobs[i], &corpus.blobs[j])
             }
             "safetensors" => {
                 let k = rng.below(corpus.safetensors.len());
