@@ -24,7 +24,7 @@ struct Conv2dCase {
 impl Conv2dCase {
     fn quant(&self) -> ConvQuant<'_> {
         let (act_min, act_max) = activation_range(self.act, self.zp_out);
-        ConvQuant { input_zp: self.zp_in, output_zp: self.zp_out, bias: &self.bias, multipliers: &self.mult, act_min, act_max }
+        ConvQuant { input_zp: self.zp_in, output_zp: self.zp_out, bias: &self.bias, multipliers: (&self.mult[..]).into(), act_min, act_max }
     }
 }
 
@@ -143,7 +143,7 @@ fn conv3d_case() -> impl Strategy<Value = Conv3dCase> {
 type Conv3dFn = fn(&Conv3dShape, &ConvQuant<'_>, &[i8], &[i8], &mut [i8]) -> Result<(), KernelError>;
 
 fn conv3d_run(c: &Conv3dCase, f: Conv3dFn) -> Vec<i8> {
-    let q = ConvQuant { input_zp: c.zp_in, output_zp: c.zp_out, bias: &c.bias, multipliers: &c.mult, act_min: -128, act_max: 127 };
+    let q = ConvQuant { input_zp: c.zp_in, output_zp: c.zp_out, bias: &c.bias, multipliers: (&c.mult[..]).into(), act_min: -128, act_max: 127 };
     let mut out = vec![0i8; c.shape.output_len()];
     f(&c.shape, &q, &c.input, &c.weights, &mut out).unwrap();
     out
@@ -177,6 +177,7 @@ fn all_conv2d() -> Vec<Box<Conv2dFn>> {
 #[test]
 fn conv2d_identity_kernel() {
     let one = QuantMultiplier::ONE;
+    let ones = [one; 3];
     for groups in [1usize, 3] {
         let shape = Conv2dShape { c_in: 3, h: 5, w: 7, c_out: 3, kernel: 3, stride: 1, groups };
         let cig = 3 / groups;
@@ -186,7 +187,7 @@ fn conv2d_identity_kernel() {
             wts[((o * cig + i) * 3 + 1) * 3 + 1] = 1;
         }
         let input: Vec<i8> = (0..shape.input_len()).map(|i| (i as i32 * 37 % 256 - 128) as i8).collect();
-        let q = ConvQuant { input_zp: -5, output_zp: -5, bias: &[0; 3], multipliers: &[one; 3], act_min: -128, act_max: 127 };
+        let q = ConvQuant { input_zp: -5, output_zp: -5, bias: &[0; 3], multipliers: (&ones).into(), act_min: -128, act_max: 127 };
         for f in all_conv2d() {
             let mut out = vec![0i8; shape.output_len()];
             f(&shape, &q, &input, &wts, &mut out).unwrap();
@@ -204,7 +205,7 @@ fn conv2d_relu_box_filter_and_stride() {
     let mut wts = vec![1i8; 9];
     wts.extend([-1i8; 9]);
     let (lo, hi) = activation_range(Act::Relu, 3);
-    let q = ConvQuant { input_zp: 0, output_zp: 3, bias: &[0, 0], multipliers: &[QuantMultiplier::ONE; 2], act_min: lo, act_max: hi };
+    let q = ConvQuant { input_zp: 0, output_zp: 3, bias: &[0, 0], multipliers: (&[QuantMultiplier::ONE; 2][..]).into(), act_min: lo, act_max: hi };
     for f in all_conv2d() {
         let mut out = vec![0i8; 8];
         f(&shape, &q, &input, &wts, &mut out).unwrap();
@@ -217,7 +218,8 @@ fn conv2d_pointwise_and_requant() {
     // 1×1 conv: out = round((2·a − b + bias) · 0.5) + zp_out.
     let shape = Conv2dShape { c_in: 2, h: 1, w: 3, c_out: 1, kernel: 1, stride: 1, groups: 1 };
     let input = [10i8, 20, 30, /* ch 1 */ 1, 2, 3];
-    let q = ConvQuant { input_zp: 0, output_zp: 1, bias: &[5], multipliers: &[quantize_multiplier(0.5).unwrap()], act_min: -128, act_max: 127 };
+    let half = [quantize_multiplier(0.5).unwrap()];
+    let q = ConvQuant { input_zp: 0, output_zp: 1, bias: &[5], multipliers: (&half).into(), act_min: -128, act_max: 127 };
     for f in all_conv2d() {
         let mut out = [0i8; 3];
         f(&shape, &q, &input, &[2, -1], &mut out).unwrap();
@@ -229,7 +231,7 @@ fn conv2d_pointwise_and_requant() {
 #[test]
 fn conv_entry_points_reject_bad_input() {
     let shape = Conv2dShape { c_in: 2, h: 3, w: 3, c_out: 2, kernel: 3, stride: 1, groups: 1 };
-    let q = ConvQuant { input_zp: 0, output_zp: 0, bias: &[0; 2], multipliers: &[QuantMultiplier::ONE; 2], act_min: -128, act_max: 127 };
+    let q = ConvQuant { input_zp: 0, output_zp: 0, bias: &[0; 2], multipliers: (&[QuantMultiplier::ONE; 2][..]).into(), act_min: -128, act_max: 127 };
     let input = vec![0i8; 18];
     let w = vec![0i8; 36];
     let mut out = vec![0i8; 18];
@@ -252,10 +254,12 @@ fn conv_entry_points_reject_bad_input() {
     }
     let mut small = [0i8; 3];
     assert_eq!(conv2d_im2col(&shape, &q, &input, &w, &mut small, &mut out), Err(KernelError::Scratch { needed: 72, actual: 3 }));
-    // The dispatcher falls back to the direct kernel when scratch is short.
-    assert_eq!(conv2d(&Conv2dShape { stride: 2, ..shape }, &q, &input, &w, &mut small, &mut out[..8]), Ok(()));
+    // The dispatcher refuses a short scratch instead of silently taking another kernel.
+    let strided = Conv2dShape { stride: 2, ..shape };
+    let needed = urs_core::kernels::int8::conv2d_im2col_buffer_size(&strided);
+    assert_eq!(conv2d(&strided, &q, &input, &w, &mut small, &mut out[..8]), Err(KernelError::Scratch { needed, actual: 3 }));
     let s3 = Conv3dShape { c_in: 1, d: 2, h: 2, w: 2, c_out: 1, kernel: 2 };
-    let q1 = ConvQuant { bias: &[0], multipliers: &[QuantMultiplier::ONE], ..q };
+    let q1 = ConvQuant { bias: &[0], multipliers: (&[QuantMultiplier::ONE][..]).into(), ..q };
     assert_eq!(conv3d_reference(&s3, &q1, &[0; 8], &[0; 8], &mut [0; 8]), Err(KernelError::Kernel));
     assert!(conv3d_direct(&Conv3dShape { kernel: 3, ..s3 }, &q1, &[0; 8], &[0; 26], &mut [0; 8]).is_err());
 }
@@ -268,7 +272,7 @@ fn conv3d_identity() {
         wts[(o * 2 + o) * 27 + 13] = 1;
     }
     let input: Vec<i8> = (0..shape.input_len()).map(|i| (i as i32 * 53 % 256 - 128) as i8).collect();
-    let q = ConvQuant { input_zp: 7, output_zp: 7, bias: &[0; 2], multipliers: &[QuantMultiplier::ONE; 2], act_min: -128, act_max: 127 };
+    let q = ConvQuant { input_zp: 7, output_zp: 7, bias: &[0; 2], multipliers: (&[QuantMultiplier::ONE; 2][..]).into(), act_min: -128, act_max: 127 };
     for f in [conv3d_reference, conv3d_direct] {
         let mut out = vec![0i8; shape.output_len()];
         f(&shape, &q, &input, &wts, &mut out).unwrap();
@@ -646,7 +650,7 @@ proptest! {
         let _ = (shape.out_hw(), shape.input_len(), shape.output_len(), shape.weight_len(), conv2d_im2col_buffer_size(&shape));
         let bias = vec![bits; n_b];
         let mult = vec![QuantMultiplier { multiplier: bits, shift: bits % 40 }; n_b];
-        let q = ConvQuant { input_zp: zp, output_zp: zp, bias: &bias, multipliers: &mult, act_min: -128, act_max: 127 };
+        let q = ConvQuant { input_zp: zp, output_zp: zp, bias: &bias, multipliers: (&mult[..]).into(), act_min: -128, act_max: 127 };
         let input = vec![1i8; n_in];
         let weights = vec![1i8; n_w];
         let mut out = vec![0i8; n_out];

@@ -35,7 +35,7 @@ fn conv2d_layer_timings() {
         let weights: Vec<i8> = (0..s.weight_len()).map(|i| (i * 17 % 255) as i8).collect();
         let bias = vec![100i32; s.c_out];
         let mult: Vec<QuantMultiplier> = vec![quantize_multiplier(0.003).unwrap(); s.c_out];
-        let q = ConvQuant { input_zp: -3, output_zp: 2, bias: &bias, multipliers: &mult, act_min: 2, act_max: 127 };
+        let q = ConvQuant { input_zp: -3, output_zp: 2, bias: &bias, multipliers: (&mult[..]).into(), act_min: 2, act_max: 127 };
         let mut out = vec![0i8; s.output_len()];
         let mut scratch = vec![0i8; conv2d_im2col_buffer_size(&s)];
         let macs = s.output_len() * s.weight_len() / s.c_out;

@@ -69,7 +69,7 @@ impl Int8Conv {
     }
     fn q(&self) -> int8::ConvQuant<'_> {
         let (act_min, act_max) = int8::activation_range(Act::Relu, ZP_OUT);
-        int8::ConvQuant { input_zp: ZP_IN, output_zp: ZP_OUT, bias: &self.bias, multipliers: &self.mult, act_min, act_max }
+        int8::ConvQuant { input_zp: ZP_IN, output_zp: ZP_OUT, bias: &self.bias, multipliers: (&self.mult[..]).into(), act_min, act_max }
     }
 }
 

@@ -15,8 +15,8 @@ impl<'a> Arena<'a> {
     /// Aligns the start and checks the plan fits.
     pub fn new(raw: &'a mut [u8], plan: Plan) -> Result<Arena<'a>, EngineError> {
         let skip = raw.as_ptr().align_offset(ALIGN);
-        let needed = plan.arena_bytes + ALIGN - 1;
-        if skip > raw.len() || raw.len() - skip < plan.arena_bytes {
+        let needed = plan.arena_bytes.saturating_add(ALIGN - 1);
+        if plan.overflowed() || skip > raw.len() || raw.len() - skip < plan.arena_bytes {
             return Err(EngineError::ArenaTooSmall { needed, provided: raw.len() });
         }
         let (_, rest) = raw.split_at_mut(skip);

@@ -14,7 +14,8 @@ pub const BAND_ROWS: usize = 4;
 /// kernel `k`, at width `w`: band input, depthwise output (both with halo), block output.
 pub const fn band_len(c_in: usize, c_out: usize, k: usize, w: usize) -> usize {
     let rows_in = BAND_ROWS + 2 * (k / 2);
-    (2 * c_in * rows_in + c_out * BAND_ROWS) * w
+    // Saturating, like the plan's sizes (an absurd frame is refused, never wrapped).
+    c_in.saturating_mul(2 * rows_in).saturating_add(c_out.saturating_mul(BAND_ROWS)).saturating_mul(w)
 }
 
 /// One band: output rows `[y0, y0 + rows)`, computed from input rows `[top, top + n)`.

@@ -31,20 +31,31 @@ fn name(base: &str, suffix: &str) -> Name {
 }
 
 fn f16s(r: &mut [u8]) -> Result<&mut [f16], EngineError> {
-    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Align)
+    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "f16 region" })
 }
 
 fn f32s(r: &mut [u8]) -> Result<&mut [f32], EngineError> {
-    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Align)
+    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "f32 region" })
+}
+
+/// The first `n` elements of a region (`what` names it in the error).
+fn head<'b>(buf: &'b [f16], n: usize, what: &'static str) -> Result<&'b [f16], EngineError> {
+    buf.get(..n).ok_or(EngineError::Region { what, needed: n, available: buf.len() })
+}
+
+fn head_mut<'b>(buf: &'b mut [f16], n: usize, what: &'static str) -> Result<&'b mut [f16], EngineError> {
+    let len = buf.len();
+    buf.get_mut(..n).ok_or(EngineError::Region { what, needed: n, available: len })
 }
 
 /// Channels `[from, from + n)` of a CHW buffer with `px` pixels per channel.
 fn ch(buf: &mut [f16], px: usize, from: usize, n: usize) -> Result<&mut [f16], EngineError> {
-    buf.get_mut(from * px..(from + n) * px).ok_or(EngineError::Align)
+    let len = buf.len();
+    buf.get_mut(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: len / px.max(1) })
 }
 
 fn ch_ref(buf: &[f16], px: usize, from: usize, n: usize) -> Result<&[f16], EngineError> {
-    buf.get(from * px..(from + n) * px).ok_or(EngineError::Align)
+    buf.get(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: buf.len() / px.max(1) })
 }
 
 /// Reports a tensor to an observer that asked for every site (calibration).
@@ -82,6 +93,12 @@ fn sigmoid(v: f32) -> f32 {
     k::sigmoid_f32(v)
 }
 
+/// Weights finite in f16 and biases finite and within f16's range: anything else overflows
+/// the f16 activations (and a NaN would reach the fixed-point output conversion).
+fn finite_f16(w: &[f16], b: &[f32]) -> bool {
+    w.iter().all(|v| v.is_finite()) && b.iter().all(|v| v.is_finite() && v.abs() <= f16::MAX.to_f32())
+}
+
 /// The immutable half of the engine: model, config and frame shape.
 struct Ops<'m, W: Fp16Weights> {
     weights: &'m W,
@@ -106,7 +123,7 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
                 return;
             }
             match weights.layer(l.name) {
-                Some((w, b)) if w.len() == l.weight_len() && b.len() == l.c_out => {}
+                Some((w, b)) if w.len() == l.weight_len() && b.len() == l.c_out && finite_f16(w, b) => {}
                 _ => bad = Some(l.name),
             }
         });
@@ -114,6 +131,9 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
             return Err(EngineError::ModelTensor { layer });
         }
         let plan = plan(&cfg, width, height, Precision::Fp16);
+        if plan.overflowed() {
+            return Err(EngineError::PlanOverflow { width, height });
+        }
         let arena = Arena::new(arena, plan)?;
         Ok(Fp16Engine { ops: Ops { weights, cfg, shape }, arena })
     }
@@ -160,15 +180,15 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         let (o0, n) = range.unwrap_or((0, l.c_out));
         let fan = l.weight_len() / l.c_out;
         if o0 + n > l.c_out || (n != l.c_out && l.groups != 1) || wt.len() < (o0 + n) * fan || b.len() < o0 + n {
-            return Err(EngineError::Align);
+            return Err(EngineError::Channels { from: o0, n, available: l.c_out });
         }
         let (wt, b) = (&wt[o0 * fan..(o0 + n) * fan], &b[o0..o0 + n]);
         let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: n, kernel: l.kernel, stride: l.stride, groups: l.groups };
         let n_in = shape.input_len();
         let n_out = shape.output_len();
-        let inp = input.get(..n_in).ok_or(EngineError::Align)?;
-        let out = output.get_mut(..n_out).ok_or(EngineError::Align)?;
-        k::conv2d(&shape, inp, wt, b, l.act, out)?;
+        let inp = head(input, n_in, l.name)?;
+        let out = head_mut(output, n_out, l.name)?;
+        k::conv2d(&shape, inp, wt, b, l.act, out).map_err(|e| EngineError::Layer { layer: l.name, error: e })?;
         Ok(n_out)
     }
 
@@ -181,10 +201,10 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         }
         let (ld, _, _) = self.spec(&name(base, ".dw"))?;
         let px = h * w;
-        let input = input.get(..ld.c_in * px).ok_or(EngineError::Align)?;
+        let input = head(input, ld.c_in * px, "separable block input")?;
         self.block_bands(obs, base, h, w, &[input], band, |_, y0, rows, v| {
             let co = v.len() / (rows * w);
-            let out = output.get_mut(..co * px).ok_or(EngineError::Align)?;
+            let out = head_mut(output, co * px, "separable block output")?;
             scatter(v, co, rows * w, out, px, y0 * w);
             Ok(())
         })
@@ -208,12 +228,13 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         let (ld, _, _) = self.spec(&dw)?;
         let (lp, _, _) = self.spec(&pw)?;
         let (c, co, px) = (ld.c_in, lp.c_out, h * w);
-        if ld.stride != 1 || srcs.iter().map(|s| s.len()).sum::<usize>() != c * px || srcs.iter().any(|s| s.len() % px != 0) {
-            return Err(EngineError::Align);
+        let given = srcs.iter().map(|s| s.len()).sum::<usize>();
+        if ld.stride != 1 || given != c * px || srcs.iter().any(|s| s.len() % px != 0) {
+            return Err(EngineError::Region { what: ld.name, needed: c * px, available: given });
         }
         for b in bands(h, ld.kernel / 2) {
             let need = band_len(c, co, ld.kernel, w);
-            let (bin, rest) = band.get_mut(..need).ok_or(EngineError::Align)?.split_at_mut(c * b.n * w);
+            let (bin, rest) = head_mut(band, need, "band buffer")?.split_at_mut(c * b.n * w);
             let (bdw, bout) = rest.split_at_mut(c * b.n * w);
             let mut at = 0;
             for src in srcs {
@@ -262,7 +283,7 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         let (w, h) = self.shape.at(s.factor());
         let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
         let pw = name(cnet_name(s), ".pw");
-        let (bin, bout) = band.get_mut(..(c + hd) * rows * w).ok_or(EngineError::Align)?.split_at_mut(c * rows * w);
+        let (bin, bout) = head_mut(band, (c + hd) * rows * w, "context band")?.split_at_mut(c * rows * w);
         gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
         self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout)?;
         if report {
@@ -396,7 +417,8 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
             let (l, wt, b) = this.spec(layer)?;
             let shape = Conv3dShape { c_in: l.c_in, d: d16, h, w, c_out: l.c_out, kernel: l.kernel };
             let n = shape.output_len();
-            k::conv3d(&shape, input.get(..shape.input_len()).ok_or(EngineError::Align)?, wt, b, l.act, out.get_mut(..n).ok_or(EngineError::Align)?)?;
+            k::conv3d(&shape, head(input, shape.input_len(), l.name)?, wt, b, l.act, head_mut(out, n, l.name)?)
+                .map_err(|e| EngineError::Layer { layer: l.name, error: e })?;
             Ok(())
         };
         {
@@ -765,9 +787,13 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         }
         let (sx, sy) = sd.split_at(px);
         // Expand into the caller's output, reusing its memory: f32 values first, then Q16.16.
-        let out_f32: &mut [f32] = bytemuck::try_cast_slice_mut(disparity).map_err(|_| EngineError::Align)?;
+        let out_f32: &mut [f32] = bytemuck::try_cast_slice_mut(disparity).map_err(|_| EngineError::Misaligned { what: "disparity output" })?;
         k::dem_expand(h, w, ds, sx, sy, out_f32)?;
         obs.tensor("disp.full", Probe::F32(out_f32));
+        // `saturating_from_num` panics on NaN: refuse the frame instead (±inf saturates).
+        if out_f32.iter().any(|v| v.is_nan()) {
+            return Err(EngineError::NonFinite { tensor: "disp.full" });
+        }
         for v in disparity.iter_mut() {
             let f: f32 = bytemuck::cast(*v);
             *v = Disp::saturating_from_num(f);

@@ -1,12 +1,14 @@
 //! The int8 executor: int8 activations with per-tensor affine parameters (one per site of
 //! [`super::sites`]), per-channel int8 weights, int32 accumulators, TFLite-Micro double
-//! rounding; disparities, sampling positions and slants in `Disp` (I16F16). Integer-only at
-//! run time, so the same blob and input give the same bytes on every target.
+//! rounding; disparities, sampling positions and slants in `Disp` (I16F16).
 //!
-//! Conv requantisation multipliers come precomputed in the blob (offline, on the host).
-//! The few element-wise multipliers (adds, muls, requantising copies, disparity → int8) are
-//! derived from the blob's site scales when an op starts, with IEEE-754 f64 arithmetic,
-//! which is exactly reproducible on every target.
+//! Prepared once: [`Int8Engine::new`] resolves every conv (weights, bias, the blob's
+//! multipliers and shifts read in place, zero points, clamp: [`PConv`]) and derives every
+//! element-wise, correlation, disparity and fit parameter ([`Prepared`]) from the blob's
+//! f32 site scales with exact integer arithmetic (`quant::exact`, bit-identical to the f64
+//! formulas of the quantiser). A blob whose parameters cannot run is refused there. `run`
+//! then does no floating-point arithmetic at all, so the same blob and input give the same
+//! bytes on every target.
 
 use fixed::types::I32F32;
 
@@ -16,11 +18,12 @@ use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
 use crate::blob::{Blob, BlobPrecision};
-use crate::config::{Config, FrameShape, Scale, MAX_CHANNELS};
+use crate::config::{Config, FrameShape, Scale};
 use crate::kernels::int8 as k;
-use crate::kernels::{Conv2dShape, Conv3dShape, Disp, KernelError};
-use crate::network::{find_layer, for_each_layer, LayerSpec};
-use crate::quant::{check_accumulator_headroom, multiply_by_quantized_multiplier as mbqm, quantize_multiplier, sat_i8, QParams, QuantMultiplier};
+use crate::kernels::{Conv2dShape, Conv3dShape, Disp};
+use crate::network::{for_each_layer, LayerSpec};
+use crate::quant::exact::{ceil_scaled, ratio_multiplier, round_ne_bits, Exact};
+use crate::quant::{check_accumulator_headroom, multiply_by_quantized_multiplier as mbqm, sat_i8, QParams, QuantMultiplier};
 
 type Name = heapless::String<48>;
 
@@ -43,22 +46,39 @@ fn i8s(r: &mut [u8]) -> &mut [i8] {
 }
 
 fn disps(r: &mut [u8]) -> Result<&mut [Disp], EngineError> {
-    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Align)
+    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "disparity region" })
 }
 
 fn ch(buf: &mut [i8], px: usize, from: usize, n: usize) -> Result<&mut [i8], EngineError> {
-    buf.get_mut(from * px..(from + n) * px).ok_or(EngineError::Align)
+    let len = buf.len();
+    buf.get_mut(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: len / px.max(1) })
 }
 
 fn ch_ref(buf: &[i8], px: usize, from: usize, n: usize) -> Result<&[i8], EngineError> {
-    buf.get(from * px..(from + n) * px).ok_or(EngineError::Align)
+    buf.get(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: buf.len() / px.max(1) })
+}
+
+/// The first `n` elements of a region (`what` names it in the error).
+fn head<'b>(buf: &'b [i8], n: usize, what: &'static str) -> Result<&'b [i8], EngineError> {
+    buf.get(..n).ok_or(EngineError::Region { what, needed: n, available: buf.len() })
+}
+
+fn head_mut<'b>(buf: &'b mut [i8], n: usize, what: &'static str) -> Result<&'b mut [i8], EngineError> {
+    let len = buf.len();
+    buf.get_mut(..n).ok_or(EngineError::Region { what, needed: n, available: len })
 }
 
 const SIGMOID: QParams = QParams { scale: SIGMOID_SCALE, zero_point: SIGMOID_ZP };
 const TANH: QParams = QParams { scale: TANH_SCALE, zero_point: TANH_ZP };
 
-fn qerr<E>(_: E) -> EngineError {
-    EngineError::Kernel(KernelError::Param("quantisation parameters"))
+/// A parameter of `op` that cannot run (a multiplier ≥ 2^31, a scale that is not positive).
+fn perr(op: &'static str) -> impl Fn(crate::quant::QuantError) -> EngineError {
+    move |_| EngineError::Param { op }
+}
+
+/// A site's scale as an exact value (validated positive and finite when the site was read).
+fn ex(q: QParams, op: &'static str) -> Result<Exact, EngineError> {
+    Exact::from_f32(q.scale).ok_or(EngineError::Param { op })
 }
 
 /// `out = requant(in)` from one site's parameters to another's.
@@ -70,8 +90,10 @@ struct Requant {
 }
 
 impl Requant {
-    fn new(from: QParams, to: QParams) -> Result<Requant, EngineError> {
-        Ok(Requant { zp_in: from.zero_point, zp_out: to.zero_point, m: quantize_multiplier(from.scale as f64 / to.scale as f64).map_err(qerr)? })
+    fn new(from: QParams, to: QParams, op: &'static str) -> Result<Requant, EngineError> {
+        // `from.scale as f64 / to.scale as f64`, exactly.
+        let m = ratio_multiplier(ex(from, op)?, ex(to, op)?).map_err(perr(op))?;
+        Ok(Requant { zp_in: from.zero_point, zp_out: to.zero_point, m })
     }
     #[inline]
     fn apply(&self, q: i8) -> i8 {
@@ -92,9 +114,13 @@ struct DispQuant {
 }
 
 impl DispQuant {
-    fn new(norm: f32, to: QParams) -> Result<DispQuant, EngineError> {
-        let real = 1.0 / (65536.0 * norm as f64 * to.scale as f64);
-        Ok(DispQuant { zp: to.zero_point, m: quantize_multiplier(real).map_err(qerr)? })
+    /// `norm = dmax / factor` ([`Config::disp_norm`]); the multiplier is
+    /// `1 / (65536 · norm · scale)` (f64 in the quantiser), here exactly.
+    fn new(cfg: &Config, s: Scale, to: QParams, op: &'static str) -> Result<DispQuant, EngineError> {
+        let norm = Exact::int(cfg.dmax as u64).ok_or(EngineError::Param { op })?;
+        let norm = Exact { mant: norm.mant, exp: norm.exp + 16 - s.factor().trailing_zeros() as i32 };
+        let d = norm.mul(ex(to, op)?).ok_or(EngineError::Param { op })?;
+        Ok(DispQuant { zp: to.zero_point, m: ratio_multiplier(Exact::pow2(0), d).map_err(perr(op))? })
     }
     fn fill(&self, d: &[Disp], dst: &mut [i8]) {
         for (o, v) in dst.iter_mut().zip(d) {
@@ -104,8 +130,21 @@ impl DispQuant {
 }
 
 /// int8 → I16F16 disparity increment, `bits = (q − zp)·scale·2^16`.
-fn disp_dequant(p: QParams) -> Result<QuantMultiplier, EngineError> {
-    quantize_multiplier(p.scale as f64 * 65536.0).map_err(qerr)
+#[derive(Clone, Copy)]
+struct DispDequant {
+    zp: i32,
+    m: QuantMultiplier,
+}
+
+impl DispDequant {
+    fn new(p: QParams, op: &'static str) -> Result<DispDequant, EngineError> {
+        let v = ex(p, op)?.mul(Exact::pow2(16)).ok_or(EngineError::Param { op })?;
+        Ok(DispDequant { zp: p.zero_point, m: ratio_multiplier(v, Exact::pow2(0)).map_err(perr(op))? })
+    }
+    #[inline]
+    fn apply(&self, q: i8) -> Disp {
+        Disp::from_bits(mbqm(q as i32 - self.zp, self.m))
+    }
 }
 
 /// Which int8 kernel implementations the engine calls.
@@ -118,14 +157,86 @@ pub enum KernelSet {
     Reference,
 }
 
+/// Capacity of the prepared conv table (the largest layer table a valid config makes is
+/// well below; `new` refuses more).
+pub const MAX_LAYERS: usize = 96;
+
+/// One conv of the layer table, resolved and validated at creation.
+#[derive(Clone, Copy)]
+struct PConv<'m> {
+    spec: LayerSpec,
+    weights: &'m [i8],
+    q: k::ConvQuant<'m>,
+    /// Parameters of the site the conv writes (reported to observers that want sites).
+    out_site: Option<QParams>,
+}
+
+/// Element-wise parameters of one ConvGRU scale.
+#[derive(Clone, Copy)]
+struct GruParams<'m> {
+    geo_zp: i32,
+    /// `h0 = tanh(c[0:h])` (TANH) requantised to hx.
+    h0_rq: Requant,
+    lut_h0: &'m [i8; 256],
+    dn_hx: DispQuant,
+    dn_geo: DispQuant,
+    add_z: k::AddParams,
+    add_r: k::AddParams,
+    add_q: k::AddParams,
+    mul_rh: k::MulParams,
+    mul_a: k::MulParams,
+    mul_b: k::MulParams,
+    add_h: k::AddParams,
+    lut_z: &'m [i8; 256],
+    lut_zinv: &'m [i8; 256],
+    lut_r: &'m [i8; 256],
+    lut_q: &'m [i8; 256],
+    dd: DispDequant,
+}
+
+/// Parameters of one UGRSM scale (1/8, 1/4).
+#[derive(Clone, Copy)]
+struct UgrsmParams<'m> {
+    feat_rq: Requant,
+    dn: DispQuant,
+    lut_unc: &'m [i8; 256],
+    lut_off: &'m [i8; 256],
+    corr: k::CorrQuant,
+}
+
+/// Everything but the convs, derived once.
+#[derive(Clone, Copy)]
+struct Prepared<'m> {
+    exp: k::ExpLut,
+    omax_bits: [i64; 3],
+    delta: [Disp; 3],
+    vol_corr: k::CorrQuant,
+    geo16: QParams,
+    gru: [GruParams<'m>; 3],
+    /// Index 0: 1/8, 1: 1/4.
+    ugrsm: [UgrsmParams<'m>; 2],
+    mono_rq4: Requant,
+    mono_rq8: Requant,
+    f8_zp: i32,
+    mono_out: QParams,
+    u_threshold: i8,
+    fit: k::FitParams,
+    mut_sub: k::AddParams,
+    mut_dn: DispQuant,
+    mut_stereo: DispDequant,
+    mut_mono: DispDequant,
+    fq4_zp: i32,
+    dem_rq: Requant,
+    dem_dn: DispQuant,
+    slant: DispDequant,
+}
+
 struct Ops<'m> {
     kernels: KernelSet,
-    blob: Blob<'m>,
     cfg: Config,
     shape: FrameShape,
-    exp: k::ExpLut,
-    omax: [Disp; 3],
-    delta: [Disp; 3],
+    convs: heapless::Vec<PConv<'m>, MAX_LAYERS>,
+    p: Prepared<'m>,
 }
 
 pub struct Int8Engine<'m, 'a> {
@@ -137,9 +248,152 @@ fn model_err(layer: &'static str) -> EngineError {
     EngineError::ModelTensor { layer }
 }
 
+/// Resolves one conv layer's tensors and checks them (sizes, zero points, multipliers,
+/// accumulator headroom).
+fn prepare_conv<'m>(blob: &Blob<'m>, cfg: &Config, l: &LayerSpec) -> Option<PConv<'m>> {
+    let weights = blob.i8(&name(l.name, ".w")).ok()?;
+    let bias = blob.i32(&name(l.name, ".b")).ok()?;
+    let m = blob.i32(&name(l.name, ".m")).ok()?;
+    let s = blob.i32(&name(l.name, ".s")).ok()?;
+    let z = blob.i32(&name(l.name, ".z")).ok()?;
+    let sizes = weights.len() == l.weight_len() && bias.len() == l.c_out && m.len() == l.c_out && s.len() == l.c_out && z.len() == 2;
+    let zps = z.iter().all(|v| (-128..=127).contains(v));
+    let mults = m.iter().zip(s).all(|(&m, &s)| QuantMultiplier { multiplier: m, shift: s }.is_valid());
+    if !(sizes && zps && mults && check_accumulator_headroom(weights, bias, z[0]).is_ok()) {
+        return None;
+    }
+    let (act_min, act_max) = k::activation_range(l.act, z[1]);
+    let out_site = match super::sites::conv_sites(cfg, l.name) {
+        Some((_, site)) => Some(site_params(blob, &site).ok()?),
+        None => None,
+    };
+    let q = k::ConvQuant {
+        input_zp: z[0],
+        output_zp: z[1],
+        bias,
+        multipliers: k::Multipliers::Split { multiplier: m, shift: s },
+        act_min,
+        act_max,
+    };
+    Some(PConv { spec: *l, weights, q, out_site })
+}
+
+fn lut<'m>(blob: &Blob<'m>, n: &str) -> Result<&'m [i8; 256], EngineError> {
+    let l = blob.i8(&name("lut.", n)).map_err(|_| model_err("lut"))?;
+    l.try_into().map_err(|_| model_err("lut"))
+}
+
+/// `I16F16` bits of a non-negative config value (`Disp::saturating_from_num`, in integers:
+/// round to nearest, ties to even).
+fn disp_of(v: f32) -> Result<Disp, EngineError> {
+    if v.to_bits() == 0 {
+        return Ok(Disp::ZERO);
+    }
+    let e = Exact::from_f32(v).ok_or(EngineError::Param { op: "config disparity constant" })?;
+    Ok(Disp::from_bits(round_ne_bits(e.mant, e.exp, 16).min(i32::MAX as i64) as i32))
+}
+
+fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineError> {
+    let q = |s: &str| site_params(blob, s);
+    let e = blob.i32("exp.reg16").map_err(|_| model_err("exp.reg16"))?;
+    if e.len() != 256 || e[0] != 65536 || e.iter().any(|&v| !(0..=65536).contains(&v)) {
+        return Err(model_err("exp.reg16"));
+    }
+    let mut exp = k::ExpLut { q16: [0; 256] };
+    for (d, &s) in exp.q16.iter_mut().zip(e) {
+        *d = s as u32;
+    }
+    let mut omax_bits = [0i64; 3];
+    let mut delta = [Disp::ZERO; 3];
+    for (i, st) in cfg.stages.iter().enumerate() {
+        omax_bits[i] = disp_of(st.offset_max)?.to_bits() as i64;
+        delta[i] = disp_of(st.delta)?;
+    }
+    let st16 = cfg.stage(Scale::S16);
+    let f16q = q("fnet.head16")?;
+    let geo16 = q("gru16.geo")?;
+    let vol_corr = k::CorrQuant::new(f16q, f16q, geo16, (st16.feat / st16.groups) as usize).map_err(perr("volume16 correlation"))?;
+    let gru_of = |s: Scale| -> Result<GruParams<'m>, EngineError> {
+        let p = gru_prefix(s);
+        let cnet = ["cnet16", "cnet8", "cnet4"][s.index()];
+        let (hx_q, geo_q, ctx_q) = (q(&site(p, ".hx"))?, q(&site(p, ".geo"))?, q(cnet)?);
+        let (zpre_q, rpre_q, qpre_q) = (q(&site(p, ".zpre"))?, q(&site(p, ".rpre"))?, q(&site(p, ".qpre"))?);
+        let (a_q, b_q) = (q(&site(p, ".upd_a"))?, q(&site(p, ".upd_b"))?);
+        let gate = perr("GRU gate parameters");
+        Ok(GruParams {
+            geo_zp: geo_q.zero_point,
+            h0_rq: Requant::new(TANH, hx_q, "GRU h0 requantisation")?,
+            lut_h0: lut(blob, &name("h0.", cnet))?,
+            dn_hx: DispQuant::new(cfg, s, hx_q, "GRU disparity to hx")?,
+            dn_geo: DispQuant::new(cfg, s, geo_q, "GRU disparity to geo")?,
+            add_z: k::AddParams::new(q(&site(p, ".convz"))?, ctx_q, zpre_q, -128, 127).map_err(&gate)?,
+            add_r: k::AddParams::new(q(&site(p, ".convr"))?, ctx_q, rpre_q, -128, 127).map_err(&gate)?,
+            add_q: k::AddParams::new(q(&site(p, ".convq"))?, ctx_q, qpre_q, -128, 127).map_err(&gate)?,
+            mul_rh: k::MulParams::new(SIGMOID, hx_q, hx_q, -128, 127).map_err(&gate)?,
+            mul_a: k::MulParams::new(SIGMOID, hx_q, a_q, -128, 127).map_err(&gate)?,
+            mul_b: k::MulParams::new(SIGMOID, TANH, b_q, -128, 127).map_err(&gate)?,
+            add_h: k::AddParams::new(a_q, b_q, hx_q, -128, 127).map_err(&gate)?,
+            lut_z: lut(blob, &site(p, ".z"))?,
+            lut_zinv: lut(blob, &site(p, ".zinv"))?,
+            lut_r: lut(blob, &site(p, ".r"))?,
+            lut_q: lut(blob, &site(p, ".q"))?,
+            dd: DispDequant::new(q(&site(p, ".head2"))?, "GRU disparity update")?,
+        })
+    };
+    let gru = [gru_of(Scale::S16)?, gru_of(Scale::S8)?, gru_of(Scale::S4)?];
+    let ugrsm_of = |s: Scale| -> Result<UgrsmParams<'m>, EngineError> {
+        let st = cfg.stage(s);
+        let (head, u) = if s == Scale::S8 { ("fnet.head8", "ugrsm8") } else { ("fnet.head4", "ugrsm4") };
+        let fq = q(head)?;
+        let in_q = q(&site(u, ".in"))?;
+        Ok(UgrsmParams {
+            feat_rq: Requant::new(fq, in_q, "UGRSM input requantisation")?,
+            dn: DispQuant::new(cfg, s, in_q, "UGRSM disparity input")?,
+            lut_unc: lut(blob, &site(u, ".unc"))?,
+            lut_off: lut(blob, &site(u, ".off"))?,
+            corr: k::CorrQuant::new(fq, fq, q(&site(gru_prefix(s), ".geo"))?, (st.feat / st.groups) as usize).map_err(perr("local correlation"))?,
+        })
+    };
+    let ugrsm = [ugrsm_of(Scale::S8)?, ugrsm_of(Scale::S4)?];
+    let (f4q, f8q, mono_q, mono_out) = (q("fnet.head4")?, q("fnet.head8")?, q("mono.in")?, q("mono.out")?);
+    // U < thr ⇔ (u + 128)/256 < thr ⇔ u < ceil(256·thr) − 128.
+    let thr = ceil_scaled(cfg.conf_threshold, 8).ok_or(EngineError::Param { op: "conf_threshold" })?;
+    let u_threshold = (thr.saturating_sub(128)).clamp(-128, 127) as i8;
+    // min_var = 1e-6 / s_M² (as f64 in the float definition), exactly.
+    let sm = ex(mono_out, "mono fit")?;
+    let min_var = crate::quant::exact::ratio_i32f32_bits(Exact::from_f64_const(1e-6), sm.mul(sm).ok_or(EngineError::Param { op: "mono fit" })?);
+    let fit = k::FitParams { min_pixels: 16, min_var: I32F32::from_bits(min_var) };
+    let mut_in = q("mutual.in")?;
+    let dem_in = q("dem.in")?;
+    Ok(Prepared {
+        exp,
+        omax_bits,
+        delta,
+        vol_corr,
+        geo16,
+        gru,
+        ugrsm,
+        mono_rq4: Requant::new(f4q, mono_q, "mono input requantisation")?,
+        mono_rq8: Requant::new(f8q, mono_q, "mono input requantisation")?,
+        f8_zp: f8q.zero_point,
+        mono_out,
+        u_threshold,
+        fit,
+        mut_sub: k::AddParams::new_sub(f4q, f4q, mut_in, -128, 127).map_err(perr("mutual feature difference"))?,
+        mut_dn: DispQuant::new(cfg, Scale::S4, mut_in, "mutual disparity input")?,
+        mut_stereo: DispDequant::new(q("mutual.stereo1")?, "mutual stereo update")?,
+        mut_mono: DispDequant::new(q("mutual.mono1")?, "mutual mono update")?,
+        fq4_zp: f4q.zero_point,
+        dem_rq: Requant::new(f4q, dem_in, "DEM input requantisation")?,
+        dem_dn: DispQuant::new(cfg, Scale::S4, dem_in, "DEM disparity input")?,
+        slant: DispDequant::new(q("dem.slant")?, "DEM slants")?,
+    })
+}
+
 impl<'m, 'a> Int8Engine<'m, 'a> {
     /// Validates the blob's precision and config, every layer's tensors and their
-    /// accumulator headroom, every site and LUT, the frame size and the arena.
+    /// accumulator headroom, every site and LUT, the frame size and the arena, and
+    /// prepares every parameter a frame needs (see the module documentation).
     pub fn new(blob: Blob<'m>, width: usize, height: usize, arena: &'a mut [u8]) -> Result<Self, EngineError> {
         if blob.precision() != BlobPrecision::Int8 {
             return Err(EngineError::WrongPrecision);
@@ -147,28 +401,23 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
         let cfg = blob.config();
         check_config(&cfg)?;
         let shape = check_frame(width, height)?;
-        let mut bad: Option<&'static str> = None;
+        let mut convs = heapless::Vec::new();
+        let mut bad: Option<EngineError> = None;
         for_each_layer(&cfg, |l| {
             if bad.is_some() {
                 return;
             }
-            let ok = (|| -> Option<()> {
-                let w = blob.i8(&name(l.name, ".w")).ok()?;
-                let b = blob.i32(&name(l.name, ".b")).ok()?;
-                let m = blob.i32(&name(l.name, ".m")).ok()?;
-                let s = blob.i32(&name(l.name, ".s")).ok()?;
-                let z = blob.i32(&name(l.name, ".z")).ok()?;
-                let sizes = w.len() == l.weight_len() && b.len() == l.c_out && m.len() == l.c_out && s.len() == l.c_out && z.len() == 2;
-                let zps = z.iter().all(|v| (-128..=127).contains(v));
-                let mults = m.iter().zip(s).all(|(&m, &s)| QuantMultiplier { multiplier: m, shift: s }.is_valid());
-                (sizes && zps && mults && check_accumulator_headroom(w, b, z[0]).is_ok()).then_some(())
-            })();
-            if ok.is_none() {
-                bad = Some(l.name);
+            match prepare_conv(&blob, &cfg, l) {
+                Some(c) => {
+                    if convs.push(c).is_err() {
+                        bad = Some(EngineError::TooManyLayers { max: MAX_LAYERS });
+                    }
+                }
+                None => bad = Some(model_err(l.name)),
             }
         });
-        if let Some(layer) = bad {
-            return Err(model_err(layer));
+        if let Some(e) = bad {
+            return Err(e);
         }
         let mut bad_site = false;
         super::sites::for_each_site(&cfg, |n, _| {
@@ -184,19 +433,13 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
         if bad_site {
             return Err(model_err("quantisation site or LUT"));
         }
-        let e = blob.i32("exp.reg16").map_err(|_| model_err("exp.reg16"))?;
-        if e.len() != 256 || e[0] != 65536 || e.iter().any(|&v| !(0..=65536).contains(&v)) {
-            return Err(model_err("exp.reg16"));
-        }
-        let mut exp = k::ExpLut { q16: [0; 256] };
-        for (d, &s) in exp.q16.iter_mut().zip(e) {
-            *d = s as u32;
-        }
-        let omax = cfg.stages.map(|s| Disp::saturating_from_num(s.offset_max));
-        let delta = cfg.stages.map(|s| Disp::saturating_from_num(s.delta));
+        let p = prepare(&blob, &cfg)?;
         let plan = plan(&cfg, width, height, Precision::Int8);
+        if plan.overflowed() {
+            return Err(EngineError::PlanOverflow { width, height });
+        }
         let arena = Arena::new(arena, plan)?;
-        Ok(Int8Engine { ops: Ops { kernels: KernelSet::Optimized, blob, cfg, shape, exp, omax, delta }, arena })
+        Ok(Int8Engine { ops: Ops { kernels: KernelSet::Optimized, cfg, shape, convs, p }, arena })
     }
 
     pub fn plan(&self) -> &Plan {
@@ -223,38 +466,21 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
     }
 }
 
+/// A site's `[scale, zero_point]`: scale positive and finite, zero point an integer in
+/// `[-128, 127]` (checked on the bits, without floating point).
 fn site_params(blob: &Blob<'_>, site: &str) -> Result<QParams, EngineError> {
     let v = blob.f32(&name("q.", site)).map_err(|_| model_err("q.<site>"))?;
-    if v.len() != 2 || !(v[0].is_finite() && v[0] > 0.0) || !(-128.0..=127.0).contains(&v[1]) || v[1] != (v[1] as i32) as f32 {
+    if v.len() != 2 || Exact::from_f32(v[0]).is_none() {
         return Err(model_err("q.<site>"));
     }
-    Ok(QParams { scale: v[0], zero_point: v[1] as i32 })
+    let zp = crate::quant::exact::small_int(v[1]).filter(|z| (-128..=127).contains(z)).ok_or(model_err("q.<site>"))?;
+    Ok(QParams { scale: v[0], zero_point: zp })
 }
 
 impl<'m> Ops<'m> {
-    fn q(&self, site: &str) -> Result<QParams, EngineError> {
-        site_params(&self.blob, site)
-    }
-
-    fn lut(&self, n: &str) -> Result<&'m [i8; 256], EngineError> {
-        let l = self.blob.i8(&name("lut.", n)).map_err(|_| model_err("lut"))?;
-        l.try_into().map_err(|_| model_err("lut"))
-    }
-
-    fn layer(&self, layer: &str) -> Result<(LayerSpec, k::ConvQuant<'m>, &'m [i8], [QuantMultiplier; MAX_CHANNELS as usize]), EngineError> {
-        let l = find_layer(&self.cfg, layer).ok_or(model_err("?"))?;
-        let get = |suffix: &str| self.blob.i32(&name(l.name, suffix)).map_err(|_| model_err(l.name));
-        let w = self.blob.i8(&name(l.name, ".w")).map_err(|_| model_err(l.name))?;
-        let (b, m, s, z) = (get(".b")?, get(".m")?, get(".s")?, get(".z")?);
-        let mut mults = [QuantMultiplier::default(); MAX_CHANNELS as usize];
-        for (o, (&mm, &ss)) in mults.iter_mut().zip(m.iter().zip(s)) {
-            *o = QuantMultiplier { multiplier: mm, shift: ss };
-        }
-        let zp_in = *z.first().ok_or(model_err(l.name))?;
-        let zp_out = *z.get(1).ok_or(model_err(l.name))?;
-        let (act_min, act_max) = k::activation_range(l.act, zp_out);
-        // `multipliers` is filled in by the caller from `mults` (it borrows the array).
-        Ok((l, k::ConvQuant { input_zp: zp_in, output_zp: zp_out, bias: b, multipliers: &[], act_min, act_max }, w, mults))
+    /// The prepared conv of a layer of the table.
+    fn pconv(&self, layer: &str) -> Result<&PConv<'m>, EngineError> {
+        self.convs.iter().find(|c| c.spec.name == layer).ok_or(EngineError::UnknownLayer)
     }
 
     fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
@@ -271,30 +497,33 @@ impl<'m> Ops<'m> {
     /// (groups 1): each output channel is its own weights, bias and multiplier.
     #[allow(clippy::too_many_arguments)]
     fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<usize, EngineError> {
-        let (l, mut q, wt, mults) = self.layer(layer)?;
+        let c = self.pconv(layer)?;
+        let l = &c.spec;
         let (o0, n) = range.unwrap_or((0, l.c_out));
         let fan = l.weight_len() / l.c_out;
         if o0 + n > l.c_out || (n != l.c_out && l.groups != 1) {
-            return Err(EngineError::Align);
+            return Err(EngineError::Channels { from: o0, n, available: l.c_out });
         }
-        q.multipliers = &mults[o0..o0 + n];
-        q.bias = &q.bias[o0..o0 + n];
-        let wt = &wt[o0 * fan..(o0 + n) * fan];
+        let sub = EngineError::Channels { from: o0, n, available: l.c_out };
+        let q = k::ConvQuant { bias: c.q.bias.get(o0..o0 + n).ok_or(sub)?, multipliers: c.q.multipliers.range(o0, n).ok_or(sub)?, ..c.q };
+        let wt = c.weights.get(o0 * fan..(o0 + n) * fan).ok_or(sub)?;
         let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: n, kernel: l.kernel, stride: l.stride, groups: l.groups };
-        let inp = input.get(..shape.input_len()).ok_or(EngineError::Align)?;
-        let out = output.get_mut(..shape.output_len()).ok_or(EngineError::Align)?;
-        match self.kernels {
-            KernelSet::Optimized => k::conv2d(&shape, &q, inp, wt, scratch, out)?,
-            KernelSet::Reference => k::conv2d_reference(&shape, &q, inp, wt, out)?,
-        }
+        let inp = head(input, shape.input_len(), l.name)?;
+        let out = head_mut(output, shape.output_len(), l.name)?;
+        let r = match self.kernels {
+            KernelSet::Optimized => k::conv2d(&shape, &q, inp, wt, scratch, out),
+            KernelSet::Reference => k::conv2d_reference(&shape, &q, inp, wt, out),
+        };
+        r.map_err(|e| EngineError::Layer { layer: l.name, error: e })?;
         Ok(shape.output_len())
     }
 
     /// Reports (part of) a conv's output at its site, for observers that want every site.
     fn report_conv(&self, obs: &mut dyn Observer, layer: &str, out: &[i8]) -> Result<(), EngineError> {
         if obs.wants_tensors() {
-            if let Some((_, site)) = super::sites::conv_sites(&self.cfg, layer) {
-                obs.tensor(&site, Probe::I8(out, self.q(&site)?));
+            let c = self.pconv(layer)?;
+            if let (Some((_, site)), Some(q)) = (super::sites::conv_sites(&self.cfg, layer), c.out_site) {
+                obs.tensor(&site, Probe::I8(out, q));
             }
         }
         Ok(())
@@ -307,12 +536,12 @@ impl<'m> Ops<'m> {
         if !separable {
             return self.conv(obs, base, h, w, input, output, scratch);
         }
-        let c = find_layer(&self.cfg, &name(base, ".dw")).ok_or(model_err("?"))?.c_in;
+        let c = self.pconv(&name(base, ".dw"))?.spec.c_in;
         let px = h * w;
-        let input = input.get(..c * px).ok_or(EngineError::Align)?;
+        let input = head(input, c * px, "separable block input")?;
         self.block_bands(obs, base, h, w, &[input], band, scratch, |_, _, y0, rows, v| {
             let co = v.len() / (rows * w);
-            let out = output.get_mut(..co * px).ok_or(EngineError::Align)?;
+            let out = head_mut(output, co * px, "separable block output")?;
             scatter(v, co, rows * w, out, px, y0 * w);
             Ok(())
         })
@@ -334,15 +563,16 @@ impl<'m> Ops<'m> {
         mut sink: impl FnMut(&mut dyn Observer, &mut [i8], usize, usize, &[i8]) -> Result<(), EngineError>,
     ) -> Result<(), EngineError> {
         let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
-        let ld = find_layer(&self.cfg, &dw).ok_or(model_err("?"))?;
-        let lp = find_layer(&self.cfg, &pw).ok_or(model_err("?"))?;
+        let ld = self.pconv(&dw)?.spec;
+        let lp = self.pconv(&pw)?.spec;
         let (c, co, px) = (ld.c_in, lp.c_out, h * w);
-        if ld.stride != 1 || srcs.iter().map(|s| s.len()).sum::<usize>() != c * px || srcs.iter().any(|s| s.len() % px != 0) {
-            return Err(EngineError::Align);
+        let given = srcs.iter().map(|s| s.len()).sum::<usize>();
+        if ld.stride != 1 || given != c * px || srcs.iter().any(|s| s.len() % px != 0) {
+            return Err(EngineError::Region { what: ld.name, needed: c * px, available: given });
         }
         for b in bands(h, ld.kernel / 2) {
             let need = band_len(c, co, ld.kernel, w);
-            let (bin, rest) = band.get_mut(..need).ok_or(EngineError::Align)?.split_at_mut(c * b.n * w);
+            let (bin, rest) = head_mut(band, need, "band buffer")?.split_at_mut(c * b.n * w);
             let (bdw, bout) = rest.split_at_mut(c * b.n * w);
             let mut at = 0;
             for src in srcs {
@@ -391,7 +621,7 @@ impl<'m> Ops<'m> {
         let (w, h) = self.shape.at(s.factor());
         let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
         let pw = name(cnet_name(s), ".pw");
-        let (bin, bout) = band.get_mut(..(c + hd) * rows * w).ok_or(EngineError::Align)?.split_at_mut(c * rows * w);
+        let (bin, bout) = head_mut(band, (c + hd) * rows * w, "context band")?.split_at_mut(c * rows * w);
         gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
         self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout, scratch)?;
         if report {
@@ -496,27 +726,25 @@ impl<'m> Steps for Ops<'m> {
         let st = *self.cfg.stage(Scale::S16);
         let (w, h) = self.shape.at(16);
         let d16 = self.cfg.d16();
-        let f16q = self.q("fnet.head16")?;
-        let cq = k::CorrQuant::new(f16q, f16q, self.q("gru16.geo")?, (st.feat / st.groups) as usize).map_err(qerr)?;
+        let cq = self.p.vol_corr;
         {
             let [l, r, v] = arena.regions([F16L, F16R, VOL16])?;
             let v = i8s(v);
             k::correlation_full(&cq, st.groups as usize, st.feat as usize, h, w, d16, i8s(l), i8s(r), v)?;
             if obs.wants_tensors() {
-                obs.tensor("gru16.geo", Probe::I8(v, self.q("gru16.geo")?));
+                obs.tensor("gru16.geo", Probe::I8(v, self.p.geo16));
             }
         }
         let conv3d = |layer: &str, input: &[i8], out: &mut [i8]| -> Result<(), EngineError> {
-            let (l, mut q, wt, mults) = self.layer(layer)?;
-            q.multipliers = &mults[..l.c_out];
+            let c = self.pconv(layer)?;
+            let l = &c.spec;
             let shape = Conv3dShape { c_in: l.c_in, d: d16, h, w, c_out: l.c_out, kernel: l.kernel };
-            let n = shape.output_len();
-            let (inp, out) = (input.get(..shape.input_len()).ok_or(EngineError::Align)?, out.get_mut(..n).ok_or(EngineError::Align)?);
-            match self.kernels {
-                KernelSet::Optimized => k::conv3d_direct(&shape, &q, inp, wt, out)?,
-                KernelSet::Reference => k::conv3d_reference(&shape, &q, inp, wt, out)?,
-            }
-            Ok(())
+            let (inp, out) = (head(input, shape.input_len(), l.name)?, head_mut(out, shape.output_len(), l.name)?);
+            let r = match self.kernels {
+                KernelSet::Optimized => k::conv3d_direct(&shape, &c.q, inp, c.weights, out),
+                KernelSet::Reference => k::conv3d_reference(&shape, &c.q, inp, c.weights, out),
+            };
+            r.map_err(|e| EngineError::Layer { layer: l.name, error: e })
         };
         {
             let [v, a, b, lg] = arena.regions([VOL16, REG_A, REG_B, LOGITS])?;
@@ -527,13 +755,15 @@ impl<'m> Steps for Ops<'m> {
             conv3d("reg16.cls", b, lg)?;
             if obs.wants_tensors() {
                 for (n, t) in [("reg16.conv0", &*a), ("reg16.conv1", &*b), ("reg16.cls", &*lg)] {
-                    obs.tensor(n, Probe::I8(t, self.q(n)?));
+                    if let Some(q) = self.pconv(n)?.out_site {
+                        obs.tensor(n, Probe::I8(t, q));
+                    }
                 }
             }
         }
         let [lg, d] = arena.regions([LOGITS, gru_buf(Scale::S16, G_DISP)])?;
         let d = disps(d)?;
-        k::softmax_regression(&self.exp, d16, h, w, i8s(lg), d)?;
+        k::softmax_regression(&self.p.exp, d16, h, w, i8s(lg), d)?;
         obs.tensor("d16.init", Probe::Disp(d));
         Ok(())
     }
@@ -544,12 +774,10 @@ impl<'m> Steps for Ops<'m> {
         let (w, h) = self.shape.at(f);
         let px = w * h;
         let coarser = if s == Scale::S8 { Scale::S16 } else { Scale::S8 };
-        let norm = self.cfg.disp_norm(s);
-        let (fl_id, fr_id, head) = if s == Scale::S8 { (F8L, F8R, "fnet.head8") } else { (F4L, F4R, "fnet.head4") };
+        let (fl_id, fr_id) = if s == Scale::S8 { (F8L, F8R) } else { (F4L, F4R) };
         let u_name = if s == Scale::S8 { "ugrsm8" } else { "ugrsm4" };
         let feat = st.feat as usize;
-        let fq = self.q(head)?;
-        let in_q = self.q(&site(u_name, ".in"))?;
+        let up = &self.p.ugrsm[if s == Scale::S8 { 0 } else { 1 }];
         {
             let [prev, pred] = arena.regions([gru_buf(coarser, G_DISP), gru_buf(s, G_PRED)])?;
             let pred = disps(pred)?;
@@ -559,8 +787,8 @@ impl<'m> Steps for Ops<'m> {
         {
             let ([fl, pred, uin, uhid], scr) = arena.regions_s([fl_id, gru_buf(s, G_PRED), gru_buf(s, G_UIN), gru_buf(s, G_UHID)])?;
             let uin = i8s(uin);
-            Requant::new(fq, in_q)?.copy(ch_ref(i8s(fl), px, 0, feat)?, ch(uin, px, 0, feat)?);
-            DispQuant::new(norm, in_q)?.fill(disps(pred)?, ch(uin, px, feat, 1)?);
+            up.feat_rq.copy(ch_ref(i8s(fl), px, 0, feat)?, ch(uin, px, 0, feat)?);
+            up.dn.fill(disps(pred)?, ch(uin, px, feat, 1)?);
             self.conv(obs, &name(u_name, ".conv"), h, w, uin, i8s(uhid), scr)?;
         }
         {
@@ -575,10 +803,10 @@ impl<'m> Steps for Ops<'m> {
             let (uhid, u, off) = (i8s(uhid), i8s(u), i8s(off));
             self.conv(obs, &name(u_name, ".unc"), h, w, uhid, u, scr)?;
             self.conv(obs, &name(u_name, ".off"), h, w, uhid, off, scr)?;
-            k::apply_lut_in_place(self.lut(&name(u_name, ".unc"))?, u);
-            k::apply_lut_in_place(self.lut(&name(u_name, ".off"))?, off);
+            k::apply_lut_in_place(up.lut_unc, u);
+            k::apply_lut_in_place(up.lut_off, off);
             let (pred, center, disp) = (disps(pred)?, disps(center)?, disps(disp)?);
-            let omax = self.omax[s.index()].to_bits() as i64;
+            let omax = self.p.omax_bits[s.index()];
             for i in 0..px {
                 // U = (u + 128)/256, tanh = t/128: U·O_max·tanh in I16F16 = (u+128)·t·O_max_bits / 2^15.
                 let v = (u[i] as i64 - SIGMOID_ZP as i64) * (off[i] as i64 - TANH_ZP as i64) * omax;
@@ -589,9 +817,9 @@ impl<'m> Steps for Ops<'m> {
             obs.tensor(if s == Scale::S8 { "u8" } else { "u4" }, Probe::I8(u, SIGMOID));
             obs.tensor(if s == Scale::S8 { "d8.center" } else { "d4.center" }, Probe::Disp(center));
         }
-        let cq = k::CorrQuant::new(fq, fq, self.q(&site(gru_prefix(s), ".geo"))?, feat / st.groups as usize).map_err(qerr)?;
+        let cq = up.corr;
         let [fl, fr, center, lv] = arena.regions([fl_id, fr_id, gru_buf(s, G_CENTER), gru_buf(s, G_LV)])?;
-        let window = k::LocalWindow { radius: st.radius as usize, delta: self.delta[s.index()] };
+        let window = k::LocalWindow { radius: st.radius as usize, delta: self.p.delta[s.index()] };
         k::correlation_local(&cq, st.groups as usize, feat, h, w, window, i8s(fl), i8s(fr), disps(center)?, i8s(lv))?;
         Ok(())
     }
@@ -603,36 +831,20 @@ impl<'m> Steps for Ops<'m> {
         let px = w * h;
         let (hd, m) = (st.hidden as usize, st.motion as usize);
         let geo = self.cfg.geo_channels(s);
-        let norm = self.cfg.disp_norm(s);
         let p = gru_prefix(s);
-        let (ctx_id, cnet) = match s {
-            Scale::S16 => (CTX16, "cnet16"),
-            Scale::S8 => (CTX8, "cnet8"),
-            Scale::S4 => (CTX4, "cnet4"),
-        };
+        let ctx_id = [CTX16, CTX8, CTX4][s.index()];
         let vol_id = if s == Scale::S16 { VOL16 } else { gru_buf(s, G_LV) };
         let vol_k = if s == Scale::S16 { self.cfg.d16() } else { self.cfg.candidates(s) };
         let dw_id = gru_buf(s, G_DWTMP);
-        let (hx_q, geo_q, ctx_q) = (self.q(&site(p, ".hx"))?, self.q(&site(p, ".geo"))?, self.q(cnet)?);
-        let dn_hx = DispQuant::new(norm, hx_q)?;
-        let dn_geo = DispQuant::new(norm, geo_q)?;
-        // Element-wise parameters of the gates and the update.
-        let (zpre_q, rpre_q, qpre_q) = (self.q(&site(p, ".zpre"))?, self.q(&site(p, ".rpre"))?, self.q(&site(p, ".qpre"))?);
-        let add_z = k::AddParams::new(self.q(&site(p, ".convz"))?, ctx_q, zpre_q, -128, 127).map_err(qerr)?;
-        let add_r = k::AddParams::new(self.q(&site(p, ".convr"))?, ctx_q, rpre_q, -128, 127).map_err(qerr)?;
-        let add_q = k::AddParams::new(self.q(&site(p, ".convq"))?, ctx_q, qpre_q, -128, 127).map_err(qerr)?;
-        let mul_rh = k::MulParams::new(SIGMOID, hx_q, hx_q, -128, 127).map_err(qerr)?;
-        let (a_q, b_q) = (self.q(&site(p, ".upd_a"))?, self.q(&site(p, ".upd_b"))?);
-        let mul_a = k::MulParams::new(SIGMOID, hx_q, a_q, -128, 127).map_err(qerr)?;
-        let mul_b = k::MulParams::new(SIGMOID, TANH, b_q, -128, 127).map_err(qerr)?;
-        let add_h = k::AddParams::new(a_q, b_q, hx_q, -128, 127).map_err(qerr)?;
-        let (lut_z, lut_zinv, lut_r, lut_q) = (self.lut(&site(p, ".z"))?, self.lut(&site(p, ".zinv"))?, self.lut(&site(p, ".r"))?, self.lut(&site(p, ".q"))?);
-        let head2 = self.q(&site(p, ".head2"))?;
-        let dd_m = disp_dequant(head2)?;
+        let gp = &self.p.gru[s.index()];
+        let (dn_hx, dn_geo, geo_zp) = (gp.dn_hx, gp.dn_geo, gp.geo_zp);
+        let (add_z, add_r, add_q, add_h) = (gp.add_z, gp.add_r, gp.add_q, gp.add_h);
+        let (mul_rh, mul_a, mul_b) = (gp.mul_rh, gp.mul_a, gp.mul_b);
+        let (lut_z, lut_zinv, lut_r, lut_q) = (gp.lut_z, gp.lut_zinv, gp.lut_r, gp.lut_q);
         // h = h0 = tanh(c[0:h]) by LUT, requantised to hx.
         {
             let ([ctx, hx, band], scr) = arena.regions_s([ctx_id, gru_buf(s, G_HX), dw_id])?;
-            let (hx, rq, lut_h0) = (i8s(hx), Requant::new(TANH, hx_q)?, self.lut(&name("h0.", cnet))?);
+            let (hx, rq, lut_h0) = (i8s(hx), gp.h0_rq, gp.lut_h0);
             self.ctx_part(obs, s, 0, true, i8s(ctx), i8s(band), scr, |_, y0, rows, v| {
                 for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = rq.apply(k::lookup(lut_h0, c)))
             })?;
@@ -641,7 +853,7 @@ impl<'m> Steps for Ops<'m> {
             if s != Scale::S16 {
                 let [disp, pos, center] = arena.regions([gru_buf(s, G_DISP), gru_buf(s, G_POS), gru_buf(s, G_CENTER)])?;
                 let (disp, pos, center) = (disps(disp)?, disps(pos)?, disps(center)?);
-                let delta = self.delta[s.index()];
+                let delta = self.p.delta[s.index()];
                 let r = Disp::from_num(st.radius);
                 for i in 0..px {
                     pos[i] = disp[i].saturating_sub(center[i]).checked_div(delta).unwrap_or(Disp::ZERO).saturating_add(r);
@@ -653,7 +865,7 @@ impl<'m> Steps for Ops<'m> {
                 if s == Scale::S16 {
                     pos.copy_from_slice(disp);
                 }
-                k::volume_lookup(geo_q.zero_point, st.groups as usize, vol_k, h, w, st.lookup_radius as usize, i8s(vol), pos, ch(geodn, px, 0, geo)?)?;
+                k::volume_lookup(geo_zp, st.groups as usize, vol_k, h, w, st.lookup_radius as usize, i8s(vol), pos, ch(geodn, px, 0, geo)?)?;
                 dn_geo.fill(disp, ch(geodn, px, geo, 1)?);
             }
             {
@@ -752,7 +964,7 @@ impl<'m> Steps for Ops<'m> {
                 self.block(obs, &name(p, ".head1"), st.separable, h, w, ch_ref(i8s(hx), px, 0, hd)?, i8s(dw), head, scr)?;
                 self.conv(obs, &name(p, ".head2"), h, w, head, dd, scr)?;
                 for (d, &q) in disp.iter_mut().zip(dd.iter()) {
-                    *d = d.saturating_add(Disp::from_bits(mbqm(q as i32 - head2.zero_point, dd_m)));
+                    *d = d.saturating_add(gp.dd.apply(q));
                 }
                 let mut n = Name::new();
                 let _ = core::fmt::write(&mut n, format_args!("d{f}.iter{it}"));
@@ -766,15 +978,13 @@ impl<'m> Steps for Ops<'m> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
-        let mono_q = self.q("mono.in")?;
-        let f8q = self.q("fnet.head8")?;
         {
             let [fl4, fl8, mi] = arena.regions([F4L, F8L, MONO_IN])?;
             let mi = i8s(mi);
-            Requant::new(self.q("fnet.head4")?, mono_q)?.copy(ch_ref(i8s(fl4), px, 0, f4)?, ch(mi, px, 0, f4)?);
+            self.p.mono_rq4.copy(ch_ref(i8s(fl4), px, 0, f4)?, ch(mi, px, 0, f4)?);
             let up = ch(mi, px, f4, f8)?;
-            k::upsample_bilinear(f8q.zero_point, f8, h / 2, w / 2, 2, i8s(fl8), up)?;
-            let rq = Requant::new(f8q, mono_q)?;
+            k::upsample_bilinear(self.p.f8_zp, f8, h / 2, w / 2, 2, i8s(fl8), up)?;
+            let rq = self.p.mono_rq8;
             for v in up.iter_mut() {
                 *v = rq.apply(*v);
             }
@@ -787,18 +997,13 @@ impl<'m> Steps for Ops<'m> {
             self.conv(obs, "mono.conv2", h, w, b, a, scr)?;
             let raw = i8s(raw);
             self.conv(obs, "mono.out", h, w, a, raw, scr)?;
-            obs.tensor("mono.raw", Probe::I8(raw, self.q("mono.out")?));
+            obs.tensor("mono.raw", Probe::I8(raw, self.p.mono_out));
         }
         Ok(())
     }
 
     fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let mq = self.q("mono.out")?;
-        // U < thr ⇔ (u + 128)/256 < thr ⇔ u < ceil(256·thr) − 128.
-        let thr = 256.0 * self.cfg.conf_threshold as f64;
-        let thr_i = (thr as i64 + if thr > (thr as i64) as f64 { 1 } else { 0 }) - 128;
-        let u_threshold = thr_i.clamp(-128, 127) as i8;
-        let fit = k::FitParams { min_pixels: 16, min_var: I32F32::saturating_from_num(1e-6 / (mq.scale as f64 * mq.scale as f64)) };
+        let (mq, u_threshold, fit) = (self.p.mono_out, self.p.u_threshold, self.p.fit);
         let [raw, d4, u4, dm] = arena.regions([MONO_RAW, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U), DISP_MONO])?;
         let raw = i8s(raw);
         let ss = k::fit_scale_shift(raw, mq.zero_point, disps(d4)?, i8s(u4), u_threshold, &fit)?;
@@ -812,19 +1017,14 @@ impl<'m> Steps for Ops<'m> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let f4 = self.cfg.stages[2].feat as usize;
-        let norm = self.cfg.disp_norm(Scale::S4);
-        let fq = self.q("fnet.head4")?;
-        let in_q = self.q("mutual.in")?;
-        let sub = k::AddParams::new_sub(fq, fq, in_q, -128, 127).map_err(qerr)?;
-        let dn = DispQuant::new(norm, in_q)?;
-        let (sq, mq) = (self.q("mutual.stereo1")?, self.q("mutual.mono1")?);
-        let (sm, mm) = (disp_dequant(sq)?, disp_dequant(mq)?);
+        let (sub, dn, fq_zp) = (self.p.mut_sub, self.p.mut_dn, self.p.fq4_zp);
+        let (sm, mm) = (self.p.mut_stereo, self.p.mut_mono);
         for t in 1..=self.cfg.mutual_iters {
             {
                 let [fl, fr, ds, dm, inp] = arena.regions([F4L, F4R, gru_buf(Scale::S4, G_DISP), DISP_MONO, MUT_IN])?;
                 let (fl, fr, ds, dm, inp) = (i8s(fl), i8s(fr), disps(ds)?, disps(dm)?, i8s(inp));
-                k::warp_horizontal(fq.zero_point, f4, h, w, fr, ds, ch(inp, px, 0, f4)?)?;
-                k::warp_horizontal(fq.zero_point, f4, h, w, fr, dm, ch(inp, px, f4, f4)?)?;
+                k::warp_horizontal(fq_zp, f4, h, w, fr, ds, ch(inp, px, 0, f4)?)?;
+                k::warp_horizontal(fq_zp, f4, h, w, fr, dm, ch(inp, px, f4, f4)?)?;
                 for part in 0..2 {
                     for (o, &l) in ch(inp, px, part * f4, f4)?.iter_mut().zip(fl.iter()) {
                         *o = sub.apply(l, *o);
@@ -844,8 +1044,8 @@ impl<'m> Steps for Ops<'m> {
             let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
             let (out, ds, dm) = (i8s(out), disps(ds)?, disps(dm)?);
             for i in 0..px {
-                ds[i] = ds[i].saturating_add(Disp::from_bits(mbqm(out[i] as i32 - sq.zero_point, sm)));
-                dm[i] = dm[i].saturating_add(Disp::from_bits(mbqm(out[px + i] as i32 - mq.zero_point, mm)));
+                ds[i] = ds[i].saturating_add(sm.apply(out[i]));
+                dm[i] = dm[i].saturating_add(mm.apply(out[px + i]));
             }
             let mut n = Name::new();
             let _ = core::fmt::write(&mut n, format_args!("mutual.stereo{t}"));
@@ -861,20 +1061,17 @@ impl<'m> Steps for Ops<'m> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
         let f4 = self.cfg.stages[2].feat as usize;
-        let norm = self.cfg.disp_norm(Scale::S4);
-        let in_q = self.q("dem.in")?;
         {
             let ([fl, ds, inp, hid, slant], scr) = arena.regions_s([F4L, gru_buf(Scale::S4, G_DISP), DEM_IN, DEM_HID, SLANT])?;
             let (inp, hid, slant) = (i8s(inp), i8s(hid), i8s(slant));
-            Requant::new(self.q("fnet.head4")?, in_q)?.copy(ch_ref(i8s(fl), px, 0, f4)?, ch(inp, px, 0, f4)?);
-            DispQuant::new(norm, in_q)?.fill(disps(ds)?, ch(inp, px, f4, 1)?);
+            self.p.dem_rq.copy(ch_ref(i8s(fl), px, 0, f4)?, ch(inp, px, 0, f4)?);
+            self.p.dem_dn.fill(disps(ds)?, ch(inp, px, f4, 1)?);
             self.conv(obs, "dem.conv0", h, w, inp, hid, scr)?;
             self.conv(obs, "dem.slant", h, w, hid, slant, scr)?;
         }
-        let sq = self.q("dem.slant")?;
         let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
         let sd = disps(sd)?;
-        k::dequantize_to_disp(sq.zero_point, disp_dequant(sq)?, i8s(slant), sd)?;
+        k::dequantize_to_disp(self.p.slant.zp, self.p.slant.m, i8s(slant), sd)?;
         obs.tensor("dem.slant", Probe::Disp(sd));
         let (sx, sy) = sd.split_at(px);
         k::dem_expand(h, w, disps(ds)?, sx, sy, disparity)?;

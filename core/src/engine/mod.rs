@@ -19,7 +19,7 @@ use crate::kernels::Disp;
 use arena::Arena;
 use crate::kernels::KernelError;
 
-pub use plan::{arena_size, Plan, Precision};
+pub use plan::{arena_size, try_arena_size, Plan, Precision};
 
 /// A stage boundary, reported to an [`Observer`] (logging, cycle counters, logic-analyser
 /// pins). The stages are the modules of the layer table, so per-stage times line up with the
@@ -59,6 +59,8 @@ pub enum EngineError {
     /// The frame size is zero, not a multiple of 16, or larger than the engine supports.
     FrameSize { width: usize, height: usize },
     ArenaTooSmall { needed: usize, provided: usize },
+    /// The arena plan of this frame overflows the address space (an absurd frame size).
+    PlanOverflow { width: usize, height: usize },
     /// An input or output slice has the wrong length.
     Io { what: &'static str, expected: usize, actual: usize },
     /// The model lacks a tensor or has one of the wrong size.
@@ -66,7 +68,22 @@ pub enum EngineError {
     /// The model was made for another precision.
     WrongPrecision,
     /// A region of the arena is not aligned for its element type (a bug, never input).
-    Align,
+    Misaligned { what: &'static str },
+    /// A region or an input of a layer is shorter than the schedule needs (a bug).
+    Region { what: &'static str, needed: usize, available: usize },
+    /// Channels `[from, from + n)` asked of a buffer or layer with `available` (a bug).
+    Channels { from: usize, n: usize, available: usize },
+    /// The schedule named a layer the table does not have (a bug).
+    UnknownLayer,
+    /// The layer table has more convs than the engine's table holds.
+    TooManyLayers { max: usize },
+    /// An int8 parameter of `op` cannot run (a multiplier too large, a scale not positive):
+    /// the blob is refused at creation.
+    Param { op: &'static str },
+    /// A kernel refused a layer's call.
+    Layer { layer: &'static str, error: KernelError },
+    /// An fp16 tensor became NaN (weights that overflow f16 on this input).
+    NonFinite { tensor: &'static str },
     /// The schedule asked for a buffer the plan does not have (a bug, never input).
     MissingBuffer(u8),
     /// Two buffers in use together share bytes (a bug, never input).
@@ -98,10 +115,18 @@ impl core::fmt::Display for EngineError {
             EngineError::ArenaTooSmall { needed, provided } => {
                 write!(f, "arena of {provided} bytes is too small: this frame needs {needed}")
             }
+            EngineError::PlanOverflow { width, height } => write!(f, "the arena plan of a {width}x{height} frame overflows the address space"),
             EngineError::Io { what, expected, actual } => write!(f, "{what} has {actual} elements, expected {expected}"),
             EngineError::ModelTensor { layer } => write!(f, "model tensor for layer `{layer}` is missing or misshapen"),
             EngineError::WrongPrecision => write!(f, "model blob is for another precision"),
-            EngineError::Align => write!(f, "arena region misaligned (engine bug)"),
+            EngineError::Misaligned { what } => write!(f, "{what}: arena region misaligned (engine bug)"),
+            EngineError::Region { what, needed, available } => write!(f, "{what}: needs {needed} elements, the region has {available} (engine bug)"),
+            EngineError::Channels { from, n, available } => write!(f, "channels {from}..{} of {available} (engine bug)", from + n),
+            EngineError::UnknownLayer => write!(f, "the schedule named a layer the table lacks (engine bug)"),
+            EngineError::TooManyLayers { max } => write!(f, "the layer table has more than {max} convs"),
+            EngineError::Param { op } => write!(f, "model parameters of {op} cannot run (multiplier out of range)"),
+            EngineError::Layer { layer, error } => write!(f, "layer `{layer}`: {error}"),
+            EngineError::NonFinite { tensor } => write!(f, "fp16 tensor `{tensor}` is not finite (weights overflow f16)"),
             EngineError::MissingBuffer(id) => write!(f, "plan has no buffer {id} (engine bug)"),
             EngineError::PlanConflict(a, b) => write!(f, "buffers {a} and {b} overlap while both in use (engine bug)"),
             EngineError::Kernel(e) => write!(f, "kernel: {e}"),

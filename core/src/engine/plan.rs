@@ -180,12 +180,27 @@ const EMPTY: PlanEntry = PlanEntry { id: 0, bytes: 0, len: 0, offset: 0, first_s
 
 /// Pixels of a padded frame at down-sampling factor `f`.
 const fn pixels(width: usize, height: usize, f: usize) -> usize {
-    (width / f) * (height / f)
+    (width / f).saturating_mul(height / f)
+}
+
+/// Saturating products: sizes of absurd frames saturate at `usize::MAX` (and the plan then
+/// reports [`Plan::overflowed`]) instead of wrapping or panicking.
+const fn m2(a: usize, b: usize) -> usize {
+    a.saturating_mul(b)
+}
+const fn m3(a: usize, b: usize, c: usize) -> usize {
+    a.saturating_mul(b).saturating_mul(c)
+}
+const fn m4(a: usize, b: usize, c: usize, d: usize) -> usize {
+    a.saturating_mul(b).saturating_mul(c).saturating_mul(d)
 }
 
 const fn align_up(v: usize) -> usize {
-    (v + ALIGN - 1) / ALIGN * ALIGN
+    v.saturating_add(ALIGN - 1) / ALIGN * ALIGN
 }
+
+/// The largest arena a plan may ask for: no Rust object can be larger than `isize::MAX`.
+pub const MAX_ARENA_BYTES: usize = isize::MAX as usize;
 
 const fn max(a: usize, b: usize) -> usize {
     if a > b {
@@ -231,7 +246,7 @@ const fn im2col_scratch(cfg: &Config, precision: Precision) -> usize {
             fan = max(fan, 9 * gin);
             fan = max(fan, 9 * st.hidden as usize);
         }
-        fan = max(fan, st.motion_kernel as usize * st.motion_kernel as usize * (cfg.geo_channels(Scale::ALL[i]) + 1));
+        fan = max(fan, m3(st.motion_kernel as usize, st.motion_kernel as usize, cfg.geo_channels(Scale::ALL[i]) + 1));
         fan = max(fan, 9 * (st.feat as usize + 1));
         i += 1;
     }
@@ -240,7 +255,7 @@ const fn im2col_scratch(cfg: &Config, precision: Precision) -> usize {
     fan = max(fan, 9 * max(max(cfg.unc as usize, cfg.head as usize), max(cfg.mutual as usize, cfg.dem as usize)));
     fan = max(fan, 9 * max(cfg.mono[0] as usize, cfg.mono[1] as usize));
     // One patch per output pixel of the im2col kernel's block (`kernels::int8::IM2COL_COLS`).
-    fan * crate::kernels::int8::IM2COL_COLS
+    m2(fan, crate::kernels::int8::IM2COL_COLS)
 }
 
 /// The full plan for a padded frame of `width × height` (multiples of 16).
@@ -252,27 +267,27 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
     let (t4, t8, t16) = (s4.trunk as usize, s8.trunk as usize, s16.trunk as usize);
 
     // Feature passes: right image first (its trunk is transient), then the left image.
-    let mut ping = max(cfg.stem as usize * pixels(width, height, 4), t4 * pixels(width, height, 4));
-    ping = max(ping, max(t4 * pixels(width, height, 8), t8 * pixels(width, height, 8)));
-    ping = max(ping, max(t8 * pixels(width, height, 16), t16 * pixels(width, height, 16)));
+    let mut ping = max(m2(cfg.stem as usize, pixels(width, height, 4)), m2(t4, pixels(width, height, 4)));
+    ping = max(ping, max(m2(t4, pixels(width, height, 8)), m2(t8, pixels(width, height, 8))));
+    ping = max(ping, max(m2(t8, pixels(width, height, 16)), m2(t16, pixels(width, height, 16))));
     let mut k = 0;
     while k < 2 {
         let (f0, ids) = if k == 0 { (STEP_FEAT_R, [INPUT, STEM, FEAT_A, FEAT_B]) } else { (STEP_FEAT_L, [INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L]) };
-        b.push(ids[0], c_in * pixels(width, height, 1) * e, f0, f0);
-        b.push(ids[1], cfg.stem as usize * pixels(width, height, 2) * e, f0, f0 + 1);
-        b.push(ids[2], ping * e, f0 + 1, f0 + 6);
-        b.push(ids[3], ping * e, f0 + 2, f0 + 6);
+        b.push(ids[0], m3(c_in, pixels(width, height, 1), e), f0, f0);
+        b.push(ids[1], m3(cfg.stem as usize, pixels(width, height, 2), e), f0, f0 + 1);
+        b.push(ids[2], m2(ping, e), f0 + 1, f0 + 6);
+        b.push(ids[3], m2(ping, e), f0 + 2, f0 + 6);
         k += 1;
     }
-    b.push(TRUNK4L, t4 * pixels(width, height, 4) * e, STEP_FEAT_L + 2, step_context(Scale::S4));
-    b.push(TRUNK8L, t8 * pixels(width, height, 8) * e, STEP_FEAT_L + 4, step_context(Scale::S8));
-    b.push(TRUNK16L, t16 * pixels(width, height, 16) * e, STEP_FEAT_L + 6, step_context(Scale::S16));
-    b.push(F16R, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_R + 6, STEP_VOL);
-    b.push(F8R, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_R + 4, step_ugrsm(Scale::S8) + 4);
-    b.push(F4R, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_R + 2, STEP_MUTUAL + 2);
-    b.push(F16L, s16.feat as usize * pixels(width, height, 16) * e, STEP_FEAT_L + 6, STEP_VOL);
-    b.push(F8L, s8.feat as usize * pixels(width, height, 8) * e, STEP_FEAT_L + 4, STEP_MONO_HEAD);
-    b.push(F4L, s4.feat as usize * pixels(width, height, 4) * e, STEP_FEAT_L + 2, STEP_DEM + 1);
+    b.push(TRUNK4L, m3(t4, pixels(width, height, 4), e), STEP_FEAT_L + 2, step_context(Scale::S4));
+    b.push(TRUNK8L, m3(t8, pixels(width, height, 8), e), STEP_FEAT_L + 4, step_context(Scale::S8));
+    b.push(TRUNK16L, m3(t16, pixels(width, height, 16), e), STEP_FEAT_L + 6, step_context(Scale::S16));
+    b.push(F16R, m3(s16.feat as usize, pixels(width, height, 16), e), STEP_FEAT_R + 6, STEP_VOL);
+    b.push(F8R, m3(s8.feat as usize, pixels(width, height, 8), e), STEP_FEAT_R + 4, step_ugrsm(Scale::S8) + 4);
+    b.push(F4R, m3(s4.feat as usize, pixels(width, height, 4), e), STEP_FEAT_R + 2, STEP_MUTUAL + 2);
+    b.push(F16L, m3(s16.feat as usize, pixels(width, height, 16), e), STEP_FEAT_L + 6, STEP_VOL);
+    b.push(F8L, m3(s8.feat as usize, pixels(width, height, 8), e), STEP_FEAT_L + 4, STEP_MONO_HEAD);
+    b.push(F4L, m3(s4.feat as usize, pixels(width, height, 4), e), STEP_FEAT_L + 2, STEP_DEM + 1);
 
     // Context per scale, read by that scale's GRU: [h0 | cz | cr | cq] after a full conv;
     // after a separable block only its depthwise output (trunk channels), the pointwise
@@ -282,16 +297,16 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
         let s = Scale::ALL[i];
         let st = &cfg.stages[i];
         let c = if st.separable { st.trunk as usize } else { 4 * st.hidden as usize };
-        b.push(CTX16 + i as u8, c * pixels(width, height, s.factor()) * e, step_context(s), step_gru(s) + 6);
+        b.push(CTX16 + i as u8, m3(c, pixels(width, height, s.factor()), e), step_context(s), step_gru(s) + 6);
         i += 1;
     }
 
     // 1/16 volume and its regularisation.
     let d16 = cfg.d16();
-    b.push(VOL16, s16.groups as usize * d16 * pixels(width, height, 16) * e, STEP_VOL, step_gru(Scale::S16) + 6);
-    b.push(REG_A, cfg.reg3d as usize * d16 * pixels(width, height, 16) * e, STEP_REG, STEP_REG);
-    b.push(REG_B, cfg.reg3d as usize * d16 * pixels(width, height, 16) * e, STEP_REG, STEP_REG);
-    b.push(LOGITS, d16 * pixels(width, height, 16) * e, STEP_REG, STEP_SOFTMAX);
+    b.push(VOL16, m4(s16.groups as usize, d16, pixels(width, height, 16), e), STEP_VOL, step_gru(Scale::S16) + 6);
+    b.push(REG_A, m4(cfg.reg3d as usize, d16, pixels(width, height, 16), e), STEP_REG, STEP_REG);
+    b.push(REG_B, m4(cfg.reg3d as usize, d16, pixels(width, height, 16), e), STEP_REG, STEP_REG);
+    b.push(LOGITS, m3(d16, pixels(width, height, 16), e), STEP_REG, STEP_SOFTMAX);
     b.push(SCRATCH, im2col_scratch(cfg, precision), 0, STEP_COUNT - 1);
 
     // Per-scale UGRSM and ConvGRU buffers.
@@ -312,40 +327,40 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
             Scale::S8 => step_ugrsm(Scale::S4),
             Scale::S4 => STEP_DEM + 3,
         };
-        b.push(gru_buf(s, G_DISP), px * DISP_BYTES, disp_first, disp_last);
-        b.push(gru_buf(s, G_HX), gin * px * e, g, g + 6);
-        b.push(gru_buf(s, G_GEODN), (cfg.geo_channels(s) + 1) * px * e, g, g + 1);
-        b.push(gru_buf(s, G_POS), px * DISP_BYTES, g, g);
+        b.push(gru_buf(s, G_DISP), m2(px, DISP_BYTES), disp_first, disp_last);
+        b.push(gru_buf(s, G_HX), m3(gin, px, e), g, g + 6);
+        b.push(gru_buf(s, G_GEODN), m3(cfg.geo_channels(s) + 1, px, e), g, g + 1);
+        b.push(gru_buf(s, G_POS), m2(px, DISP_BYTES), g, g);
         // The gates write their conv outputs in place: z, r (into q's buffer, before q),
         // q; hx holds [r ⊙ h | x] for convq, so the update keeps one more h-sized term.
         // Separable scales run in row bands: z (int8: its pre-activation) and r ⊙ h only.
-        b.push(gru_buf(s, G_Z), h * px * e, g + 2, g + 5);
+        b.push(gru_buf(s, G_Z), m3(h, px, e), g + 2, g + 5);
         if st.separable {
-            b.push(gru_buf(s, G_RH), h * px * e, g + 3, g + 5);
+            b.push(gru_buf(s, G_RH), m3(h, px, e), g + 3, g + 5);
         } else {
             match precision {
-                Precision::Int8 => b.push(gru_buf(s, G_ZINV), h * px * e, g + 2, g + 5),
-                Precision::Fp16 => b.push(gru_buf(s, G_HPREV), h * px * e, g + 3, g + 5),
+                Precision::Int8 => b.push(gru_buf(s, G_ZINV), m3(h, px, e), g + 2, g + 5),
+                Precision::Fp16 => b.push(gru_buf(s, G_HPREV), m3(h, px, e), g + 3, g + 5),
             }
-            b.push(gru_buf(s, G_Q), h * px * e, g + 3, g + 5);
+            b.push(gru_buf(s, G_Q), m3(h, px, e), g + 3, g + 5);
         }
         // Row bands of the separable gate and head blocks and of the context's pointwise
         // parts (a token 16 bytes for full convs, so the schedule can name it uniformly).
         let w = width / s.factor();
         // convq's bands and the context rows its update reads are used together.
-        let band = max(band_len(gin, h, 3, w), band_len(h, cfg.head as usize, 3, w)) + (st.trunk as usize + h) * BAND_ROWS * w;
-        b.push(gru_buf(s, G_DWTMP), if st.separable { band * e } else { ALIGN }, g, g + 6);
-        b.push(gru_buf(s, G_HEAD), cfg.head as usize * px * e, g + 6, g + 6);
-        b.push(gru_buf(s, G_DD), px * e, g + 6, g + 6);
+        let band = max(band_len(gin, h, 3, w), band_len(h, cfg.head as usize, 3, w)).saturating_add(m3(st.trunk as usize + h, BAND_ROWS, w));
+        b.push(gru_buf(s, G_DWTMP), if st.separable { m2(band, e) } else { ALIGN }, g, g + 6);
+        b.push(gru_buf(s, G_HEAD), m3(cfg.head as usize, px, e), g + 6, g + 6);
+        b.push(gru_buf(s, G_DD), m2(px, e), g + 6, g + 6);
         if i > 0 {
-            b.push(gru_buf(s, G_PRED), px * DISP_BYTES, u, u + 3);
-            b.push(gru_buf(s, G_UIN), (st.feat as usize + 1) * px * e, u + 1, u + 2);
-            b.push(gru_buf(s, G_UHID), cfg.unc as usize * px * e, u + 2, u + 3);
+            b.push(gru_buf(s, G_PRED), m2(px, DISP_BYTES), u, u + 3);
+            b.push(gru_buf(s, G_UIN), m3(st.feat as usize + 1, px, e), u + 1, u + 2);
+            b.push(gru_buf(s, G_UHID), m3(cfg.unc as usize, px, e), u + 2, u + 3);
             let u_last = if i == 2 { STEP_DEM + 3 } else { u + 3 };
-            b.push(gru_buf(s, G_U), px * e, u + 3, u_last);
-            b.push(gru_buf(s, G_OFF), px * e, u + 3, u + 3);
-            b.push(gru_buf(s, G_CENTER), px * DISP_BYTES, u + 3, g + 6);
-            b.push(gru_buf(s, G_LV), st.groups as usize * cfg.candidates(s) * px * e, u + 4, g + 6);
+            b.push(gru_buf(s, G_U), m2(px, e), u + 3, u_last);
+            b.push(gru_buf(s, G_OFF), m2(px, e), u + 3, u + 3);
+            b.push(gru_buf(s, G_CENTER), m2(px, DISP_BYTES), u + 3, g + 6);
+            b.push(gru_buf(s, G_LV), m4(st.groups as usize, cfg.candidates(s), px, e), u + 4, g + 6);
         }
         i += 1;
     }
@@ -355,19 +370,19 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
     let p4 = pixels(width, height, 4);
     let f4 = s4.feat as usize;
     // The mono head's convs run back to back on regions borrowed together.
-    b.push(MONO_IN, cfg.mono_in() * p4 * e, STEP_MONO_HEAD, STEP_MONO_HEAD);
-    b.push(MONO_A, max(cfg.mono[0] as usize, cfg.mono[2] as usize) * p4 * e, STEP_MONO_HEAD, STEP_MONO_HEAD);
-    b.push(MONO_B, cfg.mono[1] as usize * p4 * e, STEP_MONO_HEAD, STEP_MONO_HEAD);
-    b.push(MONO_RAW, p4 * e, STEP_MONO_HEAD, STEP_MONO + 5);
-    b.push(DISP_MONO, p4 * DISP_BYTES, STEP_MONO + 5, STEP_MUTUAL + 2);
+    b.push(MONO_IN, m3(cfg.mono_in(), p4, e), STEP_MONO_HEAD, STEP_MONO_HEAD);
+    b.push(MONO_A, m3(max(cfg.mono[0] as usize, cfg.mono[2] as usize), p4, e), STEP_MONO_HEAD, STEP_MONO_HEAD);
+    b.push(MONO_B, m3(cfg.mono[1] as usize, p4, e), STEP_MONO_HEAD, STEP_MONO_HEAD);
+    b.push(MONO_RAW, m2(p4, e), STEP_MONO_HEAD, STEP_MONO + 5);
+    b.push(DISP_MONO, m2(p4, DISP_BYTES), STEP_MONO + 5, STEP_MUTUAL + 2);
     // MUT_IN is also the f32 scratch of the mono fit (+5).
-    b.push(MUT_IN, max((2 * f4 + 2) * p4 * e, 2 * p4 * DISP_BYTES), STEP_MONO + 5, STEP_MUTUAL + 1);
-    b.push(MUT_HID, cfg.mutual as usize * p4 * e, STEP_MUTUAL + 1, STEP_MUTUAL + 1);
-    b.push(MUT_OUT, 2 * p4 * e, STEP_MUTUAL + 1, STEP_MUTUAL + 2);
-    b.push(DEM_IN, (f4 + 1) * p4 * e, STEP_DEM, STEP_DEM + 2);
-    b.push(DEM_HID, cfg.dem as usize * p4 * e, STEP_DEM, STEP_DEM + 2);
-    b.push(SLANT, 2 * p4 * e, STEP_DEM, STEP_DEM + 3);
-    b.push(SLANT_D, 2 * p4 * DISP_BYTES, STEP_DEM + 3, STEP_DEM + 3);
+    b.push(MUT_IN, max(m3(2 * f4 + 2, p4, e), m3(2, p4, DISP_BYTES)), STEP_MONO + 5, STEP_MUTUAL + 1);
+    b.push(MUT_HID, m3(cfg.mutual as usize, p4, e), STEP_MUTUAL + 1, STEP_MUTUAL + 1);
+    b.push(MUT_OUT, m3(2, p4, e), STEP_MUTUAL + 1, STEP_MUTUAL + 2);
+    b.push(DEM_IN, m3(f4 + 1, p4, e), STEP_DEM, STEP_DEM + 2);
+    b.push(DEM_HID, m3(cfg.dem as usize, p4, e), STEP_DEM, STEP_DEM + 2);
+    b.push(SLANT, m3(2, p4, e), STEP_DEM, STEP_DEM + 3);
+    b.push(SLANT_D, m3(2, p4, DISP_BYTES), STEP_DEM + 3, STEP_DEM + 3);
 
     place(b.entries, b.count)
 }
@@ -406,7 +421,7 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize) -> Plan {
             } else {
                 let o = &entries[order[c - 1]];
                 if overlaps_in_time(o, &entries[best]) {
-                    o.offset + o.bytes
+                    o.offset.saturating_add(o.bytes)
                 } else {
                     usize::MAX
                 }
@@ -425,14 +440,14 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize) -> Plan {
     let mut k = 0;
     while k < count {
         if k != scratch_idx {
-            arena = max(arena, entries[k].offset + entries[k].bytes);
+            arena = max(arena, entries[k].offset.saturating_add(entries[k].bytes));
         }
         k += 1;
     }
     // The scratch ends the arena, so the engine can hand it out beside any set of regions.
     if scratch_idx < MAX_BUFFERS {
         entries[scratch_idx].offset = arena;
-        arena += entries[scratch_idx].bytes;
+        arena = arena.saturating_add(entries[scratch_idx].bytes);
     }
     Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count) }
 }
@@ -446,7 +461,7 @@ const fn fits(entries: &[PlanEntry; MAX_BUFFERS], order: &[usize; MAX_BUFFERS], 
     let mut i = 0;
     while i < n {
         let o = &entries[order[i]];
-        if overlaps_in_time(o, e) && offset < o.offset + o.bytes && o.offset < offset + e.bytes {
+        if overlaps_in_time(o, e) && offset < o.offset.saturating_add(o.bytes) && o.offset < offset.saturating_add(e.bytes) {
             return false;
         }
         i += 1;
@@ -458,11 +473,11 @@ const fn lower_bound(entries: &[PlanEntry; MAX_BUFFERS], count: usize) -> usize 
     let mut best = 0;
     let mut s = 0;
     while s < STEP_COUNT {
-        let mut sum = 0;
+        let mut sum: usize = 0;
         let mut i = 0;
         while i < count {
             if entries[i].first_step <= s && s <= entries[i].last_step {
-                sum += entries[i].bytes;
+                sum = sum.saturating_add(entries[i].bytes);
             }
             i += 1;
         }
@@ -473,11 +488,37 @@ const fn lower_bound(entries: &[PlanEntry; MAX_BUFFERS], count: usize) -> usize 
 }
 
 /// Bytes a caller must provide for a frame (the plan plus slack to align the arena start).
+///
+/// `const`, for statics. It never panics: for a frame so large that its plan overflows
+/// ([`Plan::overflowed`]) it returns `usize::MAX`, which no static can be (a compile-time
+/// refusal) and no arena matches (`ArenaTooSmall`). At run time prefer [`try_arena_size`].
 pub const fn arena_size(cfg: &Config, width: usize, height: usize, precision: Precision) -> usize {
-    plan(cfg, width, height, precision).arena_bytes + ALIGN - 1
+    let p = plan(cfg, width, height, precision);
+    if p.overflowed() {
+        return usize::MAX;
+    }
+    p.arena_bytes.saturating_add(ALIGN - 1)
+}
+
+/// [`arena_size`] for a config and frame the engines accept: an invalid config, a frame
+/// size [`super::check_frame`] refuses, or a plan that overflows is an error value.
+pub fn try_arena_size(cfg: &Config, width: usize, height: usize, precision: Precision) -> Result<usize, super::EngineError> {
+    super::check_config(cfg)?;
+    super::check_frame(width, height)?;
+    let p = plan(cfg, width, height, precision);
+    if p.overflowed() {
+        return Err(super::EngineError::PlanOverflow { width, height });
+    }
+    Ok(p.arena_bytes + (ALIGN - 1))
 }
 
 impl Plan {
+    /// Whether some size of this plan saturated (an absurd frame or config): such a plan
+    /// must not be used, and the engines refuse it.
+    pub const fn overflowed(&self) -> bool {
+        // Every size saturates at `usize::MAX`, and the arena total is the largest sum.
+        self.arena_bytes > MAX_ARENA_BYTES - ALIGN
+    }
     pub fn entry(&self, id: u8) -> Option<&PlanEntry> {
         self.entries[..self.count].iter().find(|e| e.id == id)
     }

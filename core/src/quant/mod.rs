@@ -18,6 +18,7 @@
 //!   round to nearest, ties away from zero ([`round_f64`]), then saturate.
 
 mod affine;
+pub mod exact;
 mod headroom;
 mod multiplier;
 mod round;

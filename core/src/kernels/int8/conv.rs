@@ -108,6 +108,57 @@ impl Conv3dShape {
     }
 }
 
+/// Per-output-channel requantisation multipliers: an array of [`QuantMultiplier`], or a
+/// model blob's mantissas and shifts side by side (`L.m`, `L.s`), read in place.
+#[derive(Clone, Copy, Debug)]
+pub enum Multipliers<'a> {
+    Pairs(&'a [QuantMultiplier]),
+    Split { multiplier: &'a [i32], shift: &'a [i32] },
+}
+
+impl<'a> Multipliers<'a> {
+    /// Channels (for `Split`, the shorter of the two slices; validation requires equal).
+    pub fn len(&self) -> usize {
+        match self {
+            Multipliers::Pairs(p) => p.len(),
+            Multipliers::Split { multiplier, shift } => multiplier.len().min(shift.len()),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Output channel `o` (`o < len()`, which the kernels validate before their loops).
+    #[inline(always)]
+    pub fn get(&self, o: usize) -> QuantMultiplier {
+        match self {
+            Multipliers::Pairs(p) => p[o],
+            Multipliers::Split { multiplier, shift } => QuantMultiplier { multiplier: multiplier[o], shift: shift[o] },
+        }
+    }
+    /// Channels `[from, from + n)`, or `None` past the end.
+    pub fn range(&self, from: usize, n: usize) -> Option<Multipliers<'a>> {
+        let end = from.checked_add(n)?;
+        match *self {
+            Multipliers::Pairs(p) => p.get(from..end).map(Multipliers::Pairs),
+            Multipliers::Split { multiplier, shift } => {
+                Some(Multipliers::Split { multiplier: multiplier.get(from..end)?, shift: shift.get(from..end)? })
+            }
+        }
+    }
+}
+
+impl<'a> From<&'a [QuantMultiplier]> for Multipliers<'a> {
+    fn from(p: &'a [QuantMultiplier]) -> Self {
+        Multipliers::Pairs(p)
+    }
+}
+
+impl<'a, const N: usize> From<&'a [QuantMultiplier; N]> for Multipliers<'a> {
+    fn from(p: &'a [QuantMultiplier; N]) -> Self {
+        Multipliers::Pairs(p)
+    }
+}
+
 /// Requantisation parameters of one int8 convolution.
 #[derive(Clone, Copy, Debug)]
 pub struct ConvQuant<'a> {
@@ -118,7 +169,7 @@ pub struct ConvQuant<'a> {
     /// int32 bias per output channel, in units of `s_in · s_w[o]`.
     pub bias: &'a [i32],
     /// `s_in · s_w[o] / s_out` per output channel, computed offline.
-    pub multipliers: &'a [QuantMultiplier],
+    pub multipliers: Multipliers<'a>,
     /// Output clamp (fused activation): `[-128, 127]` linear, `[output_zp, 127]` ReLU.
     pub act_min: i8,
     pub act_max: i8,
@@ -138,6 +189,9 @@ impl ConvQuant<'_> {
         check_zp("output_zp", self.output_zp)?;
         check_len("bias", self.bias.len(), c_out)?;
         check_len("multipliers", self.multipliers.len(), c_out)?;
+        if let Multipliers::Split { multiplier, shift } = self.multipliers {
+            check_len("multiplier shifts", shift.len(), multiplier.len())?;
+        }
         if self.act_min > self.act_max {
             return Err(KernelError::Param("act_min > act_max"));
         }

@@ -60,7 +60,7 @@ pub fn conv2d_direct(
     for o in 0..shape.c_out {
         let g = o / p.cout_g;
         let w_o = &weights[o * p.fan_in..][..p.fan_in];
-        let (bias, m) = (q.bias[o], q.multipliers[o]);
+        let (bias, m) = (q.bias[o], q.multipliers.get(o));
         for oy in 0..p.h_out {
             let out_row = &mut output[(o * p.h_out + oy) * p.w_out..][..p.w_out];
             for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {

@@ -111,7 +111,8 @@ pub fn conv2d_im2col(
             for o in g * plan.cout_g..(g + 1) * plan.cout_g {
                 let w_o = &weights[o * fan..][..fan];
                 let out_o = &mut output[o * npix..][..npix];
-                let r = |acc: i32| requantize(acc, q.bias[o], q.multipliers[o], q.output_zp, q.act_min, q.act_max);
+                let (bias, m) = (q.bias[o], q.multipliers.get(o));
+                let r = |acc: i32| requantize(acc, bias, m, q.output_zp, q.act_min, q.act_max);
                 if n == COLS {
                     let acc = dot4(w_o, [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]], zp);
                     for (j, a) in acc.into_iter().enumerate() {

@@ -38,7 +38,7 @@ pub fn conv2d_reference(
                     }
                 }
                 output[(o * p.h_out + oy) * p.w_out + ox] =
-                    requantize(acc, q.bias[o], q.multipliers[o], q.output_zp, q.act_min, q.act_max);
+                    requantize(acc, q.bias[o], q.multipliers.get(o), q.output_zp, q.act_min, q.act_max);
             }
         }
     }

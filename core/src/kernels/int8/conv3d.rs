@@ -45,7 +45,7 @@ pub fn conv3d_reference(
                         }
                     }
                     let oi = (((o as isize * d + z) * h + y) * w + x) as usize;
-                    output[oi] = requantize(acc, q.bias[o], q.multipliers[o], q.output_zp, q.act_min, q.act_max);
+                    output[oi] = requantize(acc, q.bias[o], q.multipliers.get(o), q.output_zp, q.act_min, q.act_max);
                 }
             }
         }
@@ -103,7 +103,7 @@ pub fn conv3d_direct(
                         }
                     }
                     for (yv, &a) in out_tile.iter_mut().zip(&acc[..n]) {
-                        *yv = requantize(a, q.bias[o], q.multipliers[o], q.output_zp, q.act_min, q.act_max);
+                        *yv = requantize(a, q.bias[o], q.multipliers.get(o), q.output_zp, q.act_min, q.act_max);
                     }
                 }
             }

@@ -16,7 +16,8 @@
 
 use super::sample::taps;
 use crate::kernels::{check_len, check_zp, dims, Disp, KernelError};
-use crate::quant::{multiply_by_quantized_multiplier as mbqm, quantize_multiplier, round_shr_i64, sat_i32, QParams, QuantError, QuantMultiplier};
+use crate::quant::exact::{ratio_multiplier, Exact};
+use crate::quant::{multiply_by_quantized_multiplier as mbqm, round_shr_i64, sat_i32, QParams, QuantError, QuantMultiplier};
 
 /// Quantisation of a correlation volume.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -38,7 +39,11 @@ impl CorrQuant {
         if cg == 0 {
             return Err(QuantError::Shape);
         }
-        let m = quantize_multiplier(l.scale as f64 * r.scale as f64 / (cg as f64 * out.scale as f64))?;
+        // `s_L s_R / (cg s_out)` as the f64 formula gives it, computed exactly in integers.
+        let e = |q: QParams| Exact::from_f32(q.scale).ok_or(QuantError::NotPositive);
+        let num = e(l)?.mul(e(r)?).ok_or(QuantError::Shape)?;
+        let den = Exact::int(cg as u64).and_then(|c| c.mul(e(out).ok()?)).ok_or(QuantError::Shape)?;
+        let m = ratio_multiplier(num, den)?;
         Ok(CorrQuant { zp_l: l.zero_point, zp_r: r.zero_point, zp_out: out.zero_point, m })
     }
     fn validate(&self) -> Result<(), KernelError> {

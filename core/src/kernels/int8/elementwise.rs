@@ -5,7 +5,13 @@
 //! `add(mul(1 − z, h), mul(z, q̃))`. `r ⊙ h` is one [`mul`].
 
 use crate::kernels::{check_len, KernelError};
-use crate::quant::{multiply_by_quantized_multiplier as mbqm, quantize_multiplier, QParams, QuantError, QuantMultiplier};
+use crate::quant::exact::{ratio_multiplier, Exact};
+use crate::quant::{multiply_by_quantized_multiplier as mbqm, QParams, QuantError, QuantMultiplier};
+
+/// A validated scale as an exact value.
+fn ex(q: QParams) -> Result<Exact, QuantError> {
+    Exact::from_f32(q.scale).ok_or(QuantError::NotPositive)
+}
 
 /// Offline parameters of `out = a ± b` (TFLite's `ADD`/`SUB` quantised kernel): both inputs
 /// are shifted left by 20 bits, rescaled to the common scale `2·max(s_a, s_b)` by Q31
@@ -33,15 +39,19 @@ impl AddParams {
         b.validate()?;
         out.validate()?;
         let left_shift = 20;
-        let twice_max = 2.0 * (a.scale as f64).max(b.scale as f64);
+        // The f64 formulas `s_a / 2max`, `s_b / 2max`, `2max / (2^20 s_out)`, computed exactly
+        // in integers (`quant::exact`): no floating point on the device.
+        let (ea, eb, eo) = (ex(a)?, ex(b)?, ex(out)?);
+        let twice_max = ea.max(eb).mul(Exact::pow2(1)).ok_or(QuantError::Shape)?;
+        let den_out = Exact::pow2(left_shift).mul(eo).ok_or(QuantError::Shape)?;
         Ok(AddParams {
             zp_a: a.zero_point,
             zp_b: b.zero_point,
             zp_out: out.zero_point,
             left_shift,
-            m_a: quantize_multiplier(a.scale as f64 / twice_max)?,
-            m_b: quantize_multiplier(b.scale as f64 / twice_max)?,
-            m_out: quantize_multiplier(twice_max / ((1u64 << left_shift) as f64 * out.scale as f64))?,
+            m_a: ratio_multiplier(ea, twice_max)?,
+            m_b: ratio_multiplier(eb, twice_max)?,
+            m_out: ratio_multiplier(twice_max, den_out)?,
             subtract: false,
             act_min: act_min.min(act_max),
             act_max,
@@ -100,7 +110,8 @@ impl MulParams {
             zp_a: a.zero_point,
             zp_b: b.zero_point,
             zp_out: out.zero_point,
-            m: quantize_multiplier(a.scale as f64 * b.scale as f64 / out.scale as f64)?,
+            // `s_a s_b / s_out` (the product is exact in f64 too), exactly.
+            m: ratio_multiplier(ex(a)?.mul(ex(b)?).ok_or(QuantError::Shape)?, ex(out)?)?,
             act_min: act_min.min(act_max),
             act_max,
         })

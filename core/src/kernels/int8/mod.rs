@@ -24,7 +24,7 @@ mod upsample;
 mod warp;
 
 pub use align::{apply_scale_shift, fit_scale_shift, FitParams, ScaleShift};
-pub use conv::{activation_range, Conv2dShape, Conv3dShape, ConvQuant};
+pub use conv::{activation_range, Conv2dShape, Conv3dShape, ConvQuant, Multipliers};
 pub(crate) use conv::valid_range_pub;
 pub use conv2d_direct::conv2d_direct;
 pub use conv2d_im2col::{conv2d_im2col, conv2d_im2col_buffer_size, COLS as IM2COL_COLS};
@@ -44,9 +44,9 @@ use super::KernelError;
 /// Best implementation for the shape (measured on x86-64, see `core/tests/kernels_timing.rs`):
 /// depthwise / channel-multiplier convs (`groups > 1`, one input channel per group) and
 /// stride-1 pointwise convs run the row-vectorised direct kernel (no scratch); every other
-/// conv uses im2col + dot product
-/// when `scratch` holds [`conv2d_im2col_buffer_size`] bytes, else the direct kernel too.
-/// All are bit-exact with [`conv2d_reference`].
+/// conv uses im2col + dot product, whose `scratch` must hold [`conv2d_im2col_buffer_size`]
+/// bytes (a shorter one is [`KernelError::Scratch`], never a silent fallback: the arena plan
+/// sizes it). All are bit-exact with [`conv2d_reference`].
 pub fn conv2d(
     shape: &Conv2dShape,
     q: &ConvQuant<'_>,
@@ -58,9 +58,12 @@ pub fn conv2d(
     let cin_g = shape.c_in.checked_div(shape.groups).unwrap_or(0);
     let depthwise = shape.groups > 1 && cin_g == 1;
     let pointwise = shape.kernel == 1 && shape.stride == 1;
-    if !depthwise && !pointwise && scratch.len() >= conv2d_im2col_buffer_size(shape) {
-        conv2d_im2col(shape, q, input, weights, scratch, output)
-    } else {
-        conv2d_direct(shape, q, input, weights, output)
+    if depthwise || pointwise {
+        return conv2d_direct(shape, q, input, weights, output);
     }
+    let needed = conv2d_im2col_buffer_size(shape);
+    if scratch.len() < needed {
+        return Err(KernelError::Scratch { needed, actual: scratch.len() });
+    }
+    conv2d_im2col(shape, q, input, weights, scratch, output)
 }
