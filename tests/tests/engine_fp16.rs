@@ -8,9 +8,10 @@ use host_sim::image_io::Image;
 use host_sim::model::Model;
 use host_sim::pipeline::normalise;
 use host_sim::reference::{forward, ForwardOptions};
-use urs_core::engine::fp16::Fp16Engine;
+use half::f16;
+use urs_core::engine::fp16::{Fp16Engine, Fp16Weights};
 use urs_core::engine::plan::{plan, Precision, ALIGN};
-use urs_core::engine::{arena_size, EngineError};
+use urs_core::engine::{arena_size, try_arena_size, EngineError};
 use urs_core::kernels::Disp;
 use urs_core::Config;
 
@@ -53,14 +54,95 @@ fn fp16_engine_tracks_the_float_reference_at_every_stage() {
     assert!(engine.stages.iter().any(|(n, _)| n == "d4.iter2"), "stage outputs are reported");
 }
 
+/// Two runs on one engine (the second on the arena the first left behind), then a fresh
+/// engine on the same arena refilled with 0xA5: identical bytes every time.
 #[test]
-fn fp16_engine_is_deterministic() {
+fn fp16_engine_is_deterministic_on_a_dirty_arena() {
     let m = fixture_model();
     let (l, r) = procedural(64, 48);
-    let a = run_fp16(&m, &l, &r).unwrap();
-    let b = run_fp16(&m, &l, &r).unwrap();
-    assert_eq!(a.disparity.data, b.disparity.data);
-    assert_eq!(a.uncertainty.data, b.uncertainty.data);
+    let weights = HostFp16Weights::from_model(&m);
+    let mut arena = vec![0u8; arena_size(&m.config, 64, 48, Precision::Fp16)];
+    let out = || (vec![Disp::ZERO; 64 * 48], vec![0u8; 64 * 48]);
+    let (mut a, mut b, mut c) = (out(), out(), out());
+    {
+        let mut e = Fp16Engine::new(&weights, m.config, 64, 48, &mut arena).unwrap();
+        e.run(&l.data, &r.data, &mut a.0, &mut a.1).unwrap();
+        e.run(&l.data, &r.data, &mut b.0, &mut b.1).unwrap();
+    }
+    arena.fill(0xA5);
+    let mut e = Fp16Engine::new(&weights, m.config, 64, 48, &mut arena).unwrap();
+    e.run(&l.data, &r.data, &mut c.0, &mut c.1).unwrap();
+    assert!(a == b, "fp16 output changed on a reused arena");
+    assert!(a == c, "fp16 output depends on stale arena bytes (0xA5 fill)");
+    let host = run_fp16(&m, &l, &r).unwrap();
+    assert_eq!(host.disparity.data, a.0.iter().map(|d| d.to_num::<f32>()).collect::<Vec<_>>());
+}
+
+/// The fixture's fp16 weights with one layer replaced.
+struct Patched {
+    base: HostFp16Weights,
+    layer: &'static str,
+    w: Vec<f16>,
+    b: Vec<f32>,
+}
+
+impl Fp16Weights for Patched {
+    fn layer(&self, name: &str) -> Option<(&[f16], &[f32])> {
+        if name == self.layer {
+            Some((&self.w, &self.b))
+        } else {
+            self.base.layer(name)
+        }
+    }
+}
+
+fn patched(m: &Model, layer: &'static str, f: impl Fn(&mut Vec<f16>, &mut Vec<f32>)) -> Patched {
+    let base = HostFp16Weights::from_model(m);
+    let (w, b) = base.layer(layer).unwrap();
+    let (mut w, mut b) = (w.to_vec(), b.to_vec());
+    f(&mut w, &mut b);
+    Patched { base, layer, w, b }
+}
+
+/// A bias of 1e38 or an infinite weight overflows f16 activations and used to reach
+/// `Disp::saturating_from_num` as NaN (a panic in `run`): refused by `new` now.
+#[test]
+fn fp16_weights_that_overflow_f16_are_refused_at_creation() {
+    let m = fixture_model();
+    let mut arena = vec![0u8; arena_size(&m.config, 64, 48, Precision::Fp16)];
+    let cases: [(&'static str, fn(&mut Vec<f16>, &mut Vec<f32>)); 4] = [
+        ("dem.slant", |_, b| b[0] = 1e38),
+        ("fnet.stem", |_, b| b[0] = f32::INFINITY),
+        ("gru4.head2", |w, _| w[0] = f16::INFINITY),
+        ("mono.out", |w, _| w[0] = f16::NAN),
+    ];
+    for (layer, f) in cases {
+        let p = patched(&m, layer, f);
+        let r = Fp16Engine::new(&p, m.config, 64, 48, &mut arena);
+        assert!(matches!(r, Err(EngineError::ModelTensor { layer: l }) if l == layer), "{layer}: {:?}", r.err());
+    }
+}
+
+/// Finite weights large enough to overflow f16 activations (inf, then inf − inf = NaN
+/// downstream): the frame is refused or saturated, never a panic.
+#[test]
+fn fp16_activation_overflow_is_an_error_not_a_panic() {
+    let m = fixture_model();
+    let (l, r) = procedural(64, 48);
+    let mut arena = vec![0u8; arena_size(&m.config, 64, 48, Precision::Fp16)];
+    for layer in ["fnet.stem", "dem.conv0", "gru16.head2"] {
+        let p = patched(&m, layer, |w, b| {
+            w.iter_mut().enumerate().for_each(|(i, v)| *v = f16::from_f32(if i % 2 == 0 { 60000.0 } else { -60000.0 }));
+            b.iter_mut().for_each(|v| *v = 60000.0);
+        });
+        let mut e = Fp16Engine::new(&p, m.config, 64, 48, &mut arena).unwrap();
+        let mut d = vec![Disp::ZERO; 64 * 48];
+        let mut u = vec![0u8; 64 * 48];
+        match e.run(&l.data, &r.data, &mut d, &mut u) {
+            Ok(()) | Err(EngineError::NonFinite { .. }) => {}
+            Err(other) => panic!("{layer}: unexpected {other:?}"),
+        }
+    }
 }
 
 #[test]
@@ -85,7 +167,14 @@ fn live_buffers_never_overlap_and_offsets_are_aligned() {
             }
         }
     }
-    assert_eq!(STATIC_ARENA_PROBE.len(), ARENA_320X240_INT8);
+    // The const used for statics is the runtime plan's size, and a static-sized arena runs
+    // the embedded default blob at that size.
+    assert_eq!(ARENA_320X240_INT8, plan(&Config::DEFAULT, 320, 240, Precision::Int8).arena_bytes + ALIGN - 1);
+    assert_eq!(try_arena_size(&Config::DEFAULT, 320, 240, Precision::Int8), Ok(ARENA_320X240_INT8));
+    let blob = host_sim::engine_host::AlignedBlob::new(host_sim::model::DEFAULT_INT8_BLOB);
+    let mut arena = STATIC_ARENA_PROBE.to_vec();
+    let e = urs_core::engine::int8::Int8Engine::new(urs_core::blob::Blob::parse(blob.bytes()).unwrap(), 320, 240, &mut arena);
+    assert!(e.is_ok(), "{:?}", e.err());
 }
 
 #[test]

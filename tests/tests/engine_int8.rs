@@ -1,6 +1,7 @@
 //! The int8 engine against the float reference, and its determinism.
 
 use std::path::PathBuf;
+use std::sync::OnceLock;
 
 use host_sim::engine_host::run_blob;
 use host_sim::model::Model;
@@ -11,6 +12,39 @@ use host_sim::reference::{forward, ForwardOptions};
 fn fixture_model() -> Model {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/parity/model.safetensors");
     Model::from_safetensors(&std::fs::read(p).unwrap()).unwrap()
+}
+
+/// The fixture quantised with one procedural calibration frame, once per test binary.
+fn fixture_blob(p: QuantPrecision) -> &'static [u8] {
+    static INT8: OnceLock<Vec<u8>> = OnceLock::new();
+    static FP16: OnceLock<Vec<u8>> = OnceLock::new();
+    let cell = if p == QuantPrecision::Int8 { &INT8 } else { &FP16 };
+    cell.get_or_init(|| quantize_model(&fixture_model(), p, &CalibSource::Procedural(1)).unwrap())
+}
+
+/// Runs `blob` through one int8 engine twice (the second run on the arena the first left
+/// behind), then through a fresh engine on the same arena refilled with 0xA5: stale or
+/// uninitialised arena bytes must never reach the output.
+fn int8_frames_on_a_dirty_arena(blob: &[u8], l: &[u8], r: &[u8], w: usize, h: usize) -> [(Vec<urs_core::kernels::Disp>, Vec<u8>); 3] {
+    use host_sim::engine_host::AlignedBlob;
+    use urs_core::blob::Blob;
+    use urs_core::engine::int8::Int8Engine;
+    use urs_core::engine::{arena_size, Precision};
+    use urs_core::kernels::Disp;
+    let aligned = AlignedBlob::new(blob);
+    let cfg = Blob::parse(aligned.bytes()).unwrap().config();
+    let mut arena = vec![0u8; arena_size(&cfg, w, h, Precision::Int8)];
+    let mut out = || (vec![Disp::ZERO; w * h], vec![0u8; w * h]);
+    let (mut a, mut b, mut c) = (out(), out(), out());
+    {
+        let mut e = Int8Engine::new(Blob::parse(aligned.bytes()).unwrap(), w, h, &mut arena).unwrap();
+        e.run(l, r, &mut a.0, &mut a.1).unwrap();
+        e.run(l, r, &mut b.0, &mut b.1).unwrap();
+    }
+    arena.fill(0xA5);
+    let mut e = Int8Engine::new(Blob::parse(aligned.bytes()).unwrap(), w, h, &mut arena).unwrap();
+    e.run(l, r, &mut c.0, &mut c.1).unwrap();
+    [a, b, c]
 }
 
 #[test]
@@ -31,8 +65,10 @@ fn int8_engine_runs_and_tracks_the_float_reference() {
             eprintln!("{name}: mean abs diff {mean:.4}");
         }
     }
-    let b = run_blob(&blob, &l, &r).unwrap();
-    assert_eq!(a.disparity.data, b.disparity.data, "int8 output must be bit-identical across runs");
+    let [first, reused, dirty] = int8_frames_on_a_dirty_arena(&blob, &l.data, &r.data, l.width, l.height);
+    assert!(first == reused, "int8 output must be bit-identical on a reused arena");
+    assert!(first == dirty, "int8 output must not depend on stale arena bytes (0xA5 fill)");
+    assert_eq!(first.0.iter().map(|d| d.to_num::<f32>()).collect::<Vec<_>>(), a.disparity.data);
     // Regression guard on this small seeded model (measured 0.44 px when written); the
     // product targets are measured by `host-sim compare` on the shared scenes.
     assert!(epe.is_finite() && epe < 0.6, "int8 vs f32 EPE {epe}");
@@ -46,9 +82,7 @@ fn optimized_and_reference_kernel_sets_give_identical_frames() {
     use urs_core::engine::{arena_size, Precision};
     use urs_core::kernels::Disp;
 
-    let m = fixture_model();
-    let bytes = quantize_model(&m, QuantPrecision::Int8, &CalibSource::Procedural(1)).unwrap();
-    let aligned = AlignedBlob::new(&bytes);
+    let aligned = AlignedBlob::new(fixture_blob(QuantPrecision::Int8));
     let (l, r, _) = host_sim::procedural::render_pair(96, 64, 11, 1);
     let mut outputs = Vec::new();
     for ks in [KernelSet::Optimized, KernelSet::Reference] {
@@ -72,12 +106,10 @@ fn int8_engine_refuses_bad_blobs_and_arenas() {
     use urs_core::engine::{arena_size, EngineError, Precision};
 
     let m = fixture_model();
-    let fp16 = quantize_model(&m, QuantPrecision::Fp16, &CalibSource::Procedural(1)).unwrap();
-    let a16 = AlignedBlob::new(&fp16);
+    let a16 = AlignedBlob::new(fixture_blob(QuantPrecision::Fp16));
     let mut arena = vec![0u8; 1 << 20];
     assert!(matches!(Int8Engine::new(Blob::parse(a16.bytes()).unwrap(), 64, 48, &mut arena), Err(EngineError::WrongPrecision)));
-    let int8 = quantize_model(&m, QuantPrecision::Int8, &CalibSource::Procedural(1)).unwrap();
-    let a8 = AlignedBlob::new(&int8);
+    let a8 = AlignedBlob::new(fixture_blob(QuantPrecision::Int8));
     let need = arena_size(&m.config, 64, 48, Precision::Int8);
     let mut small = vec![0u8; need - 64];
     assert!(matches!(Int8Engine::new(Blob::parse(a8.bytes()).unwrap(), 64, 48, &mut small), Err(EngineError::ArenaTooSmall { .. })));
@@ -93,13 +125,15 @@ fn int8_engine_refuses_bad_blobs_and_arenas() {
 #[test]
 fn frames_whose_scales_have_odd_pixel_counts_run_on_both_engines() {
     // 80×48: 15 pixels at 1/16, 60 at 1/8 — region lengths are not multiples of 16 bytes.
-    let m = fixture_model();
+    // (Every output is finite by construction, I16F16: compare the two engines instead.)
     let (l, r, _) = host_sim::procedural::render_pair(80, 48, 5, 1);
-    for p in [QuantPrecision::Int8, QuantPrecision::Fp16] {
-        let blob = quantize_model(&m, p, &CalibSource::Procedural(1)).unwrap();
-        let out = run_blob(&blob, &l, &r).unwrap();
-        assert!(out.disparity.data.iter().all(|v| v.is_finite()));
-    }
+    let [q, f] = [QuantPrecision::Int8, QuantPrecision::Fp16].map(|p| run_blob(fixture_blob(p), &l, &r).unwrap());
+    let n = q.disparity.data.len() as f32;
+    let diff = q.disparity.data.iter().zip(&f.disparity.data).map(|(a, b)| (a - b).abs()).sum::<f32>() / n;
+    let spread = f.disparity.data.iter().fold(f32::MIN, |m, &v| m.max(v)) - f.disparity.data.iter().fold(f32::MAX, |m, &v| m.min(v));
+    eprintln!("80x48: int8 vs fp16 mean |diff| {diff:.3} px, fp16 spread {spread:.2} px");
+    assert!(diff < 1.0, "int8 and fp16 disagree by {diff} px on average at 80x48");
+    assert!(spread > 0.5, "a flat disparity map ({spread} px spread) says nothing");
 }
 
 /// Every int8 quantisation site against the fp16 engine's value of it, on the embedded
@@ -129,5 +163,48 @@ fn int8_sites_track_the_fp16_engine() {
             eprintln!("{s}.{gate}: {db:.1} dB");
             assert!(db > 12.0, "{s}.{gate}: int8 vs fp16 SQNR {db:.1} dB");
         }
+    }
+}
+
+/// A context conv of 4·hidden = 640 output channels at 1/16 (above the old engine's
+/// 512-entry multiplier array): the config is valid, and the engine used to accept it and
+/// then panic in `run` ("range end index 640 out of range for slice of length 512").
+#[test]
+fn context_convs_wider_than_512_channels_run() {
+    let mut cfg = fixture_model().config;
+    cfg.stages[0].hidden = 160;
+    cfg.validate().unwrap();
+    let m = Model::seeded(cfg, 5);
+    let blob = quantize_model(&m, QuantPrecision::Int8, &CalibSource::Procedural(1)).unwrap();
+    let (l, r, _) = host_sim::procedural::render_pair(64, 48, 7, 1);
+    run_blob(&blob, &l, &r).unwrap();
+}
+
+/// A CRC-valid blob whose site scales make an element-wise multiplier ≥ 2^31 (as 202
+/// fuzzed blobs did): refused by `Int8Engine::new`, not by `run` mid-frame.
+#[test]
+fn blobs_whose_parameters_cannot_run_are_refused_at_creation() {
+    use host_sim::engine_host::AlignedBlob;
+    use urs_core::blob::{crc32, Blob, CRC_START};
+    use urs_core::engine::int8::Int8Engine;
+    use urs_core::engine::{arena_size, EngineError, Precision};
+    let good = AlignedBlob::new(fixture_blob(QuantPrecision::Int8));
+    let cfg = Blob::parse(good.bytes()).unwrap().config();
+    let mut arena = vec![0u8; arena_size(&cfg, 64, 48, Precision::Int8)];
+    for site in ["q.gru8.upd_a", "q.mutual.in", "q.dem.slant"] {
+        let mut bytes = good.bytes().to_vec();
+        let off = {
+            let b = Blob::parse(good.bytes()).unwrap();
+            b.f32(site).unwrap().as_ptr() as usize - good.bytes().as_ptr() as usize
+        };
+        // A tiny output scale (or, for the slant, a huge one): the multiplier overflows Q31.
+        let v: f32 = if site == "q.dem.slant" { 1e30 } else { 1e-30 };
+        bytes[off..off + 4].copy_from_slice(&v.to_le_bytes());
+        let total = u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize;
+        let c = crc32(&bytes[CRC_START..total]);
+        bytes[12..16].copy_from_slice(&c.to_le_bytes());
+        let bad = AlignedBlob::new(&bytes);
+        let r = Int8Engine::new(Blob::parse(bad.bytes()).unwrap(), 64, 48, &mut arena);
+        assert!(matches!(r, Err(EngineError::Param { .. })), "{site}: {:?}", r.as_ref().err());
     }
 }
