@@ -7,6 +7,9 @@
 #   scripts/cross-check.sh setup    only set up the tree (idempotent)
 #   scripts/cross-check.sh shell    an interactive shell in the tree (repo at /src)
 #   scripts/cross-check.sh sizes    text/data/bss of the firmware ELFs (after a build)
+#   scripts/cross-check.sh fp-check [ELF...]   the no-floating-point check alone, on the
+#                                   built ELFs (or the given ones; llvm-nm / llvm-objdump
+#                                   on the host)
 #
 # The tree lives outside the repo (URS_XROOT, default /opt/urs-xroot); its build output goes
 # to target/xroot. Every command in the tree runs in a private mount namespace, so no bind
@@ -112,6 +115,42 @@ run_target() {
   fi
 }
 
+# fp_check ELF TARGET: the int8 firmware is integer-only where it matters.
+#  1. It links no floating-point helper at all (soft-float `__addsf3`, `__aeabi_dmul`, …, or
+#     the double-precision ones a single-precision FPU would need): nothing in the int8 path,
+#     creation included, computes in floating point (multipliers are derived from the blob's
+#     f32 scales exactly in integers, `urs_core::quant::exact`).
+#  2. No function outside the engine's creation-time code contains an FPU instruction (ARM
+#     `v*`; RV32IMAC has none). Creation may still move f32 site scales through FPU
+#     registers (they are fields of QParams) — `run` and every kernel may not.
+FP_HELPERS='^__(aeabi_(d|f|i2|ui2|l2|ul2)[a-z0-9]*|(add|sub|mul|div|neg|eq|ne|lt|le|gt|ge|unord|cmp)[sdt]f[23]|(fix|fixuns)[sdt]f[sdt]i|float(un)?[sdt]i[sdt]f|(extend|trunc)[sdth]f[sdth]f2|powi[sdt]f2)$'
+FP_CREATION='urs_core::(engine::int8::(Int8Engine.*::new|prepare|prepare_conv|site_params|lut|disp_of|ex|Requant::new|DispQuant::new|DispDequant::new)|config::(Config::validate|in_range)|kernels::int8::(elementwise::(AddParams|MulParams)::new(_sub)?|correlation::CorrQuant::new)|quant::(exact|affine::QParams::validate))'
+fp_check() {
+  local e="$1" t="$2" nm objdump
+  nm=$(command -v llvm-nm || true); objdump=$(command -v llvm-objdump || true)
+  if [ -z "$nm" ] || [ -z "$objdump" ]; then check "no FP in the int8 firmware ($t)" 1 "llvm-nm / llvm-objdump not on the host"; return; fi
+  if [ ! -f "$e" ]; then check "no FP in the int8 firmware ($t)" 1 "no ELF ($e)"; return; fi
+  local helpers bad
+  helpers=$("$nm" "$e" | awk '{print $NF}' | grep -E "$FP_HELPERS" | sort -u | tr '\n' ' ' || true)
+  check "int8 firmware links no FP helper ($t)" "$([ -z "$helpers" ] && echo 0 || echo 1)" "${helpers:-none of __aeabi_[df]*, __*[sd]f[23], __fix*, __float*, __extend*, __trunc*}"
+  # Functions (mapping symbols $t/$a/$d/$x skipped) with an FPU instruction or an FP-helper call.
+  bad=$("$objdump" -d -C --no-show-raw-insn "$e" | awk -v helpers="$FP_HELPERS" '
+      /^[0-9a-f]+ <.*>:$/ { if ($0 !~ /<\$[atdx][.0-9]*>:$/) { fn = $0; sub(/^[0-9a-f]+ </, "", fn); sub(/>:$/, "", fn) } next }
+      { split($0, f, "\t") } f[2] ~ /^v[a-z]/ { print fn; next }   # the mnemonic column
+      /<__[a-z0-9_]+>/ { if (match($0, /<__[a-z0-9_]+>/)) { h = substr($0, RSTART + 1, RLENGTH - 2); if (h ~ helpers) print fn } }' \
+    | sort -u | grep -vE "$FP_CREATION" | grep -vE "$FP_HELPERS" | head -n 20 | tr '\n' ';' || true)
+  check "int8 run code has no FPU instruction ($t)" "$([ -z "$bad" ] && echo 0 || echo 1)" "${bad:-only creation-time functions touch FPU registers}"
+}
+
+fp_check_all() {
+  local t
+  if [ "$#" -gt 0 ]; then
+    for e in "$@"; do fp_check "$e" "$(basename "$(dirname "$(dirname "$e")")")"; done
+  else
+    for t in $TARGETS; do fp_check "$(elf "$t")" "$t"; done
+  fi
+}
+
 # sizes: per target, text (code + read-only data + the model, in flash), data (initialised
 # RAM), bss (zeroed RAM: arena, outputs), from the ELF's sections (llvm-size -A on the host).
 sizes() {
@@ -150,6 +189,7 @@ all() {
   run_target thumbv7em-none-eabihf mps2-an500
   run_target thumbv8m.main-none-eabihf mps3-an547
   run_target riscv32imac-unknown-none-elf virt
+  fp_check_all
   echo "== sizes (text data bss, bytes)"
   sizes
   log "done in $((SECONDS - t0)) s; logs in $LOGS"
@@ -160,8 +200,9 @@ all() {
 case "${1:-all}" in
   all) all ;;
   sizes) sizes ;;
+  fp-check) shift; fp_check_all "$@"; echo "$PASS passed, $FAIL failed"; [ "$FAIL" = 0 ] ;;
 
   setup) setup ;;
   shell) setup; in_tree "cd /src && exec bash -i" ;;
-  *) echo "usage: $0 [all|setup|shell|sizes]" >&2; exit 2 ;;
+  *) echo "usage: $0 [all|setup|shell|sizes|fp-check [ELF...]]" >&2; exit 2 ;;
 esac

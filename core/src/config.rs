@@ -209,7 +209,7 @@ impl Config {
         if self.mutual_iters > 8 {
             return Err(ConfigError::Iterations(self.mutual_iters));
         }
-        if !(self.conf_threshold > 0.0 && self.conf_threshold <= 1.0) {
+        if !in_range(self.conf_threshold, 0.0, false, 1.0) {
             return Err(ConfigError::Threshold);
         }
         for (i, st) in self.stages.iter().enumerate() {
@@ -234,10 +234,10 @@ impl Config {
                 if st.radius == 0 || st.radius > 8 || st.lookup_radius > st.radius {
                     return Err(ConfigError::Radius(st.radius));
                 }
-                if !(st.delta > 0.0 && st.delta <= 8.0) {
+                if !in_range(st.delta, 0.0, false, 8.0) {
                     return Err(ConfigError::Delta);
                 }
-                if !(st.offset_max >= 0.0 && st.offset_max <= 64.0) {
+                if !in_range(st.offset_max, 0.0, true, 64.0) {
                     return Err(ConfigError::OffsetBound);
                 }
             }
@@ -284,4 +284,20 @@ impl FrameShape {
     pub const fn pixels_at(&self, f: usize) -> usize {
         (self.padded_width / f) * (self.padded_height / f)
     }
+}
+
+/// `lo < x <= hi` (`lo <= x <= hi` with `incl_lo`) for finite non-negative bounds, on the
+/// bits: non-negative floats order like their bit patterns, and every negative value and
+/// NaN fails, exactly as the float comparison. No floating point, so validating a config
+/// needs no FPU and links no soft-float helper on targets without one.
+fn in_range(x: f32, lo: f32, incl_lo: bool, hi: f32) -> bool {
+    let mut b = x.to_bits();
+    if b == 0x8000_0000 {
+        b = 0; // -0.0 == 0.0
+    }
+    if b >> 31 != 0 {
+        return false;
+    }
+    let (l, h) = (lo.to_bits(), hi.to_bits());
+    (if incl_lo { b >= l } else { b > l }) && b <= h
 }

@@ -75,6 +75,24 @@ proptest! {
         prop_assert_eq!(got, Disp::saturating_from_num(v).to_bits() as i64);
     }
 
+    /// The config's float range checks, now on the bits, accept exactly what the float
+    /// comparisons accept (NaN, ±0, negatives, infinities, subnormals included).
+    #[test]
+    fn config_range_checks_on_bits(bits in any::<u32>(), edge in prop::sample::select(vec![0u32, 0x8000_0000, 0x3f80_0000, 0x4100_0000, 0x4280_0000, 0x7f80_0000, 0x7fc0_0000, 1]), pick in 0u8..2) {
+        let x = f32::from_bits(if pick == 0 { bits } else { edge });
+        let mut c = Config::DEFAULT;
+        c.conf_threshold = x;
+        prop_assert_eq!(c.validate().is_ok(), x > 0.0 && x <= 1.0);
+        let mut c = Config::DEFAULT;
+        c.stages[1].delta = x;
+        prop_assert_eq!(c.validate().is_ok(), x > 0.0 && x <= 8.0);
+        let mut c = Config::DEFAULT;
+        c.stages[2].offset_max = x;
+        prop_assert_eq!(c.validate().is_ok(), x >= 0.0 && x <= 64.0);
+        let q = urs_core::quant::QParams { scale: x, zero_point: 0 };
+        prop_assert_eq!(q.validate().is_ok(), x.is_finite() && x > 0.0);
+    }
+
     #[test]
     fn zero_points(v in -300i32..300, frac in prop::bool::ANY) {
         let f = if frac { v as f32 + 0.5 } else { v as f32 };

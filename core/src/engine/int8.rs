@@ -305,7 +305,9 @@ fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineErro
     }
     let mut omax_bits = [0i64; 3];
     let mut delta = [Disp::ZERO; 3];
-    for (i, st) in cfg.stages.iter().enumerate() {
+    // The 1/16 stage has no UGRSM and no local window: its two fields are unused (and not
+    // validated by the config), so they stay 0.
+    for (i, st) in cfg.stages.iter().enumerate().skip(1) {
         omax_bits[i] = disp_of(st.offset_max)?.to_bits() as i64;
         delta[i] = disp_of(st.delta)?;
     }

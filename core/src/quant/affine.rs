@@ -18,10 +18,13 @@ impl QParams {
 
     /// `scale` finite and `> 0`, `zero_point ∈ [−128, 127]`.
     pub fn validate(&self) -> Result<(), QuantError> {
-        if !self.scale.is_finite() {
+        // On the bits (no floating point on the device): exponent all ones is inf / NaN;
+        // a sign bit or +0 is not positive (-0.0 included).
+        let b = self.scale.to_bits();
+        if b & 0x7f80_0000 == 0x7f80_0000 {
             return Err(QuantError::NotFinite);
         }
-        if self.scale <= 0.0 {
+        if b >> 31 != 0 || b == 0 {
             return Err(QuantError::NotPositive);
         }
         if !(-128..=127).contains(&self.zero_point) {
