@@ -87,12 +87,12 @@ pub struct Config {
     pub dem: u16,
 }
 
-/// The largest channel count any tensor of a valid config may have; keeps every
-/// per-pixel temporary bounded (the engine sizes fixed stack buffers with it).
+/// The largest channel count a layer width of a valid config may have (a context conv has
+/// `4·hidden`, up to 2048); keeps every size of the arena plan bounded.
 pub const MAX_CHANNELS: u16 = 512;
 
 impl Config {
-    /// URS-Tiny, the default configuration (about 0.46 GMAC at 320×240, gray, Dmax 128).
+    /// URS-Tiny, the default configuration (0.492 GMAC at 320×240, gray, Dmax 128: `host-sim info`).
     pub const DEFAULT: Config = Config {
         c_in: 1,
         dmax: 128,

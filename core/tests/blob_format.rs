@@ -678,3 +678,36 @@ proptest! {
         exercise(p.bytes());
     }
 }
+
+/// The `crc` crate's CRC-32/ISO-HDLC is the blob format's CRC bit for bit: a bitwise
+/// reference (the definition) over random data, whole and split into incremental updates.
+#[test]
+fn crc32_matches_the_bitwise_definition() {
+    fn reference(data: &[u8]) -> u32 {
+        let mut c = 0xFFFF_FFFFu32;
+        for &b in data {
+            c ^= b as u32;
+            for _ in 0..8 {
+                c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
+            }
+        }
+        !c
+    }
+    let mut x = 0x9E37_79B9_7F4A_7C15u64;
+    for len in [0usize, 1, 3, 15, 16, 17, 255, 256, 1000, 4097] {
+        let data: Vec<u8> = (0..len)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                x as u8
+            })
+            .collect();
+        assert_eq!(crc32(&data), reference(&data), "len {len}");
+        let mut inc = urs_core::blob::Crc32::new();
+        let (a, b) = data.split_at(len / 3);
+        inc.update(a);
+        inc.update(b);
+        assert_eq!(inc.finish(), reference(&data), "incremental, len {len}");
+    }
+}

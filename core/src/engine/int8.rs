@@ -3,8 +3,8 @@
 //! rounding; disparities, sampling positions and slants in `Disp` (I16F16).
 //!
 //! Prepared once: [`Int8Engine::new`] resolves every conv (weights, bias, the blob's
-//! multipliers and shifts read in place, zero points, clamp: [`PConv`]) and derives every
-//! element-wise, correlation, disparity and fit parameter ([`Prepared`]) from the blob's
+//! multipliers and shifts read in place, zero points, clamp: `PConv`) and derives every
+//! element-wise, correlation, disparity and fit parameter (`Prepared`) from the blob's
 //! f32 site scales with exact integer arithmetic (`quant::exact`, bit-identical to the f64
 //! formulas of the quantiser). A blob whose parameters cannot run is refused there. `run`
 //! then does no floating-point arithmetic at all, so the same blob and input give the same

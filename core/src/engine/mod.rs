@@ -1,11 +1,17 @@
 //! The engine: runs a whole URS-Stereo frame from a model and one caller-owned arena.
 //!
-//! - [`plan`]: buffers, lifetimes and offsets (`const fn`, so `arena_size` sizes statics);
+//! - [`plan`]: buffers, lifetimes and offsets (`const fn`, so `arena_size` sizes statics;
+//!   [`try_arena_size`] for run-time sizes);
 //! - [`arena`]: disjoint typed regions of the arena;
-//! - [`fp16`]: the fp16 executor (f16 storage, f32 accumulation).
+//! - [`band`]: row bands of separable blocks;
+//! - [`sites`]: the int8 quantisation sites and LUTs (what a blob holds);
+//! - [`int8`]: the int8 executor (integer-only at run time, parameters prepared at creation);
+//! - [`fp16`]: the fp16 executor (f16 storage, f32 accumulation);
+//! - `run_frame` (here): the one stage order both executors follow.
 //!
-//! Creation validates everything once (config, frame size, model tensors, arena size);
-//! `run` then executes the fixed schedule of `plan` and cannot run out of memory.
+//! Creation validates everything once (config, frame size, model tensors, parameters,
+//! arena size); `run` then executes the fixed schedule of `plan` and cannot run out of
+//! memory.
 
 pub mod arena;
 pub mod band;

@@ -228,7 +228,7 @@ impl Builder {
     }
 }
 
-/// Scratch of the int8 im2col convolution: the largest `k·k·c_in/groups × 4` i16 patch
+/// Scratch of the int8 im2col convolution: the largest `k·k·c_in/groups × COLS` byte patch
 /// over the network's non-pointwise, non-depthwise convs (see `kernels::int8::conv2d`).
 const fn im2col_scratch(cfg: &Config, precision: Precision) -> usize {
     if let Precision::Fp16 = precision {

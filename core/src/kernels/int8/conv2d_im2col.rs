@@ -6,8 +6,9 @@
 //! contributes exactly 0), then every output channel of the group is one pass over its
 //! OIHW weight row that produces the dot products with all columns at once (each weight is
 //! loaded and widened once per `COLS` pixels). The dot product widens both operands to i16
-//! and accumulates in i32, which LLVM lowers to `pmaddwd` on x86 (`SMLAD` on Cortex-M with
-//! DSP).
+//! and accumulates in i32, which LLVM lowers to `pmaddwd` on x86. On Cortex-M4 it is not
+//! the dual-MAC `SMLAD` (none in the thumbv7em-none-eabihf release ELF) but one `SMLABB` /
+//! `MLA` per MAC; a hand-written SMLAD path would need packed i16 operands.
 
 use super::conv::{requantize, validate_conv2d, Conv2d, Conv2dPlan, Conv2dShape, ConvQuant};
 use crate::kernels::KernelError;
