@@ -5,7 +5,8 @@
 use half::f16;
 
 use super::arena::Arena;
-use super::band::{band_len, bands, compact, gather, scatter};
+use super::band::band_len;
+use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, Name, Numeric};
 use super::plan::*;
 use super::sites::{conv_sites, gru_prefix, SiteName};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -20,42 +21,12 @@ pub trait Fp16Weights {
     fn layer(&self, name: &str) -> Option<(&[f16], &[f32])>;
 }
 
-type Name = heapless::String<48>;
-
-fn name(base: &str, suffix: &str) -> Name {
-    let mut n = Name::new();
-    // Layer names are at most 24 bytes; a failed push only yields a name that is not found.
-    let _ = n.push_str(base);
-    let _ = n.push_str(suffix);
-    n
-}
-
 fn f16s(r: &mut [u8]) -> Result<&mut [f16], EngineError> {
     bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "f16 region" })
 }
 
 fn f32s(r: &mut [u8]) -> Result<&mut [f32], EngineError> {
     bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "f32 region" })
-}
-
-/// The first `n` elements of a region (`what` names it in the error).
-fn head<'b>(buf: &'b [f16], n: usize, what: &'static str) -> Result<&'b [f16], EngineError> {
-    buf.get(..n).ok_or(EngineError::Region { what, needed: n, available: buf.len() })
-}
-
-fn head_mut<'b>(buf: &'b mut [f16], n: usize, what: &'static str) -> Result<&'b mut [f16], EngineError> {
-    let len = buf.len();
-    buf.get_mut(..n).ok_or(EngineError::Region { what, needed: n, available: len })
-}
-
-/// Channels `[from, from + n)` of a CHW buffer with `px` pixels per channel.
-fn ch(buf: &mut [f16], px: usize, from: usize, n: usize) -> Result<&mut [f16], EngineError> {
-    let len = buf.len();
-    buf.get_mut(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: len / px.max(1) })
-}
-
-fn ch_ref(buf: &[f16], px: usize, from: usize, n: usize) -> Result<&[f16], EngineError> {
-    buf.get(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: buf.len() / px.max(1) })
 }
 
 /// Reports a tensor to an observer that asked for every site (calibration).
@@ -155,28 +126,33 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
 }
 
 impl<'m, W: Fp16Weights> Ops<'m, W> {
-    fn spec(&self, name: &str) -> Result<(LayerSpec, &'m [f16], &'m [f32]), EngineError> {
+    fn spec_w(&self, name: &str) -> Result<(LayerSpec, &'m [f16], &'m [f32]), EngineError> {
         let l = find_layer(&self.cfg, name).ok_or(EngineError::ModelTensor { layer: "?" })?;
         let (w, b) = self.weights.layer(name).ok_or(EngineError::ModelTensor { layer: l.name })?;
         Ok((l, w, b))
     }
 
-    /// One conv of the table on an input of `h × w` (the input's own size).
-    fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<(), EngineError> {
-        let n = self.conv_quiet(layer, h, w, input, output)?;
-        report_conv(&self.cfg, obs, layer, &output[..n]);
-        Ok(())
+}
+
+impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
+    type E = f16;
+
+    fn cfg(&self) -> &Config {
+        &self.cfg
     }
 
-    /// The conv without its site report; returns the output length.
-    fn conv_quiet(&self, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<usize, EngineError> {
-        self.conv_range(layer, None, h, w, input, output)
+    fn shape(&self) -> &FrameShape {
+        &self.shape
     }
 
-    /// Like [`Self::conv_quiet`], optionally for output channels `[o0, o0 + n)` only
-    /// (groups 1): each output channel is its own weights and bias.
-    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<usize, EngineError> {
-        let (l, wt, b) = self.spec(layer)?;
+    fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError> {
+        Ok(self.spec_w(layer)?.0)
+    }
+
+    /// Each output channel is its own weights and bias (f32 accumulation, one rounding to
+    /// f16 per output); no scratch.
+    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[f16], output: &mut [f16], _scratch: &mut [i8]) -> Result<usize, EngineError> {
+        let (l, wt, b) = self.spec_w(layer)?;
         let (o0, n) = range.unwrap_or((0, l.c_out));
         let fan = l.weight_len() / l.c_out;
         if o0 + n > l.c_out || (n != l.c_out && l.groups != 1) || wt.len() < (o0 + n) * fan || b.len() < o0 + n {
@@ -192,112 +168,23 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
         Ok(n_out)
     }
 
-    /// A 3×3 block: one full conv, or (separable) depthwise + pointwise in row bands
-    /// through `band` (see [`super::band`]; sites are reported band by band).
-    #[allow(clippy::too_many_arguments)]
-    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[f16], band: &mut [f16], output: &mut [f16]) -> Result<(), EngineError> {
-        if !separable {
-            return self.conv(obs, base, h, w, input, output);
-        }
-        let (ld, _, _) = self.spec(&name(base, ".dw"))?;
-        let px = h * w;
-        let input = head(input, ld.c_in * px, "separable block input")?;
-        self.block_bands(obs, base, h, w, &[input], band, |_, y0, rows, v| {
-            let co = v.len() / (rows * w);
-            let out = head_mut(output, co * px, "separable block output")?;
-            scatter(v, co, rows * w, out, px, y0 * w);
-            Ok(())
-        })
-    }
 
-    /// A separable block over the channels of `srcs` in order (whole CHW maps of `h × w`),
-    /// in row bands through `band`: `sink(obs, first_row, rows, out)` receives each band's
-    /// output packed `c_out × rows × w`.
-    #[allow(clippy::too_many_arguments)]
-    fn block_bands(
-        &self,
-        obs: &mut dyn Observer,
-        base: &str,
-        h: usize,
-        w: usize,
-        srcs: &[&[f16]],
-        band: &mut [f16],
-        mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[f16]) -> Result<(), EngineError>,
-    ) -> Result<(), EngineError> {
-        let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
-        let (ld, _, _) = self.spec(&dw)?;
-        let (lp, _, _) = self.spec(&pw)?;
-        let (c, co, px) = (ld.c_in, lp.c_out, h * w);
-        let given = srcs.iter().map(|s| s.len()).sum::<usize>();
-        if ld.stride != 1 || given != c * px || srcs.iter().any(|s| s.len() % px != 0) {
-            return Err(EngineError::Region { what: ld.name, needed: c * px, available: given });
-        }
-        for b in bands(h, ld.kernel / 2) {
-            let need = band_len(c, co, ld.kernel, w);
-            let (bin, rest) = head_mut(band, need, "band buffer")?.split_at_mut(c * b.n * w);
-            let (bdw, bout) = rest.split_at_mut(c * b.n * w);
-            let mut at = 0;
-            for src in srcs {
-                let ck = src.len() / px;
-                gather(src, ck, px, b.top * w, b.n * w, &mut bin[at..]);
-                at += ck * b.n * w;
+    fn report_conv(&self, obs: &mut dyn Observer, layer: &str, out: &[f16]) -> Result<(), EngineError> {
+        if obs.wants_tensors() {
+            if let Some((_, site)) = conv_sites(&self.cfg, layer) {
+                obs.tensor(&site, Probe::F16(out));
             }
-            self.conv_quiet(&dw, b.n, w, bin, bdw)?;
-            compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
-            let bdw = &bdw[..c * b.rows * w];
-            report_conv(&self.cfg, obs, &dw, bdw);
-            let n = self.conv_quiet(&pw, b.rows, w, bdw, bout)?;
-            report_conv(&self.cfg, obs, &pw, &bout[..n]);
-            sink(obs, b.y0, b.rows, &bout[..n])?;
         }
         Ok(())
     }
 
-    /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,
-    /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
-    /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
-    /// stored as its depthwise output and its pointwise rows are computed here, band by band
-    /// (see [`Self::ctx_rows`]), so the 4·hidden-channel map never exists.
-    #[allow(clippy::too_many_arguments)]
-    fn ctx_part(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[f16], band: &mut [f16], mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[f16])) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let (px, hd) = (w * h, st.hidden as usize);
-        if !st.separable {
-            sink(obs, 0, h, ch_ref(ctx, px, part * hd, hd)?);
-            return Ok(());
+    /// x = (p − 128) / 128, HWC → CHW.
+    fn load_input(&self, image: &[u8], c_in: usize, px: usize, dst: &mut [f16]) {
+        for c in 0..c_in {
+            for i in 0..px {
+                dst[c * px + i] = f16::from_f32((image[i * c_in + c] as f32 - 128.0) / 128.0);
+            }
         }
-        for b in bands(h, 0) {
-            let v = self.ctx_rows(obs, s, part, report, ctx, band, b.y0, b.rows)?;
-            sink(obs, b.y0, b.rows, v);
-        }
-        Ok(())
-    }
-
-    /// Rows `[y0, y0 + rows)` of part `part` of a separable context (stored as its depthwise
-    /// output), packed `hidden × rows × w` in `band`; `report` reports them at the context's
-    /// site (once per frame and part).
-    #[allow(clippy::too_many_arguments)]
-    fn ctx_rows<'b>(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[f16], band: &'b mut [f16], y0: usize, rows: usize) -> Result<&'b [f16], EngineError> {
-        let st = *self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
-        let pw = name(cnet_name(s), ".pw");
-        let (bin, bout) = head_mut(band, (c + hd) * rows * w, "context band")?.split_at_mut(c * rows * w);
-        gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
-        self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout)?;
-        if report {
-            report_conv(&self.cfg, obs, &pw, bout);
-        }
-        Ok(bout)
-    }
-}
-
-fn cnet_name(s: Scale) -> &'static str {
-    match s {
-        Scale::S16 => "cnet16",
-        Scale::S8 => "cnet8",
-        Scale::S4 => "cnet4",
     }
 }
 
@@ -307,99 +194,17 @@ fn band_index(j: usize, len: usize, px: usize, at: usize) -> usize {
     j / len * px + at + j % len
 }
 
-/// `f(i, v)` for every value `v` of a packed band `hd × rows × w` from [`Ops::ctx_part`],
-/// `i` its index in the whole-frame CHW map of `px` pixels per channel.
-fn for_band(hd: usize, y0: usize, rows: usize, w: usize, px: usize, vals: &[f16], mut f: impl FnMut(usize, f16)) {
-    let len = rows * w;
-    for c in 0..hd {
-        for (j, &v) in vals[c * len..][..len].iter().enumerate() {
-            f(c * px + y0 * w + j, v);
-        }
-    }
-}
-
-/// Reports (part of) a conv's output at its site, for observers that want every site.
-fn report_conv(cfg: &Config, obs: &mut dyn Observer, layer: &str, out: &[f16]) {
-    if obs.wants_tensors() {
-        if let Some((_, site)) = conv_sites(cfg, layer) {
-            obs.tensor(&site, Probe::F16(out));
-        }
-    }
-}
-
 impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
     fn frame(&self) -> (&Config, &FrameShape) {
         (&self.cfg, &self.shape)
     }
 
-    /// §1 for one image; the left image keeps its trunks for the context.
     fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let c_in = self.cfg.c_in as usize;
-        let (w1, h1) = self.shape.at(1);
-        // Each image has its own input, stem and ping-pong buffers, so each is live only
-        // during its own pass.
-        let (input_id, stem_id, a_id, b_id) = if left { (INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L) } else { (INPUT, STEM, FEAT_A, FEAT_B) };
-        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [b_id, b_id, b_id, F4R, F8R, F16R] };
-        {
-            let [inp, stem] = arena.regions([input_id, stem_id])?;
-            let inp = f16s(inp)?;
-            // x = (p − 128) / 128, HWC → CHW.
-            for c in 0..c_in {
-                for i in 0..h1 * w1 {
-                    inp[c * h1 * w1 + i] = f16::from_f32((image[i * c_in + c] as f32 - 128.0) / 128.0);
-                }
-            }
-            self.conv(obs, "fnet.stem", h1, w1, inp, f16s(stem)?)?;
-        }
-        // Scale by scale: down (dw stride 2 + pw), res (dw + pw) → trunk, head → features.
-        let stages: [(&str, &str, &str, &str, &str, usize); 3] = [
-            ("fnet.down4.dw", "fnet.down4.pw", "fnet.res4.dw", "fnet.res4.pw", "fnet.head4", 4),
-            ("fnet.down8.dw", "fnet.down8.pw", "fnet.res8.dw", "fnet.res8.pw", "fnet.head8", 8),
-            ("fnet.down16.dw", "fnet.down16.pw", "fnet.res16.dw", "fnet.res16.pw", "fnet.head16", 16),
-        ];
-        for (i, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
-            let (wi, hi) = self.shape.at(f / 2);
-            let (wo, ho) = self.shape.at(f);
-            let src_id = if i == 0 { stem_id } else { ids[i - 1] };
-            let trunk_id = ids[i];
-            // down.dw: src → A (src is the previous trunk, or the stem).
-            if src_id == b_id {
-                let [a, b] = arena.regions([a_id, b_id])?;
-                self.conv(obs, down_dw, hi, wi, f16s(b)?, f16s(a)?)?;
-            } else {
-                let [src, a] = arena.regions([src_id, a_id])?;
-                self.conv(obs, down_dw, hi, wi, f16s(src)?, f16s(a)?)?;
-            }
-            {
-                let [a, b] = arena.regions([a_id, b_id])?;
-                let (a, b) = (f16s(a)?, f16s(b)?);
-                self.conv(obs, down_pw, ho, wo, a, b)?;
-                self.conv(obs, res_dw, ho, wo, b, a)?;
-                if trunk_id == b_id {
-                    self.conv(obs, res_pw, ho, wo, a, b)?;
-                }
-            }
-            if trunk_id != b_id {
-                let [a, t] = arena.regions([a_id, trunk_id])?;
-                self.conv(obs, res_pw, ho, wo, f16s(a)?, f16s(t)?)?;
-            }
-            let [t, out] = arena.regions([trunk_id, ids[3 + i]])?;
-            self.conv(obs, head, ho, wo, f16s(t)?, f16s(out)?)?;
-        }
-        Ok(())
+        self.features_pass(arena, image, left, obs)
     }
 
-    /// §2: the context of one scale from its left trunk: a full conv stores
-    /// `[h0 | cz | cr | cq]`; a separable block only its depthwise output (see `ctx_part`).
     fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let trunk = [TRUNK16L, TRUNK8L, TRUNK4L][s.index()];
-        let ctx = [CTX16, CTX8, CTX4][s.index()];
-        let st = *self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let [t, c] = arena.regions([trunk, ctx])?;
-        let base = cnet_name(s);
-        let layer = if st.separable { name(base, ".dw") } else { name(base, "") };
-        self.conv(obs, &layer, h, w, f16s(t)?, f16s(c)?)
+        self.context_stage(arena, s, obs)
     }
 
     /// §3: full volume, 3D regularisation, softmax regression.
@@ -414,7 +219,7 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
             report(obs, "gru16.geo", v);
         }
         let conv3d = |this: &Self, layer: &str, input: &[f16], out: &mut [f16]| -> Result<(), EngineError> {
-            let (l, wt, b) = this.spec(layer)?;
+            let (l, wt, b) = this.spec_w(layer)?;
             let shape = Conv3dShape { c_in: l.c_in, d: d16, h, w, c_out: l.c_out, kernel: l.kernel };
             let n = shape.output_len();
             k::conv3d(&shape, head(input, shape.input_len(), l.name)?, wt, b, l.act, head_mut(out, n, l.name)?)
@@ -463,7 +268,7 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 *o = f16::from_f32(d / norm);
             }
             report(obs, if s == Scale::S8 { "ugrsm8.in" } else { "ugrsm4.in" }, uin);
-            self.conv(obs, conv_n, h, w, uin, f16s(uhid)?)?;
+            self.conv(obs, conv_n, h, w, uin, f16s(uhid)?, &mut [])?;
         }
         {
             let [uhid, u, off, pred, center, disp] = arena.regions([
@@ -475,8 +280,8 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 gru_buf(s, G_DISP),
             ])?;
             let (uhid, u, off) = (f16s(uhid)?, f16s(u)?, f16s(off)?);
-            self.conv(obs, unc_n, h, w, uhid, u)?;
-            self.conv(obs, off_n, h, w, uhid, off)?;
+            self.conv(obs, unc_n, h, w, uhid, u, &mut [])?;
+            self.conv(obs, off_n, h, w, uhid, off, &mut [])?;
             let (pred, center, disp) = (f32s(pred)?, f32s(center)?, f32s(disp)?);
             for i in 0..px {
                 let uu = f16::from_f32(sigmoid(u[i].to_f32()));
@@ -522,7 +327,7 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         {
             let [ctx, hx, band] = arena.regions([ctx_id, gru_buf(s, G_HX), dw_id])?;
             let hx = f16s(hx)?;
-            self.ctx_part(obs, s, 0, true, f16s(ctx)?, f16s(band)?, |_, y0, rows, v| {
+            self.ctx_part(obs, s, 0, true, f16s(ctx)?, f16s(band)?, &mut [], |_, y0, rows, v| {
                 for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = f16::from_f32(k::tanh_f32(c.to_f32())))
             })?;
             report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
@@ -553,7 +358,7 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
             {
                 let [geodn, hx] = arena.regions([gru_buf(s, G_GEODN), gru_buf(s, G_HX)])?;
                 let (geodn, hx) = (f16s(geodn)?, f16s(hx)?);
-                self.conv(obs, &name(prefix, ".enc"), h, w, geodn, ch(hx, px, hd, m)?)?;
+                self.conv(obs, &name(prefix, ".enc"), h, w, geodn, ch(hx, px, hd, m)?, &mut [])?;
                 ch(hx, px, hd + m, 1)?.copy_from_slice(ch_ref(geodn, px, geo, 1)?);
             }
             // +2 z = σ(convz(hx) + cz), the conv output turned into z in place.
@@ -561,9 +366,9 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 let [hx, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
                 let (z, ctx) = (f16s(z)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, z)?;
+                self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, z, &mut [])?;
                 let zpre = site(prefix, ".zpre");
-                self.ctx_part(obs, s, 1, it == 1, ctx, dwb, |obs, y0, rows, v| {
+                self.ctx_part(obs, s, 1, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
                     report_with(obs, &zpre, hd * rows * w, |j| z[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
                     for_band(hd, y0, rows, w, px, v, |i, cz| z[i] = f16::from_f32(sigmoid(z[i].to_f32() + cz.to_f32())))
                 })?;
@@ -574,9 +379,9 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 {
                     let [hx, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
                     let (hx, rh, ctx, band) = (f16s(hx)?, f16s(rh)?, f16s(ctx)?, f16s(band)?);
-                    self.block(obs, &name(prefix, ".convr"), true, h, w, hx, band, rh)?;
+                    self.block(obs, &name(prefix, ".convr"), true, h, w, hx, band, rh, &mut [])?;
                     let rpre = site(prefix, ".rpre");
-                    self.ctx_part(obs, s, 2, it == 1, ctx, band, |obs, y0, rows, v| {
+                    self.ctx_part(obs, s, 2, it == 1, ctx, band, &mut [], |obs, y0, rows, v| {
                         report_with(obs, &rpre, hd * rows * w, |j| rh[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
                         for_band(hd, y0, rows, w, px, v, |i, cr| rh[i] = f16::from_f32(sigmoid(rh[i].to_f32() + cr.to_f32()) * hx[i].to_f32()))
                     })?;
@@ -589,8 +394,8 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                     let (qpre, upd_a, upd_b) = (site(prefix, ".qpre"), site(prefix, ".upd_a"), site(prefix, ".upd_b"));
                     // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
                     let (h_part, x_part) = hx.split_at_mut(hd * px);
-                    self.block_bands(obs, &name(prefix, ".convq"), h, w, &[&*f16s(rh)?, &*x_part], band, |obs, y0, rows, qv| {
-                        let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, y0, rows)?;
+                    self.block_bands(obs, &name(prefix, ".convq"), h, w, &[&*f16s(rh)?, &*x_part], band, &mut [], |obs, _, y0, rows, qv| {
+                        let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, &mut [], y0, rows)?;
                         let (len, n) = (rows * w, qv.len());
                         let at = |j: usize| band_index(j, len, px, y0 * w);
                         let q = |j: usize| f16::from_f32(k::tanh_f32(qv[j].to_f32() + cq[j].to_f32())).to_f32();
@@ -613,9 +418,9 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                     let [hx, q, hp, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), gru_buf(s, G_HPREV), ctx_id, dw_id])?;
                     let (hx, q, hp, ctx) = (f16s(hx)?, f16s(q)?, f16s(hp)?, f16s(ctx)?);
                     let dwb = f16s(dw)?;
-                    self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q)?;
+                    self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q, &mut [])?;
                     let rpre = site(prefix, ".rpre");
-                    self.ctx_part(obs, s, 2, it == 1, ctx, dwb, |obs, y0, rows, v| {
+                    self.ctx_part(obs, s, 2, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
                         report_with(obs, &rpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
                         for_band(hd, y0, rows, w, px, v, |i, cr| {
                             let r = sigmoid(q[i].to_f32() + cr.to_f32());
@@ -630,9 +435,9 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                     let [hx, q, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
                     let (q, ctx) = (f16s(q)?, f16s(ctx)?);
                     let dwb = f16s(dw)?;
-                    self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q)?;
+                    self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q, &mut [])?;
                     let qpre = site(prefix, ".qpre");
-                    self.ctx_part(obs, s, 3, it == 1, ctx, dwb, |obs, y0, rows, v| {
+                    self.ctx_part(obs, s, 3, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
                         report_with(obs, &qpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
                         for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq.to_f32())))
                     })?;
@@ -654,8 +459,8 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 let (head, dd, disp) = (f16s(head)?, f16s(dd)?, f32s(disp)?);
                 let dwb = f16s(dw)?;
                 let hx = f16s(hx)?;
-                self.block(obs, &name(prefix, ".head1"), st.separable, h, w, ch_ref(hx, px, 0, hd)?, dwb, head)?;
-                self.conv(obs, &name(prefix, ".head2"), h, w, head, dd)?;
+                self.block(obs, &name(prefix, ".head1"), st.separable, h, w, ch_ref(hx, px, 0, hd)?, dwb, head, &mut [])?;
+                self.conv(obs, &name(prefix, ".head2"), h, w, head, dd, &mut [])?;
                 for (d, dv) in disp.iter_mut().zip(dd.iter()) {
                     *d += dv.to_f32();
                 }
@@ -683,11 +488,11 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         {
             let [mi, a, b, raw] = arena.regions([MONO_IN, MONO_A, MONO_B, MONO_RAW])?;
             let (a, b) = (f16s(a)?, f16s(b)?);
-            self.conv(obs, "mono.conv0", h, w, f16s(mi)?, a)?;
-            self.conv(obs, "mono.conv1", h, w, a, b)?;
-            self.conv(obs, "mono.conv2", h, w, b, a)?;
+            self.conv(obs, "mono.conv0", h, w, f16s(mi)?, a, &mut [])?;
+            self.conv(obs, "mono.conv1", h, w, a, b, &mut [])?;
+            self.conv(obs, "mono.conv2", h, w, b, a, &mut [])?;
             let raw = f16s(raw)?;
-            self.conv(obs, "mono.out", h, w, a, raw)?;
+            self.conv(obs, "mono.out", h, w, a, raw, &mut [])?;
             obs.tensor("mono.raw", Probe::F16(raw));
         }
         Ok(())
@@ -741,10 +546,10 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
             {
                 let [inp, hid, out] = arena.regions([MUT_IN, MUT_HID, MUT_OUT])?;
                 let (inp, hid, out) = (f16s(inp)?, f16s(hid)?, f16s(out)?);
-                self.conv(obs, "mutual.stereo0", h, w, inp, hid)?;
-                self.conv(obs, "mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?)?;
-                self.conv(obs, "mutual.mono0", h, w, inp, hid)?;
-                self.conv(obs, "mutual.mono1", h, w, hid, ch(out, px, 1, 1)?)?;
+                self.conv(obs, "mutual.stereo0", h, w, inp, hid, &mut [])?;
+                self.conv(obs, "mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?, &mut [])?;
+                self.conv(obs, "mutual.mono0", h, w, inp, hid, &mut [])?;
+                self.conv(obs, "mutual.mono1", h, w, hid, ch(out, px, 1, 1)?, &mut [])?;
             }
             let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
             let (out, ds, dm) = (f16s(out)?, f32s(ds)?, f32s(dm)?);
@@ -776,8 +581,8 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 *o = f16::from_f32(d / norm);
             }
             report(obs, "dem.in", ch_ref(inp, px, 0, f4 + 1)?);
-            self.conv(obs, "dem.conv0", h, w, inp, hid)?;
-            self.conv(obs, "dem.slant", h, w, hid, slant)?;
+            self.conv(obs, "dem.conv0", h, w, inp, hid, &mut [])?;
+            self.conv(obs, "dem.slant", h, w, hid, slant, &mut [])?;
             obs.tensor("dem.slant", Probe::F16(slant));
         }
         let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;

@@ -13,7 +13,8 @@
 use fixed::types::I32F32;
 
 use super::arena::Arena;
-use super::band::{band_len, bands, compact, gather, scatter};
+use super::band::band_len;
+use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, Name, Numeric};
 use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -24,15 +25,6 @@ use crate::kernels::{Conv2dShape, Conv3dShape, Disp};
 use crate::network::{for_each_layer, LayerSpec};
 use crate::quant::exact::{ceil_scaled, ratio_multiplier, round_ne_bits, Exact};
 use crate::quant::{check_accumulator_headroom, multiply_by_quantized_multiplier as mbqm, sat_i8, QParams, QuantMultiplier};
-
-type Name = heapless::String<48>;
-
-fn name(base: &str, suffix: &str) -> Name {
-    let mut n = Name::new();
-    let _ = n.push_str(base);
-    let _ = n.push_str(suffix);
-    n
-}
 
 fn site(prefix: &str, suffix: &str) -> SiteName {
     let mut n = SiteName::new();
@@ -47,25 +39,6 @@ fn i8s(r: &mut [u8]) -> &mut [i8] {
 
 fn disps(r: &mut [u8]) -> Result<&mut [Disp], EngineError> {
     bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "disparity region" })
-}
-
-fn ch(buf: &mut [i8], px: usize, from: usize, n: usize) -> Result<&mut [i8], EngineError> {
-    let len = buf.len();
-    buf.get_mut(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: len / px.max(1) })
-}
-
-fn ch_ref(buf: &[i8], px: usize, from: usize, n: usize) -> Result<&[i8], EngineError> {
-    buf.get(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: buf.len() / px.max(1) })
-}
-
-/// The first `n` elements of a region (`what` names it in the error).
-fn head<'b>(buf: &'b [i8], n: usize, what: &'static str) -> Result<&'b [i8], EngineError> {
-    buf.get(..n).ok_or(EngineError::Region { what, needed: n, available: buf.len() })
-}
-
-fn head_mut<'b>(buf: &'b mut [i8], n: usize, what: &'static str) -> Result<&'b mut [i8], EngineError> {
-    let len = buf.len();
-    buf.get_mut(..n).ok_or(EngineError::Region { what, needed: n, available: len })
 }
 
 const SIGMOID: QParams = QParams { scale: SIGMOID_SCALE, zero_point: SIGMOID_ZP };
@@ -484,20 +457,25 @@ impl<'m> Ops<'m> {
     fn pconv(&self, layer: &str) -> Result<&PConv<'m>, EngineError> {
         self.convs.iter().find(|c| c.spec.name == layer).ok_or(EngineError::UnknownLayer)
     }
+}
 
-    fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
-        let n = self.conv_quiet(layer, h, w, input, output, scratch)?;
-        self.report_conv(obs, layer, &output[..n])
+impl<'m> Numeric for Ops<'m> {
+    type E = i8;
+
+    fn cfg(&self) -> &Config {
+        &self.cfg
     }
 
-    /// The conv without its site report; returns the output length.
-    fn conv_quiet(&self, layer: &str, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<usize, EngineError> {
-        self.conv_range(layer, None, h, w, input, output, scratch)
+    fn shape(&self) -> &FrameShape {
+        &self.shape
     }
 
-    /// Like [`Self::conv_quiet`], optionally for output channels `[o0, o0 + n)` only
-    /// (groups 1): each output channel is its own weights, bias and multiplier.
-    #[allow(clippy::too_many_arguments)]
+    fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError> {
+        Ok(self.pconv(layer)?.spec)
+    }
+
+    /// Each output channel is its own weights, bias and multiplier, so a channel range is
+    /// sub-slices of the prepared conv.
     fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<usize, EngineError> {
         let c = self.pconv(layer)?;
         let l = &c.spec;
@@ -531,123 +509,12 @@ impl<'m> Ops<'m> {
         Ok(())
     }
 
-    /// A block: one full conv, or (separable) depthwise + pointwise in row bands through
-    /// `band` (see [`super::band`]; sites are reported band by band).
-    #[allow(clippy::too_many_arguments)]
-    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[i8], band: &mut [i8], output: &mut [i8], scratch: &mut [i8]) -> Result<(), EngineError> {
-        if !separable {
-            return self.conv(obs, base, h, w, input, output, scratch);
-        }
-        let c = self.pconv(&name(base, ".dw"))?.spec.c_in;
-        let px = h * w;
-        let input = head(input, c * px, "separable block input")?;
-        self.block_bands(obs, base, h, w, &[input], band, scratch, |_, _, y0, rows, v| {
-            let co = v.len() / (rows * w);
-            let out = head_mut(output, co * px, "separable block output")?;
-            scatter(v, co, rows * w, out, px, y0 * w);
-            Ok(())
-        })
-    }
-
-    /// A separable block over the channels of `srcs` in order (whole CHW maps of `h × w`),
-    /// in row bands through `band`: `sink(obs, scratch, first_row, rows, out)` receives each
-    /// band's output packed `c_out × rows × w`.
-    #[allow(clippy::too_many_arguments)]
-    fn block_bands(
-        &self,
-        obs: &mut dyn Observer,
-        base: &str,
-        h: usize,
-        w: usize,
-        srcs: &[&[i8]],
-        band: &mut [i8],
-        scratch: &mut [i8],
-        mut sink: impl FnMut(&mut dyn Observer, &mut [i8], usize, usize, &[i8]) -> Result<(), EngineError>,
-    ) -> Result<(), EngineError> {
-        let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
-        let ld = self.pconv(&dw)?.spec;
-        let lp = self.pconv(&pw)?.spec;
-        let (c, co, px) = (ld.c_in, lp.c_out, h * w);
-        let given = srcs.iter().map(|s| s.len()).sum::<usize>();
-        if ld.stride != 1 || given != c * px || srcs.iter().any(|s| s.len() % px != 0) {
-            return Err(EngineError::Region { what: ld.name, needed: c * px, available: given });
-        }
-        for b in bands(h, ld.kernel / 2) {
-            let need = band_len(c, co, ld.kernel, w);
-            let (bin, rest) = head_mut(band, need, "band buffer")?.split_at_mut(c * b.n * w);
-            let (bdw, bout) = rest.split_at_mut(c * b.n * w);
-            let mut at = 0;
-            for src in srcs {
-                let ck = src.len() / px;
-                gather(src, ck, px, b.top * w, b.n * w, &mut bin[at..]);
-                at += ck * b.n * w;
+    /// x = (p − 128)/128 at scale 1/128, zero point 0: exactly p − 128.
+    fn load_input(&self, image: &[u8], c_in: usize, px: usize, dst: &mut [i8]) {
+        for c in 0..c_in {
+            for i in 0..px {
+                dst[c * px + i] = (image[i * c_in + c] as i32 - 128) as i8;
             }
-            self.conv_quiet(&dw, b.n, w, bin, bdw, scratch)?;
-            compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
-            let bdw = &bdw[..c * b.rows * w];
-            self.report_conv(obs, &dw, bdw)?;
-            let n = self.conv_quiet(&pw, b.rows, w, bdw, bout, scratch)?;
-            self.report_conv(obs, &pw, &bout[..n])?;
-            sink(obs, scratch, b.y0, b.rows, &bout[..n])?;
-        }
-        Ok(())
-    }
-
-    /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,
-    /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
-    /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
-    /// stored as its depthwise output and its pointwise rows are computed here, band by band
-    /// (see [`Self::ctx_rows`]), so the 4·hidden-channel map never exists.
-    #[allow(clippy::too_many_arguments)]
-    fn ctx_part(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[i8], band: &mut [i8], scratch: &mut [i8], mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[i8])) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let (px, hd) = (w * h, st.hidden as usize);
-        if !st.separable {
-            sink(obs, 0, h, ch_ref(ctx, px, part * hd, hd)?);
-            return Ok(());
-        }
-        for b in bands(h, 0) {
-            let v = self.ctx_rows(obs, s, part, report, ctx, band, scratch, b.y0, b.rows)?;
-            sink(obs, b.y0, b.rows, v);
-        }
-        Ok(())
-    }
-
-    /// Rows `[y0, y0 + rows)` of part `part` of a separable context (stored as its depthwise
-    /// output), packed `hidden × rows × w` in `band`; `report` reports them at the context's
-    /// site (once per frame and part).
-    #[allow(clippy::too_many_arguments)]
-    fn ctx_rows<'b>(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[i8], band: &'b mut [i8], scratch: &mut [i8], y0: usize, rows: usize) -> Result<&'b [i8], EngineError> {
-        let st = *self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
-        let pw = name(cnet_name(s), ".pw");
-        let (bin, bout) = head_mut(band, (c + hd) * rows * w, "context band")?.split_at_mut(c * rows * w);
-        gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
-        self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout, scratch)?;
-        if report {
-            self.report_conv(obs, &pw, bout)?;
-        }
-        Ok(bout)
-    }
-}
-
-fn cnet_name(s: Scale) -> &'static str {
-    match s {
-        Scale::S16 => "cnet16",
-        Scale::S8 => "cnet8",
-        Scale::S4 => "cnet4",
-    }
-}
-
-/// `f(i, v)` for every value `v` of a packed band `hd × rows × w` from [`Ops::ctx_part`],
-/// `i` its index in the whole-frame CHW map of `px` pixels per channel.
-fn for_band(hd: usize, y0: usize, rows: usize, w: usize, px: usize, vals: &[i8], mut f: impl FnMut(usize, i8)) {
-    let len = rows * w;
-    for c in 0..hd {
-        for (j, &v) in vals[c * len..][..len].iter().enumerate() {
-            f(c * px + y0 * w + j, v);
         }
     }
 }
@@ -658,70 +525,11 @@ impl<'m> Steps for Ops<'m> {
     }
 
     fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let c_in = self.cfg.c_in as usize;
-        let (w1, h1) = self.shape.at(1);
-        // Each image has its own input, stem and ping-pong buffers, so each is live only
-        // during its own pass.
-        let (input_id, stem_id, a_id, b_id) = if left { (INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L) } else { (INPUT, STEM, FEAT_A, FEAT_B) };
-        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [b_id, b_id, b_id, F4R, F8R, F16R] };
-        {
-            let ([inp, stem], scr) = arena.regions_s([input_id, stem_id])?;
-            let inp = i8s(inp);
-            // x = (p − 128)/128 at scale 1/128, zero point 0: exactly p − 128.
-            for c in 0..c_in {
-                for i in 0..h1 * w1 {
-                    inp[c * h1 * w1 + i] = (image[i * c_in + c] as i32 - 128) as i8;
-                }
-            }
-            self.conv(obs, "fnet.stem", h1, w1, inp, i8s(stem), scr)?;
-        }
-        let stages: [(&str, &str, &str, &str, &str, usize); 3] = [
-            ("fnet.down4.dw", "fnet.down4.pw", "fnet.res4.dw", "fnet.res4.pw", "fnet.head4", 4),
-            ("fnet.down8.dw", "fnet.down8.pw", "fnet.res8.dw", "fnet.res8.pw", "fnet.head8", 8),
-            ("fnet.down16.dw", "fnet.down16.pw", "fnet.res16.dw", "fnet.res16.pw", "fnet.head16", 16),
-        ];
-        for (i, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
-            let (wi, hi) = self.shape.at(f / 2);
-            let (wo, ho) = self.shape.at(f);
-            let src_id = if i == 0 { stem_id } else { ids[i - 1] };
-            let trunk_id = ids[i];
-            if src_id == b_id {
-                let ([a, b], scr) = arena.regions_s([a_id, b_id])?;
-                self.conv(obs, down_dw, hi, wi, i8s(b), i8s(a), scr)?;
-            } else {
-                let ([src, a], scr) = arena.regions_s([src_id, a_id])?;
-                self.conv(obs, down_dw, hi, wi, i8s(src), i8s(a), scr)?;
-            }
-            {
-                let ([a, b], scr) = arena.regions_s([a_id, b_id])?;
-                let (a, b) = (i8s(a), i8s(b));
-                self.conv(obs, down_pw, ho, wo, a, b, scr)?;
-                self.conv(obs, res_dw, ho, wo, b, a, scr)?;
-                if trunk_id == b_id {
-                    self.conv(obs, res_pw, ho, wo, a, b, scr)?;
-                }
-            }
-            if trunk_id != b_id {
-                let ([a, t], scr) = arena.regions_s([a_id, trunk_id])?;
-                self.conv(obs, res_pw, ho, wo, i8s(a), i8s(t), scr)?;
-            }
-            let ([t, out], scr) = arena.regions_s([trunk_id, ids[3 + i]])?;
-            self.conv(obs, head, ho, wo, i8s(t), i8s(out), scr)?;
-        }
-        Ok(())
+        self.features_pass(arena, image, left, obs)
     }
 
-    /// Context of one scale from its left trunk: a full conv stores `[h0 | cz | cr | cq]`;
-    /// a separable block stores only its depthwise output (see [`Ops::ctx_part`]).
     fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let trunk = [TRUNK16L, TRUNK8L, TRUNK4L][s.index()];
-        let ctx = [CTX16, CTX8, CTX4][s.index()];
-        let st = *self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let ([t, c], scr) = arena.regions_s([trunk, ctx])?;
-        let base = cnet_name(s);
-        let layer = if st.separable { name(base, ".dw") } else { name(base, "") };
-        self.conv(obs, &layer, h, w, i8s(t), i8s(c), scr)
+        self.context_stage(arena, s, obs)
     }
 
     fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {

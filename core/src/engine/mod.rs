@@ -15,6 +15,7 @@
 
 pub mod arena;
 pub mod band;
+mod blocks;
 pub mod fp16;
 pub mod int8;
 pub mod plan;

@@ -1,0 +1,266 @@
+//! The building blocks of both executors, written once over [`Numeric`] (an executor's
+//! element type, its conv and its site reports): single convs, separable blocks in row
+//! bands, the parts of a context, and the two stages whose dataflow has no numerics of its
+//! own — the feature extractor and the context. Each executor file (`int8.rs`, `fp16.rs`)
+//! keeps only its numerics (how a conv requantises, gates, lookups, disparity updates).
+
+use bytemuck::Pod;
+
+use super::arena::Arena;
+use super::band::{band_len, bands, compact, gather, scatter};
+use super::plan::*;
+use super::{EngineError, Observer};
+use crate::config::{Config, FrameShape, Scale};
+use crate::network::LayerSpec;
+
+pub(crate) type Name = heapless::String<48>;
+
+/// `base` + `suffix` (layer names are at most 24 bytes; a failed push only yields a name
+/// that is not found).
+pub(crate) fn name(base: &str, suffix: &str) -> Name {
+    let mut n = Name::new();
+    let _ = n.push_str(base);
+    let _ = n.push_str(suffix);
+    n
+}
+
+/// An arena region as elements of `E` (alignment checked, never assumed).
+pub(crate) fn elems<E: Pod>(r: &mut [u8]) -> Result<&mut [E], EngineError> {
+    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "arena region" })
+}
+
+/// Channels `[from, from + n)` of a CHW buffer with `px` pixels per channel.
+pub(crate) fn ch<E>(buf: &mut [E], px: usize, from: usize, n: usize) -> Result<&mut [E], EngineError> {
+    let len = buf.len();
+    buf.get_mut(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: len / px.max(1) })
+}
+
+pub(crate) fn ch_ref<E>(buf: &[E], px: usize, from: usize, n: usize) -> Result<&[E], EngineError> {
+    buf.get(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: buf.len() / px.max(1) })
+}
+
+/// The first `n` elements of a region (`what` names it in the error).
+pub(crate) fn head<'b, E>(buf: &'b [E], n: usize, what: &'static str) -> Result<&'b [E], EngineError> {
+    buf.get(..n).ok_or(EngineError::Region { what, needed: n, available: buf.len() })
+}
+
+pub(crate) fn head_mut<'b, E>(buf: &'b mut [E], n: usize, what: &'static str) -> Result<&'b mut [E], EngineError> {
+    let len = buf.len();
+    buf.get_mut(..n).ok_or(EngineError::Region { what, needed: n, available: len })
+}
+
+pub(crate) fn cnet_name(s: Scale) -> &'static str {
+    match s {
+        Scale::S16 => "cnet16",
+        Scale::S8 => "cnet8",
+        Scale::S4 => "cnet4",
+    }
+}
+
+/// `f(i, v)` for every value `v` of a packed band `hd × rows × w` from
+/// [`Blocks::ctx_part`], `i` its index in the whole-frame CHW map of `px` pixels per channel.
+pub(crate) fn for_band<E: Copy>(hd: usize, y0: usize, rows: usize, w: usize, px: usize, vals: &[E], mut f: impl FnMut(usize, E)) {
+    let len = rows * w;
+    for c in 0..hd {
+        for (j, &v) in vals[c * len..][..len].iter().enumerate() {
+            f(c * px + y0 * w + j, v);
+        }
+    }
+}
+
+/// What an executor provides for the shared blocks.
+pub(crate) trait Numeric {
+    /// The activation element stored in the arena (`i8`, `f16`).
+    type E: Pod;
+    fn cfg(&self) -> &Config;
+    fn shape(&self) -> &FrameShape;
+    fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError>;
+    /// Conv `layer` on an `h × w` input, optionally for output channels `[o0, o0 + n)` only
+    /// (groups 1); `scratch` is the arena's conv scratch (empty where unused). Returns the
+    /// output length.
+    #[allow(clippy::too_many_arguments)]
+    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<usize, EngineError>;
+    /// Reports (part of) a conv's output at its site, for observers that want every site.
+    fn report_conv(&self, obs: &mut dyn Observer, layer: &str, out: &[Self::E]) -> Result<(), EngineError>;
+    /// The network input `x = (p − 128)/128`, HWC u8 → CHW, at the input site.
+    fn load_input(&self, image: &[u8], c_in: usize, px: usize, dst: &mut [Self::E]);
+}
+
+/// The shared blocks, for every [`Numeric`].
+pub(crate) trait Blocks: Numeric {
+    #[allow(clippy::too_many_arguments)]
+    fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<(), EngineError> {
+        let n = self.conv_range(layer, None, h, w, input, output, scratch)?;
+        self.report_conv(obs, layer, &output[..n])
+    }
+
+    /// A block: one full conv, or (separable) depthwise + pointwise in row bands through
+    /// `band` (see [`super::band`]; sites are reported band by band).
+    #[allow(clippy::too_many_arguments)]
+    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[Self::E], band: &mut [Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<(), EngineError> {
+        if !separable {
+            return self.conv(obs, base, h, w, input, output, scratch);
+        }
+        let c = self.spec(&name(base, ".dw"))?.c_in;
+        let px = h * w;
+        let input = head(input, c * px, "separable block input")?;
+        self.block_bands(obs, base, h, w, &[input], band, scratch, |_, _, y0, rows, v| {
+            let co = v.len() / (rows * w);
+            let out = head_mut(output, co * px, "separable block output")?;
+            scatter(v, co, rows * w, out, px, y0 * w);
+            Ok(())
+        })
+    }
+
+    /// A separable block over the channels of `srcs` in order (whole CHW maps of `h × w`),
+    /// in row bands through `band`: `sink(obs, scratch, first_row, rows, out)` receives each
+    /// band's output packed `c_out × rows × w`.
+    #[allow(clippy::too_many_arguments)]
+    fn block_bands(
+        &self,
+        obs: &mut dyn Observer,
+        base: &str,
+        h: usize,
+        w: usize,
+        srcs: &[&[Self::E]],
+        band: &mut [Self::E],
+        scratch: &mut [i8],
+        mut sink: impl FnMut(&mut dyn Observer, &mut [i8], usize, usize, &[Self::E]) -> Result<(), EngineError>,
+    ) -> Result<(), EngineError> {
+        let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
+        let ld = self.spec(&dw)?;
+        let lp = self.spec(&pw)?;
+        let (c, co, px) = (ld.c_in, lp.c_out, h * w);
+        let given = srcs.iter().map(|s| s.len()).sum::<usize>();
+        if ld.stride != 1 || given != c * px || srcs.iter().any(|s| s.len() % px != 0) {
+            return Err(EngineError::Region { what: ld.name, needed: c * px, available: given });
+        }
+        for b in bands(h, ld.kernel / 2) {
+            let need = band_len(c, co, ld.kernel, w);
+            let (bin, rest) = head_mut(band, need, "band buffer")?.split_at_mut(c * b.n * w);
+            let (bdw, bout) = rest.split_at_mut(c * b.n * w);
+            let mut at = 0;
+            for src in srcs {
+                let ck = src.len() / px;
+                gather(src, ck, px, b.top * w, b.n * w, &mut bin[at..]);
+                at += ck * b.n * w;
+            }
+            self.conv_range(&dw, None, b.n, w, bin, bdw, scratch)?;
+            compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
+            let bdw = &bdw[..c * b.rows * w];
+            self.report_conv(obs, &dw, bdw)?;
+            let n = self.conv_range(&pw, None, b.rows, w, bdw, bout, scratch)?;
+            self.report_conv(obs, &pw, &bout[..n])?;
+            sink(obs, scratch, b.y0, b.rows, &bout[..n])?;
+        }
+        Ok(())
+    }
+
+    /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,
+    /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
+    /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
+    /// stored as its depthwise output and its pointwise rows are computed here, band by band
+    /// (see [`Self::ctx_rows`]), so the 4·hidden-channel map never exists.
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_part(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[Self::E], band: &mut [Self::E], scratch: &mut [i8], mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[Self::E])) -> Result<(), EngineError> {
+        let st = *self.cfg().stage(s);
+        let (w, h) = self.shape().at(s.factor());
+        let (px, hd) = (w * h, st.hidden as usize);
+        if !st.separable {
+            sink(obs, 0, h, ch_ref(ctx, px, part * hd, hd)?);
+            return Ok(());
+        }
+        for b in bands(h, 0) {
+            let v = self.ctx_rows(obs, s, part, report, ctx, band, scratch, b.y0, b.rows)?;
+            sink(obs, b.y0, b.rows, v);
+        }
+        Ok(())
+    }
+
+    /// Rows `[y0, y0 + rows)` of part `part` of a separable context (stored as its depthwise
+    /// output), packed `hidden × rows × w` in `band`; `report` reports them at the context's
+    /// site (once per frame and part).
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_rows<'b>(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[Self::E], band: &'b mut [Self::E], scratch: &mut [i8], y0: usize, rows: usize) -> Result<&'b [Self::E], EngineError> {
+        let st = *self.cfg().stage(s);
+        let (w, h) = self.shape().at(s.factor());
+        let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
+        let pw = name(cnet_name(s), ".pw");
+        let (bin, bout) = head_mut(band, (c + hd) * rows * w, "context band")?.split_at_mut(c * rows * w);
+        gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
+        self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout, scratch)?;
+        if report {
+            self.report_conv(obs, &pw, bout)?;
+        }
+        Ok(bout)
+    }
+
+    /// §1 for one image (right first, then left, which keeps its trunks for the context):
+    /// the stem, then per scale 4, 8, 16 the down block (dw stride 2 + pw), the res block
+    /// (dw + pw) → trunk, and the head → features.
+    fn features_pass(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let c_in = self.cfg().c_in as usize;
+        let (w1, h1) = self.shape().at(1);
+        // Each image has its own input, stem and ping-pong buffers, so each is live only
+        // during its own pass.
+        let (input_id, stem_id, a_id, b_id) = if left { (INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L) } else { (INPUT, STEM, FEAT_A, FEAT_B) };
+        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [b_id, b_id, b_id, F4R, F8R, F16R] };
+        {
+            let ([inp, stem], scr) = arena.regions_s([input_id, stem_id])?;
+            let inp = elems(inp)?;
+            self.load_input(image, c_in, h1 * w1, inp);
+            self.conv(obs, "fnet.stem", h1, w1, inp, elems(stem)?, scr)?;
+        }
+        let stages: [(&str, &str, &str, &str, &str, usize); 3] = [
+            ("fnet.down4.dw", "fnet.down4.pw", "fnet.res4.dw", "fnet.res4.pw", "fnet.head4", 4),
+            ("fnet.down8.dw", "fnet.down8.pw", "fnet.res8.dw", "fnet.res8.pw", "fnet.head8", 8),
+            ("fnet.down16.dw", "fnet.down16.pw", "fnet.res16.dw", "fnet.res16.pw", "fnet.head16", 16),
+        ];
+        for (i, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
+            let (wi, hi) = self.shape().at(f / 2);
+            let (wo, ho) = self.shape().at(f);
+            let src_id = if i == 0 { stem_id } else { ids[i - 1] };
+            let trunk_id = ids[i];
+            // down.dw: src → A (src is the previous trunk, or the stem).
+            if src_id == b_id {
+                let ([a, b], scr) = arena.regions_s([a_id, b_id])?;
+                self.conv(obs, down_dw, hi, wi, elems(b)?, elems(a)?, scr)?;
+            } else {
+                let ([src, a], scr) = arena.regions_s([src_id, a_id])?;
+                self.conv(obs, down_dw, hi, wi, elems(src)?, elems(a)?, scr)?;
+            }
+            {
+                let ([a, b], scr) = arena.regions_s([a_id, b_id])?;
+                let (a, b) = (elems(a)?, elems(b)?);
+                self.conv(obs, down_pw, ho, wo, a, b, scr)?;
+                self.conv(obs, res_dw, ho, wo, b, a, scr)?;
+                if trunk_id == b_id {
+                    self.conv(obs, res_pw, ho, wo, a, b, scr)?;
+                }
+            }
+            if trunk_id != b_id {
+                let ([a, t], scr) = arena.regions_s([a_id, trunk_id])?;
+                self.conv(obs, res_pw, ho, wo, elems(a)?, elems(t)?, scr)?;
+            }
+            let ([t, out], scr) = arena.regions_s([trunk_id, ids[3 + i]])?;
+            self.conv(obs, head, ho, wo, elems(t)?, elems(out)?, scr)?;
+        }
+        Ok(())
+    }
+
+    /// §2: the context of one scale from its left trunk: a full conv stores
+    /// `[h0 | cz | cr | cq]`; a separable block only its depthwise output (see
+    /// [`Self::ctx_part`]).
+    fn context_stage(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let trunk = [TRUNK16L, TRUNK8L, TRUNK4L][s.index()];
+        let ctx = [CTX16, CTX8, CTX4][s.index()];
+        let st = *self.cfg().stage(s);
+        let (w, h) = self.shape().at(s.factor());
+        let ([t, c], scr) = arena.regions_s([trunk, ctx])?;
+        let base = cnet_name(s);
+        let layer = if st.separable { name(base, ".dw") } else { name(base, "") };
+        self.conv(obs, &layer, h, w, elems(t)?, elems(c)?, scr)
+    }
+}
+
+impl<T: Numeric> Blocks for T {}
