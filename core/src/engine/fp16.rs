@@ -195,18 +195,6 @@ fn band_index(j: usize, len: usize, px: usize, at: usize) -> usize {
 }
 
 impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
-    fn frame(&self) -> (&Config, &FrameShape) {
-        (&self.cfg, &self.shape)
-    }
-
-    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        self.features_pass(arena, image, left, obs)
-    }
-
-    fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        self.context_stage(arena, s, obs)
-    }
-
     /// §3: full volume, 3D regularisation, softmax regression.
     fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let st = *self.cfg.stage(Scale::S16);

@@ -520,18 +520,6 @@ impl<'m> Numeric for Ops<'m> {
 }
 
 impl<'m> Steps for Ops<'m> {
-    fn frame(&self) -> (&Config, &FrameShape) {
-        (&self.cfg, &self.shape)
-    }
-
-    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        self.features_pass(arena, image, left, obs)
-    }
-
-    fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        self.context_stage(arena, s, obs)
-    }
-
     fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let st = *self.cfg.stage(Scale::S16);
         let (w, h) = self.shape.at(16);

@@ -155,13 +155,10 @@ pub fn check_config(cfg: &Config) -> Result<(), EngineError> {
     cfg.validate().map_err(EngineError::Config)
 }
 
-/// The stages of one frame. Each executor (fp16, int8) implements them over the same plan;
-/// [`run_frame`] is the one schedule both follow.
-pub(crate) trait Steps {
-    fn frame(&self) -> (&Config, &FrameShape);
-    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    /// The context of one scale, just before its GRU.
-    fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
+/// The stages of one frame that have numerics of their own; each executor (fp16, int8)
+/// implements them over the same plan, and [`run_frame`] is the one schedule both follow.
+/// The feature extractor and the context are dataflow only: [`blocks::Blocks`] holds them.
+pub(crate) trait Steps: blocks::Numeric {
     fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
@@ -183,7 +180,8 @@ pub(crate) fn run_frame(
     uncertainty: &mut [u8],
     obs: &mut dyn Observer,
 ) -> Result<(), EngineError> {
-    let (cfg, shape) = steps.frame();
+    use blocks::Blocks;
+    let (cfg, shape) = (steps.cfg(), steps.shape());
     let npx = shape.pixels_at(1);
     let img_len = npx * cfg.c_in as usize;
     for (what, len) in [("left image", left.len()), ("right image", right.len())] {
@@ -197,8 +195,8 @@ pub(crate) fn run_frame(
         }
     }
     obs.stage_begin(Stage::Features);
-    steps.features(arena, right, false, obs)?;
-    steps.features(arena, left, true, obs)?;
+    steps.features_pass(arena, right, false, obs)?;
+    steps.features_pass(arena, left, true, obs)?;
     obs.stage_end(Stage::Features);
     obs.stage_begin(Stage::Volume16);
     steps.volume16(arena, obs)?;
@@ -219,7 +217,7 @@ pub(crate) fn run_frame(
         }
         // The context stage runs once per scale (observers add up repeated stages).
         obs.stage_begin(Stage::Context);
-        steps.context(arena, s, obs)?;
+        steps.context_stage(arena, s, obs)?;
         obs.stage_end(Stage::Context);
         let st = match s {
             Scale::S16 => Stage::Gru16,
