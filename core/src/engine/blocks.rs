@@ -24,6 +24,13 @@ pub(crate) fn name(base: &str, suffix: &str) -> Name {
     n
 }
 
+/// `{a}{n}{b}` (a stage output's name with its iteration).
+pub(crate) fn numbered(a: &str, n: usize, b: &str) -> Name {
+    let mut s = Name::new();
+    let _ = core::fmt::write(&mut s, format_args!("{a}{n}{b}"));
+    s
+}
+
 /// An arena region as elements of `E` (alignment checked, never assumed).
 pub(crate) fn elems<E: Pod>(r: &mut [u8]) -> Result<&mut [E], EngineError> {
     bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "arena region" })
@@ -260,6 +267,39 @@ pub(crate) trait Blocks: Numeric {
         let base = cnet_name(s);
         let layer = if st.separable { name(base, ".dw") } else { name(base, "") };
         self.conv(obs, &layer, h, w, elems(t)?, elems(c)?, scr)
+    }
+
+    /// §6 the mono head's convs: `MONO_IN → A → B → A → MONO_RAW` (the backend assembles the
+    /// input and reads the output).
+    fn mono_convs(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let (w, h) = self.shape().at(4);
+        let ([mi, a, b, raw], scr) = arena.regions_s([MONO_IN, MONO_A, MONO_B, MONO_RAW])?;
+        let (a, b) = (elems(a)?, elems(b)?);
+        self.conv(obs, "mono.conv0", h, w, elems(mi)?, a, scr)?;
+        self.conv(obs, "mono.conv1", h, w, a, b, scr)?;
+        self.conv(obs, "mono.conv2", h, w, b, a, scr)?;
+        self.conv(obs, "mono.out", h, w, a, elems(raw)?, scr)
+    }
+
+    /// §6 one mutual iteration's convs: `MUT_IN → HID → OUT[0]` (stereo), `→ OUT[1]` (mono).
+    fn mutual_convs(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let (w, h) = self.shape().at(4);
+        let px = w * h;
+        let ([inp, hid, out], scr) = arena.regions_s([MUT_IN, MUT_HID, MUT_OUT])?;
+        let (inp, hid, out) = (elems(inp)?, elems(hid)?, elems(out)?);
+        self.conv(obs, "mutual.stereo0", h, w, inp, hid, scr)?;
+        self.conv(obs, "mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?, scr)?;
+        self.conv(obs, "mutual.mono0", h, w, inp, hid, scr)?;
+        self.conv(obs, "mutual.mono1", h, w, hid, ch(out, px, 1, 1)?, scr)
+    }
+
+    /// §7 the DEM's convs: `DEM_IN → HID → SLANT`.
+    fn dem_convs(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let (w, h) = self.shape().at(4);
+        let ([inp, hid, slant], scr) = arena.regions_s([DEM_IN, DEM_HID, SLANT])?;
+        let hid = elems(hid)?;
+        self.conv(obs, "dem.conv0", h, w, elems(inp)?, hid, scr)?;
+        self.conv(obs, "dem.slant", h, w, hid, elems(slant)?, scr)
     }
 }
 

@@ -6,7 +6,7 @@ use half::f16;
 
 use super::arena::Arena;
 use super::band::band_len;
-use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, Name, Numeric};
+use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, numbered, Blocks, Numeric};
 use super::plan::*;
 use super::sites::{conv_sites, gru_prefix, SiteName};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -452,9 +452,7 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 for (d, dv) in disp.iter_mut().zip(dd.iter()) {
                     *d += dv.to_f32();
                 }
-                let mut n = Name::new();
-                let _ = core::fmt::write(&mut n, format_args!("d{f}.iter{it}"));
-                obs.tensor(&n, Probe::F32(disp));
+                obs.tensor(&numbered("d", f, &numbered(".iter", it, "")), Probe::F32(disp));
             }
         }
         Ok(())
@@ -473,16 +471,9 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
             k::upsample_bilinear(f8, h / 2, w / 2, 2, f16s(fl8)?, ch(mi, px, f4, f8)?)?;
             report(obs, "mono.in", mi);
         }
-        {
-            let [mi, a, b, raw] = arena.regions([MONO_IN, MONO_A, MONO_B, MONO_RAW])?;
-            let (a, b) = (f16s(a)?, f16s(b)?);
-            self.conv(obs, "mono.conv0", h, w, f16s(mi)?, a, &mut [])?;
-            self.conv(obs, "mono.conv1", h, w, a, b, &mut [])?;
-            self.conv(obs, "mono.conv2", h, w, b, a, &mut [])?;
-            let raw = f16s(raw)?;
-            self.conv(obs, "mono.out", h, w, a, raw, &mut [])?;
-            obs.tensor("mono.raw", Probe::F16(raw));
-        }
+        self.mono_convs(arena, obs)?;
+        let [raw] = arena.regions([MONO_RAW])?;
+        obs.tensor("mono.raw", Probe::F16(f16s(raw)?));
         Ok(())
     }
 
@@ -531,26 +522,15 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 }
                 report(obs, "mutual.in", ch_ref(inp, px, 0, 2 * f4 + 2)?);
             }
-            {
-                let [inp, hid, out] = arena.regions([MUT_IN, MUT_HID, MUT_OUT])?;
-                let (inp, hid, out) = (f16s(inp)?, f16s(hid)?, f16s(out)?);
-                self.conv(obs, "mutual.stereo0", h, w, inp, hid, &mut [])?;
-                self.conv(obs, "mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?, &mut [])?;
-                self.conv(obs, "mutual.mono0", h, w, inp, hid, &mut [])?;
-                self.conv(obs, "mutual.mono1", h, w, hid, ch(out, px, 1, 1)?, &mut [])?;
-            }
+            self.mutual_convs(arena, obs)?;
             let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
             let (out, ds, dm) = (f16s(out)?, f32s(ds)?, f32s(dm)?);
             for i in 0..px {
                 ds[i] += out[i].to_f32();
                 dm[i] += out[px + i].to_f32();
             }
-            let mut n = Name::new();
-            let _ = core::fmt::write(&mut n, format_args!("mutual.stereo{t}"));
-            obs.tensor(&n, Probe::F32(ds));
-            let mut n = Name::new();
-            let _ = core::fmt::write(&mut n, format_args!("mutual.mono{t}"));
-            obs.tensor(&n, Probe::F32(dm));
+            obs.tensor(&numbered("mutual.stereo", t, ""), Probe::F32(ds));
+            obs.tensor(&numbered("mutual.mono", t, ""), Probe::F32(dm));
         }
         Ok(())
     }
@@ -562,16 +542,18 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         let f4 = self.cfg.stages[2].feat as usize;
         let norm = self.cfg.disp_norm(Scale::S4);
         {
-            let [fl, ds, inp, hid, slant] = arena.regions([F4L, gru_buf(Scale::S4, G_DISP), DEM_IN, DEM_HID, SLANT])?;
-            let (inp, hid, slant, ds) = (f16s(inp)?, f16s(hid)?, f16s(slant)?, f32s(ds)?);
+            let [fl, ds, inp] = arena.regions([F4L, gru_buf(Scale::S4, G_DISP), DEM_IN])?;
+            let (inp, ds) = (f16s(inp)?, f32s(ds)?);
             ch(inp, px, 0, f4)?.copy_from_slice(ch_ref(f16s(fl)?, px, 0, f4)?);
             for (o, d) in ch(inp, px, f4, 1)?.iter_mut().zip(ds.iter()) {
                 *o = f16::from_f32(d / norm);
             }
             report(obs, "dem.in", ch_ref(inp, px, 0, f4 + 1)?);
-            self.conv(obs, "dem.conv0", h, w, inp, hid, &mut [])?;
-            self.conv(obs, "dem.slant", h, w, hid, slant, &mut [])?;
-            obs.tensor("dem.slant", Probe::F16(slant));
+        }
+        self.dem_convs(arena, obs)?;
+        {
+            let [slant] = arena.regions([SLANT])?;
+            obs.tensor("dem.slant", Probe::F16(f16s(slant)?));
         }
         let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
         let (slant, sd, ds, u4) = (f16s(slant)?, f32s(sd)?, f32s(ds)?, f16s(u4)?);

@@ -14,7 +14,7 @@ use fixed::types::I32F32;
 
 use super::arena::Arena;
 use super::band::band_len;
-use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, Name, Numeric};
+use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, numbered, Blocks, Numeric};
 use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -764,9 +764,7 @@ impl<'m> Steps for Ops<'m> {
                 for (d, &q) in disp.iter_mut().zip(dd.iter()) {
                     *d = d.saturating_add(gp.dd.apply(q));
                 }
-                let mut n = Name::new();
-                let _ = core::fmt::write(&mut n, format_args!("d{f}.iter{it}"));
-                obs.tensor(&n, Probe::Disp(disp));
+                obs.tensor(&numbered("d", f, &numbered(".iter", it as usize, "")), Probe::Disp(disp));
             }
         }
         Ok(())
@@ -787,16 +785,9 @@ impl<'m> Steps for Ops<'m> {
                 *v = rq.apply(*v);
             }
         }
-        {
-            let ([mi, a, b, raw], scr) = arena.regions_s([MONO_IN, MONO_A, MONO_B, MONO_RAW])?;
-            let (a, b) = (i8s(a), i8s(b));
-            self.conv(obs, "mono.conv0", h, w, i8s(mi), a, scr)?;
-            self.conv(obs, "mono.conv1", h, w, a, b, scr)?;
-            self.conv(obs, "mono.conv2", h, w, b, a, scr)?;
-            let raw = i8s(raw);
-            self.conv(obs, "mono.out", h, w, a, raw, scr)?;
-            obs.tensor("mono.raw", Probe::I8(raw, self.p.mono_out));
-        }
+        self.mono_convs(arena, obs)?;
+        let [raw] = arena.regions([MONO_RAW])?;
+        obs.tensor("mono.raw", Probe::I8(i8s(raw), self.p.mono_out));
         Ok(())
     }
 
@@ -831,26 +822,15 @@ impl<'m> Steps for Ops<'m> {
                 dn.fill(ds, ch(inp, px, 2 * f4, 1)?);
                 dn.fill(dm, ch(inp, px, 2 * f4 + 1, 1)?);
             }
-            {
-                let ([inp, hid, out], scr) = arena.regions_s([MUT_IN, MUT_HID, MUT_OUT])?;
-                let (inp, hid, out) = (i8s(inp), i8s(hid), i8s(out));
-                self.conv(obs, "mutual.stereo0", h, w, inp, hid, scr)?;
-                self.conv(obs, "mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?, scr)?;
-                self.conv(obs, "mutual.mono0", h, w, inp, hid, scr)?;
-                self.conv(obs, "mutual.mono1", h, w, hid, ch(out, px, 1, 1)?, scr)?;
-            }
+            self.mutual_convs(arena, obs)?;
             let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
             let (out, ds, dm) = (i8s(out), disps(ds)?, disps(dm)?);
             for i in 0..px {
                 ds[i] = ds[i].saturating_add(sm.apply(out[i]));
                 dm[i] = dm[i].saturating_add(mm.apply(out[px + i]));
             }
-            let mut n = Name::new();
-            let _ = core::fmt::write(&mut n, format_args!("mutual.stereo{t}"));
-            obs.tensor(&n, Probe::Disp(ds));
-            let mut n = Name::new();
-            let _ = core::fmt::write(&mut n, format_args!("mutual.mono{t}"));
-            obs.tensor(&n, Probe::Disp(dm));
+            obs.tensor(&numbered("mutual.stereo", t as usize, ""), Probe::Disp(ds));
+            obs.tensor(&numbered("mutual.mono", t as usize, ""), Probe::Disp(dm));
         }
         Ok(())
     }
@@ -860,13 +840,12 @@ impl<'m> Steps for Ops<'m> {
         let px = w * h;
         let f4 = self.cfg.stages[2].feat as usize;
         {
-            let ([fl, ds, inp, hid, slant], scr) = arena.regions_s([F4L, gru_buf(Scale::S4, G_DISP), DEM_IN, DEM_HID, SLANT])?;
-            let (inp, hid, slant) = (i8s(inp), i8s(hid), i8s(slant));
+            let [fl, ds, inp] = arena.regions([F4L, gru_buf(Scale::S4, G_DISP), DEM_IN])?;
+            let inp = i8s(inp);
             self.p.dem_rq.copy(ch_ref(i8s(fl), px, 0, f4)?, ch(inp, px, 0, f4)?);
             self.p.dem_dn.fill(disps(ds)?, ch(inp, px, f4, 1)?);
-            self.conv(obs, "dem.conv0", h, w, inp, hid, scr)?;
-            self.conv(obs, "dem.slant", h, w, hid, slant, scr)?;
         }
+        self.dem_convs(arena, obs)?;
         let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
         let sd = disps(sd)?;
         k::dequantize_to_disp(self.p.slant.zp, self.p.slant.m, i8s(slant), sd)?;
