@@ -79,8 +79,14 @@ pub(crate) fn for_band<E: Copy>(hd: usize, y0: usize, rows: usize, w: usize, px:
 pub(crate) trait Numeric {
     /// The activation element stored in the arena (`i8`, `f16`).
     type E: Pod;
-    fn cfg(&self) -> &Config;
-    fn shape(&self) -> &FrameShape;
+    /// The config and the padded frame.
+    fn frame(&self) -> (&Config, &FrameShape);
+    fn cfg(&self) -> &Config {
+        self.frame().0
+    }
+    fn shape(&self) -> &FrameShape {
+        self.frame().1
+    }
     fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError>;
     /// Conv `layer` on an `h × w` input, optionally for output channels `[o0, o0 + n)` only
     /// (groups 1); `scratch` is the arena's conv scratch (empty where unused). Returns the
@@ -91,6 +97,21 @@ pub(crate) trait Numeric {
     fn report_conv(&self, obs: &mut dyn Observer, layer: &str, out: &[Self::E]) -> Result<(), EngineError>;
     /// The network input `x = (p − 128)/128`, HWC u8 → CHW, at the input site.
     fn load_input(&self, image: &[u8], c_in: usize, px: usize, dst: &mut [Self::E]);
+
+    /// The disparity element (`Disp` I16F16, `f32`).
+    type D: Pod;
+    /// Reports a disparity-valued stage output.
+    fn probe_disp(&self, obs: &mut dyn Observer, name: &str, d: &[Self::D]);
+    /// §5 `D_pred = 2·up2(D_coarser)` of an `h × w` scale.
+    fn upsample_disp(&self, h: usize, w: usize, prev: &[Self::D], pred: &mut [Self::D]) -> Result<(), EngineError>;
+    /// §5 the UGRSM input `[F_L | D_pred / norm]` of scale `s`.
+    fn ugrsm_input(&self, obs: &mut dyn Observer, s: Scale, fl: &[Self::E], pred: &[Self::D], uin: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §5 `U = σ(u)`, `centre = D_pred + U·O_max·tanh(off)` (also the start disparity),
+    /// from the two heads' raw outputs; reports `u<s>` and `d<s>.center`.
+    #[allow(clippy::too_many_arguments)]
+    fn ugrsm_centre(&self, obs: &mut dyn Observer, s: Scale, u: &mut [Self::E], off: &mut [Self::E], pred: &[Self::D], center: &mut [Self::D], disp: &mut [Self::D]) -> Result<(), EngineError>;
+    /// §5 the local cost volume around `center`.
+    fn local_volume(&self, obs: &mut dyn Observer, s: Scale, fl: &[Self::E], fr: &[Self::E], center: &[Self::D], lv: &mut [Self::E]) -> Result<(), EngineError>;
 }
 
 /// The shared blocks, for every [`Numeric`].
@@ -267,6 +288,36 @@ pub(crate) trait Blocks: Numeric {
         let base = cnet_name(s);
         let layer = if st.separable { name(base, ".dw") } else { name(base, "") };
         self.conv(obs, &layer, h, w, elems(t)?, elems(c)?, scr)
+    }
+
+    /// §5 UGRSM at scale `s` (1/8, 1/4): D_pred, the uncertainty and offset heads, the moved
+    /// centre, the local volume.
+    fn ugrsm_stage(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let (w, h) = self.shape().at(s.factor());
+        let coarser = if s == Scale::S8 { Scale::S16 } else { Scale::S8 };
+        let (fl_id, fr_id, u_name) = if s == Scale::S8 { (F8L, F8R, "ugrsm8") } else { (F4L, F4R, "ugrsm4") };
+        {
+            let [prev, pred] = arena.regions([gru_buf(coarser, G_DISP), gru_buf(s, G_PRED)])?;
+            let pred = elems(pred)?;
+            self.upsample_disp(h, w, elems(prev)?, pred)?;
+            self.probe_disp(obs, if s == Scale::S8 { "d8.pred" } else { "d4.pred" }, pred);
+        }
+        {
+            let ([fl, pred, uin, uhid], scr) = arena.regions_s([fl_id, gru_buf(s, G_PRED), gru_buf(s, G_UIN), gru_buf(s, G_UHID)])?;
+            let uin = elems(uin)?;
+            self.ugrsm_input(obs, s, elems(fl)?, elems(pred)?, uin)?;
+            self.conv(obs, &name(u_name, ".conv"), h, w, uin, elems(uhid)?, scr)?;
+        }
+        {
+            let ([uhid, u, off, pred, center, disp], scr) =
+                arena.regions_s([gru_buf(s, G_UHID), gru_buf(s, G_U), gru_buf(s, G_OFF), gru_buf(s, G_PRED), gru_buf(s, G_CENTER), gru_buf(s, G_DISP)])?;
+            let (uhid, u, off) = (elems(uhid)?, elems(u)?, elems(off)?);
+            self.conv(obs, &name(u_name, ".unc"), h, w, uhid, u, scr)?;
+            self.conv(obs, &name(u_name, ".off"), h, w, uhid, off, scr)?;
+            self.ugrsm_centre(obs, s, u, off, elems(pred)?, elems(center)?, elems(disp)?)?;
+        }
+        let [fl, fr, center, lv] = arena.regions([fl_id, fr_id, gru_buf(s, G_CENTER), gru_buf(s, G_LV)])?;
+        self.local_volume(obs, s, elems(fl)?, elems(fr)?, elems(center)?, elems(lv)?)
     }
 
     /// §6 the mono head's convs: `MONO_IN → A → B → A → MONO_RAW` (the backend assembles the

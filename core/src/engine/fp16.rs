@@ -137,12 +137,8 @@ impl<'m, W: Fp16Weights> Ops<'m, W> {
 impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
     type E = f16;
 
-    fn cfg(&self) -> &Config {
-        &self.cfg
-    }
-
-    fn shape(&self) -> &FrameShape {
-        &self.shape
+    fn frame(&self) -> (&Config, &FrameShape) {
+        (&self.cfg, &self.shape)
     }
 
     fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError> {
@@ -185,6 +181,50 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
                 dst[c * px + i] = f16::from_f32((image[i * c_in + c] as f32 - 128.0) / 128.0);
             }
         }
+    }
+
+    type D = f32;
+
+    fn probe_disp(&self, obs: &mut dyn Observer, name: &str, d: &[f32]) {
+        obs.tensor(name, Probe::F32(d));
+    }
+
+    fn upsample_disp(&self, h: usize, w: usize, prev: &[f32], pred: &mut [f32]) -> Result<(), EngineError> {
+        Ok(k::upsample_bilinear_disp(h / 2, w / 2, 2, 2.0, prev, pred)?)
+    }
+
+    fn ugrsm_input(&self, obs: &mut dyn Observer, s: Scale, fl: &[f16], pred: &[f32], uin: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(s.factor());
+        let (px, feat, norm) = (w * h, self.cfg.stage(s).feat as usize, self.cfg.disp_norm(s));
+        ch(uin, px, 0, feat)?.copy_from_slice(ch_ref(fl, px, 0, feat)?);
+        for (o, d) in ch(uin, px, feat, 1)?.iter_mut().zip(pred.iter()) {
+            *o = f16::from_f32(d / norm);
+        }
+        report(obs, if s == Scale::S8 { "ugrsm8.in" } else { "ugrsm4.in" }, uin);
+        Ok(())
+    }
+
+    fn ugrsm_centre(&self, obs: &mut dyn Observer, s: Scale, u: &mut [f16], off: &mut [f16], pred: &[f32], center: &mut [f32], disp: &mut [f32]) -> Result<(), EngineError> {
+        let st = self.cfg.stage(s);
+        for i in 0..u.len().min(off.len()).min(pred.len()).min(center.len()).min(disp.len()) {
+            let uu = f16::from_f32(sigmoid(u[i].to_f32()));
+            u[i] = uu;
+            let o = st.offset_max * k::tanh_f32(off[i].to_f32());
+            center[i] = pred[i] + uu.to_f32() * o;
+            disp[i] = center[i];
+        }
+        let (un, cn) = if s == Scale::S8 { ("u8", "d8.center") } else { ("u4", "d4.center") };
+        obs.tensor(un, Probe::F16(u));
+        obs.tensor(cn, Probe::F32(center));
+        Ok(())
+    }
+
+    fn local_volume(&self, obs: &mut dyn Observer, s: Scale, fl: &[f16], fr: &[f16], center: &[f32], lv: &mut [f16]) -> Result<(), EngineError> {
+        let st = self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        k::correlation_local(st.groups as usize, st.feat as usize, h, w, st.radius as usize, st.delta, fl, fr, center, lv)?;
+        report(obs, &site(gru_prefix(s), ".geo"), lv);
+        Ok(())
     }
 }
 
@@ -229,63 +269,6 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         let d = f32s(d)?;
         k::softmax_regression(d16, h, w, f16s(lg)?, d)?;
         obs.tensor("d16.init", Probe::F32(d));
-        Ok(())
-    }
-
-    /// §5: D_pred, uncertainty, bounded offset, moved centre, local volume.
-    fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(s);
-        let f = s.factor();
-        let (w, h) = self.shape.at(f);
-        let px = w * h;
-        let coarser = if s == Scale::S8 { Scale::S16 } else { Scale::S8 };
-        let norm = self.cfg.disp_norm(s);
-        let (fl_id, fr_id) = if s == Scale::S8 { (F8L, F8R) } else { (F4L, F4R) };
-        let (conv_n, unc_n, off_n) = if s == Scale::S8 { ("ugrsm8.conv", "ugrsm8.unc", "ugrsm8.off") } else { ("ugrsm4.conv", "ugrsm4.unc", "ugrsm4.off") };
-        let feat = st.feat as usize;
-        {
-            let [prev, pred] = arena.regions([gru_buf(coarser, G_DISP), gru_buf(s, G_PRED)])?;
-            k::upsample_bilinear_disp(h / 2, w / 2, 2, 2.0, f32s(prev)?, f32s(pred)?)?;
-            obs.tensor(if s == Scale::S8 { "d8.pred" } else { "d4.pred" }, Probe::F32(f32s(pred)?));
-        }
-        {
-            let [fl, pred, uin, uhid] = arena.regions([fl_id, gru_buf(s, G_PRED), gru_buf(s, G_UIN), gru_buf(s, G_UHID)])?;
-            let (uin, pred) = (f16s(uin)?, f32s(pred)?);
-            ch(uin, px, 0, feat)?.copy_from_slice(ch_ref(f16s(fl)?, px, 0, feat)?);
-            for (o, d) in ch(uin, px, feat, 1)?.iter_mut().zip(pred.iter()) {
-                *o = f16::from_f32(d / norm);
-            }
-            report(obs, if s == Scale::S8 { "ugrsm8.in" } else { "ugrsm4.in" }, uin);
-            self.conv(obs, conv_n, h, w, uin, f16s(uhid)?, &mut [])?;
-        }
-        {
-            let [uhid, u, off, pred, center, disp] = arena.regions([
-                gru_buf(s, G_UHID),
-                gru_buf(s, G_U),
-                gru_buf(s, G_OFF),
-                gru_buf(s, G_PRED),
-                gru_buf(s, G_CENTER),
-                gru_buf(s, G_DISP),
-            ])?;
-            let (uhid, u, off) = (f16s(uhid)?, f16s(u)?, f16s(off)?);
-            self.conv(obs, unc_n, h, w, uhid, u, &mut [])?;
-            self.conv(obs, off_n, h, w, uhid, off, &mut [])?;
-            let (pred, center, disp) = (f32s(pred)?, f32s(center)?, f32s(disp)?);
-            for i in 0..px {
-                let uu = f16::from_f32(sigmoid(u[i].to_f32()));
-                u[i] = uu;
-                let o = st.offset_max * k::tanh_f32(off[i].to_f32());
-                center[i] = pred[i] + uu.to_f32() * o;
-                disp[i] = center[i];
-            }
-            let (un, cn) = if s == Scale::S8 { ("u8", "d8.center") } else { ("u4", "d4.center") };
-            obs.tensor(un, Probe::F16(u));
-            obs.tensor(cn, Probe::F32(center));
-        }
-        let [fl, fr, center, lv] = arena.regions([fl_id, fr_id, gru_buf(s, G_CENTER), gru_buf(s, G_LV)])?;
-        let lv = f16s(lv)?;
-        k::correlation_local(st.groups as usize, feat, h, w, st.radius as usize, st.delta, f16s(fl)?, f16s(fr)?, f32s(center)?, lv)?;
-        report(obs, &site(gru_prefix(s), ".geo"), lv);
         Ok(())
     }
 

@@ -462,12 +462,8 @@ impl<'m> Ops<'m> {
 impl<'m> Numeric for Ops<'m> {
     type E = i8;
 
-    fn cfg(&self) -> &Config {
-        &self.cfg
-    }
-
-    fn shape(&self) -> &FrameShape {
-        &self.shape
+    fn frame(&self) -> (&Config, &FrameShape) {
+        (&self.cfg, &self.shape)
     }
 
     fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError> {
@@ -517,6 +513,50 @@ impl<'m> Numeric for Ops<'m> {
             }
         }
     }
+
+    type D = Disp;
+
+    fn probe_disp(&self, obs: &mut dyn Observer, name: &str, d: &[Disp]) {
+        obs.tensor(name, Probe::Disp(d));
+    }
+
+    fn upsample_disp(&self, h: usize, w: usize, prev: &[Disp], pred: &mut [Disp]) -> Result<(), EngineError> {
+        Ok(k::upsample_bilinear_disp(h / 2, w / 2, 2, 2, prev, pred)?)
+    }
+
+    fn ugrsm_input(&self, _obs: &mut dyn Observer, s: Scale, fl: &[i8], pred: &[Disp], uin: &mut [i8]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(s.factor());
+        let (px, feat) = (w * h, self.cfg.stage(s).feat as usize);
+        let up = &self.p.ugrsm[if s == Scale::S8 { 0 } else { 1 }];
+        up.feat_rq.copy(ch_ref(fl, px, 0, feat)?, ch(uin, px, 0, feat)?);
+        up.dn.fill(pred, ch(uin, px, feat, 1)?);
+        Ok(())
+    }
+
+    fn ugrsm_centre(&self, obs: &mut dyn Observer, s: Scale, u: &mut [i8], off: &mut [i8], pred: &[Disp], center: &mut [Disp], disp: &mut [Disp]) -> Result<(), EngineError> {
+        let up = &self.p.ugrsm[if s == Scale::S8 { 0 } else { 1 }];
+        k::apply_lut_in_place(up.lut_unc, u);
+        k::apply_lut_in_place(up.lut_off, off);
+        let omax = self.p.omax_bits[s.index()];
+        for i in 0..u.len().min(off.len()).min(pred.len()).min(center.len()).min(disp.len()) {
+            // U = (u + 128)/256, tanh = t/128: U·O_max·tanh in I16F16 = (u+128)·t·O_max_bits / 2^15.
+            let v = (u[i] as i64 - SIGMOID_ZP as i64) * (off[i] as i64 - TANH_ZP as i64) * omax;
+            let o = crate::quant::round_shr_i64(v, 15);
+            center[i] = Disp::from_bits(crate::quant::sat_i32(pred[i].to_bits() as i64 + o));
+            disp[i] = center[i];
+        }
+        obs.tensor(if s == Scale::S8 { "u8" } else { "u4" }, Probe::I8(u, SIGMOID));
+        obs.tensor(if s == Scale::S8 { "d8.center" } else { "d4.center" }, Probe::Disp(center));
+        Ok(())
+    }
+
+    fn local_volume(&self, _obs: &mut dyn Observer, s: Scale, fl: &[i8], fr: &[i8], center: &[Disp], lv: &mut [i8]) -> Result<(), EngineError> {
+        let st = self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let up = &self.p.ugrsm[if s == Scale::S8 { 0 } else { 1 }];
+        let window = k::LocalWindow { radius: st.radius as usize, delta: self.p.delta[s.index()] };
+        Ok(k::correlation_local(&up.corr, st.groups as usize, st.feat as usize, h, w, window, fl, fr, center, lv)?)
+    }
 }
 
 impl<'m> Steps for Ops<'m> {
@@ -563,62 +603,6 @@ impl<'m> Steps for Ops<'m> {
         let d = disps(d)?;
         k::softmax_regression(&self.p.exp, d16, h, w, i8s(lg), d)?;
         obs.tensor("d16.init", Probe::Disp(d));
-        Ok(())
-    }
-
-    fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(s);
-        let f = s.factor();
-        let (w, h) = self.shape.at(f);
-        let px = w * h;
-        let coarser = if s == Scale::S8 { Scale::S16 } else { Scale::S8 };
-        let (fl_id, fr_id) = if s == Scale::S8 { (F8L, F8R) } else { (F4L, F4R) };
-        let u_name = if s == Scale::S8 { "ugrsm8" } else { "ugrsm4" };
-        let feat = st.feat as usize;
-        let up = &self.p.ugrsm[if s == Scale::S8 { 0 } else { 1 }];
-        {
-            let [prev, pred] = arena.regions([gru_buf(coarser, G_DISP), gru_buf(s, G_PRED)])?;
-            let pred = disps(pred)?;
-            k::upsample_bilinear_disp(h / 2, w / 2, 2, 2, disps(prev)?, pred)?;
-            obs.tensor(if s == Scale::S8 { "d8.pred" } else { "d4.pred" }, Probe::Disp(pred));
-        }
-        {
-            let ([fl, pred, uin, uhid], scr) = arena.regions_s([fl_id, gru_buf(s, G_PRED), gru_buf(s, G_UIN), gru_buf(s, G_UHID)])?;
-            let uin = i8s(uin);
-            up.feat_rq.copy(ch_ref(i8s(fl), px, 0, feat)?, ch(uin, px, 0, feat)?);
-            up.dn.fill(disps(pred)?, ch(uin, px, feat, 1)?);
-            self.conv(obs, &name(u_name, ".conv"), h, w, uin, i8s(uhid), scr)?;
-        }
-        {
-            let ([uhid, u, off, pred, center, disp], scr) = arena.regions_s([
-                gru_buf(s, G_UHID),
-                gru_buf(s, G_U),
-                gru_buf(s, G_OFF),
-                gru_buf(s, G_PRED),
-                gru_buf(s, G_CENTER),
-                gru_buf(s, G_DISP),
-            ])?;
-            let (uhid, u, off) = (i8s(uhid), i8s(u), i8s(off));
-            self.conv(obs, &name(u_name, ".unc"), h, w, uhid, u, scr)?;
-            self.conv(obs, &name(u_name, ".off"), h, w, uhid, off, scr)?;
-            k::apply_lut_in_place(up.lut_unc, u);
-            k::apply_lut_in_place(up.lut_off, off);
-            let (pred, center, disp) = (disps(pred)?, disps(center)?, disps(disp)?);
-            let omax = self.p.omax_bits[s.index()];
-            for i in 0..px {
-                // U = (u + 128)/256, tanh = t/128: U·O_max·tanh in I16F16 = (u+128)·t·O_max_bits / 2^15.
-                let v = (u[i] as i64 - SIGMOID_ZP as i64) * (off[i] as i64 - TANH_ZP as i64) * omax;
-                let o = crate::quant::round_shr_i64(v, 15);
-                center[i] = Disp::from_bits(crate::quant::sat_i32(pred[i].to_bits() as i64 + o));
-                disp[i] = center[i];
-            }
-            obs.tensor(if s == Scale::S8 { "u8" } else { "u4" }, Probe::I8(u, SIGMOID));
-            obs.tensor(if s == Scale::S8 { "d8.center" } else { "d4.center" }, Probe::Disp(center));
-        }
-        let cq = up.corr;
-        let [fl, fr, center, lv] = arena.regions([fl_id, fr_id, gru_buf(s, G_CENTER), gru_buf(s, G_LV)])?;
-        let window = k::LocalWindow { radius: st.radius as usize, delta: self.p.delta[s.index()] };
-        k::correlation_local(&cq, st.groups as usize, feat, h, w, window, i8s(fl), i8s(fr), disps(center)?, i8s(lv))?;
         Ok(())
     }
 

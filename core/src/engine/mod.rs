@@ -160,7 +160,6 @@ pub fn check_config(cfg: &Config) -> Result<(), EngineError> {
 /// The feature extractor and the context are dataflow only: [`blocks::Blocks`] holds them.
 pub(crate) trait Steps: blocks::Numeric {
     fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
     /// The mono head (features only), run before the 1/4 stage.
     fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
@@ -212,7 +211,7 @@ pub(crate) fn run_frame(
         if s != Scale::S16 {
             let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
             obs.stage_begin(st);
-            steps.ugrsm(arena, s, obs)?;
+            steps.ugrsm_stage(arena, s, obs)?;
             obs.stage_end(st);
         }
         // The context stage runs once per scale (observers add up repeated stages).
