@@ -9,7 +9,7 @@ use bytemuck::Pod;
 use super::arena::Arena;
 use super::band::{band_len, bands, compact, gather, scatter};
 use super::plan::*;
-use super::{EngineError, Observer};
+use super::{EngineError, Observer, Probe};
 use crate::config::{Config, FrameShape, Scale};
 use crate::network::LayerSpec;
 
@@ -75,6 +75,13 @@ pub(crate) fn for_band<E: Copy>(hd: usize, y0: usize, rows: usize, w: usize, px:
     }
 }
 
+/// A disparity element: how it is reported and up-sampled.
+pub(crate) trait DispElem: Pod {
+    fn probe(d: &[Self]) -> Probe<'_>;
+    /// §5 `D_pred = 2·up2(D_coarser)` for an `h × w` output.
+    fn upsample2(h: usize, w: usize, prev: &[Self], pred: &mut [Self]) -> Result<(), EngineError>;
+}
+
 /// What an executor provides for the shared blocks.
 pub(crate) trait Numeric {
     /// The activation element stored in the arena (`i8`, `f16`).
@@ -99,11 +106,13 @@ pub(crate) trait Numeric {
     fn load_input(&self, image: &[u8], c_in: usize, px: usize, dst: &mut [Self::E]);
 
     /// The disparity element (`Disp` I16F16, `f32`).
-    type D: Pod;
-    /// Reports a disparity-valued stage output.
-    fn probe_disp(&self, obs: &mut dyn Observer, name: &str, d: &[Self::D]);
-    /// §5 `D_pred = 2·up2(D_coarser)` of an `h × w` scale.
-    fn upsample_disp(&self, h: usize, w: usize, prev: &[Self::D], pred: &mut [Self::D]) -> Result<(), EngineError>;
+    type D: DispElem;
+    /// §3 the full 1/16 cost volume (groupwise correlation over `d16` disparities).
+    fn full_volume(&self, obs: &mut dyn Observer, l: &[Self::E], r: &[Self::E], v: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §3 one 3D conv of the 1/16 regularisation over `[C, d16, h, w]`.
+    fn conv3d(&self, layer: &str, input: &[Self::E], out: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §3 the soft-argmin of the logits: the initial 1/16 disparity.
+    fn softmax(&self, logits: &[Self::E], d: &mut [Self::D]) -> Result<(), EngineError>;
     /// §5 the UGRSM input `[F_L | D_pred / norm]` of scale `s`.
     fn ugrsm_input(&self, obs: &mut dyn Observer, s: Scale, fl: &[Self::E], pred: &[Self::D], uin: &mut [Self::E]) -> Result<(), EngineError>;
     /// §5 `U = σ(u)`, `centre = D_pred + U·O_max·tanh(off)` (also the start disparity),
@@ -290,6 +299,29 @@ pub(crate) trait Blocks: Numeric {
         self.conv(obs, &layer, h, w, elems(t)?, elems(c)?, scr)
     }
 
+    /// §3 full volume, 3D regularisation, softmax regression.
+    fn volume16_stage(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        {
+            let [l, r, v] = arena.regions([F16L, F16R, VOL16])?;
+            self.full_volume(obs, elems(l)?, elems(r)?, elems(v)?)?;
+        }
+        {
+            let [v, a, b, lg] = arena.regions([VOL16, REG_A, REG_B, LOGITS])?;
+            let (a, b, lg) = (elems(a)?, elems(b)?, elems(lg)?);
+            self.conv3d("reg16.conv0", elems(v)?, a)?;
+            self.report_conv(obs, "reg16.conv0", a)?;
+            self.conv3d("reg16.conv1", a, b)?;
+            self.report_conv(obs, "reg16.conv1", b)?;
+            self.conv3d("reg16.cls", b, lg)?;
+            self.report_conv(obs, "reg16.cls", lg)?;
+        }
+        let [lg, d] = arena.regions([LOGITS, gru_buf(Scale::S16, G_DISP)])?;
+        let d = elems(d)?;
+        self.softmax(elems(lg)?, d)?;
+        obs.tensor("d16.init", Self::D::probe(d));
+        Ok(())
+    }
+
     /// §5 UGRSM at scale `s` (1/8, 1/4): D_pred, the uncertainty and offset heads, the moved
     /// centre, the local volume.
     fn ugrsm_stage(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
@@ -299,8 +331,8 @@ pub(crate) trait Blocks: Numeric {
         {
             let [prev, pred] = arena.regions([gru_buf(coarser, G_DISP), gru_buf(s, G_PRED)])?;
             let pred = elems(pred)?;
-            self.upsample_disp(h, w, elems(prev)?, pred)?;
-            self.probe_disp(obs, if s == Scale::S8 { "d8.pred" } else { "d4.pred" }, pred);
+            Self::D::upsample2(h, w, elems(prev)?, pred)?;
+            obs.tensor(if s == Scale::S8 { "d8.pred" } else { "d4.pred" }, Self::D::probe(pred));
         }
         {
             let ([fl, pred, uin, uhid], scr) = arena.regions_s([fl_id, gru_buf(s, G_PRED), gru_buf(s, G_UIN), gru_buf(s, G_UHID)])?;

@@ -6,7 +6,7 @@ use half::f16;
 
 use super::arena::Arena;
 use super::band::band_len;
-use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, numbered, Blocks, Numeric};
+use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, numbered, Blocks, DispElem, Numeric};
 use super::plan::*;
 use super::sites::{conv_sites, gru_prefix, SiteName};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -185,12 +185,26 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
 
     type D = f32;
 
-    fn probe_disp(&self, obs: &mut dyn Observer, name: &str, d: &[f32]) {
-        obs.tensor(name, Probe::F32(d));
+    fn full_volume(&self, obs: &mut dyn Observer, l: &[f16], r: &[f16], v: &mut [f16]) -> Result<(), EngineError> {
+        let st = self.cfg.stage(Scale::S16);
+        let (w, h) = self.shape.at(16);
+        k::correlation_full(st.groups as usize, st.feat as usize, h, w, self.cfg.d16(), l, r, v)?;
+        report(obs, "gru16.geo", v);
+        Ok(())
     }
 
-    fn upsample_disp(&self, h: usize, w: usize, prev: &[f32], pred: &mut [f32]) -> Result<(), EngineError> {
-        Ok(k::upsample_bilinear_disp(h / 2, w / 2, 2, 2.0, prev, pred)?)
+    fn conv3d(&self, layer: &str, input: &[f16], out: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(16);
+        let (l, wt, b) = self.spec_w(layer)?;
+        let shape = Conv3dShape { c_in: l.c_in, d: self.cfg.d16(), h, w, c_out: l.c_out, kernel: l.kernel };
+        let n = shape.output_len();
+        k::conv3d(&shape, head(input, shape.input_len(), l.name)?, wt, b, l.act, head_mut(out, n, l.name)?)
+            .map_err(|e| EngineError::Layer { layer: l.name, error: e })
+    }
+
+    fn softmax(&self, logits: &[f16], d: &mut [f32]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(16);
+        Ok(k::softmax_regression(self.cfg.d16(), h, w, logits, d)?)
     }
 
     fn ugrsm_input(&self, obs: &mut dyn Observer, s: Scale, fl: &[f16], pred: &[f32], uin: &mut [f16]) -> Result<(), EngineError> {
@@ -234,44 +248,17 @@ fn band_index(j: usize, len: usize, px: usize, at: usize) -> usize {
     j / len * px + at + j % len
 }
 
-impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
-    /// §3: full volume, 3D regularisation, softmax regression.
-    fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(Scale::S16);
-        let (w, h) = self.shape.at(16);
-        let d16 = self.cfg.d16();
-        {
-            let [l, r, v] = arena.regions([F16L, F16R, VOL16])?;
-            let v = f16s(v)?;
-            k::correlation_full(st.groups as usize, st.feat as usize, h, w, d16, f16s(l)?, f16s(r)?, v)?;
-            report(obs, "gru16.geo", v);
-        }
-        let conv3d = |this: &Self, layer: &str, input: &[f16], out: &mut [f16]| -> Result<(), EngineError> {
-            let (l, wt, b) = this.spec_w(layer)?;
-            let shape = Conv3dShape { c_in: l.c_in, d: d16, h, w, c_out: l.c_out, kernel: l.kernel };
-            let n = shape.output_len();
-            k::conv3d(&shape, head(input, shape.input_len(), l.name)?, wt, b, l.act, head_mut(out, n, l.name)?)
-                .map_err(|e| EngineError::Layer { layer: l.name, error: e })?;
-            Ok(())
-        };
-        {
-            let [v, a, b, lg] = arena.regions([VOL16, REG_A, REG_B, LOGITS])?;
-            let (a, b) = (f16s(a)?, f16s(b)?);
-            let lg = f16s(lg)?;
-            conv3d(self, "reg16.conv0", f16s(v)?, a)?;
-            report(obs, "reg16.conv0", a);
-            conv3d(self, "reg16.conv1", a, b)?;
-            report(obs, "reg16.conv1", b);
-            conv3d(self, "reg16.cls", b, lg)?;
-            report(obs, "reg16.cls", lg);
-        }
-        let [lg, d] = arena.regions([LOGITS, gru_buf(Scale::S16, G_DISP)])?;
-        let d = f32s(d)?;
-        k::softmax_regression(d16, h, w, f16s(lg)?, d)?;
-        obs.tensor("d16.init", Probe::F32(d));
-        Ok(())
+/// f32 disparities (f16 cannot hold 1/16 px above 128 px).
+impl DispElem for f32 {
+    fn probe(d: &[f32]) -> Probe<'_> {
+        Probe::F32(d)
     }
+    fn upsample2(h: usize, w: usize, prev: &[f32], pred: &mut [f32]) -> Result<(), EngineError> {
+        Ok(k::upsample_bilinear_disp(h / 2, w / 2, 2, 2.0, prev, pred)?)
+    }
+}
 
+impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
     /// §4: the ConvGRU iterations of one scale.
     fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let st = *self.cfg.stage(s);

@@ -14,7 +14,7 @@ use fixed::types::I32F32;
 
 use super::arena::Arena;
 use super::band::band_len;
-use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, numbered, Blocks, Numeric};
+use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, numbered, Blocks, DispElem, Numeric};
 use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -516,12 +516,32 @@ impl<'m> Numeric for Ops<'m> {
 
     type D = Disp;
 
-    fn probe_disp(&self, obs: &mut dyn Observer, name: &str, d: &[Disp]) {
-        obs.tensor(name, Probe::Disp(d));
+    fn full_volume(&self, obs: &mut dyn Observer, l: &[i8], r: &[i8], v: &mut [i8]) -> Result<(), EngineError> {
+        let st = self.cfg.stage(Scale::S16);
+        let (w, h) = self.shape.at(16);
+        k::correlation_full(&self.p.vol_corr, st.groups as usize, st.feat as usize, h, w, self.cfg.d16(), l, r, v)?;
+        if obs.wants_tensors() {
+            obs.tensor("gru16.geo", Probe::I8(v, self.p.geo16));
+        }
+        Ok(())
     }
 
-    fn upsample_disp(&self, h: usize, w: usize, prev: &[Disp], pred: &mut [Disp]) -> Result<(), EngineError> {
-        Ok(k::upsample_bilinear_disp(h / 2, w / 2, 2, 2, prev, pred)?)
+    fn conv3d(&self, layer: &str, input: &[i8], out: &mut [i8]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(16);
+        let c = self.pconv(layer)?;
+        let l = &c.spec;
+        let shape = Conv3dShape { c_in: l.c_in, d: self.cfg.d16(), h, w, c_out: l.c_out, kernel: l.kernel };
+        let (inp, out) = (head(input, shape.input_len(), l.name)?, head_mut(out, shape.output_len(), l.name)?);
+        let r = match self.kernels {
+            KernelSet::Optimized => k::conv3d_direct(&shape, &c.q, inp, c.weights, out),
+            KernelSet::Reference => k::conv3d_reference(&shape, &c.q, inp, c.weights, out),
+        };
+        r.map_err(|e| EngineError::Layer { layer: l.name, error: e })
+    }
+
+    fn softmax(&self, logits: &[i8], d: &mut [Disp]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(16);
+        Ok(k::softmax_regression(&self.p.exp, self.cfg.d16(), h, w, logits, d)?)
     }
 
     fn ugrsm_input(&self, _obs: &mut dyn Observer, s: Scale, fl: &[i8], pred: &[Disp], uin: &mut [i8]) -> Result<(), EngineError> {
@@ -559,53 +579,17 @@ impl<'m> Numeric for Ops<'m> {
     }
 }
 
-impl<'m> Steps for Ops<'m> {
-    fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(Scale::S16);
-        let (w, h) = self.shape.at(16);
-        let d16 = self.cfg.d16();
-        let cq = self.p.vol_corr;
-        {
-            let [l, r, v] = arena.regions([F16L, F16R, VOL16])?;
-            let v = i8s(v);
-            k::correlation_full(&cq, st.groups as usize, st.feat as usize, h, w, d16, i8s(l), i8s(r), v)?;
-            if obs.wants_tensors() {
-                obs.tensor("gru16.geo", Probe::I8(v, self.p.geo16));
-            }
-        }
-        let conv3d = |layer: &str, input: &[i8], out: &mut [i8]| -> Result<(), EngineError> {
-            let c = self.pconv(layer)?;
-            let l = &c.spec;
-            let shape = Conv3dShape { c_in: l.c_in, d: d16, h, w, c_out: l.c_out, kernel: l.kernel };
-            let (inp, out) = (head(input, shape.input_len(), l.name)?, head_mut(out, shape.output_len(), l.name)?);
-            let r = match self.kernels {
-                KernelSet::Optimized => k::conv3d_direct(&shape, &c.q, inp, c.weights, out),
-                KernelSet::Reference => k::conv3d_reference(&shape, &c.q, inp, c.weights, out),
-            };
-            r.map_err(|e| EngineError::Layer { layer: l.name, error: e })
-        };
-        {
-            let [v, a, b, lg] = arena.regions([VOL16, REG_A, REG_B, LOGITS])?;
-            let (a, b) = (i8s(a), i8s(b));
-            let lg = i8s(lg);
-            conv3d("reg16.conv0", i8s(v), a)?;
-            conv3d("reg16.conv1", a, b)?;
-            conv3d("reg16.cls", b, lg)?;
-            if obs.wants_tensors() {
-                for (n, t) in [("reg16.conv0", &*a), ("reg16.conv1", &*b), ("reg16.cls", &*lg)] {
-                    if let Some(q) = self.pconv(n)?.out_site {
-                        obs.tensor(n, Probe::I8(t, q));
-                    }
-                }
-            }
-        }
-        let [lg, d] = arena.regions([LOGITS, gru_buf(Scale::S16, G_DISP)])?;
-        let d = disps(d)?;
-        k::softmax_regression(&self.p.exp, d16, h, w, i8s(lg), d)?;
-        obs.tensor("d16.init", Probe::Disp(d));
-        Ok(())
+/// I16F16 disparities.
+impl DispElem for Disp {
+    fn probe(d: &[Disp]) -> Probe<'_> {
+        Probe::Disp(d)
     }
+    fn upsample2(h: usize, w: usize, prev: &[Disp], pred: &mut [Disp]) -> Result<(), EngineError> {
+        Ok(k::upsample_bilinear_disp(h / 2, w / 2, 2, 2, prev, pred)?)
+    }
+}
 
+impl<'m> Steps for Ops<'m> {
     fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let st = *self.cfg.stage(s);
         let f = s.factor();

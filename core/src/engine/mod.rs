@@ -159,7 +159,6 @@ pub fn check_config(cfg: &Config) -> Result<(), EngineError> {
 /// implements them over the same plan, and [`run_frame`] is the one schedule both follow.
 /// The feature extractor and the context are dataflow only: [`blocks::Blocks`] holds them.
 pub(crate) trait Steps: blocks::Numeric {
-    fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
     /// The mono head (features only), run before the 1/4 stage.
     fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
@@ -198,7 +197,7 @@ pub(crate) fn run_frame(
     steps.features_pass(arena, left, true, obs)?;
     obs.stage_end(Stage::Features);
     obs.stage_begin(Stage::Volume16);
-    steps.volume16(arena, obs)?;
+    steps.volume16_stage(arena, obs)?;
     obs.stage_end(Stage::Volume16);
     for s in Scale::ALL {
         if s == Scale::S4 {
