@@ -107,6 +107,10 @@ pub(crate) trait Numeric {
 
     /// The disparity element (`Disp` I16F16, `f32`).
     type D: DispElem;
+    /// Reports an activation stage output that sits at conv `layer`'s output site.
+    fn probe_act(&self, obs: &mut dyn Observer, name: &str, layer: &str, data: &[Self::E]) -> Result<(), EngineError>;
+    /// §6 the mono head's input `[F4 | up2(F8)]` (at the `mono.in` site).
+    fn mono_input(&self, obs: &mut dyn Observer, f4: &[Self::E], f8: &[Self::E], mi: &mut [Self::E]) -> Result<(), EngineError>;
     /// §3 the full 1/16 cost volume (groupwise correlation over `d16` disparities).
     fn full_volume(&self, obs: &mut dyn Observer, l: &[Self::E], r: &[Self::E], v: &mut [Self::E]) -> Result<(), EngineError>;
     /// §3 one 3D conv of the 1/16 regularisation over `[C, d16, h, w]`.
@@ -352,16 +356,21 @@ pub(crate) trait Blocks: Numeric {
         self.local_volume(obs, s, elems(fl)?, elems(fr)?, elems(center)?, elems(lv)?)
     }
 
-    /// §6 the mono head's convs: `MONO_IN → A → B → A → MONO_RAW` (the backend assembles the
-    /// input and reads the output).
-    fn mono_convs(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    /// §6 the mono head M (features only, so it runs before the 1/4 stage, and F8L is then
+    /// free): input `[F4 | up2(F8)]`, then `MONO_IN → A → B → A → MONO_RAW`.
+    fn mono_head_stage(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape().at(4);
+        {
+            let [fl4, fl8, mi] = arena.regions([F4L, F8L, MONO_IN])?;
+            self.mono_input(obs, elems(fl4)?, elems(fl8)?, elems(mi)?)?;
+        }
         let ([mi, a, b, raw], scr) = arena.regions_s([MONO_IN, MONO_A, MONO_B, MONO_RAW])?;
-        let (a, b) = (elems(a)?, elems(b)?);
+        let (a, b, raw) = (elems(a)?, elems(b)?, elems(raw)?);
         self.conv(obs, "mono.conv0", h, w, elems(mi)?, a, scr)?;
         self.conv(obs, "mono.conv1", h, w, a, b, scr)?;
         self.conv(obs, "mono.conv2", h, w, b, a, scr)?;
-        self.conv(obs, "mono.out", h, w, a, elems(raw)?, scr)
+        self.conv(obs, "mono.out", h, w, a, raw, scr)?;
+        self.probe_act(obs, "mono.raw", "mono.out", raw)
     }
 
     /// §6 one mutual iteration's convs: `MUT_IN → HID → OUT[0]` (stereo), `→ OUT[1]` (mono).

@@ -185,6 +185,21 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
 
     type D = f32;
 
+    fn probe_act(&self, obs: &mut dyn Observer, name: &str, _layer: &str, data: &[f16]) -> Result<(), EngineError> {
+        obs.tensor(name, Probe::F16(data));
+        Ok(())
+    }
+
+    fn mono_input(&self, obs: &mut dyn Observer, f4: &[f16], f8: &[f16], mi: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let px = w * h;
+        let (c4, c8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
+        ch(mi, px, 0, c4)?.copy_from_slice(ch_ref(f4, px, 0, c4)?);
+        k::upsample_bilinear(c8, h / 2, w / 2, 2, f8, ch(mi, px, c4, c8)?)?;
+        report(obs, "mono.in", mi);
+        Ok(())
+    }
+
     fn full_volume(&self, obs: &mut dyn Observer, l: &[f16], r: &[f16], v: &mut [f16]) -> Result<(), EngineError> {
         let st = self.cfg.stage(Scale::S16);
         let (w, h) = self.shape.at(16);
@@ -425,25 +440,6 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 obs.tensor(&numbered("d", f, &numbered(".iter", it, "")), Probe::F32(disp));
             }
         }
-        Ok(())
-    }
-
-    /// §6 first half: the mono head M (features only, so it runs before the 1/4 stage,
-    /// and F8L is then free).
-    fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (w, h) = self.shape.at(4);
-        let px = w * h;
-        let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
-        {
-            let [fl4, fl8, mi] = arena.regions([F4L, F8L, MONO_IN])?;
-            let mi = f16s(mi)?;
-            ch(mi, px, 0, f4)?.copy_from_slice(ch_ref(f16s(fl4)?, px, 0, f4)?);
-            k::upsample_bilinear(f8, h / 2, w / 2, 2, f16s(fl8)?, ch(mi, px, f4, f8)?)?;
-            report(obs, "mono.in", mi);
-        }
-        self.mono_convs(arena, obs)?;
-        let [raw] = arena.regions([MONO_RAW])?;
-        obs.tensor("mono.raw", Probe::F16(f16s(raw)?));
         Ok(())
     }
 

@@ -516,6 +516,27 @@ impl<'m> Numeric for Ops<'m> {
 
     type D = Disp;
 
+    fn probe_act(&self, obs: &mut dyn Observer, name: &str, layer: &str, data: &[i8]) -> Result<(), EngineError> {
+        if let Some(q) = self.pconv(layer)?.out_site {
+            obs.tensor(name, Probe::I8(data, q));
+        }
+        Ok(())
+    }
+
+    fn mono_input(&self, _obs: &mut dyn Observer, f4: &[i8], f8: &[i8], mi: &mut [i8]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let px = w * h;
+        let (c4, c8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
+        self.p.mono_rq4.copy(ch_ref(f4, px, 0, c4)?, ch(mi, px, 0, c4)?);
+        let up = ch(mi, px, c4, c8)?;
+        k::upsample_bilinear(self.p.f8_zp, c8, h / 2, w / 2, 2, f8, up)?;
+        let rq = self.p.mono_rq8;
+        for v in up.iter_mut() {
+            *v = rq.apply(*v);
+        }
+        Ok(())
+    }
+
     fn full_volume(&self, obs: &mut dyn Observer, l: &[i8], r: &[i8], v: &mut [i8]) -> Result<(), EngineError> {
         let st = self.cfg.stage(Scale::S16);
         let (w, h) = self.shape.at(16);
@@ -735,27 +756,6 @@ impl<'m> Steps for Ops<'m> {
                 obs.tensor(&numbered("d", f, &numbered(".iter", it as usize, "")), Probe::Disp(disp));
             }
         }
-        Ok(())
-    }
-
-    fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (w, h) = self.shape.at(4);
-        let px = w * h;
-        let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
-        {
-            let [fl4, fl8, mi] = arena.regions([F4L, F8L, MONO_IN])?;
-            let mi = i8s(mi);
-            self.p.mono_rq4.copy(ch_ref(i8s(fl4), px, 0, f4)?, ch(mi, px, 0, f4)?);
-            let up = ch(mi, px, f4, f8)?;
-            k::upsample_bilinear(self.p.f8_zp, f8, h / 2, w / 2, 2, i8s(fl8), up)?;
-            let rq = self.p.mono_rq8;
-            for v in up.iter_mut() {
-                *v = rq.apply(*v);
-            }
-        }
-        self.mono_convs(arena, obs)?;
-        let [raw] = arena.regions([MONO_RAW])?;
-        obs.tensor("mono.raw", Probe::I8(i8s(raw), self.p.mono_out));
         Ok(())
     }
 

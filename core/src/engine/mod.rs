@@ -160,8 +160,6 @@ pub fn check_config(cfg: &Config) -> Result<(), EngineError> {
 /// The feature extractor and the context are dataflow only: [`blocks::Blocks`] holds them.
 pub(crate) trait Steps: blocks::Numeric {
     fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    /// The mono head (features only), run before the 1/4 stage.
-    fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     /// The alignment of the mono head's output, after the 1/4 stage.
     fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn mutual(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
@@ -204,7 +202,7 @@ pub(crate) fn run_frame(
             // The mono head needs only features: run it while the 1/4 stage's buffers are
             // not yet live (the mono stage is reported twice, head and fit).
             obs.stage_begin(Stage::Mono);
-            steps.mono_head(arena, obs)?;
+            steps.mono_head_stage(arena, obs)?;
             obs.stage_end(Stage::Mono);
         }
         if s != Scale::S16 {
