@@ -111,6 +111,11 @@ pub(crate) trait Numeric {
     fn probe_act(&self, obs: &mut dyn Observer, name: &str, layer: &str, data: &[Self::E]) -> Result<(), EngineError>;
     /// §6 the mono head's input `[F4 | up2(F8)]` (at the `mono.in` site).
     fn mono_input(&self, obs: &mut dyn Observer, f4: &[Self::E], f8: &[Self::E], mi: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §6 one mutual iteration's input `[F_L − warp(F_R, D_s) | F_L − warp(F_R, D_m) | D_s/n | D_m/n]`.
+    #[allow(clippy::too_many_arguments)]
+    fn mutual_input(&self, obs: &mut dyn Observer, fl: &[Self::E], fr: &[Self::E], ds: &[Self::D], dm: &[Self::D], inp: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §6 `D_s += out[0]`, `D_m += out[1]` (the two heads' residuals).
+    fn mutual_update(&self, out: &[Self::E], ds: &mut [Self::D], dm: &mut [Self::D]) -> Result<(), EngineError>;
     /// §3 the full 1/16 cost volume (groupwise correlation over `d16` disparities).
     fn full_volume(&self, obs: &mut dyn Observer, l: &[Self::E], r: &[Self::E], v: &mut [Self::E]) -> Result<(), EngineError>;
     /// §3 one 3D conv of the 1/16 regularisation over `[C, d16, h, w]`.
@@ -373,16 +378,31 @@ pub(crate) trait Blocks: Numeric {
         self.probe_act(obs, "mono.raw", "mono.out", raw)
     }
 
-    /// §6 one mutual iteration's convs: `MUT_IN → HID → OUT[0]` (stereo), `→ OUT[1]` (mono).
-    fn mutual_convs(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    /// §6 second half: mutual refinement of the stereo and mono disparities; per iteration
+    /// the input, `MUT_IN → HID → OUT[0]` (stereo) and `→ OUT[1]` (mono), the update.
+    fn mutual_stage(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape().at(4);
         let px = w * h;
-        let ([inp, hid, out], scr) = arena.regions_s([MUT_IN, MUT_HID, MUT_OUT])?;
-        let (inp, hid, out) = (elems(inp)?, elems(hid)?, elems(out)?);
-        self.conv(obs, "mutual.stereo0", h, w, inp, hid, scr)?;
-        self.conv(obs, "mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?, scr)?;
-        self.conv(obs, "mutual.mono0", h, w, inp, hid, scr)?;
-        self.conv(obs, "mutual.mono1", h, w, hid, ch(out, px, 1, 1)?, scr)
+        for t in 1..=self.cfg().mutual_iters as usize {
+            {
+                let [fl, fr, ds, dm, inp] = arena.regions([F4L, F4R, gru_buf(Scale::S4, G_DISP), DISP_MONO, MUT_IN])?;
+                self.mutual_input(obs, elems(fl)?, elems(fr)?, elems(ds)?, elems(dm)?, elems(inp)?)?;
+            }
+            {
+                let ([inp, hid, out], scr) = arena.regions_s([MUT_IN, MUT_HID, MUT_OUT])?;
+                let (inp, hid, out) = (elems(inp)?, elems(hid)?, elems(out)?);
+                self.conv(obs, "mutual.stereo0", h, w, inp, hid, scr)?;
+                self.conv(obs, "mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?, scr)?;
+                self.conv(obs, "mutual.mono0", h, w, inp, hid, scr)?;
+                self.conv(obs, "mutual.mono1", h, w, hid, ch(out, px, 1, 1)?, scr)?;
+            }
+            let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
+            let (ds, dm) = (elems(ds)?, elems(dm)?);
+            self.mutual_update(elems(out)?, ds, dm)?;
+            obs.tensor(&numbered("mutual.stereo", t, ""), Self::D::probe(ds));
+            obs.tensor(&numbered("mutual.mono", t, ""), Self::D::probe(dm));
+        }
+        Ok(())
     }
 
     /// §7 the DEM's convs: `DEM_IN → HID → SLANT`.

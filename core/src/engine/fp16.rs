@@ -200,6 +200,36 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         Ok(())
     }
 
+    fn mutual_input(&self, obs: &mut dyn Observer, fl: &[f16], fr: &[f16], ds: &[f32], dm: &[f32], inp: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let (px, f4, norm) = (w * h, self.cfg.stages[2].feat as usize, self.cfg.disp_norm(Scale::S4));
+        k::warp_horizontal(f4, h, w, fr, ds, ch(inp, px, 0, f4)?)?;
+        k::warp_horizontal(f4, h, w, fr, dm, ch(inp, px, f4, f4)?)?;
+        for part in 0..2 {
+            for (o, l) in ch(inp, px, part * f4, f4)?.iter_mut().zip(fl.iter()) {
+                *o = f16::from_f32(l.to_f32() - o.to_f32());
+            }
+        }
+        for (k, d) in [(2 * f4, ds), (2 * f4 + 1, dm)] {
+            for (o, d) in ch(inp, px, k, 1)?.iter_mut().zip(d.iter()) {
+                *o = f16::from_f32(d / norm);
+            }
+        }
+        report(obs, "mutual.in", ch_ref(inp, px, 0, 2 * f4 + 2)?);
+        Ok(())
+    }
+
+    fn mutual_update(&self, out: &[f16], ds: &mut [f32], dm: &mut [f32]) -> Result<(), EngineError> {
+        let (stereo, mono) = out.split_at(ds.len().min(out.len()));
+        for (d, q) in ds.iter_mut().zip(stereo) {
+            *d += q.to_f32();
+        }
+        for (d, q) in dm.iter_mut().zip(mono) {
+            *d += q.to_f32();
+        }
+        Ok(())
+    }
+
     fn full_volume(&self, obs: &mut dyn Observer, l: &[f16], r: &[f16], v: &mut [f16]) -> Result<(), EngineError> {
         let st = self.cfg.stage(Scale::S16);
         let (w, h) = self.shape.at(16);
@@ -460,44 +490,6 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         let dm = f32s(dm)?;
         k::apply_scale_shift(mf, ss, dm)?;
         obs.tensor("mono.aligned", Probe::F32(dm));
-        Ok(())
-    }
-
-    /// §6 second half: mutual refinement of the stereo and mono disparities.
-    fn mutual(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (w, h) = self.shape.at(4);
-        let px = w * h;
-        let f4 = self.cfg.stages[2].feat as usize;
-        let norm = self.cfg.disp_norm(Scale::S4);
-        for t in 1..=self.cfg.mutual_iters as usize {
-            {
-                let [fl, fr, ds, dm, inp] = arena.regions([F4L, F4R, gru_buf(Scale::S4, G_DISP), DISP_MONO, MUT_IN])?;
-                let (fl, fr, ds, dm, inp) = (f16s(fl)?, f16s(fr)?, f32s(ds)?, f32s(dm)?, f16s(inp)?);
-                k::warp_horizontal(f4, h, w, fr, ds, ch(inp, px, 0, f4)?)?;
-                k::warp_horizontal(f4, h, w, fr, dm, ch(inp, px, f4, f4)?)?;
-                for part in 0..2 {
-                    for (o, l) in ch(inp, px, part * f4, f4)?.iter_mut().zip(fl.iter()) {
-                        *o = f16::from_f32(l.to_f32() - o.to_f32());
-                    }
-                }
-                for (o, d) in ch(inp, px, 2 * f4, 1)?.iter_mut().zip(ds.iter()) {
-                    *o = f16::from_f32(d / norm);
-                }
-                for (o, d) in ch(inp, px, 2 * f4 + 1, 1)?.iter_mut().zip(dm.iter()) {
-                    *o = f16::from_f32(d / norm);
-                }
-                report(obs, "mutual.in", ch_ref(inp, px, 0, 2 * f4 + 2)?);
-            }
-            self.mutual_convs(arena, obs)?;
-            let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
-            let (out, ds, dm) = (f16s(out)?, f32s(ds)?, f32s(dm)?);
-            for i in 0..px {
-                ds[i] += out[i].to_f32();
-                dm[i] += out[px + i].to_f32();
-            }
-            obs.tensor(&numbered("mutual.stereo", t, ""), Probe::F32(ds));
-            obs.tensor(&numbered("mutual.mono", t, ""), Probe::F32(dm));
-        }
         Ok(())
     }
 

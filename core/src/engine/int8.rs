@@ -537,6 +537,34 @@ impl<'m> Numeric for Ops<'m> {
         Ok(())
     }
 
+    fn mutual_input(&self, _obs: &mut dyn Observer, fl: &[i8], fr: &[i8], ds: &[Disp], dm: &[Disp], inp: &mut [i8]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let (px, f4) = (w * h, self.cfg.stages[2].feat as usize);
+        let (sub, dn, fq_zp) = (self.p.mut_sub, self.p.mut_dn, self.p.fq4_zp);
+        k::warp_horizontal(fq_zp, f4, h, w, fr, ds, ch(inp, px, 0, f4)?)?;
+        k::warp_horizontal(fq_zp, f4, h, w, fr, dm, ch(inp, px, f4, f4)?)?;
+        for part in 0..2 {
+            for (o, &l) in ch(inp, px, part * f4, f4)?.iter_mut().zip(fl.iter()) {
+                *o = sub.apply(l, *o);
+            }
+        }
+        dn.fill(ds, ch(inp, px, 2 * f4, 1)?);
+        dn.fill(dm, ch(inp, px, 2 * f4 + 1, 1)?);
+        Ok(())
+    }
+
+    fn mutual_update(&self, out: &[i8], ds: &mut [Disp], dm: &mut [Disp]) -> Result<(), EngineError> {
+        let (sm, mm) = (self.p.mut_stereo, self.p.mut_mono);
+        let (stereo, mono) = out.split_at(ds.len().min(out.len()));
+        for (d, &q) in ds.iter_mut().zip(stereo) {
+            *d = d.saturating_add(sm.apply(q));
+        }
+        for (d, &q) in dm.iter_mut().zip(mono) {
+            *d = d.saturating_add(mm.apply(q));
+        }
+        Ok(())
+    }
+
     fn full_volume(&self, obs: &mut dyn Observer, l: &[i8], r: &[i8], v: &mut [i8]) -> Result<(), EngineError> {
         let st = self.cfg.stage(Scale::S16);
         let (w, h) = self.shape.at(16);
@@ -767,39 +795,6 @@ impl<'m> Steps for Ops<'m> {
         let dm = disps(dm)?;
         k::apply_scale_shift(raw, mq.zero_point, ss, dm)?;
         obs.tensor("mono.aligned", Probe::Disp(dm));
-        Ok(())
-    }
-
-    fn mutual(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (w, h) = self.shape.at(4);
-        let px = w * h;
-        let f4 = self.cfg.stages[2].feat as usize;
-        let (sub, dn, fq_zp) = (self.p.mut_sub, self.p.mut_dn, self.p.fq4_zp);
-        let (sm, mm) = (self.p.mut_stereo, self.p.mut_mono);
-        for t in 1..=self.cfg.mutual_iters {
-            {
-                let [fl, fr, ds, dm, inp] = arena.regions([F4L, F4R, gru_buf(Scale::S4, G_DISP), DISP_MONO, MUT_IN])?;
-                let (fl, fr, ds, dm, inp) = (i8s(fl), i8s(fr), disps(ds)?, disps(dm)?, i8s(inp));
-                k::warp_horizontal(fq_zp, f4, h, w, fr, ds, ch(inp, px, 0, f4)?)?;
-                k::warp_horizontal(fq_zp, f4, h, w, fr, dm, ch(inp, px, f4, f4)?)?;
-                for part in 0..2 {
-                    for (o, &l) in ch(inp, px, part * f4, f4)?.iter_mut().zip(fl.iter()) {
-                        *o = sub.apply(l, *o);
-                    }
-                }
-                dn.fill(ds, ch(inp, px, 2 * f4, 1)?);
-                dn.fill(dm, ch(inp, px, 2 * f4 + 1, 1)?);
-            }
-            self.mutual_convs(arena, obs)?;
-            let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
-            let (out, ds, dm) = (i8s(out), disps(ds)?, disps(dm)?);
-            for i in 0..px {
-                ds[i] = ds[i].saturating_add(sm.apply(out[i]));
-                dm[i] = dm[i].saturating_add(mm.apply(out[px + i]));
-            }
-            obs.tensor(&numbered("mutual.stereo", t as usize, ""), Probe::Disp(ds));
-            obs.tensor(&numbered("mutual.mono", t as usize, ""), Probe::Disp(dm));
-        }
         Ok(())
     }
 

@@ -162,7 +162,6 @@ pub(crate) trait Steps: blocks::Numeric {
     fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
     /// The alignment of the mono head's output, after the 1/4 stage.
     fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    fn mutual(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
     fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError>;
 }
 
@@ -228,7 +227,7 @@ pub(crate) fn run_frame(
     steps.mono(arena, obs)?;
     obs.stage_end(Stage::Mono);
     obs.stage_begin(Stage::Mutual);
-    steps.mutual(arena, obs)?;
+    steps.mutual_stage(arena, obs)?;
     obs.stage_end(Stage::Mutual);
     obs.stage_begin(Stage::Dem);
     steps.dem(arena, disparity, uncertainty, obs)?;
