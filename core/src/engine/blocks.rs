@@ -116,6 +116,15 @@ pub(crate) trait Numeric {
     fn mutual_input(&self, obs: &mut dyn Observer, fl: &[Self::E], fr: &[Self::E], ds: &[Self::D], dm: &[Self::D], inp: &mut [Self::E]) -> Result<(), EngineError>;
     /// §6 `D_s += out[0]`, `D_m += out[1]` (the two heads' residuals).
     fn mutual_update(&self, out: &[Self::E], ds: &mut [Self::D], dm: &mut [Self::D]) -> Result<(), EngineError>;
+    /// §6 the least-squares alignment `dm = scale·M + shift` of the mono output against the
+    /// 1/4 disparity over its confident pixels; `tmp` is free arena space (the mutual input).
+    fn mono_fit(&self, raw: &[Self::E], d4: &[Self::D], u4: &[Self::E], dm: &mut [Self::D], tmp: &mut [u8]) -> Result<(), EngineError>;
+    /// §7 the DEM input `[F4 | D4 / norm]`.
+    fn dem_input(&self, obs: &mut dyn Observer, fl: &[Self::E], ds: &[Self::D], inp: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §7 slants to disparities (`sd`, 2 planes), the 4×4 expansion into `disparity` and the
+    /// full-resolution uncertainty `U·256`; reports `dem.slant` and `disp.full`.
+    #[allow(clippy::too_many_arguments)]
+    fn dem_output(&self, obs: &mut dyn Observer, slant: &[Self::E], sd: &mut [Self::D], ds: &[Self::D], u4: &[Self::E], disparity: &mut [crate::kernels::Disp], uncertainty: &mut [u8]) -> Result<(), EngineError>;
     /// §3 the full 1/16 cost volume (groupwise correlation over `d16` disparities).
     fn full_volume(&self, obs: &mut dyn Observer, l: &[Self::E], r: &[Self::E], v: &mut [Self::E]) -> Result<(), EngineError>;
     /// §3 one 3D conv of the 1/16 regularisation over `[C, d16, h, w]`.
@@ -405,13 +414,31 @@ pub(crate) trait Blocks: Numeric {
         Ok(())
     }
 
-    /// §7 the DEM's convs: `DEM_IN → HID → SLANT`.
-    fn dem_convs(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    /// §6 first half, end: the mono output aligned to the stereo disparity.
+    fn mono_stage(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let [raw, d4, u4, dm, tmp] = arena.regions([MONO_RAW, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U), DISP_MONO, MUT_IN])?;
+        let dm = elems(dm)?;
+        self.mono_fit(elems(raw)?, elems(d4)?, elems(u4)?, dm, tmp)?;
+        obs.tensor("mono.aligned", Self::D::probe(dm));
+        Ok(())
+    }
+
+    /// §7 the DEM: input, `DEM_IN → HID → SLANT`, slants, 4×4 expansion, full-resolution
+    /// uncertainty.
+    fn dem_stage(&self, arena: &mut Arena<'_>, disparity: &mut [crate::kernels::Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape().at(4);
-        let ([inp, hid, slant], scr) = arena.regions_s([DEM_IN, DEM_HID, SLANT])?;
-        let hid = elems(hid)?;
-        self.conv(obs, "dem.conv0", h, w, elems(inp)?, hid, scr)?;
-        self.conv(obs, "dem.slant", h, w, hid, elems(slant)?, scr)
+        {
+            let [fl, ds, inp] = arena.regions([F4L, gru_buf(Scale::S4, G_DISP), DEM_IN])?;
+            self.dem_input(obs, elems(fl)?, elems(ds)?, elems(inp)?)?;
+        }
+        {
+            let ([inp, hid, slant], scr) = arena.regions_s([DEM_IN, DEM_HID, SLANT])?;
+            let hid = elems(hid)?;
+            self.conv(obs, "dem.conv0", h, w, elems(inp)?, hid, scr)?;
+            self.conv(obs, "dem.slant", h, w, hid, elems(slant)?, scr)?;
+        }
+        let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
+        self.dem_output(obs, elems(slant)?, elems(sd)?, elems(ds)?, elems(u4)?, disparity, uncertainty)
     }
 }
 

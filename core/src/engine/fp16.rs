@@ -230,6 +230,62 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         Ok(())
     }
 
+    fn mono_fit(&self, raw: &[f16], d4: &[f32], u4: &[f16], dm: &mut [f32], tmp: &mut [u8]) -> Result<(), EngineError> {
+        let px = raw.len();
+        // The fit takes f32 views: widen M and U into the (not yet used) mutual input.
+        let tmp = f32s(tmp)?;
+        let (mf, uf) = tmp.split_at_mut(px);
+        for i in 0..px {
+            mf[i] = raw[i].to_f32();
+            uf[i] = u4[i].to_f32();
+        }
+        let ss = k::fit_scale_shift(mf, d4, &uf[..px], self.cfg.conf_threshold)?;
+        Ok(k::apply_scale_shift(mf, ss, dm)?)
+    }
+
+    fn dem_input(&self, obs: &mut dyn Observer, fl: &[f16], ds: &[f32], inp: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let (px, f4, norm) = (w * h, self.cfg.stages[2].feat as usize, self.cfg.disp_norm(Scale::S4));
+        ch(inp, px, 0, f4)?.copy_from_slice(ch_ref(fl, px, 0, f4)?);
+        for (o, d) in ch(inp, px, f4, 1)?.iter_mut().zip(ds.iter()) {
+            *o = f16::from_f32(d / norm);
+        }
+        report(obs, "dem.in", ch_ref(inp, px, 0, f4 + 1)?);
+        Ok(())
+    }
+
+    fn dem_output(&self, obs: &mut dyn Observer, slant: &[f16], sd: &mut [f32], ds: &[f32], u4: &[f16], disparity: &mut [Disp], uncertainty: &mut [u8]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let px = w * h;
+        obs.tensor("dem.slant", Probe::F16(slant));
+        for i in 0..2 * px {
+            sd[i] = slant[i].to_f32();
+        }
+        let (sx, sy) = sd.split_at(px);
+        // Expand into the caller's output, reusing its memory: f32 values first, then Q16.16.
+        let out_f32: &mut [f32] = bytemuck::try_cast_slice_mut(disparity).map_err(|_| EngineError::Misaligned { what: "disparity output" })?;
+        k::dem_expand(h, w, ds, sx, sy, out_f32)?;
+        obs.tensor("disp.full", Probe::F32(out_f32));
+        // `saturating_from_num` panics on NaN: refuse the frame instead (±inf saturates).
+        if out_f32.iter().any(|v| v.is_nan()) {
+            return Err(EngineError::NonFinite { tensor: "disp.full" });
+        }
+        for v in disparity.iter_mut() {
+            let f: f32 = bytemuck::cast(*v);
+            *v = Disp::saturating_from_num(f);
+        }
+        // U_full = up4(U4), stored as U·256 saturated to 255.
+        let (w1, h1) = self.shape.at(1);
+        for y in 0..h1 {
+            for x in 0..w1 {
+                let u = bilinear_up_at(u4, w, h, 4, x, y);
+                let v = u * 256.0 + 0.5;
+                uncertainty[y * w1 + x] = if v >= 255.0 { 255 } else if v <= 0.0 { 0 } else { v as u8 };
+            }
+        }
+        Ok(())
+    }
+
     fn full_volume(&self, obs: &mut dyn Observer, l: &[f16], r: &[f16], v: &mut [f16]) -> Result<(), EngineError> {
         let st = self.cfg.stage(Scale::S16);
         let (w, h) = self.shape.at(16);
@@ -473,75 +529,6 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         Ok(())
     }
 
-    /// §6 first half, end: least-squares alignment of M against the stereo disparity.
-    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (w, h) = self.shape.at(4);
-        let px = w * h;
-        let [raw, d4, u4, dm, tmp] = arena.regions([MONO_RAW, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U), DISP_MONO, MUT_IN])?;
-        // The fit takes f32 views: widen M and U into the (not yet used) mutual input.
-        let tmp = f32s(tmp)?;
-        let (mf, uf) = tmp.split_at_mut(px);
-        let (raw, u4) = (f16s(raw)?, f16s(u4)?);
-        for i in 0..px {
-            mf[i] = raw[i].to_f32();
-            uf[i] = u4[i].to_f32();
-        }
-        let ss = k::fit_scale_shift(mf, f32s(d4)?, &uf[..px], self.cfg.conf_threshold)?;
-        let dm = f32s(dm)?;
-        k::apply_scale_shift(mf, ss, dm)?;
-        obs.tensor("mono.aligned", Probe::F32(dm));
-        Ok(())
-    }
-
-    /// §7: slants, 4×4 expansion, full-resolution uncertainty.
-    fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (w, h) = self.shape.at(4);
-        let px = w * h;
-        let f4 = self.cfg.stages[2].feat as usize;
-        let norm = self.cfg.disp_norm(Scale::S4);
-        {
-            let [fl, ds, inp] = arena.regions([F4L, gru_buf(Scale::S4, G_DISP), DEM_IN])?;
-            let (inp, ds) = (f16s(inp)?, f32s(ds)?);
-            ch(inp, px, 0, f4)?.copy_from_slice(ch_ref(f16s(fl)?, px, 0, f4)?);
-            for (o, d) in ch(inp, px, f4, 1)?.iter_mut().zip(ds.iter()) {
-                *o = f16::from_f32(d / norm);
-            }
-            report(obs, "dem.in", ch_ref(inp, px, 0, f4 + 1)?);
-        }
-        self.dem_convs(arena, obs)?;
-        {
-            let [slant] = arena.regions([SLANT])?;
-            obs.tensor("dem.slant", Probe::F16(f16s(slant)?));
-        }
-        let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
-        let (slant, sd, ds, u4) = (f16s(slant)?, f32s(sd)?, f32s(ds)?, f16s(u4)?);
-        for i in 0..2 * px {
-            sd[i] = slant[i].to_f32();
-        }
-        let (sx, sy) = sd.split_at(px);
-        // Expand into the caller's output, reusing its memory: f32 values first, then Q16.16.
-        let out_f32: &mut [f32] = bytemuck::try_cast_slice_mut(disparity).map_err(|_| EngineError::Misaligned { what: "disparity output" })?;
-        k::dem_expand(h, w, ds, sx, sy, out_f32)?;
-        obs.tensor("disp.full", Probe::F32(out_f32));
-        // `saturating_from_num` panics on NaN: refuse the frame instead (±inf saturates).
-        if out_f32.iter().any(|v| v.is_nan()) {
-            return Err(EngineError::NonFinite { tensor: "disp.full" });
-        }
-        for v in disparity.iter_mut() {
-            let f: f32 = bytemuck::cast(*v);
-            *v = Disp::saturating_from_num(f);
-        }
-        // U_full = up4(U4), stored as U·256 saturated to 255.
-        let (w1, h1) = self.shape.at(1);
-        for y in 0..h1 {
-            for x in 0..w1 {
-                let u = bilinear_up_at(u4, w, h, 4, x, y);
-                let v = u * 256.0 + 0.5;
-                uncertainty[y * w1 + x] = if v >= 255.0 { 255 } else if v <= 0.0 { 0 } else { v as u8 };
-            }
-        }
-        Ok(())
-    }
 }
 
 /// One sample of `up_f` (align_corners = False) of an f16 map, without a full-size buffer.

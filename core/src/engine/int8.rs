@@ -565,6 +565,36 @@ impl<'m> Numeric for Ops<'m> {
         Ok(())
     }
 
+    fn mono_fit(&self, raw: &[i8], d4: &[Disp], u4: &[i8], dm: &mut [Disp], _tmp: &mut [u8]) -> Result<(), EngineError> {
+        let zp = self.p.mono_out.zero_point;
+        let ss = k::fit_scale_shift(raw, zp, d4, u4, self.p.u_threshold, &self.p.fit)?;
+        Ok(k::apply_scale_shift(raw, zp, ss, dm)?)
+    }
+
+    fn dem_input(&self, _obs: &mut dyn Observer, fl: &[i8], ds: &[Disp], inp: &mut [i8]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let (px, f4) = (w * h, self.cfg.stages[2].feat as usize);
+        self.p.dem_rq.copy(ch_ref(fl, px, 0, f4)?, ch(inp, px, 0, f4)?);
+        self.p.dem_dn.fill(ds, ch(inp, px, f4, 1)?);
+        Ok(())
+    }
+
+    fn dem_output(&self, obs: &mut dyn Observer, slant: &[i8], sd: &mut [Disp], ds: &[Disp], u4: &[i8], disparity: &mut [Disp], uncertainty: &mut [u8]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        k::dequantize_to_disp(self.p.slant.zp, self.p.slant.m, slant, sd)?;
+        obs.tensor("dem.slant", Probe::Disp(sd));
+        let (sx, sy) = sd.split_at(w * h);
+        k::dem_expand(h, w, ds, sx, sy, disparity)?;
+        obs.tensor("disp.full", Probe::Disp(disparity));
+        // U_full = up4(U4) at the sigmoid parameters; u8 output = q + 128 = U·256.
+        let out: &mut [i8] = bytemuck::cast_slice_mut(uncertainty);
+        k::upsample_bilinear(SIGMOID_ZP, 1, h, w, 4, u4, out)?;
+        for v in uncertainty.iter_mut() {
+            *v = v.wrapping_add(128);
+        }
+        Ok(())
+    }
+
     fn full_volume(&self, obs: &mut dyn Observer, l: &[i8], r: &[i8], v: &mut [i8]) -> Result<(), EngineError> {
         let st = self.cfg.stage(Scale::S16);
         let (w, h) = self.shape.at(16);
@@ -787,41 +817,4 @@ impl<'m> Steps for Ops<'m> {
         Ok(())
     }
 
-    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (mq, u_threshold, fit) = (self.p.mono_out, self.p.u_threshold, self.p.fit);
-        let [raw, d4, u4, dm] = arena.regions([MONO_RAW, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U), DISP_MONO])?;
-        let raw = i8s(raw);
-        let ss = k::fit_scale_shift(raw, mq.zero_point, disps(d4)?, i8s(u4), u_threshold, &fit)?;
-        let dm = disps(dm)?;
-        k::apply_scale_shift(raw, mq.zero_point, ss, dm)?;
-        obs.tensor("mono.aligned", Probe::Disp(dm));
-        Ok(())
-    }
-
-    fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (w, h) = self.shape.at(4);
-        let px = w * h;
-        let f4 = self.cfg.stages[2].feat as usize;
-        {
-            let [fl, ds, inp] = arena.regions([F4L, gru_buf(Scale::S4, G_DISP), DEM_IN])?;
-            let inp = i8s(inp);
-            self.p.dem_rq.copy(ch_ref(i8s(fl), px, 0, f4)?, ch(inp, px, 0, f4)?);
-            self.p.dem_dn.fill(disps(ds)?, ch(inp, px, f4, 1)?);
-        }
-        self.dem_convs(arena, obs)?;
-        let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
-        let sd = disps(sd)?;
-        k::dequantize_to_disp(self.p.slant.zp, self.p.slant.m, i8s(slant), sd)?;
-        obs.tensor("dem.slant", Probe::Disp(sd));
-        let (sx, sy) = sd.split_at(px);
-        k::dem_expand(h, w, disps(ds)?, sx, sy, disparity)?;
-        obs.tensor("disp.full", Probe::Disp(disparity));
-        // U_full = up4(U4) at the sigmoid parameters; u8 output = q + 128 = U·256.
-        let out: &mut [i8] = bytemuck::cast_slice_mut(uncertainty);
-        k::upsample_bilinear(SIGMOID_ZP, 1, h, w, 4, i8s(u4), out)?;
-        for v in uncertainty.iter_mut() {
-            *v = v.wrapping_add(128);
-        }
-        Ok(())
-    }
 }

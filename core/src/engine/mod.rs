@@ -160,9 +160,6 @@ pub fn check_config(cfg: &Config) -> Result<(), EngineError> {
 /// The feature extractor and the context are dataflow only: [`blocks::Blocks`] holds them.
 pub(crate) trait Steps: blocks::Numeric {
     fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    /// The alignment of the mono head's output, after the 1/4 stage.
-    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError>;
 }
 
 /// Checks the caller's slices, then runs every stage in order, reporting stage boundaries.
@@ -224,13 +221,13 @@ pub(crate) fn run_frame(
         obs.stage_end(st);
     }
     obs.stage_begin(Stage::Mono);
-    steps.mono(arena, obs)?;
+    steps.mono_stage(arena, obs)?;
     obs.stage_end(Stage::Mono);
     obs.stage_begin(Stage::Mutual);
     steps.mutual_stage(arena, obs)?;
     obs.stage_end(Stage::Mutual);
     obs.stage_begin(Stage::Dem);
-    steps.dem(arena, disparity, uncertainty, obs)?;
+    steps.dem_stage(arena, disparity, uncertainty, obs)?;
     obs.stage_end(Stage::Dem);
     Ok(())
 }
