@@ -6,7 +6,7 @@ use half::f16;
 
 use super::arena::Arena;
 use super::band::band_len;
-use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, numbered, Blocks, DispElem, Numeric};
+use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, DispElem, Numeric};
 use super::plan::*;
 use super::sites::{conv_sites, gru_prefix, SiteName};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -360,173 +360,152 @@ impl DispElem for f32 {
 }
 
 impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
-    /// §4: the ConvGRU iterations of one scale.
-    fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    fn gru_h0(&self, obs: &mut dyn Observer, s: Scale, ctx: &[f16], band: &mut [f16], _scratch: &mut [i8], hx: &mut [f16]) -> Result<(), EngineError> {
+        // h = h0 = tanh(c[0:h]).
+        let (w, h) = self.shape.at(s.factor());
+        let (px, hd) = (w * h, self.cfg.stage(s).hidden as usize);
+        self.ctx_part(obs, s, 0, true, ctx, band, &mut [], |_, y0, rows, v| {
+            for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = f16::from_f32(k::tanh_f32(c.to_f32())))
+        })?;
+        report(obs, &site(gru_prefix(s), ".hx"), ch_ref(hx, px, 0, hd)?);
+        Ok(())
+    }
+
+    fn lookup_positions(&self, s: Scale, disp: &[f32], center: &[f32], pos: &mut [f32]) {
+        let st = self.cfg.stage(s);
+        for ((p, &d), &c) in pos.iter_mut().zip(disp).zip(center) {
+            *p = (d - c) / st.delta + st.radius as f32;
+        }
+    }
+
+    fn geometry(&self, obs: &mut dyn Observer, s: Scale, vol: &[f16], pos: &[f32], disp: &[f32], geodn: &mut [f16]) -> Result<(), EngineError> {
+        let st = self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let (px, geo, norm, prefix) = (w * h, self.cfg.geo_channels(s), self.cfg.disp_norm(s), gru_prefix(s));
+        let vol_k = if s == Scale::S16 { self.cfg.d16() } else { self.cfg.candidates(s) };
+        k::volume_lookup(st.groups as usize, vol_k, h, w, st.lookup_radius as usize, vol, pos, ch(geodn, px, 0, geo)?)?;
+        for (o, d) in ch(geodn, px, geo, 1)?.iter_mut().zip(disp.iter()) {
+            *o = f16::from_f32(d / norm);
+        }
+        report(obs, &site(prefix, ".geo"), ch_ref(geodn, px, geo, 1)?);
+        report(obs, &site(prefix, ".hx"), ch_ref(geodn, px, geo, 1)?);
+        Ok(())
+    }
+
+    fn dn_hx(&self, s: Scale, _disp: &[f32], geodn: &[f16], hx_dn: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(s.factor());
+        hx_dn.copy_from_slice(ch_ref(geodn, w * h, self.cfg.geo_channels(s), 1)?);
+        Ok(())
+    }
+
+    /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).
+    fn gru_gates(&self, arena: &mut Arena<'_>, s: Scale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let st = *self.cfg.stage(s);
-        let f = s.factor();
-        let (w, h) = self.shape.at(f);
+        let (w, h) = self.shape.at(s.factor());
         let px = w * h;
         let (hd, m) = (st.hidden as usize, st.motion as usize);
-        let geo = self.cfg.geo_channels(s);
-        let norm = self.cfg.disp_norm(s);
-        let ctx_id = match s {
-            Scale::S16 => CTX16,
-            Scale::S8 => CTX8,
-            Scale::S4 => CTX4,
-        };
-        let vol_id = if s == Scale::S16 { VOL16 } else { gru_buf(s, G_LV) };
-        let (vol_groups, vol_k) = if s == Scale::S16 { (st.groups as usize, self.cfg.d16()) } else { (st.groups as usize, self.cfg.candidates(s)) };
-        let prefix = match s {
-            Scale::S16 => "gru16",
-            Scale::S8 => "gru8",
-            Scale::S4 => "gru4",
-        };
+        let prefix = gru_prefix(s);
+        let ctx_id = [CTX16, CTX8, CTX4][s.index()];
         let dw_id = gru_buf(s, G_DWTMP);
-        // h = h0 = tanh(c[0:h]).
+        // +2 z = σ(convz(hx) + cz), the conv output turned into z in place.
         {
-            let [ctx, hx, band] = arena.regions([ctx_id, gru_buf(s, G_HX), dw_id])?;
-            let hx = f16s(hx)?;
-            self.ctx_part(obs, s, 0, true, f16s(ctx)?, f16s(band)?, &mut [], |_, y0, rows, v| {
-                for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = f16::from_f32(k::tanh_f32(c.to_f32())))
+            let [hx, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
+            let (z, ctx) = (f16s(z)?, f16s(ctx)?);
+            let dwb = f16s(dw)?;
+            self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, z, &mut [])?;
+            let zpre = site(prefix, ".zpre");
+            self.ctx_part(obs, s, 1, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
+                report_with(obs, &zpre, hd * rows * w, |j| z[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                for_band(hd, y0, rows, w, px, v, |i, cz| z[i] = f16::from_f32(sigmoid(z[i].to_f32() + cz.to_f32())))
             })?;
-            report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
         }
-        for it in 1..=st.iters as usize {
-            // +0 geometry lookup around the current disparity, Dn as the last channel.
-            if s != Scale::S16 {
-                let [disp, pos, center] = arena.regions([gru_buf(s, G_DISP), gru_buf(s, G_POS), gru_buf(s, G_CENTER)])?;
-                let (disp, pos, center) = (f32s(disp)?, f32s(pos)?, f32s(center)?);
-                for i in 0..px {
-                    pos[i] = (disp[i] - center[i]) / st.delta + st.radius as f32;
-                }
+        if st.separable {
+            // Row-band path: r ⊙ h has its own map (hx keeps h) and convq's bands go
+            // straight into the update, so neither q nor the old h is kept whole.
+            {
+                let [hx, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                let (hx, rh, ctx, band) = (f16s(hx)?, f16s(rh)?, f16s(ctx)?, f16s(band)?);
+                self.block(obs, &name(prefix, ".convr"), true, h, w, hx, band, rh, &mut [])?;
+                let rpre = site(prefix, ".rpre");
+                self.ctx_part(obs, s, 2, it == 1, ctx, band, &mut [], |obs, y0, rows, v| {
+                    report_with(obs, &rpre, hd * rows * w, |j| rh[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    for_band(hd, y0, rows, w, px, v, |i, cr| rh[i] = f16::from_f32(sigmoid(rh[i].to_f32() + cr.to_f32()) * hx[i].to_f32()))
+                })?;
+                report(obs, &site(prefix, ".hx"), rh);
             }
             {
-                let [vol, pos, geodn, disp] = arena.regions([vol_id, gru_buf(s, G_POS), gru_buf(s, G_GEODN), gru_buf(s, G_DISP)])?;
-                let (disp, pos, geodn) = (f32s(disp)?, f32s(pos)?, f16s(geodn)?);
-                if s == Scale::S16 {
-                    pos.copy_from_slice(disp);
-                }
-                k::volume_lookup(vol_groups, vol_k, h, w, st.lookup_radius as usize, f16s(vol)?, pos, ch(geodn, px, 0, geo)?)?;
-                for (o, d) in ch(geodn, px, geo, 1)?.iter_mut().zip(disp.iter()) {
-                    *o = f16::from_f32(d / norm);
-                }
-                report(obs, &site(prefix, ".geo"), ch_ref(geodn, px, geo, 1)?);
-                report(obs, &site(prefix, ".hx"), ch_ref(geodn, px, geo, 1)?);
+                let [hx, z, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                let (hx, z, ctx, band) = (f16s(hx)?, f16s(z)?, f16s(ctx)?, f16s(band)?);
+                let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
+                let (qpre, upd_a, upd_b) = (site(prefix, ".qpre"), site(prefix, ".upd_a"), site(prefix, ".upd_b"));
+                // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
+                let (h_part, x_part) = hx.split_at_mut(hd * px);
+                self.block_bands(obs, &name(prefix, ".convq"), h, w, &[&*f16s(rh)?, &*x_part], band, &mut [], |obs, _, y0, rows, qv| {
+                    let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, &mut [], y0, rows)?;
+                    let (len, n) = (rows * w, qv.len());
+                    let at = |j: usize| band_index(j, len, px, y0 * w);
+                    let q = |j: usize| f16::from_f32(k::tanh_f32(qv[j].to_f32() + cq[j].to_f32())).to_f32();
+                    report_with(obs, &qpre, n, |j| qv[j].to_f32() + cq[j].to_f32());
+                    report_with(obs, &upd_a, n, |j| (1.0 - z[at(j)].to_f32()) * h_part[at(j)].to_f32());
+                    report_with(obs, &upd_b, n, |j| z[at(j)].to_f32() * q(j));
+                    for j in 0..n {
+                        let i = at(j);
+                        let (zf, hf) = (z[i].to_f32(), h_part[i].to_f32());
+                        h_part[i] = f16::from_f32(hf + zf * (q(j) - hf));
+                    }
+                    Ok(())
+                })?;
+                report(obs, &site(prefix, ".hx"), h_part);
             }
-            // +1 motion encoder into hx = [h | m | Dn].
+        } else {
+            // +3 r = σ(convr(hx) + cr) (conv output in the q buffer, free until +4); the old h
+            // moves to h_prev and hx becomes [r ⊙ h | m | Dn], the input of convq.
             {
-                let [geodn, hx] = arena.regions([gru_buf(s, G_GEODN), gru_buf(s, G_HX)])?;
-                let (geodn, hx) = (f16s(geodn)?, f16s(hx)?);
-                self.conv(obs, &name(prefix, ".enc"), h, w, geodn, ch(hx, px, hd, m)?, &mut [])?;
-                ch(hx, px, hd + m, 1)?.copy_from_slice(ch_ref(geodn, px, geo, 1)?);
-            }
-            // +2 z = σ(convz(hx) + cz), the conv output turned into z in place.
-            {
-                let [hx, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
-                let (z, ctx) = (f16s(z)?, f16s(ctx)?);
+                let [hx, q, hp, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), gru_buf(s, G_HPREV), ctx_id, dw_id])?;
+                let (hx, q, hp, ctx) = (f16s(hx)?, f16s(q)?, f16s(hp)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, z, &mut [])?;
-                let zpre = site(prefix, ".zpre");
-                self.ctx_part(obs, s, 1, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
-                    report_with(obs, &zpre, hd * rows * w, |j| z[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
-                    for_band(hd, y0, rows, w, px, v, |i, cz| z[i] = f16::from_f32(sigmoid(z[i].to_f32() + cz.to_f32())))
+                self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q, &mut [])?;
+                let rpre = site(prefix, ".rpre");
+                self.ctx_part(obs, s, 2, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
+                    report_with(obs, &rpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    for_band(hd, y0, rows, w, px, v, |i, cr| {
+                        let r = sigmoid(q[i].to_f32() + cr.to_f32());
+                        hp[i] = hx[i];
+                        hx[i] = f16::from_f32(r * hp[i].to_f32());
+                    })
+                })?;
+                report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+            }
+            // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
+            {
+                let [hx, q, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                let (q, ctx) = (f16s(q)?, f16s(ctx)?);
+                let dwb = f16s(dw)?;
+                self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q, &mut [])?;
+                let qpre = site(prefix, ".qpre");
+                self.ctx_part(obs, s, 3, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
+                    report_with(obs, &qpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq.to_f32())))
                 })?;
             }
-            if st.separable {
-                // Row-band path: r ⊙ h has its own map (hx keeps h) and convq's bands go
-                // straight into the update, so neither q nor the old h is kept whole.
-                {
-                    let [hx, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
-                    let (hx, rh, ctx, band) = (f16s(hx)?, f16s(rh)?, f16s(ctx)?, f16s(band)?);
-                    self.block(obs, &name(prefix, ".convr"), true, h, w, hx, band, rh, &mut [])?;
-                    let rpre = site(prefix, ".rpre");
-                    self.ctx_part(obs, s, 2, it == 1, ctx, band, &mut [], |obs, y0, rows, v| {
-                        report_with(obs, &rpre, hd * rows * w, |j| rh[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
-                        for_band(hd, y0, rows, w, px, v, |i, cr| rh[i] = f16::from_f32(sigmoid(rh[i].to_f32() + cr.to_f32()) * hx[i].to_f32()))
-                    })?;
-                    report(obs, &site(prefix, ".hx"), rh);
-                }
-                {
-                    let [hx, z, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
-                    let (hx, z, ctx, band) = (f16s(hx)?, f16s(z)?, f16s(ctx)?, f16s(band)?);
-                    let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
-                    let (qpre, upd_a, upd_b) = (site(prefix, ".qpre"), site(prefix, ".upd_a"), site(prefix, ".upd_b"));
-                    // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
-                    let (h_part, x_part) = hx.split_at_mut(hd * px);
-                    self.block_bands(obs, &name(prefix, ".convq"), h, w, &[&*f16s(rh)?, &*x_part], band, &mut [], |obs, _, y0, rows, qv| {
-                        let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, &mut [], y0, rows)?;
-                        let (len, n) = (rows * w, qv.len());
-                        let at = |j: usize| band_index(j, len, px, y0 * w);
-                        let q = |j: usize| f16::from_f32(k::tanh_f32(qv[j].to_f32() + cq[j].to_f32())).to_f32();
-                        report_with(obs, &qpre, n, |j| qv[j].to_f32() + cq[j].to_f32());
-                        report_with(obs, &upd_a, n, |j| (1.0 - z[at(j)].to_f32()) * h_part[at(j)].to_f32());
-                        report_with(obs, &upd_b, n, |j| z[at(j)].to_f32() * q(j));
-                        for j in 0..n {
-                            let i = at(j);
-                            let (zf, hf) = (z[i].to_f32(), h_part[i].to_f32());
-                            h_part[i] = f16::from_f32(hf + zf * (q(j) - hf));
-                        }
-                        Ok(())
-                    })?;
-                    report(obs, &site(prefix, ".hx"), h_part);
-                }
-            } else {
-                // +3 r = σ(convr(hx) + cr) (conv output in the q buffer, free until +4); the old h
-                // moves to h_prev and hx becomes [r ⊙ h | m | Dn], the input of convq.
-                {
-                    let [hx, q, hp, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), gru_buf(s, G_HPREV), ctx_id, dw_id])?;
-                    let (hx, q, hp, ctx) = (f16s(hx)?, f16s(q)?, f16s(hp)?, f16s(ctx)?);
-                    let dwb = f16s(dw)?;
-                    self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q, &mut [])?;
-                    let rpre = site(prefix, ".rpre");
-                    self.ctx_part(obs, s, 2, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
-                        report_with(obs, &rpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
-                        for_band(hd, y0, rows, w, px, v, |i, cr| {
-                            let r = sigmoid(q[i].to_f32() + cr.to_f32());
-                            hp[i] = hx[i];
-                            hx[i] = f16::from_f32(r * hp[i].to_f32());
-                        })
-                    })?;
-                    report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
-                }
-                // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
-                {
-                    let [hx, q, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                    let (q, ctx) = (f16s(q)?, f16s(ctx)?);
-                    let dwb = f16s(dw)?;
-                    self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q, &mut [])?;
-                    let qpre = site(prefix, ".qpre");
-                    self.ctx_part(obs, s, 3, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
-                        report_with(obs, &qpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
-                        for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq.to_f32())))
-                    })?;
-                }
-                // +5 h = (1 − z) h + z q, from the saved h into hx.
-                {
-                    let [z, q, hp, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HPREV), gru_buf(s, G_HX)])?;
-                    let (z, q, hp, hx) = (f16s(z)?, f16s(q)?, f16s(hp)?, f16s(hx)?);
-                    report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hp[i].to_f32());
-                    report_with(obs, &site(prefix, ".upd_b"), hd * px, |i| z[i].to_f32() * q[i].to_f32());
-                    k::gru_update(z, q, hp)?;
-                    ch(hx, px, 0, hd)?.copy_from_slice(hp);
-                    report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
-                }
-            }
-            // +6 ΔD = head2(relu(head1(h))), D += ΔD.
+            // +5 h = (1 − z) h + z q, from the saved h into hx.
             {
-                let [hx, head, dd, disp, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_HEAD), gru_buf(s, G_DD), gru_buf(s, G_DISP), dw_id])?;
-                let (head, dd, disp) = (f16s(head)?, f16s(dd)?, f32s(disp)?);
-                let dwb = f16s(dw)?;
-                let hx = f16s(hx)?;
-                self.block(obs, &name(prefix, ".head1"), st.separable, h, w, ch_ref(hx, px, 0, hd)?, dwb, head, &mut [])?;
-                self.conv(obs, &name(prefix, ".head2"), h, w, head, dd, &mut [])?;
-                for (d, dv) in disp.iter_mut().zip(dd.iter()) {
-                    *d += dv.to_f32();
-                }
-                obs.tensor(&numbered("d", f, &numbered(".iter", it, "")), Probe::F32(disp));
+                let [z, q, hp, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HPREV), gru_buf(s, G_HX)])?;
+                let (z, q, hp, hx) = (f16s(z)?, f16s(q)?, f16s(hp)?, f16s(hx)?);
+                report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hp[i].to_f32());
+                report_with(obs, &site(prefix, ".upd_b"), hd * px, |i| z[i].to_f32() * q[i].to_f32());
+                k::gru_update(z, q, hp)?;
+                ch(hx, px, 0, hd)?.copy_from_slice(hp);
+                report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
             }
         }
         Ok(())
+    }
+
+    fn head_update(&self, _s: Scale, dd: &[f16], disp: &mut [f32]) {
+        for (d, dv) in disp.iter_mut().zip(dd.iter()) {
+            *d += dv.to_f32();
+        }
     }
 
 }

@@ -14,7 +14,7 @@ use fixed::types::I32F32;
 
 use super::arena::Arena;
 use super::band::band_len;
-use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, numbered, Blocks, DispElem, Numeric};
+use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, DispElem, Numeric};
 use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
 use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
@@ -35,10 +35,6 @@ fn site(prefix: &str, suffix: &str) -> SiteName {
 
 fn i8s(r: &mut [u8]) -> &mut [i8] {
     bytemuck::cast_slice_mut(r)
-}
-
-fn disps(r: &mut [u8]) -> Result<&mut [Disp], EngineError> {
-    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "disparity region" })
 }
 
 const SIGMOID: QParams = QParams { scale: SIGMOID_SCALE, zero_point: SIGMOID_ZP };
@@ -669,152 +665,145 @@ impl DispElem for Disp {
 }
 
 impl<'m> Steps for Ops<'m> {
-    fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    fn gru_h0(&self, obs: &mut dyn Observer, s: Scale, ctx: &[i8], band: &mut [i8], scratch: &mut [i8], hx: &mut [i8]) -> Result<(), EngineError> {
+        // h = h0 = tanh(c[0:h]) by LUT, requantised to hx.
+        let (w, h) = self.shape.at(s.factor());
+        let (px, hd) = (w * h, self.cfg.stage(s).hidden as usize);
+        let (rq, lut_h0) = (self.p.gru[s.index()].h0_rq, self.p.gru[s.index()].lut_h0);
+        self.ctx_part(obs, s, 0, true, ctx, band, scratch, |_, y0, rows, v| {
+            for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = rq.apply(k::lookup(lut_h0, c)))
+        })
+    }
+
+    fn lookup_positions(&self, s: Scale, disp: &[Disp], center: &[Disp], pos: &mut [Disp]) {
+        let delta = self.p.delta[s.index()];
+        let r = Disp::from_num(self.cfg.stage(s).radius);
+        for ((p, &d), &c) in pos.iter_mut().zip(disp).zip(center) {
+            *p = d.saturating_sub(c).checked_div(delta).unwrap_or(Disp::ZERO).saturating_add(r);
+        }
+    }
+
+    fn geometry(&self, _obs: &mut dyn Observer, s: Scale, vol: &[i8], pos: &[Disp], disp: &[Disp], geodn: &mut [i8]) -> Result<(), EngineError> {
+        let st = self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let (px, geo) = (w * h, self.cfg.geo_channels(s));
+        let vol_k = if s == Scale::S16 { self.cfg.d16() } else { self.cfg.candidates(s) };
+        let gp = &self.p.gru[s.index()];
+        k::volume_lookup(gp.geo_zp, st.groups as usize, vol_k, h, w, st.lookup_radius as usize, vol, pos, ch(geodn, px, 0, geo)?)?;
+        gp.dn_geo.fill(disp, ch(geodn, px, geo, 1)?);
+        Ok(())
+    }
+
+    fn dn_hx(&self, s: Scale, disp: &[Disp], _geodn: &[i8], hx_dn: &mut [i8]) -> Result<(), EngineError> {
+        self.p.gru[s.index()].dn_hx.fill(disp, hx_dn);
+        Ok(())
+    }
+
+    /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).
+    fn gru_gates(&self, arena: &mut Arena<'_>, s: Scale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let st = *self.cfg.stage(s);
-        let f = s.factor();
-        let (w, h) = self.shape.at(f);
+        let (w, h) = self.shape.at(s.factor());
         let px = w * h;
         let (hd, m) = (st.hidden as usize, st.motion as usize);
-        let geo = self.cfg.geo_channels(s);
         let p = gru_prefix(s);
         let ctx_id = [CTX16, CTX8, CTX4][s.index()];
-        let vol_id = if s == Scale::S16 { VOL16 } else { gru_buf(s, G_LV) };
-        let vol_k = if s == Scale::S16 { self.cfg.d16() } else { self.cfg.candidates(s) };
         let dw_id = gru_buf(s, G_DWTMP);
         let gp = &self.p.gru[s.index()];
-        let (dn_hx, dn_geo, geo_zp) = (gp.dn_hx, gp.dn_geo, gp.geo_zp);
         let (add_z, add_r, add_q, add_h) = (gp.add_z, gp.add_r, gp.add_q, gp.add_h);
         let (mul_rh, mul_a, mul_b) = (gp.mul_rh, gp.mul_a, gp.mul_b);
         let (lut_z, lut_zinv, lut_r, lut_q) = (gp.lut_z, gp.lut_zinv, gp.lut_r, gp.lut_q);
-        // h = h0 = tanh(c[0:h]) by LUT, requantised to hx.
-        {
-            let ([ctx, hx, band], scr) = arena.regions_s([ctx_id, gru_buf(s, G_HX), dw_id])?;
-            let (hx, rq, lut_h0) = (i8s(hx), gp.h0_rq, gp.lut_h0);
-            self.ctx_part(obs, s, 0, true, i8s(ctx), i8s(band), scr, |_, y0, rows, v| {
-                for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = rq.apply(k::lookup(lut_h0, c)))
-            })?;
-        }
-        for it in 1..=st.iters {
-            if s != Scale::S16 {
-                let [disp, pos, center] = arena.regions([gru_buf(s, G_DISP), gru_buf(s, G_POS), gru_buf(s, G_CENTER)])?;
-                let (disp, pos, center) = (disps(disp)?, disps(pos)?, disps(center)?);
-                let delta = self.p.delta[s.index()];
-                let r = Disp::from_num(st.radius);
-                for i in 0..px {
-                    pos[i] = disp[i].saturating_sub(center[i]).checked_div(delta).unwrap_or(Disp::ZERO).saturating_add(r);
-                }
+        if st.separable {
+            // Row-band path: z keeps its pre-activation (both LUTs of the update read it),
+            // r ⊙ h has its own map (hx keeps h), and convq's bands go straight into the
+            // update, so neither q nor (1 − z) ⊙ h exists for the whole frame.
+            {
+                let ([hx, zp, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
+                let (zp, ctx, band) = (i8s(zp), i8s(ctx), i8s(band));
+                self.block(obs, &name(p, ".convz"), true, h, w, i8s(hx), band, zp, scr)?;
+                self.ctx_part(obs, s, 1, it == 1, ctx, band, scr, |_, y0, rows, v| for_band(hd, y0, rows, w, px, v, |i, cz| zp[i] = add_z.apply(zp[i], cz)))?;
             }
             {
-                let [vol, pos, geodn, disp] = arena.regions([vol_id, gru_buf(s, G_POS), gru_buf(s, G_GEODN), gru_buf(s, G_DISP)])?;
-                let (disp, pos, geodn) = (disps(disp)?, disps(pos)?, i8s(geodn));
-                if s == Scale::S16 {
-                    pos.copy_from_slice(disp);
-                }
-                k::volume_lookup(geo_zp, st.groups as usize, vol_k, h, w, st.lookup_radius as usize, i8s(vol), pos, ch(geodn, px, 0, geo)?)?;
-                dn_geo.fill(disp, ch(geodn, px, geo, 1)?);
+                let ([hx, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                let (hx, rh, ctx, band) = (i8s(hx), i8s(rh), i8s(ctx), i8s(band));
+                self.block(obs, &name(p, ".convr"), true, h, w, hx, band, rh, scr)?;
+                self.ctx_part(obs, s, 2, it == 1, ctx, band, scr, |_, y0, rows, v| {
+                    for_band(hd, y0, rows, w, px, v, |i, cr| {
+                        let r = k::lookup(lut_r, add_r.apply(rh[i], cr));
+                        rh[i] = mul_rh.apply(r, hx[i]);
+                    })
+                })?;
             }
             {
-                let ([geodn, hx, disp], scr) = arena.regions_s([gru_buf(s, G_GEODN), gru_buf(s, G_HX), gru_buf(s, G_DISP)])?;
-                let hx = i8s(hx);
-                self.conv(obs, &name(p, ".enc"), h, w, i8s(geodn), ch(hx, px, hd, m)?, scr)?;
-                dn_hx.fill(disps(disp)?, ch(hx, px, hd + m, 1)?);
-            }
-            if st.separable {
-                // Row-band path: z keeps its pre-activation (both LUTs of the update read it),
-                // r ⊙ h has its own map (hx keeps h), and convq's bands go straight into the
-                // update, so neither q nor (1 − z) ⊙ h exists for the whole frame.
-                {
-                    let ([hx, zp, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
-                    let (zp, ctx, band) = (i8s(zp), i8s(ctx), i8s(band));
-                    self.block(obs, &name(p, ".convz"), true, h, w, i8s(hx), band, zp, scr)?;
-                    self.ctx_part(obs, s, 1, it == 1, ctx, band, scr, |_, y0, rows, v| for_band(hd, y0, rows, w, px, v, |i, cz| zp[i] = add_z.apply(zp[i], cz)))?;
-                }
-                {
-                    let ([hx, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
-                    let (hx, rh, ctx, band) = (i8s(hx), i8s(rh), i8s(ctx), i8s(band));
-                    self.block(obs, &name(p, ".convr"), true, h, w, hx, band, rh, scr)?;
-                    self.ctx_part(obs, s, 2, it == 1, ctx, band, scr, |_, y0, rows, v| {
-                        for_band(hd, y0, rows, w, px, v, |i, cr| {
-                            let r = k::lookup(lut_r, add_r.apply(rh[i], cr));
-                            rh[i] = mul_rh.apply(r, hx[i]);
-                        })
-                    })?;
-                }
-                {
-                    let ([hx, zp, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
-                    let (hx, zp, ctx, band) = (i8s(hx), i8s(zp), i8s(ctx), i8s(band));
-                    let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
-                    // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
-                    let (h_part, x_part) = hx.split_at_mut(hd * px);
-                    self.block_bands(obs, &name(p, ".convq"), h, w, &[&*i8s(rh), &*x_part], band, scr, |obs, scr, y0, rows, qv| {
-                        let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, scr, y0, rows)?;
-                        let len = rows * w;
-                        for (j, (&qc, &c)) in qv.iter().zip(cq).enumerate() {
-                            let i = j / len * px + y0 * w + j % len;
-                            let q = k::lookup(lut_q, add_q.apply(qc, c));
-                            let pre = zp[i];
-                            h_part[i] = add_h.apply(mul_a.apply(k::lookup(lut_zinv, pre), h_part[i]), mul_b.apply(k::lookup(lut_z, pre), q));
-                        }
-                        Ok(())
-                    })?;
-                }
-            } else {
-                // +2 z, and a = (1 − z) ⊙ h while h is still intact (the update needs nothing
-                // else of the old h, so r ⊙ h can then overwrite it in place).
-                {
-                    let ([hx, z, za, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
-                    let (hx, z, za, ctx, dw) = (i8s(hx), i8s(z), i8s(za), i8s(ctx), i8s(dw));
-                    self.block(obs, &name(p, ".convz"), st.separable, h, w, hx, dw, z, scr)?;
-                    self.ctx_part(obs, s, 1, it == 1, ctx, dw, scr, |_, y0, rows, v| {
-                        for_band(hd, y0, rows, w, px, v, |i, cz| {
-                            let pre = add_z.apply(z[i], cz);
-                            za[i] = mul_a.apply(k::lookup(lut_zinv, pre), hx[i]);
-                            z[i] = k::lookup(lut_z, pre);
-                        })
-                    })?;
-                }
-                // +3 r (conv output in the q buffer, free until +4); hx becomes [r ⊙ h | m | Dn].
-                {
-                    let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                    let (hx, q, ctx, dw) = (i8s(hx), i8s(q), i8s(ctx), i8s(dw));
-                    self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, dw, q, scr)?;
-                    self.ctx_part(obs, s, 2, it == 1, ctx, dw, scr, |_, y0, rows, v| {
-                        for_band(hd, y0, rows, w, px, v, |i, cr| {
-                            let r = k::lookup(lut_r, add_r.apply(q[i], cr));
-                            hx[i] = mul_rh.apply(r, hx[i]);
-                        })
-                    })?;
-                }
-                // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
-                {
-                    let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                    let (q, ctx, dw) = (i8s(q), i8s(ctx), i8s(dw));
-                    self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(hx), dw, q, scr)?;
-                    self.ctx_part(obs, s, 3, it == 1, ctx, dw, scr, |_, y0, rows, v| {
-                        for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = k::lookup(lut_q, add_q.apply(q[i], cq)))
-                    })?;
-                }
-                // +5 h = a + z ⊙ q.
-                {
-                    let [z, za, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
-                    let (z, za, q, hx) = (i8s(z), i8s(za), i8s(q), i8s(hx));
-                    for i in 0..hd * px {
-                        hx[i] = add_h.apply(za[i], mul_b.apply(z[i], q[i]));
+                let ([hx, zp, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                let (hx, zp, ctx, band) = (i8s(hx), i8s(zp), i8s(ctx), i8s(band));
+                let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
+                // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
+                let (h_part, x_part) = hx.split_at_mut(hd * px);
+                self.block_bands(obs, &name(p, ".convq"), h, w, &[&*i8s(rh), &*x_part], band, scr, |obs, scr, y0, rows, qv| {
+                    let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, scr, y0, rows)?;
+                    let len = rows * w;
+                    for (j, (&qc, &c)) in qv.iter().zip(cq).enumerate() {
+                        let i = j / len * px + y0 * w + j % len;
+                        let q = k::lookup(lut_q, add_q.apply(qc, c));
+                        let pre = zp[i];
+                        h_part[i] = add_h.apply(mul_a.apply(k::lookup(lut_zinv, pre), h_part[i]), mul_b.apply(k::lookup(lut_z, pre), q));
                     }
-                }
+                    Ok(())
+                })?;
             }
+        } else {
+            // +2 z, and a = (1 − z) ⊙ h while h is still intact (the update needs nothing
+            // else of the old h, so r ⊙ h can then overwrite it in place).
             {
-                let ([hx, head, dd, disp, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_HEAD), gru_buf(s, G_DD), gru_buf(s, G_DISP), dw_id])?;
-                let (head, dd, disp) = (i8s(head), i8s(dd), disps(disp)?);
-                self.block(obs, &name(p, ".head1"), st.separable, h, w, ch_ref(i8s(hx), px, 0, hd)?, i8s(dw), head, scr)?;
-                self.conv(obs, &name(p, ".head2"), h, w, head, dd, scr)?;
-                for (d, &q) in disp.iter_mut().zip(dd.iter()) {
-                    *d = d.saturating_add(gp.dd.apply(q));
+                let ([hx, z, za, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
+                let (hx, z, za, ctx, dw) = (i8s(hx), i8s(z), i8s(za), i8s(ctx), i8s(dw));
+                self.block(obs, &name(p, ".convz"), st.separable, h, w, hx, dw, z, scr)?;
+                self.ctx_part(obs, s, 1, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                    for_band(hd, y0, rows, w, px, v, |i, cz| {
+                        let pre = add_z.apply(z[i], cz);
+                        za[i] = mul_a.apply(k::lookup(lut_zinv, pre), hx[i]);
+                        z[i] = k::lookup(lut_z, pre);
+                    })
+                })?;
+            }
+            // +3 r (conv output in the q buffer, free until +4); hx becomes [r ⊙ h | m | Dn].
+            {
+                let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                let (hx, q, ctx, dw) = (i8s(hx), i8s(q), i8s(ctx), i8s(dw));
+                self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, dw, q, scr)?;
+                self.ctx_part(obs, s, 2, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                    for_band(hd, y0, rows, w, px, v, |i, cr| {
+                        let r = k::lookup(lut_r, add_r.apply(q[i], cr));
+                        hx[i] = mul_rh.apply(r, hx[i]);
+                    })
+                })?;
+            }
+            // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
+            {
+                let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                let (q, ctx, dw) = (i8s(q), i8s(ctx), i8s(dw));
+                self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(hx), dw, q, scr)?;
+                self.ctx_part(obs, s, 3, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                    for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = k::lookup(lut_q, add_q.apply(q[i], cq)))
+                })?;
+            }
+            // +5 h = a + z ⊙ q.
+            {
+                let [z, za, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
+                let (z, za, q, hx) = (i8s(z), i8s(za), i8s(q), i8s(hx));
+                for i in 0..hd * px {
+                    hx[i] = add_h.apply(za[i], mul_b.apply(z[i], q[i]));
                 }
-                obs.tensor(&numbered("d", f, &numbered(".iter", it as usize, "")), Probe::Disp(disp));
             }
         }
         Ok(())
+    }
+
+    fn head_update(&self, s: Scale, dd: &[i8], disp: &mut [Disp]) {
+        let dq = self.p.gru[s.index()].dd;
+        for (d, &q) in disp.iter_mut().zip(dd.iter()) {
+            *d = d.saturating_add(dq.apply(q));
+        }
     }
 
 }

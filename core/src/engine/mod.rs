@@ -159,7 +159,70 @@ pub fn check_config(cfg: &Config) -> Result<(), EngineError> {
 /// implements them over the same plan, and [`run_frame`] is the one schedule both follow.
 /// The feature extractor and the context are dataflow only: [`blocks::Blocks`] holds them.
 pub(crate) trait Steps: blocks::Numeric {
-    fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    /// h = h0 = tanh(c[0:h]) of scale `s` at the hx site (from context part 0).
+    #[allow(clippy::too_many_arguments)]
+    fn gru_h0(&self, obs: &mut dyn Observer, s: Scale, ctx: &[Self::E], band: &mut [Self::E], scratch: &mut [i8], hx: &mut [Self::E]) -> Result<(), EngineError>;
+    /// Local-volume sampling positions `(D − centre)/δ + r`.
+    fn lookup_positions(&self, s: Scale, disp: &[Self::D], center: &[Self::D], pos: &mut [Self::D]);
+    /// +0 the geometry feature looked up at `pos`, and `D/norm` as its last channel.
+    fn geometry(&self, obs: &mut dyn Observer, s: Scale, vol: &[Self::E], pos: &[Self::D], disp: &[Self::D], geodn: &mut [Self::E]) -> Result<(), EngineError>;
+    /// +1 `D/norm` as hx's last channel (at the hx site).
+    fn dn_hx(&self, s: Scale, disp: &[Self::D], geodn: &[Self::E], hx_dn: &mut [Self::E]) -> Result<(), EngineError>;
+    /// +2 … +5 the gates and the update of iteration `it` (precision-specific buffers).
+    fn gru_gates(&self, arena: &mut Arena<'_>, s: Scale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    /// +6 `D += ΔD`.
+    fn head_update(&self, s: Scale, dd: &[Self::E], disp: &mut [Self::D]);
+}
+
+/// §4 the ConvGRU iterations of one scale: h0, then per iteration the lookup, the motion
+/// encoder, the backend's gates and update, and the disparity head.
+fn gru_stage<S: Steps>(e: &S, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    use blocks::{ch, ch_ref, elems, name, numbered, Blocks, DispElem};
+    use plan::*;
+    let st = *e.cfg().stage(s);
+    let f = s.factor();
+    let (w, h) = e.shape().at(f);
+    let px = w * h;
+    let (hd, m) = (st.hidden as usize, st.motion as usize);
+    let p = sites::gru_prefix(s);
+    let ctx_id = [CTX16, CTX8, CTX4][s.index()];
+    let vol_id = if s == Scale::S16 { VOL16 } else { gru_buf(s, G_LV) };
+    let dw_id = gru_buf(s, G_DWTMP);
+    {
+        let ([ctx, hx, band], scr) = arena.regions_s([ctx_id, gru_buf(s, G_HX), dw_id])?;
+        e.gru_h0(obs, s, elems(ctx)?, elems(band)?, scr, elems(hx)?)?;
+    }
+    for it in 1..=st.iters as usize {
+        if s != Scale::S16 {
+            let [disp, pos, center] = arena.regions([gru_buf(s, G_DISP), gru_buf(s, G_POS), gru_buf(s, G_CENTER)])?;
+            e.lookup_positions(s, elems(disp)?, elems(center)?, elems(pos)?);
+        }
+        {
+            let [vol, pos, geodn, disp] = arena.regions([vol_id, gru_buf(s, G_POS), gru_buf(s, G_GEODN), gru_buf(s, G_DISP)])?;
+            let (disp, pos) = (elems(disp)?, elems(pos)?);
+            if s == Scale::S16 {
+                pos.copy_from_slice(disp);
+            }
+            e.geometry(obs, s, elems(vol)?, pos, disp, elems(geodn)?)?;
+        }
+        {
+            let ([geodn, hx, disp], scr) = arena.regions_s([gru_buf(s, G_GEODN), gru_buf(s, G_HX), gru_buf(s, G_DISP)])?;
+            let (geodn, hx) = (elems(geodn)?, elems(hx)?);
+            e.conv(obs, &name(p, ".enc"), h, w, geodn, ch(hx, px, hd, m)?, scr)?;
+            e.dn_hx(s, elems(disp)?, geodn, ch(hx, px, hd + m, 1)?)?;
+        }
+        e.gru_gates(arena, s, it, obs)?;
+        // +6 ΔD = head2(relu(head1(h))), D += ΔD.
+        {
+            let ([hx, head, dd, disp, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_HEAD), gru_buf(s, G_DD), gru_buf(s, G_DISP), dw_id])?;
+            let (head, dd, disp) = (elems(head)?, elems(dd)?, elems(disp)?);
+            e.block(obs, &name(p, ".head1"), st.separable, h, w, ch_ref(elems(hx)?, px, 0, hd)?, elems(dw)?, head, scr)?;
+            e.conv(obs, &name(p, ".head2"), h, w, head, dd, scr)?;
+            e.head_update(s, dd, disp);
+            obs.tensor(&numbered("d", f, &numbered(".iter", it, "")), <S::D as DispElem>::probe(disp));
+        }
+    }
+    Ok(())
 }
 
 /// Checks the caller's slices, then runs every stage in order, reporting stage boundaries.
@@ -217,7 +280,7 @@ pub(crate) fn run_frame(
             Scale::S4 => Stage::Gru4,
         };
         obs.stage_begin(st);
-        steps.gru(arena, s, obs)?;
+        gru_stage(steps, arena, s, obs)?;
         obs.stage_end(st);
     }
     obs.stage_begin(Stage::Mono);
