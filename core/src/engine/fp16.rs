@@ -9,7 +9,7 @@ use super::band::band_len;
 use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, DispElem, Numeric};
 use super::plan::*;
 use super::sites::{conv_sites, gru_prefix, SiteName};
-use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
+use super::{check_config, check_frame, EngineError, GruScale, NoObserver, Observer, Probe, Steps};
 use crate::config::{Config, FrameShape, Scale};
 use crate::kernels::fp16 as k;
 use crate::kernels::{Conv2dShape, Conv3dShape, Disp};
@@ -399,14 +399,8 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
     }
 
     /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).
-    fn gru_gates(&self, arena: &mut Arena<'_>, s: Scale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let px = w * h;
-        let (hd, m) = (st.hidden as usize, st.motion as usize);
-        let prefix = gru_prefix(s);
-        let ctx_id = [CTX16, CTX8, CTX4][s.index()];
-        let dw_id = gru_buf(s, G_DWTMP);
+    fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let GruScale { s, st, w, h, px, hd, m, prefix, ctx_id, dw_id } = *g;
         // +2 z = σ(convz(hx) + cz), the conv output turned into z in place.
         {
             let [hx, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;

@@ -17,7 +17,7 @@ use super::band::band_len;
 use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, DispElem, Numeric};
 use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
-use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
+use super::{check_config, check_frame, EngineError, GruScale, NoObserver, Observer, Probe, Steps};
 use crate::blob::{Blob, BlobPrecision};
 use crate::config::{Config, FrameShape, Scale};
 use crate::kernels::int8 as k;
@@ -700,14 +700,8 @@ impl<'m> Steps for Ops<'m> {
     }
 
     /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).
-    fn gru_gates(&self, arena: &mut Arena<'_>, s: Scale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let px = w * h;
-        let (hd, m) = (st.hidden as usize, st.motion as usize);
-        let p = gru_prefix(s);
-        let ctx_id = [CTX16, CTX8, CTX4][s.index()];
-        let dw_id = gru_buf(s, G_DWTMP);
+    fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let GruScale { s, st, w, h, px, hd, m, prefix: p, ctx_id, dw_id } = *g;
         let gp = &self.p.gru[s.index()];
         let (add_z, add_r, add_q, add_h) = (gp.add_z, gp.add_r, gp.add_q, gp.add_h);
         let (mul_rh, mul_a, mul_b) = (gp.mul_rh, gp.mul_a, gp.mul_b);

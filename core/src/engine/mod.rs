@@ -169,9 +169,24 @@ pub(crate) trait Steps: blocks::Numeric {
     /// +1 `D/norm` as hx's last channel (at the hx site).
     fn dn_hx(&self, s: Scale, disp: &[Self::D], geodn: &[Self::E], hx_dn: &mut [Self::E]) -> Result<(), EngineError>;
     /// +2 … +5 the gates and the update of iteration `it` (precision-specific buffers).
-    fn gru_gates(&self, arena: &mut Arena<'_>, s: Scale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError>;
     /// +6 `D += ΔD`.
     fn head_update(&self, s: Scale, dd: &[Self::E], disp: &mut [Self::D]);
+}
+
+/// The sizes and buffers of one ConvGRU scale, computed once by [`gru_stage`].
+#[derive(Clone, Copy)]
+pub(crate) struct GruScale {
+    pub s: Scale,
+    pub st: crate::config::StageConfig,
+    pub w: usize,
+    pub h: usize,
+    pub px: usize,
+    pub hd: usize,
+    pub m: usize,
+    pub prefix: &'static str,
+    pub ctx_id: u8,
+    pub dw_id: u8,
 }
 
 /// §4 the ConvGRU iterations of one scale: h0, then per iteration the lookup, the motion
@@ -188,6 +203,7 @@ fn gru_stage<S: Steps>(e: &S, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Obs
     let ctx_id = [CTX16, CTX8, CTX4][s.index()];
     let vol_id = if s == Scale::S16 { VOL16 } else { gru_buf(s, G_LV) };
     let dw_id = gru_buf(s, G_DWTMP);
+    let g = GruScale { s, st, w, h, px, hd, m, prefix: p, ctx_id, dw_id };
     {
         let ([ctx, hx, band], scr) = arena.regions_s([ctx_id, gru_buf(s, G_HX), dw_id])?;
         e.gru_h0(obs, s, elems(ctx)?, elems(band)?, scr, elems(hx)?)?;
@@ -211,7 +227,7 @@ fn gru_stage<S: Steps>(e: &S, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Obs
             e.conv(obs, &name(p, ".enc"), h, w, geodn, ch(hx, px, hd, m)?, scr)?;
             e.dn_hx(s, elems(disp)?, geodn, ch(hx, px, hd + m, 1)?)?;
         }
-        e.gru_gates(arena, s, it, obs)?;
+        e.gru_gates(arena, &g, it, obs)?;
         // +6 ΔD = head2(relu(head1(h))), D += ΔD.
         {
             let ([hx, head, dd, disp, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_HEAD), gru_buf(s, G_DD), gru_buf(s, G_DISP), dw_id])?;
