@@ -82,7 +82,7 @@ pub const fn div_f64(n: Exact, d: Exact) -> (u64, i32) {
     let (dm, de) = norm(d);
     let num = (nm as u128) << 64;
     let q = num / dm as u128; // nm/dm ∈ (1/2, 2): q ∈ (2^63, 2^65)
-    let sticky = num % dm as u128 != 0;
+    let sticky = !num.is_multiple_of(dm as u128);
     let bits = 128 - q.leading_zeros();
     let drop = bits - 53;
     let mut mant = (q >> drop) as u64;
