@@ -34,7 +34,7 @@ fn int8_frames_on_a_dirty_arena(blob: &[u8], l: &[u8], r: &[u8], w: usize, h: us
     let aligned = AlignedBlob::new(blob);
     let cfg = Blob::parse(aligned.bytes()).unwrap().config();
     let mut arena = vec![0u8; arena_size(&cfg, w, h, Precision::Int8)];
-    let mut out = || (vec![Disp::ZERO; w * h], vec![0u8; w * h]);
+    let out = || (vec![Disp::ZERO; w * h], vec![0u8; w * h]);
     let (mut a, mut b, mut c) = (out(), out(), out());
     {
         let mut e = Int8Engine::new(Blob::parse(aligned.bytes()).unwrap(), w, h, &mut arena).unwrap();
@@ -207,4 +207,63 @@ fn blobs_whose_parameters_cannot_run_are_refused_at_creation() {
         let r = Int8Engine::new(Blob::parse(bad.bytes()).unwrap(), 64, 48, &mut arena);
         assert!(matches!(r, Err(EngineError::Param { .. })), "{site}: {:?}", r.as_ref().err());
     }
+}
+
+/// Random site parameters (`q.*` scale and zero-point bits, CRC recomputed, as a fuzzer
+/// mutates them): `Int8Engine::new` refuses the blob or `run` completes. Before engine-v2,
+/// 202 fuzzed blobs passed `new` and failed in `run` with `Kernel(Param(..))`.
+#[test]
+fn mutated_site_parameters_are_refused_at_creation_or_run() {
+    use host_sim::engine_host::AlignedBlob;
+    use urs_core::blob::{crc32, Blob, CRC_START};
+    use urs_core::engine::int8::Int8Engine;
+    use urs_core::engine::{arena_size, Precision};
+    use urs_core::kernels::Disp;
+    let good = AlignedBlob::new(fixture_blob(QuantPrecision::Int8));
+    let sites: Vec<(usize, usize)> = {
+        let b = Blob::parse(good.bytes()).unwrap();
+        b.entries().filter(|e| e.name.starts_with("q.")).map(|e| (e.offset, e.len)).collect()
+    };
+    assert!(sites.len() > 50, "{} sites", sites.len());
+    let cfg = Blob::parse(good.bytes()).unwrap().config();
+    let (w, h) = (32, 32);
+    let need = arena_size(&cfg, w, h, Precision::Int8);
+    let img: Vec<u8> = (0..w * h).map(|i| (i * 37 % 251) as u8).collect();
+    let (mut d, mut u) = (vec![Disp::ZERO; w * h], vec![0u8; w * h]);
+    let mut x = 0x2545_F491_4F6C_DD1Du64;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let (mut refused, mut ran) = (0, 0);
+    for _ in 0..300 {
+        let mut bytes = good.bytes().to_vec();
+        for _ in 0..1 + next() % 3 {
+            let (off, n) = sites[(next() % sites.len() as u64) as usize];
+            let at = off + 4 * (next() % n as u64) as usize;
+            let v: u32 = match next() % 4 {
+                0 => next() as u32,                                                   // any bits
+                1 => (f32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) * 2f32.powi((next() % 160) as i32 - 80)).to_bits(),
+                2 => ((next() % 400) as f32 - 200.0).to_bits(),                      // zero points
+                _ => [0f32, -0.0, f32::MIN_POSITIVE, 1e-45, f32::MAX, f32::INFINITY, f32::NAN][(next() % 7) as usize].to_bits(),
+            };
+            bytes[at..at + 4].copy_from_slice(&v.to_le_bytes());
+        }
+        let total = u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize;
+        let c = crc32(&bytes[CRC_START..total]);
+        bytes[12..16].copy_from_slice(&c.to_le_bytes());
+        let blob = AlignedBlob::new(&bytes);
+        let mut arena = vec![0u8; need];
+        match Int8Engine::new(Blob::parse(blob.bytes()).unwrap(), w, h, &mut arena) {
+            Err(_) => refused += 1,
+            Ok(mut e) => {
+                e.run(&img, &img, &mut d, &mut u).unwrap_or_else(|err| panic!("accepted by new, failed in run: {err:?}"));
+                ran += 1;
+            }
+        };
+    }
+    eprintln!("mutated site parameters: {refused} refused by new, {ran} ran");
+    assert!(refused > 0 && ran > 0, "refused {refused}, ran {ran}");
 }
