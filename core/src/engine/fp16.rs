@@ -5,10 +5,11 @@
 use half::f16;
 
 use super::arena::Arena;
-use super::band::{band_len, bands, compact, gather, scatter};
+use super::band::band_len;
+use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, DispElem, Numeric};
 use super::plan::*;
 use super::sites::{conv_sites, gru_prefix, SiteName};
-use super::{check_config, check_frame, EngineError, NoObserver, Observer, Probe, Steps};
+use super::{check_config, check_frame, EngineError, GruScale, NoObserver, Observer, Probe, Steps};
 use crate::config::{Config, FrameShape, Scale};
 use crate::kernels::fp16 as k;
 use crate::kernels::{Conv2dShape, Conv3dShape, Disp};
@@ -20,31 +21,12 @@ pub trait Fp16Weights {
     fn layer(&self, name: &str) -> Option<(&[f16], &[f32])>;
 }
 
-type Name = heapless::String<48>;
-
-fn name(base: &str, suffix: &str) -> Name {
-    let mut n = Name::new();
-    // Layer names are at most 24 bytes; a failed push only yields a name that is not found.
-    let _ = n.push_str(base);
-    let _ = n.push_str(suffix);
-    n
-}
-
 fn f16s(r: &mut [u8]) -> Result<&mut [f16], EngineError> {
-    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Align)
+    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "f16 region" })
 }
 
 fn f32s(r: &mut [u8]) -> Result<&mut [f32], EngineError> {
-    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Align)
-}
-
-/// Channels `[from, from + n)` of a CHW buffer with `px` pixels per channel.
-fn ch(buf: &mut [f16], px: usize, from: usize, n: usize) -> Result<&mut [f16], EngineError> {
-    buf.get_mut(from * px..(from + n) * px).ok_or(EngineError::Align)
-}
-
-fn ch_ref(buf: &[f16], px: usize, from: usize, n: usize) -> Result<&[f16], EngineError> {
-    buf.get(from * px..(from + n) * px).ok_or(EngineError::Align)
+    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "f32 region" })
 }
 
 /// Reports a tensor to an observer that asked for every site (calibration).
@@ -82,6 +64,12 @@ fn sigmoid(v: f32) -> f32 {
     k::sigmoid_f32(v)
 }
 
+/// Weights finite in f16 and biases finite and within f16's range: anything else overflows
+/// the f16 activations (and a NaN would reach the fixed-point output conversion).
+fn finite_f16(w: &[f16], b: &[f32]) -> bool {
+    w.iter().all(|v| v.is_finite()) && b.iter().all(|v| v.is_finite() && v.abs() <= f16::MAX.to_f32())
+}
+
 /// The immutable half of the engine: model, config and frame shape.
 struct Ops<'m, W: Fp16Weights> {
     weights: &'m W,
@@ -106,7 +94,7 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
                 return;
             }
             match weights.layer(l.name) {
-                Some((w, b)) if w.len() == l.weight_len() && b.len() == l.c_out => {}
+                Some((w, b)) if w.len() == l.weight_len() && b.len() == l.c_out && finite_f16(w, b) => {}
                 _ => bad = Some(l.name),
             }
         });
@@ -114,6 +102,9 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
             return Err(EngineError::ModelTensor { layer });
         }
         let plan = plan(&cfg, width, height, Precision::Fp16);
+        if plan.overflowed() {
+            return Err(EngineError::PlanOverflow { width, height });
+        }
         let arena = Arena::new(arena, plan)?;
         Ok(Fp16Engine { ops: Ops { weights, cfg, shape }, arena })
     }
@@ -135,639 +126,150 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
 }
 
 impl<'m, W: Fp16Weights> Ops<'m, W> {
-    fn spec(&self, name: &str) -> Result<(LayerSpec, &'m [f16], &'m [f32]), EngineError> {
+    fn spec_w(&self, name: &str) -> Result<(LayerSpec, &'m [f16], &'m [f32]), EngineError> {
         let l = find_layer(&self.cfg, name).ok_or(EngineError::ModelTensor { layer: "?" })?;
         let (w, b) = self.weights.layer(name).ok_or(EngineError::ModelTensor { layer: l.name })?;
         Ok((l, w, b))
     }
 
-    /// One conv of the table on an input of `h × w` (the input's own size).
-    fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<(), EngineError> {
-        let n = self.conv_quiet(layer, h, w, input, output)?;
-        report_conv(&self.cfg, obs, layer, &output[..n]);
-        Ok(())
+}
+
+impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
+    type E = f16;
+
+    fn frame(&self) -> (&Config, &FrameShape) {
+        (&self.cfg, &self.shape)
     }
 
-    /// The conv without its site report; returns the output length.
-    fn conv_quiet(&self, layer: &str, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<usize, EngineError> {
-        self.conv_range(layer, None, h, w, input, output)
+    fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError> {
+        Ok(self.spec_w(layer)?.0)
     }
 
-    /// Like [`Self::conv_quiet`], optionally for output channels `[o0, o0 + n)` only
-    /// (groups 1): each output channel is its own weights and bias.
-    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[f16], output: &mut [f16]) -> Result<usize, EngineError> {
-        let (l, wt, b) = self.spec(layer)?;
+    /// Each output channel is its own weights and bias (f32 accumulation, one rounding to
+    /// f16 per output); no scratch.
+    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[f16], output: &mut [f16], _scratch: &mut [i8]) -> Result<usize, EngineError> {
+        let (l, wt, b) = self.spec_w(layer)?;
         let (o0, n) = range.unwrap_or((0, l.c_out));
         let fan = l.weight_len() / l.c_out;
         if o0 + n > l.c_out || (n != l.c_out && l.groups != 1) || wt.len() < (o0 + n) * fan || b.len() < o0 + n {
-            return Err(EngineError::Align);
+            return Err(EngineError::Channels { from: o0, n, available: l.c_out });
         }
         let (wt, b) = (&wt[o0 * fan..(o0 + n) * fan], &b[o0..o0 + n]);
         let shape = Conv2dShape { c_in: l.c_in, h, w, c_out: n, kernel: l.kernel, stride: l.stride, groups: l.groups };
         let n_in = shape.input_len();
         let n_out = shape.output_len();
-        let inp = input.get(..n_in).ok_or(EngineError::Align)?;
-        let out = output.get_mut(..n_out).ok_or(EngineError::Align)?;
-        k::conv2d(&shape, inp, wt, b, l.act, out)?;
+        let inp = head(input, n_in, l.name)?;
+        let out = head_mut(output, n_out, l.name)?;
+        k::conv2d(&shape, inp, wt, b, l.act, out).map_err(|e| EngineError::Layer { layer: l.name, error: e })?;
         Ok(n_out)
     }
 
-    /// A 3×3 block: one full conv, or (separable) depthwise + pointwise in row bands
-    /// through `band` (see [`super::band`]; sites are reported band by band).
-    #[allow(clippy::too_many_arguments)]
-    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[f16], band: &mut [f16], output: &mut [f16]) -> Result<(), EngineError> {
-        if !separable {
-            return self.conv(obs, base, h, w, input, output);
-        }
-        let (ld, _, _) = self.spec(&name(base, ".dw"))?;
-        let px = h * w;
-        let input = input.get(..ld.c_in * px).ok_or(EngineError::Align)?;
-        self.block_bands(obs, base, h, w, &[input], band, |_, y0, rows, v| {
-            let co = v.len() / (rows * w);
-            let out = output.get_mut(..co * px).ok_or(EngineError::Align)?;
-            scatter(v, co, rows * w, out, px, y0 * w);
-            Ok(())
-        })
-    }
 
-    /// A separable block over the channels of `srcs` in order (whole CHW maps of `h × w`),
-    /// in row bands through `band`: `sink(obs, first_row, rows, out)` receives each band's
-    /// output packed `c_out × rows × w`.
-    #[allow(clippy::too_many_arguments)]
-    fn block_bands(
-        &self,
-        obs: &mut dyn Observer,
-        base: &str,
-        h: usize,
-        w: usize,
-        srcs: &[&[f16]],
-        band: &mut [f16],
-        mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[f16]) -> Result<(), EngineError>,
-    ) -> Result<(), EngineError> {
-        let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
-        let (ld, _, _) = self.spec(&dw)?;
-        let (lp, _, _) = self.spec(&pw)?;
-        let (c, co, px) = (ld.c_in, lp.c_out, h * w);
-        if ld.stride != 1 || srcs.iter().map(|s| s.len()).sum::<usize>() != c * px || srcs.iter().any(|s| s.len() % px != 0) {
-            return Err(EngineError::Align);
-        }
-        for b in bands(h, ld.kernel / 2) {
-            let need = band_len(c, co, ld.kernel, w);
-            let (bin, rest) = band.get_mut(..need).ok_or(EngineError::Align)?.split_at_mut(c * b.n * w);
-            let (bdw, bout) = rest.split_at_mut(c * b.n * w);
-            let mut at = 0;
-            for src in srcs {
-                let ck = src.len() / px;
-                gather(src, ck, px, b.top * w, b.n * w, &mut bin[at..]);
-                at += ck * b.n * w;
+    fn report_conv(&self, obs: &mut dyn Observer, layer: &str, out: &[f16]) -> Result<(), EngineError> {
+        if obs.wants_tensors() {
+            if let Some((_, site)) = conv_sites(&self.cfg, layer) {
+                obs.tensor(&site, Probe::F16(out));
             }
-            self.conv_quiet(&dw, b.n, w, bin, bdw)?;
-            compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
-            let bdw = &bdw[..c * b.rows * w];
-            report_conv(&self.cfg, obs, &dw, bdw);
-            let n = self.conv_quiet(&pw, b.rows, w, bdw, bout)?;
-            report_conv(&self.cfg, obs, &pw, &bout[..n]);
-            sink(obs, b.y0, b.rows, &bout[..n])?;
         }
         Ok(())
     }
 
-    /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,
-    /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
-    /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
-    /// stored as its depthwise output and its pointwise rows are computed here, band by band
-    /// (see [`Self::ctx_rows`]), so the 4·hidden-channel map never exists.
-    #[allow(clippy::too_many_arguments)]
-    fn ctx_part(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[f16], band: &mut [f16], mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[f16])) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let (px, hd) = (w * h, st.hidden as usize);
-        if !st.separable {
-            sink(obs, 0, h, ch_ref(ctx, px, part * hd, hd)?);
-            return Ok(());
+    /// x = (p − 128) / 128, HWC → CHW.
+    fn load_input(&self, image: &[u8], c_in: usize, px: usize, dst: &mut [f16]) {
+        for c in 0..c_in {
+            for i in 0..px {
+                dst[c * px + i] = f16::from_f32((image[i * c_in + c] as f32 - 128.0) / 128.0);
+            }
         }
-        for b in bands(h, 0) {
-            let v = self.ctx_rows(obs, s, part, report, ctx, band, b.y0, b.rows)?;
-            sink(obs, b.y0, b.rows, v);
-        }
+    }
+
+    type D = f32;
+
+    fn probe_act(&self, obs: &mut dyn Observer, name: &str, _layer: &str, data: &[f16]) -> Result<(), EngineError> {
+        obs.tensor(name, Probe::F16(data));
         Ok(())
     }
 
-    /// Rows `[y0, y0 + rows)` of part `part` of a separable context (stored as its depthwise
-    /// output), packed `hidden × rows × w` in `band`; `report` reports them at the context's
-    /// site (once per frame and part).
-    #[allow(clippy::too_many_arguments)]
-    fn ctx_rows<'b>(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[f16], band: &'b mut [f16], y0: usize, rows: usize) -> Result<&'b [f16], EngineError> {
-        let st = *self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
-        let pw = name(cnet_name(s), ".pw");
-        let (bin, bout) = band.get_mut(..(c + hd) * rows * w).ok_or(EngineError::Align)?.split_at_mut(c * rows * w);
-        gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
-        self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout)?;
-        if report {
-            report_conv(&self.cfg, obs, &pw, bout);
-        }
-        Ok(bout)
-    }
-}
-
-fn cnet_name(s: Scale) -> &'static str {
-    match s {
-        Scale::S16 => "cnet16",
-        Scale::S8 => "cnet8",
-        Scale::S4 => "cnet4",
-    }
-}
-
-/// The whole-frame CHW index of element `j` of a packed band (`len` values per channel,
-/// starting at offset `at` of each `px`-pixel plane).
-fn band_index(j: usize, len: usize, px: usize, at: usize) -> usize {
-    j / len * px + at + j % len
-}
-
-/// `f(i, v)` for every value `v` of a packed band `hd × rows × w` from [`Ops::ctx_part`],
-/// `i` its index in the whole-frame CHW map of `px` pixels per channel.
-fn for_band(hd: usize, y0: usize, rows: usize, w: usize, px: usize, vals: &[f16], mut f: impl FnMut(usize, f16)) {
-    let len = rows * w;
-    for c in 0..hd {
-        for (j, &v) in vals[c * len..][..len].iter().enumerate() {
-            f(c * px + y0 * w + j, v);
-        }
-    }
-}
-
-/// Reports (part of) a conv's output at its site, for observers that want every site.
-fn report_conv(cfg: &Config, obs: &mut dyn Observer, layer: &str, out: &[f16]) {
-    if obs.wants_tensors() {
-        if let Some((_, site)) = conv_sites(cfg, layer) {
-            obs.tensor(&site, Probe::F16(out));
-        }
-    }
-}
-
-impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
-    fn frame(&self) -> (&Config, &FrameShape) {
-        (&self.cfg, &self.shape)
-    }
-
-    /// §1 for one image; the left image keeps its trunks for the context.
-    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let c_in = self.cfg.c_in as usize;
-        let (w1, h1) = self.shape.at(1);
-        // Each image has its own input, stem and ping-pong buffers, so each is live only
-        // during its own pass.
-        let (input_id, stem_id, a_id, b_id) = if left { (INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L) } else { (INPUT, STEM, FEAT_A, FEAT_B) };
-        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [b_id, b_id, b_id, F4R, F8R, F16R] };
-        {
-            let [inp, stem] = arena.regions([input_id, stem_id])?;
-            let inp = f16s(inp)?;
-            // x = (p − 128) / 128, HWC → CHW.
-            for c in 0..c_in {
-                for i in 0..h1 * w1 {
-                    inp[c * h1 * w1 + i] = f16::from_f32((image[i * c_in + c] as f32 - 128.0) / 128.0);
-                }
-            }
-            self.conv(obs, "fnet.stem", h1, w1, inp, f16s(stem)?)?;
-        }
-        // Scale by scale: down (dw stride 2 + pw), res (dw + pw) → trunk, head → features.
-        let stages: [(&str, &str, &str, &str, &str, usize); 3] = [
-            ("fnet.down4.dw", "fnet.down4.pw", "fnet.res4.dw", "fnet.res4.pw", "fnet.head4", 4),
-            ("fnet.down8.dw", "fnet.down8.pw", "fnet.res8.dw", "fnet.res8.pw", "fnet.head8", 8),
-            ("fnet.down16.dw", "fnet.down16.pw", "fnet.res16.dw", "fnet.res16.pw", "fnet.head16", 16),
-        ];
-        for (i, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
-            let (wi, hi) = self.shape.at(f / 2);
-            let (wo, ho) = self.shape.at(f);
-            let src_id = if i == 0 { stem_id } else { ids[i - 1] };
-            let trunk_id = ids[i];
-            // down.dw: src → A (src is the previous trunk, or the stem).
-            if src_id == b_id {
-                let [a, b] = arena.regions([a_id, b_id])?;
-                self.conv(obs, down_dw, hi, wi, f16s(b)?, f16s(a)?)?;
-            } else {
-                let [src, a] = arena.regions([src_id, a_id])?;
-                self.conv(obs, down_dw, hi, wi, f16s(src)?, f16s(a)?)?;
-            }
-            {
-                let [a, b] = arena.regions([a_id, b_id])?;
-                let (a, b) = (f16s(a)?, f16s(b)?);
-                self.conv(obs, down_pw, ho, wo, a, b)?;
-                self.conv(obs, res_dw, ho, wo, b, a)?;
-                if trunk_id == b_id {
-                    self.conv(obs, res_pw, ho, wo, a, b)?;
-                }
-            }
-            if trunk_id != b_id {
-                let [a, t] = arena.regions([a_id, trunk_id])?;
-                self.conv(obs, res_pw, ho, wo, f16s(a)?, f16s(t)?)?;
-            }
-            let [t, out] = arena.regions([trunk_id, ids[3 + i]])?;
-            self.conv(obs, head, ho, wo, f16s(t)?, f16s(out)?)?;
-        }
-        Ok(())
-    }
-
-    /// §2: the context of one scale from its left trunk: a full conv stores
-    /// `[h0 | cz | cr | cq]`; a separable block only its depthwise output (see `ctx_part`).
-    fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let trunk = [TRUNK16L, TRUNK8L, TRUNK4L][s.index()];
-        let ctx = [CTX16, CTX8, CTX4][s.index()];
-        let st = *self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let [t, c] = arena.regions([trunk, ctx])?;
-        let base = cnet_name(s);
-        let layer = if st.separable { name(base, ".dw") } else { name(base, "") };
-        self.conv(obs, &layer, h, w, f16s(t)?, f16s(c)?)
-    }
-
-    /// §3: full volume, 3D regularisation, softmax regression.
-    fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(Scale::S16);
-        let (w, h) = self.shape.at(16);
-        let d16 = self.cfg.d16();
-        {
-            let [l, r, v] = arena.regions([F16L, F16R, VOL16])?;
-            let v = f16s(v)?;
-            k::correlation_full(st.groups as usize, st.feat as usize, h, w, d16, f16s(l)?, f16s(r)?, v)?;
-            report(obs, "gru16.geo", v);
-        }
-        let conv3d = |this: &Self, layer: &str, input: &[f16], out: &mut [f16]| -> Result<(), EngineError> {
-            let (l, wt, b) = this.spec(layer)?;
-            let shape = Conv3dShape { c_in: l.c_in, d: d16, h, w, c_out: l.c_out, kernel: l.kernel };
-            let n = shape.output_len();
-            k::conv3d(&shape, input.get(..shape.input_len()).ok_or(EngineError::Align)?, wt, b, l.act, out.get_mut(..n).ok_or(EngineError::Align)?)?;
-            Ok(())
-        };
-        {
-            let [v, a, b, lg] = arena.regions([VOL16, REG_A, REG_B, LOGITS])?;
-            let (a, b) = (f16s(a)?, f16s(b)?);
-            let lg = f16s(lg)?;
-            conv3d(self, "reg16.conv0", f16s(v)?, a)?;
-            report(obs, "reg16.conv0", a);
-            conv3d(self, "reg16.conv1", a, b)?;
-            report(obs, "reg16.conv1", b);
-            conv3d(self, "reg16.cls", b, lg)?;
-            report(obs, "reg16.cls", lg);
-        }
-        let [lg, d] = arena.regions([LOGITS, gru_buf(Scale::S16, G_DISP)])?;
-        let d = f32s(d)?;
-        k::softmax_regression(d16, h, w, f16s(lg)?, d)?;
-        obs.tensor("d16.init", Probe::F32(d));
-        Ok(())
-    }
-
-    /// §5: D_pred, uncertainty, bounded offset, moved centre, local volume.
-    fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(s);
-        let f = s.factor();
-        let (w, h) = self.shape.at(f);
+    fn mono_input(&self, obs: &mut dyn Observer, f4: &[f16], f8: &[f16], mi: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
         let px = w * h;
-        let coarser = if s == Scale::S8 { Scale::S16 } else { Scale::S8 };
-        let norm = self.cfg.disp_norm(s);
-        let (fl_id, fr_id) = if s == Scale::S8 { (F8L, F8R) } else { (F4L, F4R) };
-        let (conv_n, unc_n, off_n) = if s == Scale::S8 { ("ugrsm8.conv", "ugrsm8.unc", "ugrsm8.off") } else { ("ugrsm4.conv", "ugrsm4.unc", "ugrsm4.off") };
-        let feat = st.feat as usize;
-        {
-            let [prev, pred] = arena.regions([gru_buf(coarser, G_DISP), gru_buf(s, G_PRED)])?;
-            k::upsample_bilinear_disp(h / 2, w / 2, 2, 2.0, f32s(prev)?, f32s(pred)?)?;
-            obs.tensor(if s == Scale::S8 { "d8.pred" } else { "d4.pred" }, Probe::F32(f32s(pred)?));
+        let (c4, c8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
+        ch(mi, px, 0, c4)?.copy_from_slice(ch_ref(f4, px, 0, c4)?);
+        k::upsample_bilinear(c8, h / 2, w / 2, 2, f8, ch(mi, px, c4, c8)?)?;
+        report(obs, "mono.in", mi);
+        Ok(())
+    }
+
+    fn mutual_input(&self, obs: &mut dyn Observer, fl: &[f16], fr: &[f16], ds: &[f32], dm: &[f32], inp: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let (px, f4, norm) = (w * h, self.cfg.stages[2].feat as usize, self.cfg.disp_norm(Scale::S4));
+        k::warp_horizontal(f4, h, w, fr, ds, ch(inp, px, 0, f4)?)?;
+        k::warp_horizontal(f4, h, w, fr, dm, ch(inp, px, f4, f4)?)?;
+        for part in 0..2 {
+            for (o, l) in ch(inp, px, part * f4, f4)?.iter_mut().zip(fl.iter()) {
+                *o = f16::from_f32(l.to_f32() - o.to_f32());
+            }
         }
-        {
-            let [fl, pred, uin, uhid] = arena.regions([fl_id, gru_buf(s, G_PRED), gru_buf(s, G_UIN), gru_buf(s, G_UHID)])?;
-            let (uin, pred) = (f16s(uin)?, f32s(pred)?);
-            ch(uin, px, 0, feat)?.copy_from_slice(ch_ref(f16s(fl)?, px, 0, feat)?);
-            for (o, d) in ch(uin, px, feat, 1)?.iter_mut().zip(pred.iter()) {
+        for (k, d) in [(2 * f4, ds), (2 * f4 + 1, dm)] {
+            for (o, d) in ch(inp, px, k, 1)?.iter_mut().zip(d.iter()) {
                 *o = f16::from_f32(d / norm);
             }
-            report(obs, if s == Scale::S8 { "ugrsm8.in" } else { "ugrsm4.in" }, uin);
-            self.conv(obs, conv_n, h, w, uin, f16s(uhid)?)?;
         }
-        {
-            let [uhid, u, off, pred, center, disp] = arena.regions([
-                gru_buf(s, G_UHID),
-                gru_buf(s, G_U),
-                gru_buf(s, G_OFF),
-                gru_buf(s, G_PRED),
-                gru_buf(s, G_CENTER),
-                gru_buf(s, G_DISP),
-            ])?;
-            let (uhid, u, off) = (f16s(uhid)?, f16s(u)?, f16s(off)?);
-            self.conv(obs, unc_n, h, w, uhid, u)?;
-            self.conv(obs, off_n, h, w, uhid, off)?;
-            let (pred, center, disp) = (f32s(pred)?, f32s(center)?, f32s(disp)?);
-            for i in 0..px {
-                let uu = f16::from_f32(sigmoid(u[i].to_f32()));
-                u[i] = uu;
-                let o = st.offset_max * k::tanh_f32(off[i].to_f32());
-                center[i] = pred[i] + uu.to_f32() * o;
-                disp[i] = center[i];
-            }
-            let (un, cn) = if s == Scale::S8 { ("u8", "d8.center") } else { ("u4", "d4.center") };
-            obs.tensor(un, Probe::F16(u));
-            obs.tensor(cn, Probe::F32(center));
-        }
-        let [fl, fr, center, lv] = arena.regions([fl_id, fr_id, gru_buf(s, G_CENTER), gru_buf(s, G_LV)])?;
-        let lv = f16s(lv)?;
-        k::correlation_local(st.groups as usize, feat, h, w, st.radius as usize, st.delta, f16s(fl)?, f16s(fr)?, f32s(center)?, lv)?;
-        report(obs, &site(gru_prefix(s), ".geo"), lv);
+        report(obs, "mutual.in", ch_ref(inp, px, 0, 2 * f4 + 2)?);
         Ok(())
     }
 
-    /// §4: the ConvGRU iterations of one scale.
-    fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let st = *self.cfg.stage(s);
-        let f = s.factor();
-        let (w, h) = self.shape.at(f);
-        let px = w * h;
-        let (hd, m) = (st.hidden as usize, st.motion as usize);
-        let geo = self.cfg.geo_channels(s);
-        let norm = self.cfg.disp_norm(s);
-        let ctx_id = match s {
-            Scale::S16 => CTX16,
-            Scale::S8 => CTX8,
-            Scale::S4 => CTX4,
-        };
-        let vol_id = if s == Scale::S16 { VOL16 } else { gru_buf(s, G_LV) };
-        let (vol_groups, vol_k) = if s == Scale::S16 { (st.groups as usize, self.cfg.d16()) } else { (st.groups as usize, self.cfg.candidates(s)) };
-        let prefix = match s {
-            Scale::S16 => "gru16",
-            Scale::S8 => "gru8",
-            Scale::S4 => "gru4",
-        };
-        let dw_id = gru_buf(s, G_DWTMP);
-        // h = h0 = tanh(c[0:h]).
-        {
-            let [ctx, hx, band] = arena.regions([ctx_id, gru_buf(s, G_HX), dw_id])?;
-            let hx = f16s(hx)?;
-            self.ctx_part(obs, s, 0, true, f16s(ctx)?, f16s(band)?, |_, y0, rows, v| {
-                for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = f16::from_f32(k::tanh_f32(c.to_f32())))
-            })?;
-            report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+    fn mutual_update(&self, out: &[f16], ds: &mut [f32], dm: &mut [f32]) -> Result<(), EngineError> {
+        let (stereo, mono) = out.split_at(ds.len().min(out.len()));
+        for (d, q) in ds.iter_mut().zip(stereo) {
+            *d += q.to_f32();
         }
-        for it in 1..=st.iters as usize {
-            // +0 geometry lookup around the current disparity, Dn as the last channel.
-            if s != Scale::S16 {
-                let [disp, pos, center] = arena.regions([gru_buf(s, G_DISP), gru_buf(s, G_POS), gru_buf(s, G_CENTER)])?;
-                let (disp, pos, center) = (f32s(disp)?, f32s(pos)?, f32s(center)?);
-                for i in 0..px {
-                    pos[i] = (disp[i] - center[i]) / st.delta + st.radius as f32;
-                }
-            }
-            {
-                let [vol, pos, geodn, disp] = arena.regions([vol_id, gru_buf(s, G_POS), gru_buf(s, G_GEODN), gru_buf(s, G_DISP)])?;
-                let (disp, pos, geodn) = (f32s(disp)?, f32s(pos)?, f16s(geodn)?);
-                if s == Scale::S16 {
-                    pos.copy_from_slice(disp);
-                }
-                k::volume_lookup(vol_groups, vol_k, h, w, st.lookup_radius as usize, f16s(vol)?, pos, ch(geodn, px, 0, geo)?)?;
-                for (o, d) in ch(geodn, px, geo, 1)?.iter_mut().zip(disp.iter()) {
-                    *o = f16::from_f32(d / norm);
-                }
-                report(obs, &site(prefix, ".geo"), ch_ref(geodn, px, geo, 1)?);
-                report(obs, &site(prefix, ".hx"), ch_ref(geodn, px, geo, 1)?);
-            }
-            // +1 motion encoder into hx = [h | m | Dn].
-            {
-                let [geodn, hx] = arena.regions([gru_buf(s, G_GEODN), gru_buf(s, G_HX)])?;
-                let (geodn, hx) = (f16s(geodn)?, f16s(hx)?);
-                self.conv(obs, &name(prefix, ".enc"), h, w, geodn, ch(hx, px, hd, m)?)?;
-                ch(hx, px, hd + m, 1)?.copy_from_slice(ch_ref(geodn, px, geo, 1)?);
-            }
-            // +2 z = σ(convz(hx) + cz), the conv output turned into z in place.
-            {
-                let [hx, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
-                let (z, ctx) = (f16s(z)?, f16s(ctx)?);
-                let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, z)?;
-                let zpre = site(prefix, ".zpre");
-                self.ctx_part(obs, s, 1, it == 1, ctx, dwb, |obs, y0, rows, v| {
-                    report_with(obs, &zpre, hd * rows * w, |j| z[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
-                    for_band(hd, y0, rows, w, px, v, |i, cz| z[i] = f16::from_f32(sigmoid(z[i].to_f32() + cz.to_f32())))
-                })?;
-            }
-            if st.separable {
-                // Row-band path: r ⊙ h has its own map (hx keeps h) and convq's bands go
-                // straight into the update, so neither q nor the old h is kept whole.
-                {
-                    let [hx, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
-                    let (hx, rh, ctx, band) = (f16s(hx)?, f16s(rh)?, f16s(ctx)?, f16s(band)?);
-                    self.block(obs, &name(prefix, ".convr"), true, h, w, hx, band, rh)?;
-                    let rpre = site(prefix, ".rpre");
-                    self.ctx_part(obs, s, 2, it == 1, ctx, band, |obs, y0, rows, v| {
-                        report_with(obs, &rpre, hd * rows * w, |j| rh[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
-                        for_band(hd, y0, rows, w, px, v, |i, cr| rh[i] = f16::from_f32(sigmoid(rh[i].to_f32() + cr.to_f32()) * hx[i].to_f32()))
-                    })?;
-                    report(obs, &site(prefix, ".hx"), rh);
-                }
-                {
-                    let [hx, z, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
-                    let (hx, z, ctx, band) = (f16s(hx)?, f16s(z)?, f16s(ctx)?, f16s(band)?);
-                    let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
-                    let (qpre, upd_a, upd_b) = (site(prefix, ".qpre"), site(prefix, ".upd_a"), site(prefix, ".upd_b"));
-                    // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
-                    let (h_part, x_part) = hx.split_at_mut(hd * px);
-                    self.block_bands(obs, &name(prefix, ".convq"), h, w, &[&*f16s(rh)?, &*x_part], band, |obs, y0, rows, qv| {
-                        let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, y0, rows)?;
-                        let (len, n) = (rows * w, qv.len());
-                        let at = |j: usize| band_index(j, len, px, y0 * w);
-                        let q = |j: usize| f16::from_f32(k::tanh_f32(qv[j].to_f32() + cq[j].to_f32())).to_f32();
-                        report_with(obs, &qpre, n, |j| qv[j].to_f32() + cq[j].to_f32());
-                        report_with(obs, &upd_a, n, |j| (1.0 - z[at(j)].to_f32()) * h_part[at(j)].to_f32());
-                        report_with(obs, &upd_b, n, |j| z[at(j)].to_f32() * q(j));
-                        for j in 0..n {
-                            let i = at(j);
-                            let (zf, hf) = (z[i].to_f32(), h_part[i].to_f32());
-                            h_part[i] = f16::from_f32(hf + zf * (q(j) - hf));
-                        }
-                        Ok(())
-                    })?;
-                    report(obs, &site(prefix, ".hx"), h_part);
-                }
-            } else {
-                // +3 r = σ(convr(hx) + cr) (conv output in the q buffer, free until +4); the old h
-                // moves to h_prev and hx becomes [r ⊙ h | m | Dn], the input of convq.
-                {
-                    let [hx, q, hp, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), gru_buf(s, G_HPREV), ctx_id, dw_id])?;
-                    let (hx, q, hp, ctx) = (f16s(hx)?, f16s(q)?, f16s(hp)?, f16s(ctx)?);
-                    let dwb = f16s(dw)?;
-                    self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q)?;
-                    let rpre = site(prefix, ".rpre");
-                    self.ctx_part(obs, s, 2, it == 1, ctx, dwb, |obs, y0, rows, v| {
-                        report_with(obs, &rpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
-                        for_band(hd, y0, rows, w, px, v, |i, cr| {
-                            let r = sigmoid(q[i].to_f32() + cr.to_f32());
-                            hp[i] = hx[i];
-                            hx[i] = f16::from_f32(r * hp[i].to_f32());
-                        })
-                    })?;
-                    report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
-                }
-                // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
-                {
-                    let [hx, q, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                    let (q, ctx) = (f16s(q)?, f16s(ctx)?);
-                    let dwb = f16s(dw)?;
-                    self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q)?;
-                    let qpre = site(prefix, ".qpre");
-                    self.ctx_part(obs, s, 3, it == 1, ctx, dwb, |obs, y0, rows, v| {
-                        report_with(obs, &qpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
-                        for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq.to_f32())))
-                    })?;
-                }
-                // +5 h = (1 − z) h + z q, from the saved h into hx.
-                {
-                    let [z, q, hp, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HPREV), gru_buf(s, G_HX)])?;
-                    let (z, q, hp, hx) = (f16s(z)?, f16s(q)?, f16s(hp)?, f16s(hx)?);
-                    report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hp[i].to_f32());
-                    report_with(obs, &site(prefix, ".upd_b"), hd * px, |i| z[i].to_f32() * q[i].to_f32());
-                    k::gru_update(z, q, hp)?;
-                    ch(hx, px, 0, hd)?.copy_from_slice(hp);
-                    report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
-                }
-            }
-            // +6 ΔD = head2(relu(head1(h))), D += ΔD.
-            {
-                let [hx, head, dd, disp, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_HEAD), gru_buf(s, G_DD), gru_buf(s, G_DISP), dw_id])?;
-                let (head, dd, disp) = (f16s(head)?, f16s(dd)?, f32s(disp)?);
-                let dwb = f16s(dw)?;
-                let hx = f16s(hx)?;
-                self.block(obs, &name(prefix, ".head1"), st.separable, h, w, ch_ref(hx, px, 0, hd)?, dwb, head)?;
-                self.conv(obs, &name(prefix, ".head2"), h, w, head, dd)?;
-                for (d, dv) in disp.iter_mut().zip(dd.iter()) {
-                    *d += dv.to_f32();
-                }
-                let mut n = Name::new();
-                let _ = core::fmt::write(&mut n, format_args!("d{f}.iter{it}"));
-                obs.tensor(&n, Probe::F32(disp));
-            }
+        for (d, q) in dm.iter_mut().zip(mono) {
+            *d += q.to_f32();
         }
         Ok(())
     }
 
-    /// §6 first half: the mono head M (features only, so it runs before the 1/4 stage,
-    /// and F8L is then free).
-    fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (w, h) = self.shape.at(4);
-        let px = w * h;
-        let (f4, f8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
-        {
-            let [fl4, fl8, mi] = arena.regions([F4L, F8L, MONO_IN])?;
-            let mi = f16s(mi)?;
-            ch(mi, px, 0, f4)?.copy_from_slice(ch_ref(f16s(fl4)?, px, 0, f4)?);
-            k::upsample_bilinear(f8, h / 2, w / 2, 2, f16s(fl8)?, ch(mi, px, f4, f8)?)?;
-            report(obs, "mono.in", mi);
-        }
-        {
-            let [mi, a, b, raw] = arena.regions([MONO_IN, MONO_A, MONO_B, MONO_RAW])?;
-            let (a, b) = (f16s(a)?, f16s(b)?);
-            self.conv(obs, "mono.conv0", h, w, f16s(mi)?, a)?;
-            self.conv(obs, "mono.conv1", h, w, a, b)?;
-            self.conv(obs, "mono.conv2", h, w, b, a)?;
-            let raw = f16s(raw)?;
-            self.conv(obs, "mono.out", h, w, a, raw)?;
-            obs.tensor("mono.raw", Probe::F16(raw));
-        }
-        Ok(())
-    }
-
-    /// §6 first half, end: least-squares alignment of M against the stereo disparity.
-    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (w, h) = self.shape.at(4);
-        let px = w * h;
-        let [raw, d4, u4, dm, tmp] = arena.regions([MONO_RAW, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U), DISP_MONO, MUT_IN])?;
+    fn mono_fit(&self, raw: &[f16], d4: &[f32], u4: &[f16], dm: &mut [f32], tmp: &mut [u8]) -> Result<(), EngineError> {
+        let px = raw.len();
         // The fit takes f32 views: widen M and U into the (not yet used) mutual input.
         let tmp = f32s(tmp)?;
         let (mf, uf) = tmp.split_at_mut(px);
-        let (raw, u4) = (f16s(raw)?, f16s(u4)?);
         for i in 0..px {
             mf[i] = raw[i].to_f32();
             uf[i] = u4[i].to_f32();
         }
-        let ss = k::fit_scale_shift(mf, f32s(d4)?, &uf[..px], self.cfg.conf_threshold)?;
-        let dm = f32s(dm)?;
-        k::apply_scale_shift(mf, ss, dm)?;
-        obs.tensor("mono.aligned", Probe::F32(dm));
+        let ss = k::fit_scale_shift(mf, d4, &uf[..px], self.cfg.conf_threshold)?;
+        Ok(k::apply_scale_shift(mf, ss, dm)?)
+    }
+
+    fn dem_input(&self, obs: &mut dyn Observer, fl: &[f16], ds: &[f32], inp: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(4);
+        let (px, f4, norm) = (w * h, self.cfg.stages[2].feat as usize, self.cfg.disp_norm(Scale::S4));
+        ch(inp, px, 0, f4)?.copy_from_slice(ch_ref(fl, px, 0, f4)?);
+        for (o, d) in ch(inp, px, f4, 1)?.iter_mut().zip(ds.iter()) {
+            *o = f16::from_f32(d / norm);
+        }
+        report(obs, "dem.in", ch_ref(inp, px, 0, f4 + 1)?);
         Ok(())
     }
 
-    /// §6 second half: mutual refinement of the stereo and mono disparities.
-    fn mutual(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    fn dem_output(&self, obs: &mut dyn Observer, slant: &[f16], sd: &mut [f32], ds: &[f32], u4: &[f16], disparity: &mut [Disp], uncertainty: &mut [u8]) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
         let px = w * h;
-        let f4 = self.cfg.stages[2].feat as usize;
-        let norm = self.cfg.disp_norm(Scale::S4);
-        for t in 1..=self.cfg.mutual_iters as usize {
-            {
-                let [fl, fr, ds, dm, inp] = arena.regions([F4L, F4R, gru_buf(Scale::S4, G_DISP), DISP_MONO, MUT_IN])?;
-                let (fl, fr, ds, dm, inp) = (f16s(fl)?, f16s(fr)?, f32s(ds)?, f32s(dm)?, f16s(inp)?);
-                k::warp_horizontal(f4, h, w, fr, ds, ch(inp, px, 0, f4)?)?;
-                k::warp_horizontal(f4, h, w, fr, dm, ch(inp, px, f4, f4)?)?;
-                for part in 0..2 {
-                    for (o, l) in ch(inp, px, part * f4, f4)?.iter_mut().zip(fl.iter()) {
-                        *o = f16::from_f32(l.to_f32() - o.to_f32());
-                    }
-                }
-                for (o, d) in ch(inp, px, 2 * f4, 1)?.iter_mut().zip(ds.iter()) {
-                    *o = f16::from_f32(d / norm);
-                }
-                for (o, d) in ch(inp, px, 2 * f4 + 1, 1)?.iter_mut().zip(dm.iter()) {
-                    *o = f16::from_f32(d / norm);
-                }
-                report(obs, "mutual.in", ch_ref(inp, px, 0, 2 * f4 + 2)?);
-            }
-            {
-                let [inp, hid, out] = arena.regions([MUT_IN, MUT_HID, MUT_OUT])?;
-                let (inp, hid, out) = (f16s(inp)?, f16s(hid)?, f16s(out)?);
-                self.conv(obs, "mutual.stereo0", h, w, inp, hid)?;
-                self.conv(obs, "mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?)?;
-                self.conv(obs, "mutual.mono0", h, w, inp, hid)?;
-                self.conv(obs, "mutual.mono1", h, w, hid, ch(out, px, 1, 1)?)?;
-            }
-            let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
-            let (out, ds, dm) = (f16s(out)?, f32s(ds)?, f32s(dm)?);
-            for i in 0..px {
-                ds[i] += out[i].to_f32();
-                dm[i] += out[px + i].to_f32();
-            }
-            let mut n = Name::new();
-            let _ = core::fmt::write(&mut n, format_args!("mutual.stereo{t}"));
-            obs.tensor(&n, Probe::F32(ds));
-            let mut n = Name::new();
-            let _ = core::fmt::write(&mut n, format_args!("mutual.mono{t}"));
-            obs.tensor(&n, Probe::F32(dm));
-        }
-        Ok(())
-    }
-
-    /// §7: slants, 4×4 expansion, full-resolution uncertainty.
-    fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let (w, h) = self.shape.at(4);
-        let px = w * h;
-        let f4 = self.cfg.stages[2].feat as usize;
-        let norm = self.cfg.disp_norm(Scale::S4);
-        {
-            let [fl, ds, inp, hid, slant] = arena.regions([F4L, gru_buf(Scale::S4, G_DISP), DEM_IN, DEM_HID, SLANT])?;
-            let (inp, hid, slant, ds) = (f16s(inp)?, f16s(hid)?, f16s(slant)?, f32s(ds)?);
-            ch(inp, px, 0, f4)?.copy_from_slice(ch_ref(f16s(fl)?, px, 0, f4)?);
-            for (o, d) in ch(inp, px, f4, 1)?.iter_mut().zip(ds.iter()) {
-                *o = f16::from_f32(d / norm);
-            }
-            report(obs, "dem.in", ch_ref(inp, px, 0, f4 + 1)?);
-            self.conv(obs, "dem.conv0", h, w, inp, hid)?;
-            self.conv(obs, "dem.slant", h, w, hid, slant)?;
-            obs.tensor("dem.slant", Probe::F16(slant));
-        }
-        let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
-        let (slant, sd, ds, u4) = (f16s(slant)?, f32s(sd)?, f32s(ds)?, f16s(u4)?);
+        obs.tensor("dem.slant", Probe::F16(slant));
         for i in 0..2 * px {
             sd[i] = slant[i].to_f32();
         }
         let (sx, sy) = sd.split_at(px);
         // Expand into the caller's output, reusing its memory: f32 values first, then Q16.16.
-        let out_f32: &mut [f32] = bytemuck::try_cast_slice_mut(disparity).map_err(|_| EngineError::Align)?;
+        let out_f32: &mut [f32] = bytemuck::try_cast_slice_mut(disparity).map_err(|_| EngineError::Misaligned { what: "disparity output" })?;
         k::dem_expand(h, w, ds, sx, sy, out_f32)?;
         obs.tensor("disp.full", Probe::F32(out_f32));
+        // `saturating_from_num` panics on NaN: refuse the frame instead (±inf saturates).
+        if out_f32.iter().any(|v| v.is_nan()) {
+            return Err(EngineError::NonFinite { tensor: "disp.full" });
+        }
         for v in disparity.iter_mut() {
             let f: f32 = bytemuck::cast(*v);
             *v = Disp::saturating_from_num(f);
@@ -783,6 +285,223 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         }
         Ok(())
     }
+
+    fn full_volume(&self, obs: &mut dyn Observer, l: &[f16], r: &[f16], v: &mut [f16]) -> Result<(), EngineError> {
+        let st = self.cfg.stage(Scale::S16);
+        let (w, h) = self.shape.at(16);
+        k::correlation_full(st.groups as usize, st.feat as usize, h, w, self.cfg.d16(), l, r, v)?;
+        report(obs, "gru16.geo", v);
+        Ok(())
+    }
+
+    fn conv3d(&self, layer: &str, input: &[f16], out: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(16);
+        let (l, wt, b) = self.spec_w(layer)?;
+        let shape = Conv3dShape { c_in: l.c_in, d: self.cfg.d16(), h, w, c_out: l.c_out, kernel: l.kernel };
+        let n = shape.output_len();
+        k::conv3d(&shape, head(input, shape.input_len(), l.name)?, wt, b, l.act, head_mut(out, n, l.name)?)
+            .map_err(|e| EngineError::Layer { layer: l.name, error: e })
+    }
+
+    fn softmax(&self, logits: &[f16], d: &mut [f32]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(16);
+        Ok(k::softmax_regression(self.cfg.d16(), h, w, logits, d)?)
+    }
+
+    fn ugrsm_input(&self, obs: &mut dyn Observer, s: Scale, fl: &[f16], pred: &[f32], uin: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(s.factor());
+        let (px, feat, norm) = (w * h, self.cfg.stage(s).feat as usize, self.cfg.disp_norm(s));
+        ch(uin, px, 0, feat)?.copy_from_slice(ch_ref(fl, px, 0, feat)?);
+        for (o, d) in ch(uin, px, feat, 1)?.iter_mut().zip(pred.iter()) {
+            *o = f16::from_f32(d / norm);
+        }
+        report(obs, if s == Scale::S8 { "ugrsm8.in" } else { "ugrsm4.in" }, uin);
+        Ok(())
+    }
+
+    fn ugrsm_centre(&self, obs: &mut dyn Observer, s: Scale, u: &mut [f16], off: &mut [f16], pred: &[f32], center: &mut [f32], disp: &mut [f32]) -> Result<(), EngineError> {
+        let st = self.cfg.stage(s);
+        for i in 0..u.len().min(off.len()).min(pred.len()).min(center.len()).min(disp.len()) {
+            let uu = f16::from_f32(sigmoid(u[i].to_f32()));
+            u[i] = uu;
+            let o = st.offset_max * k::tanh_f32(off[i].to_f32());
+            center[i] = pred[i] + uu.to_f32() * o;
+            disp[i] = center[i];
+        }
+        let (un, cn) = if s == Scale::S8 { ("u8", "d8.center") } else { ("u4", "d4.center") };
+        obs.tensor(un, Probe::F16(u));
+        obs.tensor(cn, Probe::F32(center));
+        Ok(())
+    }
+
+    fn local_volume(&self, obs: &mut dyn Observer, s: Scale, fl: &[f16], fr: &[f16], center: &[f32], lv: &mut [f16]) -> Result<(), EngineError> {
+        let st = self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        k::correlation_local(st.groups as usize, st.feat as usize, h, w, st.radius as usize, st.delta, fl, fr, center, lv)?;
+        report(obs, &site(gru_prefix(s), ".geo"), lv);
+        Ok(())
+    }
+}
+
+/// The whole-frame CHW index of element `j` of a packed band (`len` values per channel,
+/// starting at offset `at` of each `px`-pixel plane).
+fn band_index(j: usize, len: usize, px: usize, at: usize) -> usize {
+    j / len * px + at + j % len
+}
+
+/// f32 disparities (f16 cannot hold 1/16 px above 128 px).
+impl DispElem for f32 {
+    fn probe(d: &[f32]) -> Probe<'_> {
+        Probe::F32(d)
+    }
+    fn upsample2(h: usize, w: usize, prev: &[f32], pred: &mut [f32]) -> Result<(), EngineError> {
+        Ok(k::upsample_bilinear_disp(h / 2, w / 2, 2, 2.0, prev, pred)?)
+    }
+}
+
+impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
+    fn gru_h0(&self, obs: &mut dyn Observer, s: Scale, ctx: &[f16], band: &mut [f16], _scratch: &mut [i8], hx: &mut [f16]) -> Result<(), EngineError> {
+        // h = h0 = tanh(c[0:h]).
+        let (w, h) = self.shape.at(s.factor());
+        let (px, hd) = (w * h, self.cfg.stage(s).hidden as usize);
+        self.ctx_part(obs, s, 0, true, ctx, band, &mut [], |_, y0, rows, v| {
+            for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = f16::from_f32(k::tanh_f32(c.to_f32())))
+        })?;
+        report(obs, &site(gru_prefix(s), ".hx"), ch_ref(hx, px, 0, hd)?);
+        Ok(())
+    }
+
+    fn lookup_positions(&self, s: Scale, disp: &[f32], center: &[f32], pos: &mut [f32]) {
+        let st = self.cfg.stage(s);
+        for ((p, &d), &c) in pos.iter_mut().zip(disp).zip(center) {
+            *p = (d - c) / st.delta + st.radius as f32;
+        }
+    }
+
+    fn geometry(&self, obs: &mut dyn Observer, s: Scale, vol: &[f16], pos: &[f32], disp: &[f32], geodn: &mut [f16]) -> Result<(), EngineError> {
+        let st = self.cfg.stage(s);
+        let (w, h) = self.shape.at(s.factor());
+        let (px, geo, norm, prefix) = (w * h, self.cfg.geo_channels(s), self.cfg.disp_norm(s), gru_prefix(s));
+        let vol_k = if s == Scale::S16 { self.cfg.d16() } else { self.cfg.candidates(s) };
+        k::volume_lookup(st.groups as usize, vol_k, h, w, st.lookup_radius as usize, vol, pos, ch(geodn, px, 0, geo)?)?;
+        for (o, d) in ch(geodn, px, geo, 1)?.iter_mut().zip(disp.iter()) {
+            *o = f16::from_f32(d / norm);
+        }
+        report(obs, &site(prefix, ".geo"), ch_ref(geodn, px, geo, 1)?);
+        report(obs, &site(prefix, ".hx"), ch_ref(geodn, px, geo, 1)?);
+        Ok(())
+    }
+
+    fn dn_hx(&self, s: Scale, _disp: &[f32], geodn: &[f16], hx_dn: &mut [f16]) -> Result<(), EngineError> {
+        let (w, h) = self.shape.at(s.factor());
+        hx_dn.copy_from_slice(ch_ref(geodn, w * h, self.cfg.geo_channels(s), 1)?);
+        Ok(())
+    }
+
+    /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).
+    fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let GruScale { s, st, w, h, px, hd, m, prefix, ctx_id, dw_id } = *g;
+        // +2 z = σ(convz(hx) + cz), the conv output turned into z in place.
+        {
+            let [hx, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
+            let (z, ctx) = (f16s(z)?, f16s(ctx)?);
+            let dwb = f16s(dw)?;
+            self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, z, &mut [])?;
+            let zpre = site(prefix, ".zpre");
+            self.ctx_part(obs, s, 1, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
+                report_with(obs, &zpre, hd * rows * w, |j| z[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                for_band(hd, y0, rows, w, px, v, |i, cz| z[i] = f16::from_f32(sigmoid(z[i].to_f32() + cz.to_f32())))
+            })?;
+        }
+        if st.separable {
+            // Row-band path: r ⊙ h has its own map (hx keeps h) and convq's bands go
+            // straight into the update, so neither q nor the old h is kept whole.
+            {
+                let [hx, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                let (hx, rh, ctx, band) = (f16s(hx)?, f16s(rh)?, f16s(ctx)?, f16s(band)?);
+                self.block(obs, &name(prefix, ".convr"), true, h, w, hx, band, rh, &mut [])?;
+                let rpre = site(prefix, ".rpre");
+                self.ctx_part(obs, s, 2, it == 1, ctx, band, &mut [], |obs, y0, rows, v| {
+                    report_with(obs, &rpre, hd * rows * w, |j| rh[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    for_band(hd, y0, rows, w, px, v, |i, cr| rh[i] = f16::from_f32(sigmoid(rh[i].to_f32() + cr.to_f32()) * hx[i].to_f32()))
+                })?;
+                report(obs, &site(prefix, ".hx"), rh);
+            }
+            {
+                let [hx, z, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                let (hx, z, ctx, band) = (f16s(hx)?, f16s(z)?, f16s(ctx)?, f16s(band)?);
+                let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
+                let (qpre, upd_a, upd_b) = (site(prefix, ".qpre"), site(prefix, ".upd_a"), site(prefix, ".upd_b"));
+                // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
+                let (h_part, x_part) = hx.split_at_mut(hd * px);
+                self.block_bands(obs, &name(prefix, ".convq"), h, w, &[&*f16s(rh)?, &*x_part], band, &mut [], |obs, _, y0, rows, qv| {
+                    let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, &mut [], y0, rows)?;
+                    let (len, n) = (rows * w, qv.len());
+                    let at = |j: usize| band_index(j, len, px, y0 * w);
+                    let q = |j: usize| f16::from_f32(k::tanh_f32(qv[j].to_f32() + cq[j].to_f32())).to_f32();
+                    report_with(obs, &qpre, n, |j| qv[j].to_f32() + cq[j].to_f32());
+                    report_with(obs, &upd_a, n, |j| (1.0 - z[at(j)].to_f32()) * h_part[at(j)].to_f32());
+                    report_with(obs, &upd_b, n, |j| z[at(j)].to_f32() * q(j));
+                    for j in 0..n {
+                        let i = at(j);
+                        let (zf, hf) = (z[i].to_f32(), h_part[i].to_f32());
+                        h_part[i] = f16::from_f32(hf + zf * (q(j) - hf));
+                    }
+                    Ok(())
+                })?;
+                report(obs, &site(prefix, ".hx"), h_part);
+            }
+        } else {
+            // +3 r = σ(convr(hx) + cr) (conv output in the q buffer, free until +4); the old h
+            // moves to h_prev and hx becomes [r ⊙ h | m | Dn], the input of convq.
+            {
+                let [hx, q, hp, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), gru_buf(s, G_HPREV), ctx_id, dw_id])?;
+                let (hx, q, hp, ctx) = (f16s(hx)?, f16s(q)?, f16s(hp)?, f16s(ctx)?);
+                let dwb = f16s(dw)?;
+                self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q, &mut [])?;
+                let rpre = site(prefix, ".rpre");
+                self.ctx_part(obs, s, 2, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
+                    report_with(obs, &rpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    for_band(hd, y0, rows, w, px, v, |i, cr| {
+                        let r = sigmoid(q[i].to_f32() + cr.to_f32());
+                        hp[i] = hx[i];
+                        hx[i] = f16::from_f32(r * hp[i].to_f32());
+                    })
+                })?;
+                report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+            }
+            // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
+            {
+                let [hx, q, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                let (q, ctx) = (f16s(q)?, f16s(ctx)?);
+                let dwb = f16s(dw)?;
+                self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q, &mut [])?;
+                let qpre = site(prefix, ".qpre");
+                self.ctx_part(obs, s, 3, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
+                    report_with(obs, &qpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq.to_f32())))
+                })?;
+            }
+            // +5 h = (1 − z) h + z q, from the saved h into hx.
+            {
+                let [z, q, hp, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HPREV), gru_buf(s, G_HX)])?;
+                let (z, q, hp, hx) = (f16s(z)?, f16s(q)?, f16s(hp)?, f16s(hx)?);
+                report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hp[i].to_f32());
+                report_with(obs, &site(prefix, ".upd_b"), hd * px, |i| z[i].to_f32() * q[i].to_f32());
+                k::gru_update(z, q, hp)?;
+                ch(hx, px, 0, hd)?.copy_from_slice(hp);
+                report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+            }
+        }
+        Ok(())
+    }
+
+    fn head_update(&self, _s: Scale, dd: &[f16], disp: &mut [f32]) {
+        for (d, dv) in disp.iter_mut().zip(dd.iter()) {
+            *d += dv.to_f32();
+        }
+    }
+
 }
 
 /// One sample of `up_f` (align_corners = False) of an f16 map, without a full-size buffer.

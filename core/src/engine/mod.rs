@@ -1,14 +1,22 @@
 //! The engine: runs a whole URS-Stereo frame from a model and one caller-owned arena.
 //!
-//! - [`plan`]: buffers, lifetimes and offsets (`const fn`, so `arena_size` sizes statics);
+//! - [`plan`]: buffers, lifetimes and offsets (`const fn`, so `arena_size` sizes statics;
+//!   [`try_arena_size`] for run-time sizes);
 //! - [`arena`]: disjoint typed regions of the arena;
-//! - [`fp16`]: the fp16 executor (f16 storage, f32 accumulation).
+//! - [`band`]: row bands of separable blocks;
+//! - [`sites`]: the int8 quantisation sites and LUTs (what a blob holds);
+//! - [`int8`]: the int8 executor (integer-only at run time, parameters prepared at creation);
+//! - [`fp16`]: the fp16 executor (f16 storage, f32 accumulation);
+//! - `run_frame` (here): the one stage order both executors follow.
 //!
-//! Creation validates everything once (config, frame size, model tensors, arena size);
-//! `run` then executes the fixed schedule of `plan` and cannot run out of memory.
+//! Creation validates everything once (config, frame size, model tensors, parameters,
+//! arena size); `run` then executes the fixed schedule of `plan` and cannot run out of
+//! memory.
 
 pub mod arena;
 pub mod band;
+mod blocks;
+mod stages;
 pub mod fp16;
 pub mod int8;
 pub mod plan;
@@ -19,7 +27,7 @@ use crate::kernels::Disp;
 use arena::Arena;
 use crate::kernels::KernelError;
 
-pub use plan::{arena_size, Plan, Precision};
+pub use plan::{arena_size, try_arena_size, Plan, Precision};
 
 /// A stage boundary, reported to an [`Observer`] (logging, cycle counters, logic-analyser
 /// pins). The stages are the modules of the layer table, so per-stage times line up with the
@@ -59,6 +67,8 @@ pub enum EngineError {
     /// The frame size is zero, not a multiple of 16, or larger than the engine supports.
     FrameSize { width: usize, height: usize },
     ArenaTooSmall { needed: usize, provided: usize },
+    /// The arena plan of this frame overflows the address space (an absurd frame size).
+    PlanOverflow { width: usize, height: usize },
     /// An input or output slice has the wrong length.
     Io { what: &'static str, expected: usize, actual: usize },
     /// The model lacks a tensor or has one of the wrong size.
@@ -66,7 +76,22 @@ pub enum EngineError {
     /// The model was made for another precision.
     WrongPrecision,
     /// A region of the arena is not aligned for its element type (a bug, never input).
-    Align,
+    Misaligned { what: &'static str },
+    /// A region or an input of a layer is shorter than the schedule needs (a bug).
+    Region { what: &'static str, needed: usize, available: usize },
+    /// Channels `[from, from + n)` asked of a buffer or layer with `available` (a bug).
+    Channels { from: usize, n: usize, available: usize },
+    /// The schedule named a layer the table does not have (a bug).
+    UnknownLayer,
+    /// The layer table has more convs than the engine's table holds.
+    TooManyLayers { max: usize },
+    /// An int8 parameter of `op` cannot run (a multiplier too large, a scale not positive):
+    /// the blob is refused at creation.
+    Param { op: &'static str },
+    /// A kernel refused a layer's call.
+    Layer { layer: &'static str, error: KernelError },
+    /// An fp16 tensor became NaN (weights that overflow f16 on this input).
+    NonFinite { tensor: &'static str },
     /// The schedule asked for a buffer the plan does not have (a bug, never input).
     MissingBuffer(u8),
     /// Two buffers in use together share bytes (a bug, never input).
@@ -98,10 +123,18 @@ impl core::fmt::Display for EngineError {
             EngineError::ArenaTooSmall { needed, provided } => {
                 write!(f, "arena of {provided} bytes is too small: this frame needs {needed}")
             }
+            EngineError::PlanOverflow { width, height } => write!(f, "the arena plan of a {width}x{height} frame overflows the address space"),
             EngineError::Io { what, expected, actual } => write!(f, "{what} has {actual} elements, expected {expected}"),
             EngineError::ModelTensor { layer } => write!(f, "model tensor for layer `{layer}` is missing or misshapen"),
             EngineError::WrongPrecision => write!(f, "model blob is for another precision"),
-            EngineError::Align => write!(f, "arena region misaligned (engine bug)"),
+            EngineError::Misaligned { what } => write!(f, "{what}: arena region misaligned (engine bug)"),
+            EngineError::Region { what, needed, available } => write!(f, "{what}: needs {needed} elements, the region has {available} (engine bug)"),
+            EngineError::Channels { from, n, available } => write!(f, "channels {from}..{} of {available} (engine bug)", from + n),
+            EngineError::UnknownLayer => write!(f, "the schedule named a layer the table lacks (engine bug)"),
+            EngineError::TooManyLayers { max } => write!(f, "the layer table has more than {max} convs"),
+            EngineError::Param { op } => write!(f, "model parameters of {op} cannot run (multiplier out of range)"),
+            EngineError::Layer { layer, error } => write!(f, "layer `{layer}`: {error}"),
+            EngineError::NonFinite { tensor } => write!(f, "fp16 tensor `{tensor}` is not finite (weights overflow f16)"),
             EngineError::MissingBuffer(id) => write!(f, "plan has no buffer {id} (engine bug)"),
             EngineError::PlanConflict(a, b) => write!(f, "buffers {a} and {b} overlap while both in use (engine bug)"),
             EngineError::Kernel(e) => write!(f, "kernel: {e}"),
@@ -123,23 +156,26 @@ pub fn check_config(cfg: &Config) -> Result<(), EngineError> {
     cfg.validate().map_err(EngineError::Config)
 }
 
-/// The stages of one frame. Each executor (fp16, int8) implements them over the same plan;
-/// [`run_frame`] is the one schedule both follow.
-pub(crate) trait Steps {
-    fn frame(&self) -> (&Config, &FrameShape);
-    fn features(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    /// The context of one scale, just before its GRU.
-    fn context(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    fn volume16(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    fn ugrsm(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    fn gru(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    /// The mono head (features only), run before the 1/4 stage.
-    fn mono_head(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    /// The alignment of the mono head's output, after the 1/4 stage.
-    fn mono(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    fn mutual(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError>;
-    fn dem(&self, arena: &mut Arena<'_>, disparity: &mut [Disp], uncertainty: &mut [u8], obs: &mut dyn Observer) -> Result<(), EngineError>;
+/// The stages of one frame that have numerics of their own; each executor (fp16, int8)
+/// implements them over the same plan, and [`run_frame`] is the one schedule both follow.
+/// The stage order and dataflow live in [`stages`]; this trait is the GRU's numerics.
+pub(crate) trait Steps: blocks::Numeric {
+    /// h = h0 = tanh(c[0:h]) of scale `s` at the hx site (from context part 0).
+    #[allow(clippy::too_many_arguments)]
+    fn gru_h0(&self, obs: &mut dyn Observer, s: Scale, ctx: &[Self::E], band: &mut [Self::E], scratch: &mut [i8], hx: &mut [Self::E]) -> Result<(), EngineError>;
+    /// Local-volume sampling positions `(D − centre)/δ + r`.
+    fn lookup_positions(&self, s: Scale, disp: &[Self::D], center: &[Self::D], pos: &mut [Self::D]);
+    /// +0 the geometry feature looked up at `pos`, and `D/norm` as its last channel.
+    fn geometry(&self, obs: &mut dyn Observer, s: Scale, vol: &[Self::E], pos: &[Self::D], disp: &[Self::D], geodn: &mut [Self::E]) -> Result<(), EngineError>;
+    /// +1 `D/norm` as hx's last channel (at the hx site).
+    fn dn_hx(&self, s: Scale, disp: &[Self::D], geodn: &[Self::E], hx_dn: &mut [Self::E]) -> Result<(), EngineError>;
+    /// +2 … +5 the gates and the update of iteration `it` (precision-specific buffers).
+    fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError>;
+    /// +6 `D += ΔD`.
+    fn head_update(&self, s: Scale, dd: &[Self::E], disp: &mut [Self::D]);
 }
+
+pub(crate) use stages::gru::GruScale;
 
 /// Checks the caller's slices, then runs every stage in order, reporting stage boundaries.
 pub(crate) fn run_frame(
@@ -151,7 +187,8 @@ pub(crate) fn run_frame(
     uncertainty: &mut [u8],
     obs: &mut dyn Observer,
 ) -> Result<(), EngineError> {
-    let (cfg, shape) = steps.frame();
+    use stages::{gru_stage, FeaturesStage, HeadStages, UgrsmStage, Volume16Stage};
+    let (cfg, shape) = (steps.cfg(), steps.shape());
     let npx = shape.pixels_at(1);
     let img_len = npx * cfg.c_in as usize;
     for (what, len) in [("left image", left.len()), ("right image", right.len())] {
@@ -165,29 +202,29 @@ pub(crate) fn run_frame(
         }
     }
     obs.stage_begin(Stage::Features);
-    steps.features(arena, right, false, obs)?;
-    steps.features(arena, left, true, obs)?;
+    steps.features_pass(arena, right, false, obs)?;
+    steps.features_pass(arena, left, true, obs)?;
     obs.stage_end(Stage::Features);
     obs.stage_begin(Stage::Volume16);
-    steps.volume16(arena, obs)?;
+    steps.volume16_stage(arena, obs)?;
     obs.stage_end(Stage::Volume16);
     for s in Scale::ALL {
         if s == Scale::S4 {
             // The mono head needs only features: run it while the 1/4 stage's buffers are
             // not yet live (the mono stage is reported twice, head and fit).
             obs.stage_begin(Stage::Mono);
-            steps.mono_head(arena, obs)?;
+            steps.mono_head_stage(arena, obs)?;
             obs.stage_end(Stage::Mono);
         }
         if s != Scale::S16 {
             let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
             obs.stage_begin(st);
-            steps.ugrsm(arena, s, obs)?;
+            steps.ugrsm_stage(arena, s, obs)?;
             obs.stage_end(st);
         }
         // The context stage runs once per scale (observers add up repeated stages).
         obs.stage_begin(Stage::Context);
-        steps.context(arena, s, obs)?;
+        steps.context_stage(arena, s, obs)?;
         obs.stage_end(Stage::Context);
         let st = match s {
             Scale::S16 => Stage::Gru16,
@@ -195,17 +232,17 @@ pub(crate) fn run_frame(
             Scale::S4 => Stage::Gru4,
         };
         obs.stage_begin(st);
-        steps.gru(arena, s, obs)?;
+        gru_stage(steps, arena, s, obs)?;
         obs.stage_end(st);
     }
     obs.stage_begin(Stage::Mono);
-    steps.mono(arena, obs)?;
+    steps.mono_stage(arena, obs)?;
     obs.stage_end(Stage::Mono);
     obs.stage_begin(Stage::Mutual);
-    steps.mutual(arena, obs)?;
+    steps.mutual_stage(arena, obs)?;
     obs.stage_end(Stage::Mutual);
     obs.stage_begin(Stage::Dem);
-    steps.dem(arena, disparity, uncertainty, obs)?;
+    steps.dem_stage(arena, disparity, uncertainty, obs)?;
     obs.stage_end(Stage::Dem);
     Ok(())
 }

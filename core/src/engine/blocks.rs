@@ -1,0 +1,251 @@
+//! The building blocks of both executors, written once over [`Numeric`] (an executor's
+//! element type, its conv and its site reports, and the per-stage numerics the stages of
+//! [`super::stages`] call): single convs, separable blocks in row bands, the parts of a
+//! context. Each executor file (`int8.rs`, `fp16.rs`) keeps only its numerics.
+
+use bytemuck::Pod;
+
+use super::band::{band_len, bands, compact, gather, scatter};
+use super::{EngineError, Observer, Probe};
+use crate::config::{Config, FrameShape, Scale};
+use crate::network::LayerSpec;
+
+pub(crate) type Name = heapless::String<48>;
+
+/// `base` + `suffix` (layer names are at most 24 bytes; a failed push only yields a name
+/// that is not found).
+pub(crate) fn name(base: &str, suffix: &str) -> Name {
+    let mut n = Name::new();
+    let _ = n.push_str(base);
+    let _ = n.push_str(suffix);
+    n
+}
+
+/// `{a}{n}{b}` (a stage output's name with its iteration).
+pub(crate) fn numbered(a: &str, n: usize, b: &str) -> Name {
+    let mut s = Name::new();
+    let _ = core::fmt::write(&mut s, format_args!("{a}{n}{b}"));
+    s
+}
+
+/// An arena region as elements of `E` (alignment checked, never assumed).
+pub(crate) fn elems<E: Pod>(r: &mut [u8]) -> Result<&mut [E], EngineError> {
+    bytemuck::try_cast_slice_mut(r).map_err(|_| EngineError::Misaligned { what: "arena region" })
+}
+
+/// Channels `[from, from + n)` of a CHW buffer with `px` pixels per channel.
+pub(crate) fn ch<E>(buf: &mut [E], px: usize, from: usize, n: usize) -> Result<&mut [E], EngineError> {
+    let len = buf.len();
+    buf.get_mut(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: len / px.max(1) })
+}
+
+pub(crate) fn ch_ref<E>(buf: &[E], px: usize, from: usize, n: usize) -> Result<&[E], EngineError> {
+    buf.get(from * px..(from + n) * px).ok_or(EngineError::Channels { from, n, available: buf.len() / px.max(1) })
+}
+
+/// The first `n` elements of a region (`what` names it in the error).
+pub(crate) fn head<'b, E>(buf: &'b [E], n: usize, what: &'static str) -> Result<&'b [E], EngineError> {
+    buf.get(..n).ok_or(EngineError::Region { what, needed: n, available: buf.len() })
+}
+
+pub(crate) fn head_mut<'b, E>(buf: &'b mut [E], n: usize, what: &'static str) -> Result<&'b mut [E], EngineError> {
+    let len = buf.len();
+    buf.get_mut(..n).ok_or(EngineError::Region { what, needed: n, available: len })
+}
+
+pub(crate) fn cnet_name(s: Scale) -> &'static str {
+    match s {
+        Scale::S16 => "cnet16",
+        Scale::S8 => "cnet8",
+        Scale::S4 => "cnet4",
+    }
+}
+
+/// `f(i, v)` for every value `v` of a packed band `hd × rows × w` from
+/// [`Blocks::ctx_part`], `i` its index in the whole-frame CHW map of `px` pixels per channel.
+pub(crate) fn for_band<E: Copy>(hd: usize, y0: usize, rows: usize, w: usize, px: usize, vals: &[E], mut f: impl FnMut(usize, E)) {
+    let len = rows * w;
+    for c in 0..hd {
+        for (j, &v) in vals[c * len..][..len].iter().enumerate() {
+            f(c * px + y0 * w + j, v);
+        }
+    }
+}
+
+/// A disparity element: how it is reported and up-sampled.
+pub(crate) trait DispElem: Pod {
+    fn probe(d: &[Self]) -> Probe<'_>;
+    /// §5 `D_pred = 2·up2(D_coarser)` for an `h × w` output.
+    fn upsample2(h: usize, w: usize, prev: &[Self], pred: &mut [Self]) -> Result<(), EngineError>;
+}
+
+/// What an executor provides for the shared blocks.
+pub(crate) trait Numeric {
+    /// The activation element stored in the arena (`i8`, `f16`).
+    type E: Pod;
+    /// The config and the padded frame.
+    fn frame(&self) -> (&Config, &FrameShape);
+    fn cfg(&self) -> &Config {
+        self.frame().0
+    }
+    fn shape(&self) -> &FrameShape {
+        self.frame().1
+    }
+    fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError>;
+    /// Conv `layer` on an `h × w` input, optionally for output channels `[o0, o0 + n)` only
+    /// (groups 1); `scratch` is the arena's conv scratch (empty where unused). Returns the
+    /// output length.
+    #[allow(clippy::too_many_arguments)]
+    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<usize, EngineError>;
+    /// Reports (part of) a conv's output at its site, for observers that want every site.
+    fn report_conv(&self, obs: &mut dyn Observer, layer: &str, out: &[Self::E]) -> Result<(), EngineError>;
+    /// The network input `x = (p − 128)/128`, HWC u8 → CHW, at the input site.
+    fn load_input(&self, image: &[u8], c_in: usize, px: usize, dst: &mut [Self::E]);
+
+    /// The disparity element (`Disp` I16F16, `f32`).
+    type D: DispElem;
+    /// Reports an activation stage output that sits at conv `layer`'s output site.
+    fn probe_act(&self, obs: &mut dyn Observer, name: &str, layer: &str, data: &[Self::E]) -> Result<(), EngineError>;
+    /// §6 the mono head's input `[F4 | up2(F8)]` (at the `mono.in` site).
+    fn mono_input(&self, obs: &mut dyn Observer, f4: &[Self::E], f8: &[Self::E], mi: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §6 one mutual iteration's input `[F_L − warp(F_R, D_s) | F_L − warp(F_R, D_m) | D_s/n | D_m/n]`.
+    #[allow(clippy::too_many_arguments)]
+    fn mutual_input(&self, obs: &mut dyn Observer, fl: &[Self::E], fr: &[Self::E], ds: &[Self::D], dm: &[Self::D], inp: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §6 `D_s += out[0]`, `D_m += out[1]` (the two heads' residuals).
+    fn mutual_update(&self, out: &[Self::E], ds: &mut [Self::D], dm: &mut [Self::D]) -> Result<(), EngineError>;
+    /// §6 the least-squares alignment `dm = scale·M + shift` of the mono output against the
+    /// 1/4 disparity over its confident pixels; `tmp` is free arena space (the mutual input).
+    fn mono_fit(&self, raw: &[Self::E], d4: &[Self::D], u4: &[Self::E], dm: &mut [Self::D], tmp: &mut [u8]) -> Result<(), EngineError>;
+    /// §7 the DEM input `[F4 | D4 / norm]`.
+    fn dem_input(&self, obs: &mut dyn Observer, fl: &[Self::E], ds: &[Self::D], inp: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §7 slants to disparities (`sd`, 2 planes), the 4×4 expansion into `disparity` and the
+    /// full-resolution uncertainty `U·256`; reports `dem.slant` and `disp.full`.
+    #[allow(clippy::too_many_arguments)]
+    fn dem_output(&self, obs: &mut dyn Observer, slant: &[Self::E], sd: &mut [Self::D], ds: &[Self::D], u4: &[Self::E], disparity: &mut [crate::kernels::Disp], uncertainty: &mut [u8]) -> Result<(), EngineError>;
+    /// §3 the full 1/16 cost volume (groupwise correlation over `d16` disparities).
+    fn full_volume(&self, obs: &mut dyn Observer, l: &[Self::E], r: &[Self::E], v: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §3 one 3D conv of the 1/16 regularisation over `[C, d16, h, w]`.
+    fn conv3d(&self, layer: &str, input: &[Self::E], out: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §3 the soft-argmin of the logits: the initial 1/16 disparity.
+    fn softmax(&self, logits: &[Self::E], d: &mut [Self::D]) -> Result<(), EngineError>;
+    /// §5 the UGRSM input `[F_L | D_pred / norm]` of scale `s`.
+    fn ugrsm_input(&self, obs: &mut dyn Observer, s: Scale, fl: &[Self::E], pred: &[Self::D], uin: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §5 `U = σ(u)`, `centre = D_pred + U·O_max·tanh(off)` (also the start disparity),
+    /// from the two heads' raw outputs; reports `u<s>` and `d<s>.center`.
+    #[allow(clippy::too_many_arguments)]
+    fn ugrsm_centre(&self, obs: &mut dyn Observer, s: Scale, u: &mut [Self::E], off: &mut [Self::E], pred: &[Self::D], center: &mut [Self::D], disp: &mut [Self::D]) -> Result<(), EngineError>;
+    /// §5 the local cost volume around `center`.
+    fn local_volume(&self, obs: &mut dyn Observer, s: Scale, fl: &[Self::E], fr: &[Self::E], center: &[Self::D], lv: &mut [Self::E]) -> Result<(), EngineError>;
+}
+
+/// The shared blocks, for every [`Numeric`].
+pub(crate) trait Blocks: Numeric {
+    #[allow(clippy::too_many_arguments)]
+    fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<(), EngineError> {
+        let n = self.conv_range(layer, None, h, w, input, output, scratch)?;
+        self.report_conv(obs, layer, &output[..n])
+    }
+
+    /// A block: one full conv, or (separable) depthwise + pointwise in row bands through
+    /// `band` (see [`super::band`]; sites are reported band by band).
+    #[allow(clippy::too_many_arguments)]
+    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[Self::E], band: &mut [Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<(), EngineError> {
+        if !separable {
+            return self.conv(obs, base, h, w, input, output, scratch);
+        }
+        let c = self.spec(&name(base, ".dw"))?.c_in;
+        let px = h * w;
+        let input = head(input, c * px, "separable block input")?;
+        self.block_bands(obs, base, h, w, &[input], band, scratch, |_, _, y0, rows, v| {
+            let co = v.len() / (rows * w);
+            let out = head_mut(output, co * px, "separable block output")?;
+            scatter(v, co, rows * w, out, px, y0 * w);
+            Ok(())
+        })
+    }
+
+    /// A separable block over the channels of `srcs` in order (whole CHW maps of `h × w`),
+    /// in row bands through `band`: `sink(obs, scratch, first_row, rows, out)` receives each
+    /// band's output packed `c_out × rows × w`.
+    #[allow(clippy::too_many_arguments)]
+    fn block_bands(
+        &self,
+        obs: &mut dyn Observer,
+        base: &str,
+        h: usize,
+        w: usize,
+        srcs: &[&[Self::E]],
+        band: &mut [Self::E],
+        scratch: &mut [i8],
+        mut sink: impl FnMut(&mut dyn Observer, &mut [i8], usize, usize, &[Self::E]) -> Result<(), EngineError>,
+    ) -> Result<(), EngineError> {
+        let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
+        let ld = self.spec(&dw)?;
+        let lp = self.spec(&pw)?;
+        let (c, co, px) = (ld.c_in, lp.c_out, h * w);
+        let given = srcs.iter().map(|s| s.len()).sum::<usize>();
+        if ld.stride != 1 || given != c * px || srcs.iter().any(|s| s.len() % px != 0) {
+            return Err(EngineError::Region { what: ld.name, needed: c * px, available: given });
+        }
+        for b in bands(h, ld.kernel / 2) {
+            let need = band_len(c, co, ld.kernel, w);
+            let (bin, rest) = head_mut(band, need, "band buffer")?.split_at_mut(c * b.n * w);
+            let (bdw, bout) = rest.split_at_mut(c * b.n * w);
+            let mut at = 0;
+            for src in srcs {
+                let ck = src.len() / px;
+                gather(src, ck, px, b.top * w, b.n * w, &mut bin[at..]);
+                at += ck * b.n * w;
+            }
+            self.conv_range(&dw, None, b.n, w, bin, bdw, scratch)?;
+            compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
+            let bdw = &bdw[..c * b.rows * w];
+            self.report_conv(obs, &dw, bdw)?;
+            let n = self.conv_range(&pw, None, b.rows, w, bdw, bout, scratch)?;
+            self.report_conv(obs, &pw, &bout[..n])?;
+            sink(obs, scratch, b.y0, b.rows, &bout[..n])?;
+        }
+        Ok(())
+    }
+
+    /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,
+    /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
+    /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
+    /// stored as its depthwise output and its pointwise rows are computed here, band by band
+    /// (see [`Self::ctx_rows`]), so the 4·hidden-channel map never exists.
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_part(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[Self::E], band: &mut [Self::E], scratch: &mut [i8], mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[Self::E])) -> Result<(), EngineError> {
+        let st = *self.cfg().stage(s);
+        let (w, h) = self.shape().at(s.factor());
+        let (px, hd) = (w * h, st.hidden as usize);
+        if !st.separable {
+            sink(obs, 0, h, ch_ref(ctx, px, part * hd, hd)?);
+            return Ok(());
+        }
+        for b in bands(h, 0) {
+            let v = self.ctx_rows(obs, s, part, report, ctx, band, scratch, b.y0, b.rows)?;
+            sink(obs, b.y0, b.rows, v);
+        }
+        Ok(())
+    }
+
+    /// Rows `[y0, y0 + rows)` of part `part` of a separable context (stored as its depthwise
+    /// output), packed `hidden × rows × w` in `band`; `report` reports them at the context's
+    /// site (once per frame and part).
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_rows<'b>(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: bool, ctx: &[Self::E], band: &'b mut [Self::E], scratch: &mut [i8], y0: usize, rows: usize) -> Result<&'b [Self::E], EngineError> {
+        let st = *self.cfg().stage(s);
+        let (w, h) = self.shape().at(s.factor());
+        let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
+        let pw = name(cnet_name(s), ".pw");
+        let (bin, bout) = head_mut(band, (c + hd) * rows * w, "context band")?.split_at_mut(c * rows * w);
+        gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
+        self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout, scratch)?;
+        if report {
+            self.report_conv(obs, &pw, bout)?;
+        }
+        Ok(bout)
+    }
+}
+
+impl<T: Numeric> Blocks for T {}
