@@ -45,6 +45,16 @@ def normalise(u8: torch.Tensor) -> torch.Tensor:
 # data: a pool of rendered scenes, partly refreshed every step, with flips
 # ---------------------------------------------------------------------------------------
 
+def flipped(rng, l, r, dl, dr):
+    """Random mirror (flip horizontally and swap the views: the right view's GT becomes the
+    left's) and vertical flip (rows stay epipolar); contiguous (left, right, left GT)."""
+    if rng.random() < 0.5:
+        l, r, dl = r[:, ::-1], l[:, ::-1], dr[:, ::-1]
+    if rng.random() < 0.5:
+        l, r, dl = l[::-1], r[::-1], dl[::-1]
+    return np.ascontiguousarray(l), np.ascontiguousarray(r), np.ascontiguousarray(dl)
+
+
 class ScenePool:
     def __init__(self, rng, size, W, H, dmax, fresh_per_step):
         self.rng, self.W, self.H, self.dmax = rng, W, H, dmax
@@ -71,14 +81,10 @@ class ScenePool:
         idx = self.rng.integers(0, len(self.items), n)
         ls, rs, ds = [], [], []
         for i in idx:
-            l, r, dl, dr = self.items[i]
-            if self.rng.random() < 0.5:  # mirror: flip horizontally and swap views
-                l, r, dl = r[:, ::-1], l[:, ::-1], dr[:, ::-1]
-            if self.rng.random() < 0.5:  # vertical flip (rows stay epipolar)
-                l, r, dl = l[::-1], r[::-1], dl[::-1]
-            ls.append(np.ascontiguousarray(l))
-            rs.append(np.ascontiguousarray(r))
-            ds.append(np.ascontiguousarray(dl))
+            l, r, dl = flipped(self.rng, *self.items[i])
+            ls.append(l)
+            rs.append(r)
+            ds.append(dl)
         return (torch.from_numpy(np.stack(ls))[:, None], torch.from_numpy(np.stack(rs))[:, None],
                 torch.from_numpy(np.stack(ds))[:, None])
 
@@ -331,14 +337,10 @@ class ShardPool:
             y = int(self.rng.integers(0, Hs - ch + 1))
             x = int(self.rng.integers(0, Ws - cw + 1))
             l, r = L[k, y:y + ch, x:x + cw], R[k, y:y + ch, x:x + cw]
-            dl, dr = D[k, y:y + ch, x:x + cw], Dr[k, y:y + ch, x:x + cw]
-            if self.rng.random() < 0.5:  # mirror: flip horizontally and swap views
-                l, r, dl = r[:, ::-1], l[:, ::-1], dr[:, ::-1]
-            if self.rng.random() < 0.5:  # vertical flip (rows stay epipolar)
-                l, r, dl = l[::-1], r[::-1], dl[::-1]
-            ls.append(np.ascontiguousarray(l))
-            rs.append(np.ascontiguousarray(r))
-            ds.append(np.ascontiguousarray(dl))
+            l, r, dl = flipped(self.rng, l, r, D[k, y:y + ch, x:x + cw], Dr[k, y:y + ch, x:x + cw])
+            ls.append(l)
+            rs.append(r)
+            ds.append(dl)
         l = torch.from_numpy(np.stack(ls))[:, None].float()
         r = torch.from_numpy(np.stack(rs))[:, None].float()
         d = torch.from_numpy(np.stack(ds).astype(np.float32))[:, None] / 64.0
