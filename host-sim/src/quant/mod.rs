@@ -221,6 +221,18 @@ pub struct RangeObserver {
 }
 
 impl RangeObserver {
+    /// Folds another observer's ranges and non-finite counts into this one.
+    fn merge(&mut self, other: RangeObserver) {
+        for (name, (lo, hi)) in other.ranges {
+            let e = self.ranges.entry(name).or_insert((lo, hi));
+            e.0 = e.0.min(lo);
+            e.1 = e.1.max(hi);
+        }
+        for (name, n) in other.non_finite {
+            *self.non_finite.entry(name).or_default() += n;
+        }
+    }
+
     fn record(&mut self, name: &str, values: impl Iterator<Item = f32>) {
         let (mut lo, mut hi, mut bad) = (f32::INFINITY, f32::NEG_INFINITY, 0u64);
         for v in values {
@@ -263,9 +275,34 @@ pub fn calibrate(model: &Model, frames: &[CalibFrame]) -> Result<BTreeMap<String
 }
 
 pub fn calibrate_observed(model: &Model, frames: &[CalibFrame]) -> Result<RangeObserver, HostError> {
-    let mut obs = RangeObserver::default();
-    run_fp16_frames(model, frames, &mut obs)?;
-    Ok(obs)
+    // Frames are independent and the ranges are min / max (and counts), so running them on
+    // all cores and merging gives the same ranges as one pass, in any order.
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(frames.len()).max(1);
+    if threads == 1 {
+        let mut obs = RangeObserver::default();
+        run_fp16_frames(model, frames, &mut obs)?;
+        return Ok(obs);
+    }
+    // round-robin, so the large frames (every third size) spread over the threads
+    let parts: Vec<Vec<CalibFrame>> =
+        (0..threads).map(|t| frames.iter().skip(t).step_by(threads).cloned().collect()).collect();
+    let results: Vec<Result<RangeObserver, HostError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = parts
+            .iter()
+            .map(|part| {
+                scope.spawn(move || {
+                    let mut obs = RangeObserver::default();
+                    run_fp16_frames(model, part, &mut obs).map(|()| obs)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
+    });
+    let mut all = RangeObserver::default();
+    for r in results {
+        all.merge(r?);
+    }
+    Ok(all)
 }
 
 /// Runs the fp16 engine (the int8 engine's schedule) on every frame, reporting to `obs`.
