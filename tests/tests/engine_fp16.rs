@@ -171,7 +171,7 @@ fn live_buffers_never_overlap_and_offsets_are_aligned() {
     // the embedded default blob at that size.
     assert_eq!(ARENA_320X240_INT8, plan(&Config::DEFAULT, 320, 240, Precision::Int8).arena_bytes + ALIGN - 1);
     assert_eq!(try_arena_size(&Config::DEFAULT, 320, 240, Precision::Int8), Ok(ARENA_320X240_INT8));
-    let blob = host_sim::engine_host::AlignedBlob::new(host_sim::model::DEFAULT_INT8_BLOB);
+    let blob = host_sim::engine::host::AlignedBlob::new(host_sim::model::DEFAULT_INT8_BLOB);
     let mut arena = STATIC_ARENA_PROBE.to_vec();
     let e = urs_core::engine::int8::Int8Engine::new(urs_core::blob::Blob::parse(blob.bytes()).unwrap(), 320, 240, &mut arena);
     assert!(e.is_ok(), "{:?}", e.err());
