@@ -97,6 +97,14 @@ def export_onnx(model: URSStereo, path: str, W=320, H=240):
             raise SystemExit("ONNX export does not match torch")
 
 
+def data_description(ck) -> str:
+    """What the run trained on: recipe-v2 runs (`--cache`) saw the photographic texture bank."""
+    a = ck.get("args", {})
+    if a.get("cache"):
+        return "procedural geometry with procedural and photographic textures (train/data.py, train/DATA-SOURCES.md)"
+    return "procedural data (train/data.py)"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("ckpt")
@@ -120,7 +128,7 @@ def main():
     run = ck.get("name", os.path.basename(os.path.dirname(os.path.abspath(args.ckpt))))
     meta = {
         "urs_config": config_json(cfg),
-        "urs_origin": f"trained: run {run}, {ck['step']} steps, procedural data (train/data.py)"
+        "urs_origin": f"trained: run {run}, {ck['step']} steps, {data_description(ck)}"
                       + (", U forced to 0" if ck.get("zero_unc") else ""),
         "urs_name": args.name or f"urs-tiny-{run}",
     }
