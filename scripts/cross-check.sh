@@ -124,7 +124,8 @@ run_target() {
 #     `v*`; RV32IMAC has none). Creation may still move f32 site scales through FPU
 #     registers (they are fields of QParams) — `run` and every kernel may not.
 FP_HELPERS='^__(aeabi_(d|f|i2|ui2|l2|ul2)[a-z0-9]*|(add|sub|mul|div|neg|eq|ne|lt|le|gt|ge|unord|cmp)[sdt]f[23]|(fix|fixuns)[sdt]f[sdt]i|float(un)?[sdt]i[sdt]f|(extend|trunc)[sdth]f[sdth]f2|powi[sdt]f2)$'
-FP_CREATION='urs_core::(engine::int8::(Int8Engine.*::new|prepare|prepare_conv|site_params|lut|disp_of|ex|Requant::new|DispQuant::new|DispDequant::new)|config::(Config::validate|in_range)|kernels::int8::(elementwise::(AddParams|MulParams)::new(_sub)?|correlation::CorrQuant::new)|quant::(exact|affine::QParams::validate))'
+# (a demangler may print an inherent method as `<urs_core::…::Type>::new`: hence `>?`)
+FP_CREATION='urs_core::(engine::int8::(Int8Engine.*::new|prepare|prepare_conv|site_params|lut|disp_of|ex|Requant>?::new|DispQuant>?::new|DispDequant>?::new)|config::(Config>?::validate|in_range)|kernels::int8::(elementwise::(AddParams|MulParams)>?::new(_sub)?|correlation::CorrQuant>?::new)|quant::(exact|affine::QParams>?::validate))'
 fp_check() {
   local e="$1" t="$2" nm objdump
   nm=$(command -v llvm-nm || true); objdump=$(command -v llvm-objdump || true)
