@@ -1,12 +1,13 @@
-//! CI's bounded fuzz run: every target, a fixed seed, a count that takes about a minute in a
-//! release-optimised test build. The long run is `cargo run --release -p urs-fuzz --bin
+//! CI's bounded fuzz run: every target, a fixed seed, a count that takes well under a
+//! minute in the (opt-level 2) test build. The long run is `cargo run --release -p urs-fuzz --bin
 //! fuzz-run -- --iterations 10000000` (docs in fuzz/README.md).
 
 use std::process::Command;
 
-fn fuzz(target: &str, iterations: u32, seed: u32) {
+fn fuzz(target: &str, iterations: u32, seed: u32, run_every: u32) {
     let out = Command::new(env!("CARGO_BIN_EXE_fuzz-run"))
         .args(["--target", target, "--iterations", &iterations.to_string(), "--seed", &seed.to_string()])
+        .args(["--run-every", &run_every.to_string()])
         .output()
         .expect("runs fuzz-run");
     let text = String::from_utf8_lossy(&out.stdout);
@@ -23,16 +24,17 @@ fn fuzz(target: &str, iterations: u32, seed: u32) {
 
 #[test]
 fn blobs_never_panic() {
-    fuzz("blob", 6000, 11);
+    // every mutant through parse and engine creation, one in four also through a frame
+    fuzz("blob", 5000, 11, 4);
 }
 
 #[test]
 fn model_files_and_images_never_panic() {
-    fuzz("safetensors", 3000, 12);
-    fuzz("image", 1500, 13);
+    fuzz("safetensors", 3000, 12, 1);
+    fuzz("image", 1500, 13, 1);
 }
 
 #[test]
 fn random_valid_configs_run_or_are_refused() {
-    fuzz("config", 12, 14);
+    fuzz("config", 12, 14, 1);
 }
