@@ -152,6 +152,9 @@ pub fn run(target: &str, iterations: u64, seed: u64, run_every: u64) -> Result<(
             "image" => targets::image(&input, &scratch),
             _ => targets::config(u64::from_le_bytes(input[..8].try_into().unwrap_or([0; 8]))),
         });
+        if (i + 1) % 100_000 == 0 {
+            eprintln!("fuzz: {} / {iterations} executions, {:.0} s, no panic so far", i + 1, t0.elapsed().as_secs_f64());
+        }
         match result {
             Ok(o) => {
                 let s = stats.entry(pick).or_default();
