@@ -496,11 +496,16 @@ def main():
               + [f"l1.{k}" for k, _ in sequence(cfg)] + ["val_epe", "val_d1", "val_unc_corr", "val_ause_rel"]
               + [f"val.{k}" for k, _ in stage_outputs(cfg)])
     new_log = not os.path.exists(log_path) or not args.resume
-    if not new_log:  # a log from an older trainer: rewrite it under the current columns
+    if not new_log:
+        # rows logged after the checkpoint (the run was stopped between two) are dropped, so
+        # the resumed run does not log those steps twice; a log of an older trainer is
+        # rewritten under the current columns
         with open(log_path, newline="") as f:
             old = csv.DictReader(f)
-            if old.fieldnames != fields:
-                rows = list(old)
+            rows = list(old)
+            kept = [r for r in rows if int(r["step"]) <= step]
+            if old.fieldnames != fields or len(kept) != len(rows):
+                rows = kept
                 fields += [k for k in (old.fieldnames or []) if k not in fields]
                 with open(log_path + ".tmp", "w", newline="") as g:
                     w = csv.DictWriter(g, fieldnames=fields)
