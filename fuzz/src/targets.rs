@@ -3,6 +3,7 @@
 
 use std::io::Write;
 
+use host_sim::engine::host::AlignedBlob;
 use host_sim::model::Model;
 use urs_core::blob::{Blob, BlobPrecision};
 use urs_core::engine::fp16::Fp16Engine;
@@ -31,24 +32,6 @@ pub enum Outcome {
     Skipped,
 }
 
-/// 16-byte aligned copy (blobs live 16-aligned in flash; the parser checks it).
-fn aligned(bytes: &[u8]) -> (Vec<u128>, usize) {
-    let mut words = vec![0u128; bytes.len().div_ceil(16).max(1)];
-    // SAFETY-free byte view: u128 -> u8 through to_ne_bytes copies.
-    for (i, chunk) in bytes.chunks(16).enumerate() {
-        let mut w = [0u8; 16];
-        w[..chunk.len()].copy_from_slice(chunk);
-        words[i] = u128::from_ne_bytes(w);
-    }
-    (words, bytes.len())
-}
-
-fn as_bytes(words: &[u128], len: usize) -> &[u8] {
-    // a u128 slice is always a valid, more strictly aligned u8 slice
-    let all = unsafe { core::slice::from_raw_parts(words.as_ptr() as *const u8, words.len() * 16) };
-    &all[..len]
-}
-
 fn pattern(w: usize, h: usize, c: usize, shift: usize) -> Vec<u8> {
     (0..w * h * c).map(|i| {
         let x = (i / c) % w + shift;
@@ -67,8 +50,9 @@ pub fn blob(bytes: &[u8]) -> Outcome {
 /// [`blob`], with `run = false` stopping after engine creation (creation validates the
 /// whole blob; a frame costs milliseconds, so long runs execute one in N).
 pub fn blob_with(bytes: &[u8], run: bool) -> Outcome {
-    let (words, len) = aligned(bytes);
-    let Ok(blob) = Blob::parse(as_bytes(&words, len)) else { return Outcome::Refused };
+    // blobs live 16-aligned in flash and the parser checks it
+    let aligned = AlignedBlob::new(bytes);
+    let Ok(blob) = Blob::parse(aligned.bytes()) else { return Outcome::Refused };
     let cfg = blob.config();
     engine(blob, &cfg, W, H, run)
 }
@@ -175,8 +159,8 @@ pub fn config(seed: u64) -> Outcome {
     let int8 = host_sim::quant::int8_blob_from_frames(&model, &frames, "fuzz".into()).map(|o| o.blob);
     let fp16 = host_sim::quant::quantize_model(&model, host_sim::engine::Precision::Fp16, &host_sim::quant::CalibSource::Procedural(1));
     for bytes in [int8, fp16].into_iter().flatten() {
-        let (words, len) = aligned(&bytes);
-        if let Ok(blob) = Blob::parse(as_bytes(&words, len)) {
+        let aligned = AlignedBlob::new(&bytes);
+        if let Ok(blob) = Blob::parse(aligned.bytes()) {
             if run_engine(blob, &cfg, W, H) == Outcome::Ran {
                 outcome = Outcome::Ran;
             }
