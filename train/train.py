@@ -227,9 +227,11 @@ def stage_outputs(cfg):
 
 
 @torch.no_grad()
-def evaluate(model, val, device, bs=4):
+def evaluate(model, val, device, bs=4, mask_dmax=None):
     """Validation EPE / D1 of disp.full, corr(U, error), and the bad-2 of every stage output
-    up-sampled to full resolution (`val.<stage>`: does each stage improve on its input?)."""
+    up-sampled to full resolution (`val.<stage>`: does each stage improve on its input?).
+    `mask_dmax` (default: the model's Dmax) bounds the GT pixels scored, so models with
+    different Dmax can be compared on the same pixels."""
     was_training = model.training
     model.eval()
     l, r, d = val
@@ -240,7 +242,7 @@ def evaluate(model, val, device, bs=4):
     for i in range(0, l.shape[0], bs):
         out = model(normalise(l[i:i + bs]).to(device), normalise(r[i:i + bs]).to(device))
         gt = d[i:i + bs].to(device)
-        valid = (gt >= 0) & (gt < model.cfg["dmax"])
+        valid = (gt >= 0) & (gt < (mask_dmax or model.cfg["dmax"]))
         e = (out["disp.full"] - gt).abs()[valid]
         epe += e.sum().item()
         d1 += (e > 3.0).float().sum().item()

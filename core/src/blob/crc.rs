@@ -2,16 +2,23 @@
 //! `0xEDB8_8320`, initial value `0xFFFF_FFFF`, final XOR `0xFFFF_FFFF`. Check value:
 //! `crc32(b"123456789") == 0xCBF4_3926`.
 //!
-//! The `crc` crate (no_std) computes it, table-driven; its 1 KiB table is built at compile
-//! time, so it lives in flash. `core/tests/blob_format.rs` checks it bit for bit against a
-//! bitwise reference.
+//! The `crc` crate (no_std) computes it, table-driven, with tables built at compile time.
+//! Bare-metal targets check a blob once at boot and are short of flash, so they use the
+//! byte-wise 1 KiB table; hosted builds (host-sim, the fuzzer, which checksums every mutant
+//! twice) use slicing-by-16 (16 KiB, several times faster). Both give the same value;
+//! `core/tests/blob_format.rs` checks it bit for bit against a bitwise reference.
 
-const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
-static CRC_STATIC: crc::Crc<u32> = CRC;
+#[cfg(target_os = "none")]
+type Lanes = crc::Table<1>;
+#[cfg(not(target_os = "none"))]
+type Lanes = crc::Table<16>;
+
+const CRC: crc::Crc<u32, Lanes> = crc::Crc::<u32, Lanes>::new(&crc::CRC_32_ISO_HDLC);
+static CRC_STATIC: crc::Crc<u32, Lanes> = CRC;
 
 /// Incremental IEEE CRC-32.
 #[derive(Clone)]
-pub struct Crc32(crc::Digest<'static, u32>);
+pub struct Crc32(crc::Digest<'static, u32, Lanes>);
 
 impl Crc32 {
     pub const fn new() -> Crc32 {
