@@ -1,26 +1,49 @@
 //! fp16 convolutions: f16 weights and activations, f32 bias and accumulation, one rounding
 //! per output. Same row-tiled loop structure as [`crate::kernels::int8::conv2d_direct`].
 
+use half::slice::HalfFloatSliceExt;
+
 use super::f16;
 use crate::kernels::int8::{Conv2dShape, Conv3dShape};
 use crate::kernels::{check_len, KernelError};
 use crate::network::Act;
 
 const TILE: usize = 64;
+/// Longest input span one output tile reads from a row: `(TILE − 1)·stride + kernel` for the
+/// largest stride (8) and kernel (15) a shape may have (`Conv2dShape::plan` checks both).
+const SPAN: usize = (TILE - 1) * 8 + 15;
 
+/// The part of `row` one output tile reads, widened to f32 in one bulk conversion (F16C
+/// where the CPU has it) instead of one call per multiply-accumulate. Conversion is exact,
+/// so the sums are those of converting each element where it is used. Returns the index
+/// of `span[0]` in `row`.
 #[inline(always)]
-fn finish(acc: f32, bias: f32, act: Act) -> f16 {
-    let v = acc + bias;
-    f16::from_f32(match act {
-        Act::None => v,
-        Act::Relu => {
-            if v > 0.0 {
-                v
-            } else {
-                0.0
+fn widen_span(row: &[f16], ox0: usize, n: usize, s: usize, k: usize, pad: usize, span: &mut [f32; SPAN]) -> (usize, usize) {
+    let first = (ox0 * s).saturating_sub(pad);
+    let end = ((ox0 + n - 1) * s + k).saturating_sub(pad).min(row.len());
+    let len = end.saturating_sub(first);
+    row[first..first + len].convert_to_f32_slice(&mut span[..len]);
+    (first, len)
+}
+
+/// Bias, activation and the one rounding to f16 of a tile (bulk conversion, F16C where the
+/// CPU has it; round-to-nearest-even either way).
+#[inline(always)]
+fn finish(acc: &mut [f32], bias: f32, act: Act, out: &mut [f16]) {
+    for a in acc.iter_mut() {
+        let v = *a + bias;
+        *a = match act {
+            Act::None => v,
+            Act::Relu => {
+                if v > 0.0 {
+                    v
+                } else {
+                    0.0
+                }
             }
-        }
-    })
+        };
+    }
+    out.convert_from_f32_slice(acc);
 }
 
 /// 2D convolution (CHW, OIHW weights, zero padding `k/2`, any stride and groups).
@@ -31,6 +54,7 @@ pub fn conv2d(shape: &Conv2dShape, input: &[f16], weights: &[f16], bias: &[f32],
     check_len("bias", bias.len(), shape.c_out)?;
     check_len("output", output.len(), shape.output_len())?;
     let (h, w, k, s, pad) = (shape.h, shape.w, shape.kernel, shape.stride, p.pad);
+    let mut span = [0f32; SPAN];
     for o in 0..shape.c_out {
         let g = o / p.cout_g;
         let w_o = &weights[o * p.fan_in..][..p.fan_in];
@@ -48,6 +72,7 @@ pub fn conv2d(shape: &Conv2dShape, input: &[f16], weights: &[f16], bias: &[f32],
                             continue;
                         }
                         let row = &input[(ic * h + iy - pad) * w..][..w];
+                        let (first, len) = widen_span(row, ox0, n, s, k, pad, &mut span);
                         for kx in 0..k {
                             let wt = w_o[(i * k + ky) * k + kx].to_f32();
                             let (lo, hi) = crate::kernels::int8::valid_range_pub(kx, pad, s, w, p.w_out);
@@ -56,15 +81,14 @@ pub fn conv2d(shape: &Conv2dShape, input: &[f16], weights: &[f16], bias: &[f32],
                                 continue;
                             }
                             let ix0 = lo * s + kx - pad;
-                            for (a, v) in acc[lo - ox0..hi - ox0].iter_mut().zip(row[ix0..].iter().step_by(s)) {
-                                *a += wt * v.to_f32();
+                            let taps = span[ix0 - first..len].iter().step_by(s);
+                            for (a, v) in acc[lo - ox0..hi - ox0].iter_mut().zip(taps) {
+                                *a += wt * v;
                             }
                         }
                     }
                 }
-                for (y, &a) in out_tile.iter_mut().zip(&acc[..n]) {
-                    *y = finish(a, bias[o], act);
-                }
+                finish(&mut acc[..n], bias[o], act, out_tile);
             }
         }
     }
@@ -81,6 +105,7 @@ pub fn conv3d(shape: &Conv3dShape, input: &[f16], weights: &[f16], bias: &[f32],
     let (d, h, w, k) = (shape.d, shape.h, shape.w, shape.kernel);
     let pad = k / 2;
     let k3 = k * k * k;
+    let mut span = [0f32; SPAN];
     for o in 0..shape.c_out {
         for z in 0..d {
             for y in 0..h {
@@ -101,6 +126,7 @@ pub fn conv3d(shape: &Conv3dShape, input: &[f16], weights: &[f16], bias: &[f32],
                                     continue;
                                 }
                                 let row = &input[((i * d + iz - pad) * h + iy - pad) * w..][..w];
+                                let (first, len) = widen_span(row, x0, n, 1, k, pad, &mut span);
                                 for kx in 0..k {
                                     let wt = weights[(o * shape.c_in + i) * k3 + (kd * k + ky) * k + kx].to_f32();
                                     let (lo, hi) = crate::kernels::int8::valid_range_pub(kx, pad, 1, w, w);
@@ -109,16 +135,14 @@ pub fn conv3d(shape: &Conv3dShape, input: &[f16], weights: &[f16], bias: &[f32],
                                         continue;
                                     }
                                     let ix0 = lo + kx - pad;
-                                    for (a, v) in acc[lo - x0..hi - x0].iter_mut().zip(&row[ix0..]) {
-                                        *a += wt * v.to_f32();
+                                    for (a, v) in acc[lo - x0..hi - x0].iter_mut().zip(&span[ix0 - first..len]) {
+                                        *a += wt * v;
                                     }
                                 }
                             }
                         }
                     }
-                    for (yv, &a) in out_tile.iter_mut().zip(&acc[..n]) {
-                        *yv = finish(a, bias[o], act);
-                    }
+                    finish(&mut acc[..n], bias[o], act, out_tile);
                 }
             }
         }
