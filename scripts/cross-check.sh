@@ -10,6 +10,9 @@
 #   scripts/cross-check.sh fp-check [ELF...]   the no-floating-point check alone, on the
 #                                   built ELFs (or the given ones; llvm-nm / llvm-objdump
 #                                   on the host)
+#   scripts/cross-check.sh insn-count   build the firmware and the QEMU instruction-count
+#                                   plugin (scripts/qemu-insn-count), run all four boards
+#                                   with it and write the table into docs/PERFORMANCE.md
 #
 # The tree lives outside the repo (URS_XROOT, default /opt/urs-xroot); its build output goes
 # to target/xroot. Every command in the tree runs in a private mount namespace, so no bind
@@ -72,6 +75,29 @@ setup() {
     && mkdir -p /root/.local/bin && ln -sf /usr/bin/lld /root/.local/bin/rust-lld && rustc --version && cargo --version"
   touch "$STAMP"
   log "tree ready at $XROOT"
+  plugin_deps
+}
+
+# plugin_deps: what the instruction-count plugin needs in the tree (idempotent): a C
+# compiler and glib's headers, and QEMU's plugin header. No Debian trixie binary package
+# ships `qemu-plugin.h` (the qemu source package builds none with headers), so it is taken
+# from the source package of the tree's own QEMU version (`apt-get source`, deb-src of the
+# tree's mirror), which is the header that QEMU binary was built with.
+PLUGIN_PKGS="gcc libc6-dev libglib2.0-dev pkgconf xz-utils"
+plugin_deps() {
+  in_tree 'set -e
+    v=$(dpkg-query -W -f="\${Version}" qemu-system-arm); up=${v#*:}; up=${up%%+*}; up=${up%%-*}
+    hdr=/usr/local/include/qemu-$up/qemu-plugin.h
+    if [ -f "$hdr" ] && pkg-config --exists glib-2.0 && command -v gcc >/dev/null; then exit 0; fi
+    export DEBIAN_FRONTEND=noninteractive
+    m=$(awk "/^deb /{print \$2; exit}" /etc/apt/sources.list)
+    echo "deb-src $m trixie main" > /etc/apt/sources.list.d/urs-qemu-src.list
+    apt-get update -qq && apt-get install -y -qq --no-install-recommends '"$PLUGIN_PKGS"' >/dev/null
+    mkdir -p /var/cache/urs-qemu-src && cd /var/cache/urs-qemu-src
+    ls qemu_"$up"*.orig.tar.* >/dev/null 2>&1 || apt-get source --download-only -qq "qemu=$v" 2>&1 | grep -v "unsandboxed" || true
+    mkdir -p "$(dirname "$hdr")"
+    tar -xf qemu_"$up"*.orig.tar.* -O "qemu-$up/include/qemu/qemu-plugin.h" > "$hdr.tmp" && mv "$hdr.tmp" "$hdr"
+    echo "qemu-plugin.h of QEMU $up at $hdr"' >&2
 }
 
 # ---------------------------------------------------------------------------------------
@@ -198,12 +224,68 @@ all() {
   [ "$FAIL" = 0 ]
 }
 
+# ---------------------------------------------------------------------------------------
+# insn-count: executed instructions per frame and per stage on every board, from the QEMU
+# plugin (instructions, not time: QEMU is not cycle-accurate).
+INSN="$REPO/target/xroot/insn-count"
+BOARDS="thumbv7em-none-eabihf:mps2-an386 thumbv7em-none-eabihf:mps2-an500 thumbv8m.main-none-eabihf:mps3-an547 riscv32imac-unknown-none-elf:virt"
+insn_count() {
+  local t0=$SECONDS t board rc nm addr qemu
+  setup
+  mkdir -p "$LOGS" "$INSN"
+  rc=0
+  in_tree 'cd /src && v=$(dpkg-query -W -f="\${Version}" qemu-system-arm); up=${v#*:}; up=${up%%+*}; up=${up%%-*}
+    gcc -O2 -Wall -Wextra -shared -fPIC -I/usr/local/include/qemu-$up $(pkg-config --cflags glib-2.0) \
+      -o target/xroot/insn-count/libinsn_count.so scripts/qemu-insn-count/insn_count.c $(pkg-config --libs glib-2.0)' \
+    >"$LOGS/insn-plugin.log" 2>&1 || rc=1
+  check "build the instruction-count plugin" $rc "$( [ $rc = 0 ] && echo "target/xroot/insn-count/libinsn_count.so" || echo "see $LOGS/insn-plugin.log")"
+  [ $rc = 0 ] || { echo "$PASS passed, $FAIL failed"; return 1; }
+  for t in $TARGETS; do
+    rc=0
+    in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --target $t $BUILD_STD" >"$LOGS/build-$t.log" 2>&1 || rc=1
+    check "build firmware $t" $rc "$( [ $rc = 0 ] || echo "see $LOGS/build-$t.log")"
+  done
+  nm=$(command -v llvm-nm || true)
+  for tb in $BOARDS; do
+    t=${tb%%:*}; board=${tb#*:}; rc=0
+    rm -f "$INSN/$board.txt"
+    if [ ! -f "$(elf "$t")" ]; then check "count $t on $board" 1 "no ELF"; continue; fi
+    if [ -n "$nm" ]; then addr=$("$nm" "$(elf "$t")" | awk '$3 == "urs_insn_mark" {print $1; exit}')
+    else addr=$(in_tree "nm /src/target/xroot/$t/release/urs-firmware" | awk '$3 == "urs_insn_mark" {print $1; exit}'); fi
+    if [ -z "$addr" ]; then check "count $t on $board" 1 "no urs_insn_mark symbol in $(elf "$t")"; continue; fi
+    case "$t" in
+      riscv32*) qemu="qemu-system-riscv32 -M $board -bios none" ;;
+      *) qemu="qemu-system-arm -M $board" ;;
+    esac
+    in_tree "cd /src && timeout $((TIMEOUT_QEMU * 3)) $qemu -display none -serial none -monitor none \
+      -semihosting-config enable=on,target=native \
+      -plugin target/xroot/insn-count/libinsn_count.so,mark=0x$addr,out=target/xroot/insn-count/$board.txt \
+      -kernel target/xroot/$t/release/urs-firmware" >"$INSN/$board.log" 2>&1 || rc=$?
+    local got run
+    got=$(grep -m1 '^digest ' "$INSN/$board.log" | sed -E 's/^digest (disp=[0-9a-f]+ unc=[0-9a-f]+).*/\1/' || true)
+    run=$(awk '$1 == "insn" && $2 == "run" {print $3}' "$INSN/$board.txt" 2>/dev/null || true)
+    check "count $t on $board" "$([ "$rc" = 0 ] && [ -n "$run" ] && [ -n "$got" ] && echo 0 || echo 1)" \
+      "exit $rc, ${got:-no digest}, ${run:-no} instructions in the run; $INSN/$board.{txt,log}"
+  done
+  rc=0
+  (cd "$REPO" && cargo run --release -q -p host-sim -- info --model models/default.int8.urs \
+     --width "$(sed -nE 's/^pub const WIDTH: usize = ([0-9]+);/\1/p' firmware/src/lib.rs)" \
+     --height "$(sed -nE 's/^pub const HEIGHT: usize = ([0-9]+);/\1/p' firmware/src/lib.rs)" --json >"$INSN/info.json") \
+    && python3 "$REPO/scripts/qemu-insn-count/insn_table.py" --dir "$INSN" --info "$INSN/info.json" \
+         --boards "$BOARDS" --doc "$REPO/docs/PERFORMANCE.md" || rc=1
+  check "write the table into docs/PERFORMANCE.md" $rc ""
+  log "done in $((SECONDS - t0)) s"
+  echo "$PASS passed, $FAIL failed"
+  [ "$FAIL" = 0 ]
+}
+
 case "${1:-all}" in
   all) all ;;
+  insn-count) insn_count ;;
   sizes) sizes ;;
   fp-check) shift; fp_check_all "$@"; echo "$PASS passed, $FAIL failed"; [ "$FAIL" = 0 ] ;;
 
   setup) setup ;;
   shell) setup; in_tree "cd /src && exec bash -i" ;;
-  *) echo "usage: $0 [all|setup|shell|sizes|fp-check [ELF...]]" >&2; exit 2 ;;
+  *) echo "usage: $0 [all|setup|shell|sizes|fp-check [ELF...]|insn-count]" >&2; exit 2 ;;
 esac

@@ -338,3 +338,54 @@ pub fn total_params(cfg: &Config) -> u64 {
     for_each_layer(cfg, |l| n += l.params() as u64);
     n
 }
+
+/// MACs per module as the engine executes them (indexed like `Module::ALL`), where
+/// [`module_costs`] counts the model's: the two differ only for separable blocks.
+///
+/// - A separable context (`cnet*.dw` + `.pw`) is stored as its depthwise output; its
+///   pointwise conv is computed where its parts `[h0 | cz | cr | cq]` are read, inside that
+///   scale's GRU stage: h0 once, and cz, cr, cq in every iteration (`ctx_part`,
+///   `ctx_rows` in the engine). Those MACs move from the context to the GRU module and are
+///   `(1 + 3 · iters) / 4` of the model's pointwise MACs.
+/// - A separable GRU block runs in row bands whose depthwise conv also computes the halo
+///   rows of its band (`engine::band::bands`): its depthwise MACs are over the band rows
+///   summed, not the frame's rows.
+///
+/// Parameters are the model's. Everything else (full convs, 3D convs, correlation) runs
+/// exactly once per counted MAC, as in [`module_costs`].
+pub fn executed_module_costs(cfg: &Config, shape: &FrameShape) -> [ModuleCost; 11] {
+    let mut out = module_costs(cfg, shape);
+    let idx = |m: Module| Module::ALL.iter().position(|x| *x == m).unwrap_or(0);
+    let gru_of = |s: Scale| match s {
+        Scale::S16 => Module::Gru16,
+        Scale::S8 => Module::Gru8,
+        Scale::S4 => Module::Gru4,
+    };
+    let scale_of = |f: usize| Scale::ALL.into_iter().find(|s| s.factor() == f);
+    for_each_layer(cfg, |l| {
+        let Some(s) = scale_of(l.out_scale) else { return };
+        let st = cfg.stage(s);
+        if !st.separable {
+            return;
+        }
+        let model = l.macs(cfg, shape);
+        if l.module == Module::Context && l.name.ends_with(".pw") {
+            let parts = 4u64;
+            let per_part = model / parts;
+            let executed = per_part * (1 + 3 * st.iters as u64);
+            out[idx(Module::Context)].macs -= model;
+            out[idx(gru_of(s))].macs += executed;
+        } else if l.module == gru_of(s) && l.name.ends_with(".dw") && l.stride == 1 {
+            let (w, h) = shape.at(s.factor());
+            let rows: usize = crate::engine::band::bands(h, l.kernel / 2).map(|b| b.n).sum();
+            let executed = (rows * w) as u64 * l.weight_len() as u64 * l.runs as u64;
+            out[idx(l.module)].macs += executed - model;
+        }
+    });
+    out
+}
+
+/// Total MACs per frame as executed ([`executed_module_costs`]).
+pub fn total_executed_macs(cfg: &Config, shape: &FrameShape) -> u64 {
+    executed_module_costs(cfg, shape).iter().map(|c| c.macs).sum()
+}

@@ -58,8 +58,11 @@ pub fn run_frame<C: CycleCounter, P: embedded_hal::digital::OutputPin>(
     uncertainty: &mut [u8],
     probe: &mut StageProbe<C, P>,
 ) -> Result<Digest, FrameError> {
+    probe::urs_insn_mark(probe::MARK_FRAME_BEGIN);
     let blob = Blob::parse(blob).map_err(FrameError::Blob)?;
     let mut engine = Int8Engine::new(blob, WIDTH, HEIGHT, arena).map_err(FrameError::Engine)?;
+    probe::urs_insn_mark(probe::MARK_RUN_BEGIN);
     engine.run_observed(left, right, disparity, uncertainty, probe).map_err(FrameError::Engine)?;
+    probe::urs_insn_mark(probe::MARK_RUN_END);
     Ok(digest(disparity, uncertainty))
 }

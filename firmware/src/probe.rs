@@ -1,5 +1,8 @@
 //! The engine [`Observer`] of the firmware: cycles per stage from a [`CycleCounter`], and
-//! an [`OutputPin`] high for the length of each stage (for a logic analyser).
+//! an [`OutputPin`] high for the length of each stage (for a logic analyser), and the
+//! instruction-count marks that the QEMU plugin of `scripts/cross-check.sh insn-count` sees.
+
+use core::sync::atomic::{AtomicU32, Ordering};
 
 use embedded_hal::digital::OutputPin;
 use urs_core::engine::{Observer, Stage};
@@ -10,6 +13,39 @@ pub const STAGES: usize = Stage::ALL.len();
 
 pub fn stage_index(s: Stage) -> usize {
     Stage::ALL.iter().position(|&x| x == s).unwrap_or(0)
+}
+
+/// Mark codes of [`insn_mark`] (the plugin, `scripts/qemu-insn-count/insn_count.c`, reads
+/// the same numbers): frame begin, engine created (run begins), run end, and stage `i` of
+/// [`Stage::ALL`] beginning / ending.
+pub const MARK_FRAME_BEGIN: u32 = 1;
+pub const MARK_RUN_BEGIN: u32 = 2;
+pub const MARK_RUN_END: u32 = 3;
+pub const fn mark_stage_begin(i: usize) -> u32 {
+    0x100 + i as u32
+}
+pub const fn mark_stage_end(i: usize) -> u32 {
+    0x200 + i as u32
+}
+
+/// The last mark, so that the marks have an observable effect (and for host tests).
+static LAST_MARK: AtomicU32 = AtomicU32::new(0);
+
+/// A boundary the instruction-count plugin measures between: it watches this function's
+/// first instruction (its address from the ELF symbol table, hence `no_mangle`) and reads
+/// `code` from the first argument register, hence never inlined and `extern "C"`. Outside
+/// QEMU it costs a call and a store.
+#[no_mangle]
+#[inline(never)]
+pub extern "C" fn urs_insn_mark(code: u32) {
+    // SAFETY: a valid, aligned pointer to a static atomic; volatile so that neither the
+    // store nor the call can be optimised away (the plugin needs the call to happen).
+    unsafe { core::ptr::write_volatile(LAST_MARK.as_ptr(), code) };
+}
+
+/// The last code passed to [`urs_insn_mark`].
+pub fn last_insn_mark() -> u32 {
+    LAST_MARK.load(Ordering::Relaxed)
 }
 
 pub struct StageProbe<C, P> {
@@ -33,15 +69,18 @@ impl<C: CycleCounter, P: OutputPin> StageProbe<C, P> {
 }
 
 impl<C: CycleCounter, P: OutputPin> Observer for StageProbe<C, P> {
-    fn stage_begin(&mut self, _stage: Stage) {
+    fn stage_begin(&mut self, stage: Stage) {
         if self.pin.set_high().is_err() {
             self.pin_errors += 1;
         }
         self.begin = self.counter.cycles();
+        // Last, and first in `stage_end`: the probe's own work stays outside the span.
+        urs_insn_mark(mark_stage_begin(stage_index(stage)));
     }
     fn stage_end(&mut self, stage: Stage) {
-        let now = self.counter.cycles();
         let i = stage_index(stage);
+        urs_insn_mark(mark_stage_end(i));
+        let now = self.counter.cycles();
         self.cycles[i] = self.cycles[i].wrapping_add(now.wrapping_sub(self.begin));
         if self.pin.set_low().is_err() {
             self.pin_errors += 1;

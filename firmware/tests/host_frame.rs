@@ -41,6 +41,8 @@ fn frame_runs_from_static_arena_with_probe() {
     assert!(!probe.pin.high);
     assert!(Stage::ALL.iter().all(|&s| probe.cycles[urs_firmware::probe::stage_index(s)] == 7 * times(s)));
     assert_eq!(probe.cycles.len(), STAGES);
+    // The last instruction-count mark closes the run (the plugin's span of the frame).
+    assert_eq!(urs_firmware::probe::last_insn_mark(), urs_firmware::probe::MARK_RUN_END);
 
     // The same frame straight through the engine, on a heap arena.
     let blob = urs_core::blob::Blob::parse(MODEL).unwrap();

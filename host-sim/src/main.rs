@@ -147,6 +147,9 @@ enum Cmd {
         repeats: usize,
         #[arg(long)]
         model: Option<PathBuf>,
+        /// Which paths to time, comma-separated (`int8` alone for scripts/bench_peer.py).
+        #[arg(long, value_delimiter = ',', default_value = "f32,fp16,int8")]
+        precisions: Vec<String>,
     },
     /// Write the documented seeded initialisation of the default config as safetensors.
     InitModel {
@@ -212,7 +215,7 @@ fn main() -> ExitCode {
         }
         Cmd::Compare { data, model, json, max_width, filter } => commands::compare(&CompareArgs { data, model, json, max_width, filter }),
         Cmd::Memory { width, height, precision, model, json, png, budget } => commands::memory(&MemoryArgs { width, height, precision, model, json, png, budget }),
-        Cmd::Bench { width, height, json, repeats, model } => commands::bench(&BenchArgs { width, height, json, repeats, model }),
+        Cmd::Bench { width, height, json, repeats, model, precisions } => commands::bench(&BenchArgs { width, height, json, repeats, model, precisions }),
         Cmd::InitModel { out, seed } => commands::init_model(&out, seed),
         Cmd::Quantize { model, calib, precision, out, no_equalize } => {
             commands::quantize(&QuantizeArgs { model, calib, precision, out, equalize: !no_equalize })

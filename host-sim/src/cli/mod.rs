@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
-use urs_core::network::{for_each_layer, module_costs, total_macs, total_params, Module};
+use urs_core::network::{executed_module_costs, for_each_layer, module_costs, total_executed_macs, total_macs, total_params, Module};
 use urs_core::FrameShape;
 
 use crate::io::colormap;
@@ -184,12 +184,16 @@ pub fn info(a: &InfoArgs) -> Result<(), HostError> {
     let shape = FrameShape::new(a.width, a.height);
     let costs = module_costs(cfg, &shape);
     let macs = total_macs(cfg, &shape);
+    // What the engine executes (recomputation included) beside the model's MACs.
+    let executed = executed_module_costs(cfg, &shape);
+    let executed_total = total_executed_macs(cfg, &shape);
     let buffers = float_buffers::plan(cfg, &shape);
     if a.json {
         let modules: Vec<_> = Module::ALL
             .iter()
             .zip(costs)
-            .map(|(m, c)| json!({"module": m.name(), "params": c.params, "macs": c.macs}))
+            .zip(executed)
+            .map(|((m, c), e)| json!({"module": m.name(), "params": c.params, "macs": c.macs, "executed_macs": e.macs}))
             .collect();
         let mut tensors = Vec::new();
         for_each_layer(cfg, |l| {
@@ -201,7 +205,7 @@ pub fn info(a: &InfoArgs) -> Result<(), HostError> {
             "model": label, "origin": origin, "config": config_to_json(cfg),
             "width": a.width, "height": a.height,
             "padded_width": shape.padded_width, "padded_height": shape.padded_height,
-            "params": total_params(cfg), "macs": macs, "modules": modules, "tensors": tensors,
+            "params": total_params(cfg), "macs": macs, "executed_macs": executed_total, "modules": modules, "tensors": tensors,
             "float_buffers": float_buffers::to_json(&buffers),
         });
         println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
@@ -212,11 +216,17 @@ pub fn info(a: &InfoArgs) -> Result<(), HostError> {
     println!("config  {}", config_to_json(cfg));
     println!("frame   {}x{} (padded {}x{})", a.width, a.height, shape.padded_width, shape.padded_height);
     println!();
-    println!("{:<10} {:>9} {:>10}", "module", "params", "MMAC");
-    for (m, c) in Module::ALL.iter().zip(costs) {
-        println!("{:<10} {:>9} {:>10.2}", m.name(), c.params, c.macs as f64 / 1e6);
+    // The executed column only where the engine recomputes (separable stages).
+    let differ = executed_total != macs;
+    let exec_col = |v: u64| if differ { format!(" {:>10.2}", v as f64 / 1e6) } else { String::new() };
+    println!("{:<10} {:>9} {:>10}{}", "module", "params", "MMAC", if differ { format!(" {:>10}", "exec MMAC") } else { String::new() });
+    for ((m, c), e) in Module::ALL.iter().zip(costs).zip(executed) {
+        println!("{:<10} {:>9} {:>10.2}{}", m.name(), c.params, c.macs as f64 / 1e6, exec_col(e.macs));
     }
-    println!("{:<10} {:>9} {:>10.2}", "total", total_params(cfg), macs as f64 / 1e6);
+    println!("{:<10} {:>9} {:>10.2}{}", "total", total_params(cfg), macs as f64 / 1e6, exec_col(executed_total));
+    if differ {
+        println!("exec    MACs the engine executes, recomputation included (a separable context's pointwise conv runs per GRU gate and iteration; banded depthwise convs add halo rows): {:+.1} %", (executed_total as f64 / macs as f64 - 1.0) * 100.0);
+    }
     let per_320 = total_macs(cfg, &FrameShape::new(320, 240));
     println!(
         "budget  {:.3} GMAC per 320x240 frame (limit {:.1}): {}",
@@ -407,6 +417,8 @@ pub struct BenchArgs {
     pub json: Option<PathBuf>,
     pub repeats: usize,
     pub model: Option<PathBuf>,
+    /// Paths to time, of `f32`, `fp16`, `int8`.
+    pub precisions: Vec<String>,
 }
 
 /// `host-sim bench`: f32 reference, fp16 and int8 engine side by side.
@@ -415,9 +427,25 @@ pub fn bench(a: &BenchArgs) -> Result<(), HostError> {
         return Err(HostError::Input("bench needs 16..=4096 pixels per side and --repeats >= 1".into()));
     }
     check_frame_pixels("bench", a.width, a.height)?;
-    let models = load_models_for(a.model.as_deref(), &[Precision::F32, Precision::Int8, Precision::Fp16])?;
-    let rows = crate::eval::bench::bench(models.float()?, models.blob(Precision::Int8)?, models.blob(Precision::Fp16)?, a.width, a.height, a.repeats)?;
-    let (table, v) = crate::eval::bench::report(models.float()?, a.width, a.height, a.repeats, &rows);
+    if let Some(p) = a.precisions.iter().find(|p| !["f32", "fp16", "int8"].contains(&p.as_str())) {
+        return Err(HostError::Input(format!("--precisions: unknown path '{p}' (f32, fp16, int8)")));
+    }
+    if a.precisions.is_empty() {
+        return Err(HostError::Input("--precisions: name at least one of f32, fp16, int8".into()));
+    }
+    let want = |p: &str| a.precisions.iter().any(|x| x == p);
+    let paths = crate::eval::bench::Paths { f32: want("f32"), fp16: want("fp16"), int8: want("int8") };
+    // Only what is timed is loaded (or quantised): `--precisions int8` takes a `.urs` blob.
+    let need: Vec<Precision> = [(paths.f32, Precision::F32), (paths.int8, Precision::Int8), (paths.fp16, Precision::Fp16)]
+        .into_iter()
+        .filter_map(|(on, p)| on.then_some(p))
+        .collect();
+    let models = load_models_for(a.model.as_deref(), &need)?;
+    let float = if paths.f32 { Some(models.float()?) } else { None };
+    let int8 = if paths.int8 { models.blob(Precision::Int8)? } else { &[] };
+    let fp16 = if paths.fp16 { models.blob(Precision::Fp16)? } else { &[] };
+    let rows = crate::eval::bench::bench(&models.config, float, int8, fp16, a.width, a.height, a.repeats, paths)?;
+    let (table, v) = crate::eval::bench::report(&models.config, a.width, a.height, a.repeats, &rows);
     println!("model {}", models.label);
     print!("{table}");
     if let Some(j) = &a.json {

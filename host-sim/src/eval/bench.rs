@@ -6,8 +6,8 @@ use std::time::Instant;
 
 use serde_json::json;
 use urs_core::engine::Stage;
-use urs_core::network::module_costs;
-use urs_core::FrameShape;
+use urs_core::network::executed_module_costs;
+use urs_core::{Config, FrameShape};
 
 use crate::engine::host::{run_blob_timed, AlignedBlob};
 use crate::error::HostError;
@@ -31,20 +31,35 @@ pub struct PrecisionBench {
     pub stage_ms: Option<[f64; 11]>,
 }
 
+/// Which paths a bench times.
+#[derive(Clone, Copy, Debug)]
+pub struct Paths {
+    pub f32: bool,
+    pub fp16: bool,
+    pub int8: bool,
+}
+
 /// Runs `repeats` frames per path on a procedural pair of the given size.
-pub fn bench(model: &Model, int8: &[u8], fp16: &[u8], width: usize, height: usize, repeats: usize) -> Result<Vec<PrecisionBench>, HostError> {
+#[allow(clippy::too_many_arguments)]
+/// `model` (the f32 reference) is needed only for `paths.f32`, each blob only for its path.
+pub fn bench(cfg: &Config, model: Option<&Model>, int8: &[u8], fp16: &[u8], width: usize, height: usize, repeats: usize, paths: Paths) -> Result<Vec<PrecisionBench>, HostError> {
     let shape = FrameShape::new(width, height);
-    let (l, r, _) = crate::data::procedural::render_pair(shape.padded_width, shape.padded_height, 1, model.config.c_in as usize);
+    let (l, r, _) = crate::data::procedural::render_pair(shape.padded_width, shape.padded_height, 1, cfg.c_in as usize);
     let mut out = Vec::new();
     let (ln, rn) = (normalise(&l), normalise(&r));
-    let mut times = Vec::new();
-    for _ in 0..repeats {
-        let t0 = Instant::now();
-        let _ = forward(model, &ln, &rn, ForwardOptions::default());
-        times.push(t0.elapsed().as_secs_f64() * 1e3);
+    if let (true, Some(model)) = (paths.f32, model) {
+        let mut times = Vec::new();
+        for _ in 0..repeats {
+            let t0 = Instant::now();
+            let _ = forward(model, &ln, &rn, ForwardOptions::default());
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        out.push(PrecisionBench { precision: "f32", frame_ms: median(&mut times), stage_ms: None });
     }
-    out.push(PrecisionBench { precision: "f32", frame_ms: median(&mut times), stage_ms: None });
-    for (name, blob) in [("fp16", fp16), ("int8", int8)] {
+    for (name, blob, on) in [("fp16", fp16, paths.fp16), ("int8", int8, paths.int8)] {
+        if !on {
+            continue;
+        }
         let aligned = AlignedBlob::new(blob);
         let mut frames = Vec::new();
         let mut per_stage: Vec<[f64; 11]> = Vec::new();
@@ -64,13 +79,15 @@ pub fn bench(model: &Model, int8: &[u8], fp16: &[u8], width: usize, height: usiz
 }
 
 /// Table and JSON of a bench run.
-pub fn report(model: &Model, width: usize, height: usize, repeats: usize, rows: &[PrecisionBench]) -> (String, serde_json::Value) {
+pub fn report(cfg: &Config, width: usize, height: usize, repeats: usize, rows: &[PrecisionBench]) -> (String, serde_json::Value) {
     let shape = FrameShape::new(width, height);
-    let costs = module_costs(&model.config, &shape);
+    // Executed MACs (recomputation counted in the stage that runs it), so GMAC/s per stage is
+    // work per time of that stage.
+    let costs = executed_module_costs(cfg, &shape);
     let total_macs: u64 = costs.iter().map(|c| c.macs).sum();
     let mut t = format!(
         "bench {}x{} (padded {}x{}), median of {repeats} frames, one thread\n{:<10} {:<10} {:>10} {:>10} {:>8}\n",
-        width, height, shape.padded_width, shape.padded_height, "precision", "stage", "ms", "MMAC", "GMAC/s"
+        width, height, shape.padded_width, shape.padded_height, "precision", "stage", "ms", "exec MMAC", "GMAC/s"
     );
     let mut js = Vec::new();
     for r in rows {
@@ -87,8 +104,8 @@ pub fn report(model: &Model, width: usize, height: usize, repeats: usize, rows: 
         t.push_str(&format!("{:<10} {:<10} {:>10.2} {:>10.2} {:>8.2}\n", r.precision, "frame", r.frame_ms, total_macs as f64 / 1e6, g));
         js.push(json!({"precision": r.precision, "frame_ms": r.frame_ms, "macs": total_macs, "gmacs": g, "stages": stages}));
     }
-    let f32_ms = rows.first().map(|r| r.frame_ms).unwrap_or(0.0);
-    for r in rows.iter().skip(1) {
+    let f32_ms = rows.iter().find(|r| r.precision == "f32").map(|r| r.frame_ms).unwrap_or(0.0);
+    for r in rows.iter().filter(|r| r.precision != "f32" && f32_ms > 0.0) {
         t.push_str(&format!("speed-up of {} over the f32 reference: {:.2}x\n", r.precision, f32_ms / r.frame_ms));
     }
     (t, json!({"width": width, "height": height, "repeats": repeats, "results": js}))
