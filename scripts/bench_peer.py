@@ -193,7 +193,8 @@ def main():
     res = {
         "width": W, "height": H, "rounds": a.rounds, "per_round": a.per_round, "threads": 1,
         "machine": {"cpu": platform.processor() or platform.machine(), "python": platform.python_version(),
-                    "onnxruntime": ort.__version__, "cpus": os.cpu_count()},
+                    "onnxruntime": ort.__version__, "cpus": os.cpu_count(),
+                    "loadavg_1min_at_end": os.getloadavg()[0]},
         "models": {"safetensors": rel(a.safetensors), "int8_blob": rel(a.int8), "onnx_fp32": rel(fp32),
                    "onnx_qdq_int8": rel(int8), "calibration_pairs": a.calib},
         "check": {"pair": f"train/data.py make_pair seed {a.seed}, {W}x{H}",
@@ -209,7 +210,7 @@ def main():
     c = res["check"]
     txt = "\n".join([
         f"bench_peer {W}x{H}, one thread, {a.rounds} interleaved rounds x {a.per_round} frames "
-        f"(onnxruntime {ort.__version__}, {os.cpu_count()} CPUs)",
+        f"(onnxruntime {ort.__version__}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the end)",
         f"equality: onnxruntime fp32 vs host-sim f32 reference, disparity max |d| {c['ort_fp32_vs_f32_reference_max_abs_px']:.2e} px "
         f"(mean {c['ort_fp32_vs_f32_reference_mean_abs_px']:.2e}); QDQ int8 vs f32 reference: max {c['ort_int8_vs_f32_reference_max_abs_px']:.3f} px, "
         f"mean {c['ort_int8_vs_f32_reference_mean_abs_px']:.3f} px",

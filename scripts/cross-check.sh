@@ -56,7 +56,7 @@ NS
 }
 
 setup() {
-  if [ -f "$STAMP" ]; then log "tree ready at $XROOT"; return 0; fi
+  if [ -f "$STAMP" ]; then plugin_deps; log "tree ready at $XROOT"; return 0; fi
   command -v debootstrap >/dev/null || { log "installing debootstrap"; apt-get update -qq && apt-get install -y -qq debootstrap >/dev/null; }
   if [ ! -x "$XROOT/usr/bin/apt-get" ] || [ ! -f "$XROOT/.urs-debootstrap-done" ]; then
     local m; m=$(mirror)
