@@ -1,0 +1,130 @@
+#!/usr/bin/env python3
+"""Known-answer checks for the measurement scripts that run without QEMU or onnxruntime:
+scripts/qemu-insn-count/insn_table.py (the PERFORMANCE.md table from plugin outputs) and the
+file helpers of scripts/bench_peer.py (PNG writer, PFM reader; need numpy, skipped without).
+
+    python3 scripts/test_measure_scripts.py        (or: pytest scripts/test_measure_scripts.py)
+"""
+
+import json
+import os
+import struct
+import sys
+import tempfile
+import zlib
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "qemu-insn-count"))
+import insn_table  # noqa: E402
+
+MODULES = ["features", "context", "gru4"]
+
+
+def _fixture(tmp, boards, bad_marks=0, names=MODULES):
+    info = {"width": 96, "height": 64, "macs": 900, "executed_macs": 1000,
+            "modules": [{"module": "features", "macs": 500, "executed_macs": 500},
+                        {"module": "context", "macs": 300, "executed_macs": 200},
+                        {"module": "gru4", "macs": 100, "executed_macs": 300}]}
+    for k, b in enumerate(boards):
+        with open(os.path.join(tmp, f"{b}.txt"), "w") as f:
+            f.write(f"insn total {20000 + k}\ninsn marks 9\ninsn bad_marks {bad_marks}\ninsn arg_register found\n"
+                    f"insn create 700\ninsn run {9000 + k}\n"
+                    f"insn stage 0 5000 1\ninsn stage 1 {1000 + k} 3\ninsn stage 2 3000 1\n")
+        with open(os.path.join(tmp, f"{b}.log"), "w") as f:
+            f.write("digest disp=0 unc=0 w=96 h=64\n")
+            f.write("".join(f"cycles {n:<9} {123:>12}\n" for n in names))
+            f.write("cycles total            369 (SysTick)\n")
+    return info
+
+
+def test_insn_table_rows_and_ratios():
+    with tempfile.TemporaryDirectory() as tmp:
+        info = _fixture(tmp, ["mps2-an386", "virt"])
+        t = insn_table.table(tmp, info, ["mps2-an386", "virt"])
+    assert "QEMU is not cycle-accurate" in t
+    assert "the model's are 900 per frame, 1,000 executed" in t
+    assert "| features | 500 | 5,000 | 10.00 | 5,000 | 10.00 |" in t
+    assert "| context | 200 | 1,000 | 5.00 | 1,001 | 5.00 |" in t
+    assert "| gru4 | 300 | 3,000 | 10.00 | 3,000 | 10.00 |" in t
+    assert "| **frame (run)** | 1,000 | 9,000 | 9.00 | 9,001 | 9.00 |" in t
+    assert "| engine creation (blob parse + `Int8Engine::new`) | 700 | 700 |" in t
+    assert "| stages summed | 9,000 | 9,001 |" in t
+    assert "Model MACs where they differ from the executed ones: context 300, gru4 100." in t
+
+
+def _fails(fn):
+    try:
+        fn()
+    except SystemExit:
+        return True
+    return False
+
+
+def test_insn_table_refuses_bad_runs():
+    with tempfile.TemporaryDirectory() as tmp:
+        info = _fixture(tmp, ["virt"], bad_marks=1)
+        assert _fails(lambda: insn_table.table(tmp, info, ["virt"]))
+    with tempfile.TemporaryDirectory() as tmp:
+        info = _fixture(tmp, ["virt"], names=["features", "gru4", "context"])
+        assert _fails(lambda: insn_table.table(tmp, info, ["virt"]))
+    with tempfile.TemporaryDirectory() as tmp:
+        info = _fixture(tmp, ["virt"])
+        with open(os.path.join(tmp, "virt.txt"), "w") as f:
+            f.write("insn total 5\n")  # the firmware never reached its run-end mark
+        assert _fails(lambda: insn_table.table(tmp, info, ["virt"]))
+
+
+def test_insn_table_replaces_only_its_block():
+    with tempfile.TemporaryDirectory() as tmp:
+        info = _fixture(tmp, ["virt"])
+        with open(os.path.join(tmp, "info.json"), "w") as f:
+            json.dump(info, f)
+        doc = os.path.join(tmp, "doc.md")
+        with open(doc, "w") as f:
+            f.write(f"head\n{insn_table.BEGIN}\nold\n{insn_table.END}\ntail\n")
+        argv = sys.argv
+        sys.argv = ["insn_table.py", "--dir", tmp, "--info", os.path.join(tmp, "info.json"), "--boards", "riscv32:virt",
+                    "--doc", doc]
+        try:
+            insn_table.main()
+        finally:
+            sys.argv = argv
+        s = open(doc).read()
+    assert s.startswith(f"head\n{insn_table.BEGIN}\nFirmware frame 96×64")
+    assert s.endswith(f"{insn_table.END}\ntail\n")
+    assert "old" not in s
+
+
+def test_bench_peer_png_and_pfm():
+    try:
+        import numpy as np
+    except ImportError:
+        print("numpy not installed: bench_peer helpers not checked")
+        return
+    sys.path.insert(0, HERE)
+    import bench_peer as bp
+    img = (np.arange(12, dtype=np.uint8) * 20).reshape(3, 4)
+    with tempfile.TemporaryDirectory() as tmp:
+        p = os.path.join(tmp, "a.png")
+        bp.write_png_gray(p, img)
+        b = open(p, "rb").read()
+        assert b[:8] == b"\x89PNG\r\n\x1a\n"
+        w, h, depth, colour = struct.unpack(">IIBB", b[16:26])
+        assert (w, h, depth, colour) == (4, 3, 8, 0)
+        n = struct.unpack(">I", b[33:37])[0]
+        assert b[37:41] == b"IDAT"
+        raw = zlib.decompress(b[41:41 + n])
+        rows = [raw[y * 5 + 1:(y + 1) * 5] for y in range(3)]
+        assert [list(r) for r in rows] == img.tolist()
+        q = os.path.join(tmp, "a.pfm")
+        vals = np.array([[1.0, 2.0], [3.0, 4.0]], np.float32)  # top row first
+        with open(q, "wb") as f:
+            f.write(b"Pf\n2 2\n-1.0\n" + np.flipud(vals).astype("<f4").tobytes())  # PFM: bottom row first
+        assert bp.read_pfm(q).tolist() == vals.tolist()
+
+
+if __name__ == "__main__":
+    for name, fn in sorted(globals().items()):
+        if name.startswith("test_") and callable(fn):
+            fn()
+            print("ok", name)
