@@ -316,3 +316,32 @@ fn bench_and_compare_report_every_precision() {
     let layers = v["layers"].as_array().unwrap();
     assert!(layers.iter().any(|l| l["name"] == "disp.full" && l["sqnr_db_int8"].as_f64().unwrap() > 10.0));
 }
+
+#[test]
+fn bench_times_only_the_named_paths_and_info_shows_executed_macs() {
+    let d = tmp("bench-int8");
+    let j = d.join("b.json");
+    let blob = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/default.int8.urs");
+    // int8 alone runs from a `.urs` blob (no float model needed).
+    let out = bin().args(["bench", "--width", "64", "--height", "48", "--repeats", "1", "--precisions", "int8", "--model"]).arg(&blob).arg("--json").arg(&j).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&j).unwrap()).unwrap();
+    let r = v["results"].as_array().unwrap();
+    assert_eq!(r.len(), 1);
+    assert_eq!(r[0]["precision"], "int8");
+    // Per-stage MACs are the executed ones and add up to the frame's.
+    let stage_sum: u64 = r[0]["stages"].as_array().unwrap().iter().map(|s| s["macs"].as_u64().unwrap()).sum();
+    assert_eq!(stage_sum, r[0]["macs"].as_u64().unwrap());
+    let info = bin().args(["info", "--json", "--width", "64", "--height", "48"]).output().unwrap();
+    let i: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(r[0]["macs"], i["executed_macs"]);
+    let exec_sum: u64 = i["modules"].as_array().unwrap().iter().map(|m| m["executed_macs"].as_u64().unwrap()).sum();
+    assert_eq!(exec_sum, i["executed_macs"].as_u64().unwrap());
+    // The default config's separable 1/4 stage recomputes: executed MACs exceed the model's.
+    assert!(i["executed_macs"].as_u64().unwrap() > i["macs"].as_u64().unwrap());
+    let text = bin().args(["info", "--width", "64", "--height", "48"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&text.stdout).contains("exec MMAC"));
+    assert_clean_failure(&bin().args(["bench", "--precisions", "int4"]).output().unwrap(), "unknown path");
+    // f32 needs a float model, which a blob is not.
+    assert_clean_failure(&bin().args(["bench", "--precisions", "f32", "--model"]).arg(&blob).output().unwrap(), "safetensors");
+}
