@@ -38,7 +38,10 @@ echo "== bench"
 $HS bench --width 320 --height 240 --repeats 5 --json docs/results/bench.json | tee docs/results/bench.txt
 $HS memory --width 320 --height 240 --precision int8 --png docs/img/arena_320x240_int8.png > /dev/null
 
-scripts/.venv/bin/python scripts/plot_loss.py train/runs/tiny0/log.csv docs/img/loss_tiny0.png
+RUN_DIR=$(dirname "$CKPT")
+LOGS=("$RUN_DIR/log.csv")
+[ -f "$RUN_DIR-zero-unc/log.csv" ] && LOGS+=("$RUN_DIR-zero-unc/log.csv")   # the ablation beside it
+scripts/.venv/bin/python scripts/plot_campaign.py "docs/img/campaign_$(basename "$RUN_DIR").png" "${LOGS[@]}"
 echo "== tables and montage"
 scripts/.venv/bin/python scripts/montage.py --pictures out/ship/pictures_int8 --sgbm-pictures docs/results/sgbm_pictures \
   --data "$DATA" --out docs/img/results_montage.png --title "URS-Tiny int8 (ours) vs OpenCV StereoSGBM"
