@@ -6,6 +6,7 @@
 use bytemuck::Pod;
 
 use super::band::{band_len, bands, compact, gather, scatter};
+pub(crate) use super::band::gather as gather_rows;
 use super::{EngineError, Observer, Probe};
 use crate::config::{Config, FrameShape, Scale};
 use crate::network::LayerSpec;
@@ -134,8 +135,10 @@ pub(crate) trait Numeric {
     /// from the two heads' raw outputs; reports `u<s>` and `d<s>.center`.
     #[allow(clippy::too_many_arguments)]
     fn ugrsm_centre(&self, obs: &mut dyn Observer, s: Scale, u: &mut [Self::E], off: &mut [Self::E], pred: &[Self::D], center: &mut [Self::D], disp: &mut [Self::D]) -> Result<(), EngineError>;
-    /// §5 the local cost volume around `center`.
-    fn local_volume(&self, obs: &mut dyn Observer, s: Scale, fl: &[Self::E], fr: &[Self::E], center: &[Self::D], lv: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §5 the local cost volume around `center` over `rows` rows (a whole map, or a band's);
+    /// rows `keep = (first, n)` are reported at the volume's site (`None`: not reported).
+    #[allow(clippy::too_many_arguments)]
+    fn local_volume(&self, obs: &mut dyn Observer, s: Scale, rows: usize, keep: Option<(usize, usize)>, fl: &[Self::E], fr: &[Self::E], center: &[Self::D], lv: &mut [Self::E]) -> Result<(), EngineError>;
 }
 
 /// The shared blocks, for every [`Numeric`].
@@ -206,6 +209,69 @@ pub(crate) trait Blocks: Numeric {
             sink(obs, scratch, b.y0, b.rows, &bout[..n])?;
         }
         Ok(())
+    }
+
+    /// Reports values `[from, from + n)` of each `len`-value channel of a packed band at
+    /// conv `layer`'s site (the band's own rows; the others are its halo), channel by channel.
+    #[allow(clippy::too_many_arguments)]
+    fn report_rows(&self, obs: &mut dyn Observer, layer: &str, buf: &[Self::E], len: usize, from: usize, n: usize) -> Result<(), EngineError> {
+        if !obs.wants_tensors() || len == 0 {
+            return Ok(());
+        }
+        if from == 0 && n == len {
+            return self.report_conv(obs, layer, buf);
+        }
+        for plane in buf.chunks(len) {
+            self.report_conv(obs, layer, &plane[from..from + n])?;
+        }
+        Ok(())
+    }
+
+    /// A block on a packed band `c_in × n × w` (rows that are not the frame's own edges are
+    /// a halo): the depthwise conv (or the full conv) over all `n` rows into `tmp`, then rows
+    /// `[from, from + keep)` (exact: each sees every tap it has in the whole frame) packed
+    /// into `out` as `c_out × keep × w` (a separable block's pointwise conv runs on those
+    /// rows only). Rows `report = (first, rows)` of the kept ones are reported.
+    #[allow(clippy::too_many_arguments)]
+    fn block_sub(&self, obs: &mut dyn Observer, base: &str, separable: bool, n: usize, w: usize, input: &[Self::E], tmp: &mut [Self::E], from: usize, keep: usize, out: &mut [Self::E], report: (usize, usize), scratch: &mut [i8]) -> Result<(), EngineError> {
+        let (rf, rn) = (report.0 * w, report.1 * w);
+        if separable {
+            let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
+            let c = self.spec(&dw)?.c_in;
+            let tmp = head_mut(tmp, c * n * w, "band conv buffer")?;
+            self.conv_range(&dw, None, n, w, input, tmp, scratch)?;
+            compact(tmp, c, n * w, from * w, keep * w);
+            let kept = &tmp[..c * keep * w];
+            self.report_rows(obs, &dw, kept, keep * w, rf, rn)?;
+            let k = self.conv_range(&pw, None, keep, w, kept, out, scratch)?;
+            self.report_rows(obs, &pw, &out[..k], keep * w, rf, rn)
+        } else {
+            let co = self.spec(base)?.c_out;
+            self.conv_range(base, None, n, w, input, tmp, scratch)?;
+            let out = head_mut(out, co * keep * w, "band block output")?;
+            gather(head(tmp, co * n * w, "band conv buffer")?, co, n * w, from * w, keep * w, out);
+            self.report_rows(obs, base, out, keep * w, rf, rn)
+        }
+    }
+
+    /// Rows `[y0, y0 + rows)` of part `part` of the context of scale `s`, packed
+    /// `hidden × rows × w` in `band` (a full-conv context is gathered from its whole map, a
+    /// separable one computed by [`Self::ctx_rows`]); `report` reports rows `keep` of them.
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_band<'b>(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: Option<(usize, usize)>, ctx: &[Self::E], band: &'b mut [Self::E], scratch: &mut [i8], y0: usize, rows: usize) -> Result<&'b [Self::E], EngineError> {
+        let st = *self.cfg().stage(s);
+        let (w, h) = self.shape().at(s.factor());
+        let (px, hd) = (w * h, st.hidden as usize);
+        if !st.separable {
+            let out = head_mut(band, hd * rows * w, "context band")?;
+            gather(ch_ref(ctx, px, part * hd, hd)?, hd, px, y0 * w, rows * w, out);
+            return Ok(out);
+        }
+        let v = self.ctx_rows(obs, s, part, false, ctx, band, scratch, y0, rows)?;
+        if let Some((from, n)) = report {
+            self.report_rows(obs, &name(cnet_name(s), ".pw"), v, rows * w, from * w, n * w)?;
+        }
+        Ok(v)
     }
 
     /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,

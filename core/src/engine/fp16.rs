@@ -86,6 +86,12 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
     /// Validates the config, the frame size (padded, multiples of 16), every layer's tensors
     /// and the arena size; nothing can fail for lack of memory afterwards.
     pub fn new(weights: &'m W, cfg: Config, width: usize, height: usize, arena: &'a mut [u8]) -> Result<Self, EngineError> {
+        Self::with_band_rows(weights, cfg, width, height, None, arena)
+    }
+
+    /// [`Fp16Engine::new`] with the ConvGRU stages in bands of `band_rows` rows of the 1/4
+    /// map (`None`: the plan's choice; `Some(usize::MAX)`: the whole-frame schedule).
+    pub fn with_band_rows(weights: &'m W, cfg: Config, width: usize, height: usize, band_rows: Option<usize>, arena: &'a mut [u8]) -> Result<Self, EngineError> {
         check_config(&cfg)?;
         let shape = check_frame(width, height)?;
         let mut bad: Option<&'static str> = None;
@@ -101,7 +107,8 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
         if let Some(layer) = bad {
             return Err(EngineError::ModelTensor { layer });
         }
-        let plan = plan(&cfg, width, height, Precision::Fp16);
+        let rows = band_rows.unwrap_or(default_band_rows(&cfg, width, height));
+        let plan = plan_banded(&cfg, width, height, Precision::Fp16, rows);
         if plan.overflowed() {
             return Err(EngineError::PlanOverflow { width, height });
         }
@@ -334,11 +341,13 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         Ok(())
     }
 
-    fn local_volume(&self, obs: &mut dyn Observer, s: Scale, fl: &[f16], fr: &[f16], center: &[f32], lv: &mut [f16]) -> Result<(), EngineError> {
+    fn local_volume(&self, obs: &mut dyn Observer, s: Scale, rows: usize, keep: Option<(usize, usize)>, fl: &[f16], fr: &[f16], center: &[f32], lv: &mut [f16]) -> Result<(), EngineError> {
         let st = self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        k::correlation_local(st.groups as usize, st.feat as usize, h, w, st.radius as usize, st.delta, fl, fr, center, lv)?;
-        report(obs, &site(gru_prefix(s), ".geo"), lv);
+        let (w, _) = self.shape.at(s.factor());
+        k::correlation_local(st.groups as usize, st.feat as usize, rows, w, st.radius as usize, st.delta, fl, fr, center, lv)?;
+        if let Some((from, n)) = keep {
+            report_rows(obs, &site(gru_prefix(s), ".geo"), lv, rows * w, from * w, n * w);
+        }
         Ok(())
     }
 }
@@ -347,6 +356,21 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
 /// starting at offset `at` of each `px`-pixel plane).
 fn band_index(j: usize, len: usize, px: usize, at: usize) -> usize {
     j / len * px + at + j % len
+}
+
+/// Reports `n` values from offset `from` of each `len`-value plane of `data` (a row window
+/// of a packed band), plane by plane.
+fn report_rows(obs: &mut dyn Observer, site: &str, data: &[f16], len: usize, from: usize, n: usize) {
+    if !obs.wants_tensors() || len == 0 {
+        return;
+    }
+    if from == 0 && n == len {
+        obs.tensor(site, Probe::F16(data));
+        return;
+    }
+    for plane in data.chunks(len) {
+        obs.tensor(site, Probe::F16(&plane[from..from + n]));
+    }
 }
 
 /// f32 disparities (f16 cannot hold 1/16 px above 128 px).
@@ -378,24 +402,61 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         }
     }
 
-    fn geometry(&self, obs: &mut dyn Observer, s: Scale, vol: &[f16], pos: &[f32], disp: &[f32], geodn: &mut [f16]) -> Result<(), EngineError> {
+    fn geometry(&self, obs: &mut dyn Observer, s: Scale, rows: usize, keep: (usize, usize), vol: &[f16], pos: &[f32], disp: &[f32], geodn: &mut [f16]) -> Result<(), EngineError> {
         let st = self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let (px, geo, norm, prefix) = (w * h, self.cfg.geo_channels(s), self.cfg.disp_norm(s), gru_prefix(s));
+        let (w, _) = self.shape.at(s.factor());
+        let (px, geo, norm, prefix) = (w * rows, self.cfg.geo_channels(s), self.cfg.disp_norm(s), gru_prefix(s));
         let vol_k = if s == Scale::S16 { self.cfg.d16() } else { self.cfg.candidates(s) };
-        k::volume_lookup(st.groups as usize, vol_k, h, w, st.lookup_radius as usize, vol, pos, ch(geodn, px, 0, geo)?)?;
+        k::volume_lookup(st.groups as usize, vol_k, rows, w, st.lookup_radius as usize, vol, pos, ch(geodn, px, 0, geo)?)?;
         for (o, d) in ch(geodn, px, geo, 1)?.iter_mut().zip(disp.iter()) {
             *o = f16::from_f32(d / norm);
         }
-        report(obs, &site(prefix, ".geo"), ch_ref(geodn, px, geo, 1)?);
-        report(obs, &site(prefix, ".hx"), ch_ref(geodn, px, geo, 1)?);
+        let dn = &ch_ref(geodn, px, geo, 1)?[keep.0 * w..(keep.0 + keep.1) * w];
+        report(obs, &site(prefix, ".geo"), dn);
+        report(obs, &site(prefix, ".hx"), dn);
         Ok(())
     }
 
-    fn dn_hx(&self, s: Scale, _disp: &[f32], geodn: &[f16], hx_dn: &mut [f16]) -> Result<(), EngineError> {
-        let (w, h) = self.shape.at(s.factor());
-        hx_dn.copy_from_slice(ch_ref(geodn, w * h, self.cfg.geo_channels(s), 1)?);
+    fn dn_hx(&self, _s: Scale, _disp: &[f32], geo_dn: &[f16], hx_dn: &mut [f16]) -> Result<(), EngineError> {
+        hx_dn.copy_from_slice(head(geo_dn, hx_dn.len(), "disparity channel")?);
         Ok(())
+    }
+
+    fn band_z(&self, obs: &mut dyn Observer, s: Scale, zc: &mut [f16], cz: &[f16]) {
+        report_with(obs, &site(gru_prefix(s), ".zpre"), zc.len(), |j| zc[j].to_f32() + cz[j].to_f32());
+        for (z, c) in zc.iter_mut().zip(cz) {
+            *z = f16::from_f32(sigmoid(z.to_f32() + c.to_f32()));
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn band_rh(&self, obs: &mut dyn Observer, s: Scale, len: usize, keep: (usize, usize), rc: &mut [f16], cr: &[f16], h: &[f16], h_plane: usize, h_at: usize) {
+        let p = gru_prefix(s);
+        let (from, n) = keep;
+        let at = |j: usize| j / n * len + from + j % n;
+        let c = rc.len() / len.max(1);
+        report_with(obs, &site(p, ".rpre"), c * n, |j| rc[at(j)].to_f32() + cr[at(j)].to_f32());
+        for (j, (r, cr)) in rc.iter_mut().zip(cr).enumerate() {
+            let hv = h[j / len * h_plane + h_at + j % len];
+            *r = f16::from_f32(sigmoid(r.to_f32() + cr.to_f32()) * hv.to_f32());
+        }
+        report_with(obs, &site(p, ".hx"), c * n, |j| rc[at(j)].to_f32());
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn band_update(&self, obs: &mut dyn Observer, s: Scale, qc: &[f16], cq: &[f16], z: &[f16], h: &[f16], h_plane: usize, h_at: usize, out: &mut [f16]) {
+        let p = gru_prefix(s);
+        let (len, n) = (out.len() / (self.cfg.stage(s).hidden as usize).max(1), out.len());
+        let hv = |j: usize| h[j / len * h_plane + h_at + j % len].to_f32();
+        let q = |j: usize| f16::from_f32(k::tanh_f32(qc[j].to_f32() + cq[j].to_f32())).to_f32();
+        report_with(obs, &site(p, ".qpre"), n, |j| qc[j].to_f32() + cq[j].to_f32());
+        report_with(obs, &site(p, ".upd_a"), n, |j| (1.0 - z[j].to_f32()) * hv(j));
+        report_with(obs, &site(p, ".upd_b"), n, |j| z[j].to_f32() * q(j));
+        for (j, o) in out.iter_mut().enumerate() {
+            let (zf, hf) = (z[j].to_f32(), hv(j));
+            *o = f16::from_f32(hf + zf * (q(j) - hf));
+        }
+        report(obs, &site(p, ".hx"), out);
     }
 
     /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).

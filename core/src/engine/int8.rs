@@ -366,6 +366,13 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
     /// accumulator headroom, every site and LUT, the frame size and the arena, and
     /// prepares every parameter a frame needs (see the module documentation).
     pub fn new(blob: Blob<'m>, width: usize, height: usize, arena: &'a mut [u8]) -> Result<Self, EngineError> {
+        Self::with_band_rows(blob, width, height, None, arena)
+    }
+
+    /// [`Int8Engine::new`] with the ConvGRU stages in bands of `band_rows` rows of the 1/4
+    /// map (`None`: the plan's choice, [`default_band_rows`]; `Some(usize::MAX)`: the
+    /// whole-frame schedule); the arena is [`arena_size_banded`] of the same rows.
+    pub fn with_band_rows(blob: Blob<'m>, width: usize, height: usize, band_rows: Option<usize>, arena: &'a mut [u8]) -> Result<Self, EngineError> {
         if blob.precision() != BlobPrecision::Int8 {
             return Err(EngineError::WrongPrecision);
         }
@@ -405,7 +412,8 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
             return Err(model_err("quantisation site or LUT"));
         }
         let p = prepare(&blob, &cfg)?;
-        let plan = plan(&cfg, width, height, Precision::Int8);
+        let rows = band_rows.unwrap_or(default_band_rows(&cfg, width, height));
+        let plan = plan_banded(&cfg, width, height, Precision::Int8, rows);
         if plan.overflowed() {
             return Err(EngineError::PlanOverflow { width, height });
         }
@@ -645,12 +653,12 @@ impl<'m> Numeric for Ops<'m> {
         Ok(())
     }
 
-    fn local_volume(&self, _obs: &mut dyn Observer, s: Scale, fl: &[i8], fr: &[i8], center: &[Disp], lv: &mut [i8]) -> Result<(), EngineError> {
+    fn local_volume(&self, _obs: &mut dyn Observer, s: Scale, rows: usize, _keep: Option<(usize, usize)>, fl: &[i8], fr: &[i8], center: &[Disp], lv: &mut [i8]) -> Result<(), EngineError> {
         let st = self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
+        let (w, _) = self.shape.at(s.factor());
         let up = &self.p.ugrsm[if s == Scale::S8 { 0 } else { 1 }];
         let window = k::LocalWindow { radius: st.radius as usize, delta: self.p.delta[s.index()] };
-        Ok(k::correlation_local(&up.corr, st.groups as usize, st.feat as usize, h, w, window, fl, fr, center, lv)?)
+        Ok(k::correlation_local(&up.corr, st.groups as usize, st.feat as usize, rows, w, window, fl, fr, center, lv)?)
     }
 }
 
@@ -683,20 +691,49 @@ impl<'m> Steps for Ops<'m> {
         }
     }
 
-    fn geometry(&self, _obs: &mut dyn Observer, s: Scale, vol: &[i8], pos: &[Disp], disp: &[Disp], geodn: &mut [i8]) -> Result<(), EngineError> {
+    fn geometry(&self, _obs: &mut dyn Observer, s: Scale, rows: usize, _keep: (usize, usize), vol: &[i8], pos: &[Disp], disp: &[Disp], geodn: &mut [i8]) -> Result<(), EngineError> {
         let st = self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let (px, geo) = (w * h, self.cfg.geo_channels(s));
+        let (w, _) = self.shape.at(s.factor());
+        let (px, geo) = (w * rows, self.cfg.geo_channels(s));
         let vol_k = if s == Scale::S16 { self.cfg.d16() } else { self.cfg.candidates(s) };
         let gp = &self.p.gru[s.index()];
-        k::volume_lookup(gp.geo_zp, st.groups as usize, vol_k, h, w, st.lookup_radius as usize, vol, pos, ch(geodn, px, 0, geo)?)?;
+        k::volume_lookup(gp.geo_zp, st.groups as usize, vol_k, rows, w, st.lookup_radius as usize, vol, pos, ch(geodn, px, 0, geo)?)?;
         gp.dn_geo.fill(disp, ch(geodn, px, geo, 1)?);
         Ok(())
     }
 
-    fn dn_hx(&self, s: Scale, disp: &[Disp], _geodn: &[i8], hx_dn: &mut [i8]) -> Result<(), EngineError> {
+    fn dn_hx(&self, s: Scale, disp: &[Disp], _geo_dn: &[i8], hx_dn: &mut [i8]) -> Result<(), EngineError> {
         self.p.gru[s.index()].dn_hx.fill(disp, hx_dn);
         Ok(())
+    }
+
+    fn band_z(&self, _obs: &mut dyn Observer, s: Scale, zc: &mut [i8], cz: &[i8]) {
+        // z keeps its pre-activation: both LUTs of the update read it.
+        let add_z = self.p.gru[s.index()].add_z;
+        for (z, &c) in zc.iter_mut().zip(cz) {
+            *z = add_z.apply(*z, c);
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn band_rh(&self, _obs: &mut dyn Observer, s: Scale, len: usize, _keep: (usize, usize), rc: &mut [i8], cr: &[i8], h: &[i8], h_plane: usize, h_at: usize) {
+        let gp = &self.p.gru[s.index()];
+        let (add_r, mul_rh, lut_r) = (gp.add_r, gp.mul_rh, gp.lut_r);
+        for (j, (r, &c)) in rc.iter_mut().zip(cr).enumerate() {
+            let hv = h[j / len * h_plane + h_at + j % len];
+            *r = mul_rh.apply(k::lookup(lut_r, add_r.apply(*r, c)), hv);
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn band_update(&self, _obs: &mut dyn Observer, s: Scale, qc: &[i8], cq: &[i8], z: &[i8], h: &[i8], h_plane: usize, h_at: usize, out: &mut [i8]) {
+        let gp = &self.p.gru[s.index()];
+        let len = out.len() / (self.cfg.stage(s).hidden as usize).max(1);
+        for (j, o) in out.iter_mut().enumerate() {
+            let q = k::lookup(gp.lut_q, gp.add_q.apply(qc[j], cq[j]));
+            let (pre, hv) = (z[j], h[j / len * h_plane + h_at + j % len]);
+            *o = gp.add_h.apply(gp.mul_a.apply(k::lookup(gp.lut_zinv, pre), hv), gp.mul_b.apply(k::lookup(gp.lut_z, pre), q));
+        }
     }
 
     /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).

@@ -27,7 +27,7 @@ use crate::kernels::Disp;
 use arena::Arena;
 use crate::kernels::KernelError;
 
-pub use plan::{arena_size, try_arena_size, Plan, Precision};
+pub use plan::{arena_size, arena_size_banded, default_band_rows, plan_banded, try_arena_size, try_arena_size_banded, Plan, Precision};
 
 /// A stage boundary, reported to an [`Observer`] (logging, cycle counters, logic-analyser
 /// pins). The stages are the modules of the layer table, so per-stage times line up with the
@@ -165,10 +165,23 @@ pub(crate) trait Steps: blocks::Numeric {
     fn gru_h0(&self, obs: &mut dyn Observer, s: Scale, ctx: &[Self::E], band: &mut [Self::E], scratch: &mut [i8], hx: &mut [Self::E]) -> Result<(), EngineError>;
     /// Local-volume sampling positions `(D − centre)/δ + r`.
     fn lookup_positions(&self, s: Scale, disp: &[Self::D], center: &[Self::D], pos: &mut [Self::D]);
-    /// +0 the geometry feature looked up at `pos`, and `D/norm` as its last channel.
-    fn geometry(&self, obs: &mut dyn Observer, s: Scale, vol: &[Self::E], pos: &[Self::D], disp: &[Self::D], geodn: &mut [Self::E]) -> Result<(), EngineError>;
-    /// +1 `D/norm` as hx's last channel (at the hx site).
-    fn dn_hx(&self, s: Scale, disp: &[Self::D], geodn: &[Self::E], hx_dn: &mut [Self::E]) -> Result<(), EngineError>;
+    /// +0 the geometry feature looked up at `pos`, and `D/norm` as its last channel, over
+    /// `rows` rows; rows `keep = (first, n)` of them are reported (the others are a band's halo).
+    #[allow(clippy::too_many_arguments)]
+    fn geometry(&self, obs: &mut dyn Observer, s: Scale, rows: usize, keep: (usize, usize), vol: &[Self::E], pos: &[Self::D], disp: &[Self::D], geodn: &mut [Self::E]) -> Result<(), EngineError>;
+    /// +1 `D/norm` as hx's last channel (at the hx site); `geo_dn` is geometry's last channel.
+    fn dn_hx(&self, s: Scale, disp: &[Self::D], geo_dn: &[Self::E], hx_dn: &mut [Self::E]) -> Result<(), EngineError>;
+    /// Banded gates (every slice a packed band `hidden × rows × w`): `zc` (convz's output)
+    /// plus `cz` becomes what [`Steps::band_update`] reads as z, in place.
+    fn band_z(&self, obs: &mut dyn Observer, s: Scale, zc: &mut [Self::E], cz: &[Self::E]);
+    /// `rc` (convr's output, `len` values per channel) becomes `r ⊙ h`; h's value `j` is
+    /// `h[j / len · h_plane + h_at + j % len]`. Values `keep = (from, n)` of each channel
+    /// are the band's own (reported), the others its halo.
+    #[allow(clippy::too_many_arguments)]
+    fn band_rh(&self, obs: &mut dyn Observer, s: Scale, len: usize, keep: (usize, usize), rc: &mut [Self::E], cr: &[Self::E], h: &[Self::E], h_plane: usize, h_at: usize);
+    /// `out = (1 − z) ⊙ h + z ⊙ tanh(qc + cq)`, h indexed as in [`Steps::band_rh`].
+    #[allow(clippy::too_many_arguments)]
+    fn band_update(&self, obs: &mut dyn Observer, s: Scale, qc: &[Self::E], cq: &[Self::E], z: &[Self::E], h: &[Self::E], h_plane: usize, h_at: usize, out: &mut [Self::E]);
     /// +2 … +5 the gates and the update of iteration `it` (precision-specific buffers).
     fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError>;
     /// +6 `D += ΔD`.

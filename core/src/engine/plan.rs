@@ -174,6 +174,9 @@ pub struct Plan {
     pub arena_bytes: usize,
     /// The largest total of buffers live at one step.
     pub lower_bound: usize,
+    /// Rows per band of the 1/16, 1/8 and 1/4 ConvGRU stages (index [`Scale::index`]);
+    /// 0 where the stage runs on whole-frame maps.
+    pub gru_band: [usize; 3],
 }
 
 const EMPTY: PlanEntry = PlanEntry { id: 0, bytes: 0, len: 0, offset: 0, first_step: 0, last_step: 0 };
@@ -201,6 +204,14 @@ const fn align_up(v: usize) -> usize {
 
 /// The largest arena a plan may ask for: no Rust object can be larger than `isize::MAX`.
 pub const MAX_ARENA_BYTES: usize = isize::MAX as usize;
+
+const fn min(a: usize, b: usize) -> usize {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
 
 const fn max(a: usize, b: usize) -> usize {
     if a > b {
@@ -258,9 +269,74 @@ const fn im2col_scratch(cfg: &Config, precision: Precision) -> usize {
     m2(fan, crate::kernels::int8::IM2COL_COLS)
 }
 
-/// The full plan for a padded frame of `width × height` (multiples of 16).
+/// The plan for a padded frame of `width × height` (multiples of 16), the ConvGRU stages
+/// in bands of [`default_band_rows`] rows of the 1/4 map.
 pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precision) -> Plan {
+    plan_banded(cfg, width, height, precision, default_band_rows(cfg, width, height))
+}
+
+/// The smallest rows per band (each ConvGRU band reads two rows of the previous band's
+/// old hidden state, which must not yet be overwritten).
+pub const MIN_BAND_ROWS: usize = 2;
+
+/// The band height the plan picks: rows of the 1/4 map per band (see [`plan_banded`]).
+/// 8 rows keep the recomputed halos of the ConvGRU stages to a few percent of the frame's
+/// MACs (`host-sim memory` reports them) while the bands stay a fraction of a whole map.
+pub const fn default_band_rows(_cfg: &Config, _width: usize, _height: usize) -> usize {
+    8
+}
+
+/// Rows per band at scale `s` for `band_rows` rows of the 1/4 map (half at 1/8), or 0 where
+/// the stage runs whole-frame: the 1/16 stage always (its maps are small and its volume is
+/// whole anyway), and any stage whose map is not taller than one band.
+pub const fn gru_band_rows(s: Scale, height: usize, band_rows: usize) -> usize {
+    let rows = match s {
+        Scale::S16 => return 0,
+        Scale::S8 => band_rows.div_ceil(2),
+        Scale::S4 => band_rows,
+    };
+    let rows = max(rows, MIN_BAND_ROWS);
+    if rows >= height / s.factor() {
+        0
+    } else {
+        rows
+    }
+}
+
+/// Row counts of one ConvGRU band of `rows` output rows in a map of `h` rows: the rows the
+/// lookup and motion encoder cover (`a` = 2 + motion_kernel/2 either side), the rows the
+/// gates' input `[h | x]` covers (2 either side: convr → r ⊙ h → convq) and the rows r ⊙ h
+/// covers (1 either side); each clipped to the map.
+pub const fn gru_band_spans(cfg: &Config, s: Scale, rows: usize, h: usize) -> (usize, usize, usize) {
+    let a = 2 + cfg.stages[s.index()].motion_kernel as usize / 2;
+    (min(rows + 2 * a, h), min(rows + 4, h), min(rows + 2, h))
+}
+
+/// Elements of the band region of a banded ConvGRU scale (see `stages::gru` for its layout).
+pub const fn gru_band_len(cfg: &Config, s: Scale, w: usize, h: usize, rows: usize) -> usize {
+    let st = &cfg.stages[s.index()];
+    let (hd, m, feat) = (st.hidden as usize, st.motion as usize, st.feat as usize);
+    let gin = hd + m + 1;
+    let (na, n2, n1) = gru_band_spans(cfg, s, rows, h);
+    let gk = st.groups as usize * cfg.candidates(s);
+    let geo1 = cfg.geo_channels(s) + 1;
+    let ctx = if st.separable { st.trunk as usize + hd } else { hd };
+    let head = cfg.head as usize;
+    let pending = m3(hd, rows, w);
+    let x = m3(gin, n2, w);
+    let phase1 = m2(gk, na).saturating_add(max(m3(2, feat, na), m2(geo1 + m, na))).saturating_mul(w);
+    let conv_tmp = m2(max(max(gin, hd), head), n2).saturating_mul(w);
+    let phase2 = max(conv_tmp, m3(ctx, n2, w)).saturating_add(m3(2 * hd, rows, w)).saturating_add(m3(gin, n1, w));
+    let head_pass = m2(hd, n2).saturating_add(conv_tmp / w).saturating_add(m2(head + 1, n1)).saturating_mul(w);
+    max(pending.saturating_add(x).saturating_add(max(phase1, phase2)), head_pass)
+}
+
+/// The plan with the ConvGRU stages of 1/8 and 1/4 in bands of `band_rows` rows of the 1/4
+/// map (half as many at 1/8; see [`gru_band_rows`]); `band_rows ≥ height / 4` is the
+/// whole-frame schedule. Outputs are bit-identical for every band height.
+pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: Precision, band_rows: usize) -> Plan {
     let e = precision.element_bytes();
+    let gru_band = [gru_band_rows(Scale::S16, height, band_rows), gru_band_rows(Scale::S8, height, band_rows), gru_band_rows(Scale::S4, height, band_rows)];
     let mut b = Builder { entries: [EMPTY; MAX_BUFFERS], count: 0 };
     let c_in = cfg.c_in as usize;
     let [s16, s8, s4] = cfg.stages;
@@ -283,7 +359,9 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
     b.push(TRUNK8L, m3(t8, pixels(width, height, 8), e), STEP_FEAT_L + 4, step_context(Scale::S8));
     b.push(TRUNK16L, m3(t16, pixels(width, height, 16), e), STEP_FEAT_L + 6, step_context(Scale::S16));
     b.push(F16R, m3(s16.feat as usize, pixels(width, height, 16), e), STEP_FEAT_R + 6, STEP_VOL);
-    b.push(F8R, m3(s8.feat as usize, pixels(width, height, 8), e), STEP_FEAT_R + 4, step_ugrsm(Scale::S8) + 4);
+    // A banded 1/8 ConvGRU samples its local volume from the features band by band.
+    let f8r_last = if gru_band[1] > 0 { step_gru(Scale::S8) + 6 } else { step_ugrsm(Scale::S8) + 4 };
+    b.push(F8R, m3(s8.feat as usize, pixels(width, height, 8), e), STEP_FEAT_R + 4, f8r_last);
     b.push(F4R, m3(s4.feat as usize, pixels(width, height, 4), e), STEP_FEAT_R + 2, STEP_MUTUAL + 2);
     b.push(F16L, m3(s16.feat as usize, pixels(width, height, 16), e), STEP_FEAT_L + 6, STEP_VOL);
     b.push(F8L, m3(s8.feat as usize, pixels(width, height, 8), e), STEP_FEAT_L + 4, STEP_MONO_HEAD);
@@ -328,6 +406,25 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
             Scale::S4 => STEP_DEM + 3,
         };
         b.push(gru_buf(s, G_DISP), m2(px, DISP_BYTES), disp_first, disp_last);
+        let rows = gru_band[i];
+        if rows > 0 {
+            // Banded: only h is whole; everything else of an iteration lives in the band
+            // region (the local volume is sampled there too, band by band).
+            let hs = height / s.factor();
+            let w = width / s.factor();
+            b.push(gru_buf(s, G_HX), m3(h, px, e), g, g + 6);
+            b.push(gru_buf(s, G_POS), m3(gru_band_spans(cfg, s, rows, hs).0, w, DISP_BYTES), g, g + 6);
+            b.push(gru_buf(s, G_DWTMP), m2(gru_band_len(cfg, s, w, hs, rows), e), g, g + 6);
+            b.push(gru_buf(s, G_PRED), m2(px, DISP_BYTES), u, u + 3);
+            b.push(gru_buf(s, G_UIN), m3(st.feat as usize + 1, px, e), u + 1, u + 2);
+            b.push(gru_buf(s, G_UHID), m3(cfg.unc as usize, px, e), u + 2, u + 3);
+            let u_last = if i == 2 { STEP_DEM + 3 } else { u + 3 };
+            b.push(gru_buf(s, G_U), m2(px, e), u + 3, u_last);
+            b.push(gru_buf(s, G_OFF), m2(px, e), u + 3, u + 3);
+            b.push(gru_buf(s, G_CENTER), m2(px, DISP_BYTES), u + 3, g + 6);
+            i += 1;
+            continue;
+        }
         b.push(gru_buf(s, G_HX), m3(gin, px, e), g, g + 6);
         b.push(gru_buf(s, G_GEODN), m3(cfg.geo_channels(s) + 1, px, e), g, g + 1);
         b.push(gru_buf(s, G_POS), m2(px, DISP_BYTES), g, g);
@@ -384,11 +481,11 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
     b.push(SLANT, m3(2, p4, e), STEP_DEM, STEP_DEM + 3);
     b.push(SLANT_D, m3(2, p4, DISP_BYTES), STEP_DEM + 3, STEP_DEM + 3);
 
-    place(b.entries, b.count)
+    place(b.entries, b.count, gru_band)
 }
 
 /// Greedy placement, largest buffer first.
-const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize) -> Plan {
+const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize; 3]) -> Plan {
     let mut placed = [false; MAX_BUFFERS];
     let mut order = [0usize; MAX_BUFFERS];
     let mut n = 0;
@@ -449,7 +546,7 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize) -> Plan {
         entries[scratch_idx].offset = arena;
         arena = arena.saturating_add(entries[scratch_idx].bytes);
     }
-    Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count) }
+    Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count), gru_band }
 }
 
 const fn overlaps_in_time(a: &PlanEntry, b: &PlanEntry) -> bool {
@@ -500,12 +597,26 @@ pub const fn arena_size(cfg: &Config, width: usize, height: usize, precision: Pr
     p.arena_bytes.saturating_add(ALIGN - 1)
 }
 
+/// [`arena_size`] of the plan with `band_rows` rows of the 1/4 map per band ([`plan_banded`]).
+pub const fn arena_size_banded(cfg: &Config, width: usize, height: usize, precision: Precision, band_rows: usize) -> usize {
+    let p = plan_banded(cfg, width, height, precision, band_rows);
+    if p.overflowed() {
+        return usize::MAX;
+    }
+    p.arena_bytes.saturating_add(ALIGN - 1)
+}
+
 /// [`arena_size`] for a config and frame the engines accept: an invalid config, a frame
 /// size [`super::check_frame`] refuses, or a plan that overflows is an error value.
 pub fn try_arena_size(cfg: &Config, width: usize, height: usize, precision: Precision) -> Result<usize, super::EngineError> {
+    try_arena_size_banded(cfg, width, height, precision, default_band_rows(cfg, width, height))
+}
+
+/// [`try_arena_size`] of the plan with `band_rows` rows of the 1/4 map per band.
+pub fn try_arena_size_banded(cfg: &Config, width: usize, height: usize, precision: Precision, band_rows: usize) -> Result<usize, super::EngineError> {
     super::check_config(cfg)?;
     super::check_frame(width, height)?;
-    let p = plan(cfg, width, height, precision);
+    let p = plan_banded(cfg, width, height, precision, band_rows);
     if p.overflowed() {
         return Err(super::EngineError::PlanOverflow { width, height });
     }
@@ -524,6 +635,13 @@ impl Plan {
     }
     pub fn entries(&self) -> &[PlanEntry] {
         &self.entries[..self.count]
+    }
+    /// Rows per band of the ConvGRU stage of `s`, `None` where it runs whole-frame.
+    pub const fn gru_band_at(&self, s: Scale) -> Option<usize> {
+        match self.gru_band[s.index()] {
+            0 => None,
+            r => Some(r),
+        }
     }
 }
 

@@ -33,8 +33,12 @@ pub(crate) trait UgrsmStage: Blocks {
             self.conv(obs, &name(u_name, ".off"), h, w, uhid, off, scr)?;
             self.ugrsm_centre(obs, s, u, off, elems(pred)?, elems(center)?, elems(disp)?)?;
         }
+        if arena.plan().gru_band_at(s).is_some() {
+            // The banded ConvGRU samples its local volume band by band.
+            return Ok(());
+        }
         let [fl, fr, center, lv] = arena.regions([fl_id, fr_id, gru_buf(s, G_CENTER), gru_buf(s, G_LV)])?;
-        self.local_volume(obs, s, elems(fl)?, elems(fr)?, elems(center)?, elems(lv)?)
+        self.local_volume(obs, s, h, Some((0, h)), elems(fl)?, elems(fr)?, elems(center)?, elems(lv)?)
     }
 
 }
