@@ -107,8 +107,10 @@ pub(crate) trait Numeric {
     type D: DispElem;
     /// Reports an activation stage output that sits at conv `layer`'s output site.
     fn probe_act(&self, obs: &mut dyn Observer, name: &str, layer: &str, data: &[Self::E]) -> Result<(), EngineError>;
-    /// §6 the mono head's input `[F4 | up2(F8)]` (at the `mono.in` site).
-    fn mono_input(&self, obs: &mut dyn Observer, f4: &[Self::E], f8: &[Self::E], mi: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §6 rows `[y0, y0 + rows)` of the mono head's input `[F4 | up2(F8)]` (at the `mono.in`
+    /// site), packed in `mi`; `tmp` ([`mono_input_tmp`] elements) holds the up-sampled F8 rows.
+    #[allow(clippy::too_many_arguments)]
+    fn mono_input(&self, obs: &mut dyn Observer, y0: usize, rows: usize, f4: &[Self::E], f8: &[Self::E], mi: &mut [Self::E], tmp: &mut [Self::E]) -> Result<(), EngineError>;
     /// §6 one mutual iteration's input `[F_L − warp(F_R, D_s) | F_L − warp(F_R, D_m) | D_s/n | D_m/n]`.
     #[allow(clippy::too_many_arguments)]
     fn mutual_input(&self, obs: &mut dyn Observer, fl: &[Self::E], fr: &[Self::E], ds: &[Self::D], dm: &[Self::D], inp: &mut [Self::E]) -> Result<(), EngineError>;
@@ -274,6 +276,106 @@ pub(crate) trait Blocks: Numeric {
         Ok(v)
     }
 
+    /// A chain of stride-1 convs `layers` (kernel 1 or 3) over an `h × w` map, streamed in
+    /// waves of `band` input rows through line buffers (see [`chain_len`] for `buf`):
+    /// `input(obs, top, rows, dst)` writes input rows `[top, top + rows)` packed
+    /// `c_in × rows × w`; `sink(obs, y0, rows, out)` receives the last layer's rows in order.
+    ///
+    /// Each layer keeps a window of its input rows; a conv over the window is exact on every
+    /// row whose taps all lie in the window or beyond the frame's edges, so those rows go on
+    /// to the next layer (once each) and the window keeps only the rows later outputs still
+    /// read. With `band ≥ h` it is one wave: the whole-frame chain.
+    #[allow(clippy::too_many_arguments)]
+    fn chain_bands(
+        &self,
+        obs: &mut dyn Observer,
+        layers: &[&str],
+        h: usize,
+        w: usize,
+        band: usize,
+        buf: &mut [Self::E],
+        scratch: &mut [i8],
+        mut input: impl FnMut(&mut dyn Observer, usize, usize, &mut [Self::E]) -> Result<(), EngineError>,
+        mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[Self::E]) -> Result<(), EngineError>,
+    ) -> Result<(), EngineError> {
+        const MAX_CHAIN: usize = 8;
+        let n_layers = layers.len();
+        if n_layers == 0 || n_layers > MAX_CHAIN {
+            return Err(EngineError::Region { what: "conv chain length", needed: n_layers, available: MAX_CHAIN });
+        }
+        let band = band.clamp(1, h);
+        let cap = chain_rows(band, n_layers, h);
+        let mut specs = [(0usize, 0usize, 0usize); MAX_CHAIN]; // (c_in, c_out, halo)
+        for (i, l) in layers.iter().enumerate() {
+            let sp = self.spec(l)?;
+            if sp.stride != 1 || sp.kernel > 3 || sp.groups != 1 && sp.groups != sp.c_in {
+                return Err(EngineError::Region { what: sp.name, needed: 1, available: sp.stride });
+            }
+            specs[i] = (sp.c_in, sp.c_out, sp.kernel / 2);
+        }
+        // Windows, then the conv output (also where `input` writes).
+        let mut rest = &mut *buf;
+        let mut windows: [&mut [Self::E]; MAX_CHAIN] = Default::default();
+        for (i, win) in windows.iter_mut().enumerate().take(n_layers) {
+            let len = specs[i].0 * cap * w;
+            let (a, b) = core::mem::take(&mut rest).split_at_mut_checked(len).ok_or(EngineError::Region { what: "conv chain buffer", needed: len, available: 0 })?;
+            *win = a;
+            rest = b;
+        }
+        let tmp = rest;
+        // Per layer: window rows [start, start + rows), next row to produce.
+        let mut start = [0usize; MAX_CHAIN];
+        let mut rows = [0usize; MAX_CHAIN];
+        let mut done = [0usize; MAX_CHAIN];
+        let mut fed = 0;
+        while done[n_layers - 1] < h {
+            // New rows of layer 0's input.
+            let mut new = band.min(h - fed);
+            if new > 0 {
+                let c = specs[0].0;
+                let t = head_mut(tmp, c * new * w, "conv chain input")?;
+                input(obs, fed, new, t)?;
+                append_rows(windows[0], c, rows[0], new, w, t, cap)?;
+                rows[0] += new;
+                fed += new;
+            }
+            for i in 0..n_layers {
+                let (c_in, c_out, r) = specs[i];
+                if new == 0 && done[i] >= h {
+                    break;
+                }
+                let (s, n) = (start[i], rows[i]);
+                let lo = if s == 0 { 0 } else { s + r };
+                let hi = if s + n == h { h } else { (s + n).saturating_sub(r) };
+                let lo = lo.max(done[i]);
+                        if hi <= lo {
+                    new = 0;
+                    continue;
+                }
+                let win = head(&*windows[i], c_in * n * w, "conv chain window")?;
+                let out = head_mut(tmp, c_out * n * w, "conv chain output")?;
+                self.conv_range(layers[i], None, n, w, win, out, scratch)?;
+                compact(out, c_out, n * w, (lo - s) * w, (hi - lo) * w);
+                let out = &out[..c_out * (hi - lo) * w];
+                self.report_conv(obs, layers[i], out)?;
+                done[i] = hi;
+                if i + 1 < n_layers {
+                    append_rows(windows[i + 1], c_out, rows[i + 1], hi - lo, w, out, cap)?;
+                    rows[i + 1] += hi - lo;
+                } else {
+                    sink(obs, lo, hi - lo, out)?;
+                }
+                new = hi - lo;
+                // Keep the rows the next outputs read: from `done − r`.
+                let keep_from = done[i].saturating_sub(r).max(s);
+                compact(windows[i], c_in, n * w, (keep_from - s) * w, (s + n - keep_from) * w);
+                start[i] = keep_from;
+                rows[i] = s + n - keep_from;
+            }
+        }
+        Ok(())
+    }
+
     /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,
     /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
     /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
@@ -315,3 +417,61 @@ pub(crate) trait Blocks: Numeric {
 }
 
 impl<T: Numeric> Blocks for T {}
+
+/// Rows a window of [`Blocks::chain_bands`] may hold: a wave's new rows, the 2·halo kept
+/// rows, and one more per layer at the frame's bottom (where every remaining row is exact).
+pub(crate) const fn chain_rows(band: usize, layers: usize, h: usize) -> usize {
+    let r = band + 3 + layers;
+    if r < h {
+        r
+    } else {
+        h
+    }
+}
+
+/// Elements of the buffer of [`Blocks::chain_bands`] for layers `(c_in, c_out)`.
+pub(crate) const fn chain_len(layers: &[(usize, usize)], band: usize, h: usize, w: usize) -> usize {
+    let cap = chain_rows(band, layers.len(), h);
+    let mut total: usize = 0;
+    let mut widest = 0;
+    let mut i = 0;
+    while i < layers.len() {
+        total = total.saturating_add(layers[i].0.saturating_mul(cap));
+        if layers[i].1 > widest {
+            widest = layers[i].1;
+        }
+        i += 1;
+    }
+    let first = layers[0].0.saturating_mul(if band < h { band } else { h });
+    let out = widest.saturating_mul(cap);
+    total.saturating_add(if first > out { first } else { out }).saturating_mul(w)
+}
+
+/// Appends `new` packed rows (`c × new × w`) to a packed window of `rows` rows (`c × rows × w`),
+/// re-packing it as `c × (rows + new) × w` (channels moved from the last, so none is overwritten
+/// before it moved).
+fn append_rows<E: Copy>(win: &mut [E], c: usize, rows: usize, new: usize, w: usize, src: &[E], cap: usize) -> Result<(), EngineError> {
+    let total = rows + new;
+    if total > cap || win.len() < c * total * w {
+        return Err(EngineError::Region { what: "conv chain window rows", needed: total, available: cap });
+    }
+    for ch in (0..c).rev() {
+        win.copy_within(ch * rows * w..(ch + 1) * rows * w, ch * total * w);
+        win[ch * total * w + rows * w..][..new * w].copy_from_slice(&src[ch * new * w..][..new * w]);
+    }
+    Ok(())
+}
+
+/// The 1/8 rows `[p0, p1)` whose up-sampling gives rows `[y0, y0 + rows)` of a map of `h`
+/// rows exactly: bilinear (align_corners = False) output row `y` reads input rows
+/// `⌊(y − 1)/2⌋` and the next, so one more row either side, clipped at the frame.
+pub(crate) fn up2_source_rows(y0: usize, rows: usize, h: usize) -> (usize, usize) {
+    ((y0 / 2).saturating_sub(1), ((y0 + rows + 1) / 2 + 1).min(h / 2))
+}
+
+/// Elements of the `tmp` of [`Numeric::mono_input`] for bands of `rows` rows of the 1/4 map
+/// (`c8` channels at 1/8, `w` the 1/4 width): the 1/8 source rows and their up-sampling.
+pub(crate) const fn mono_input_tmp(c8: usize, rows: usize, h: usize, w: usize) -> usize {
+    let n8 = if rows / 2 + 4 < h / 2 { rows / 2 + 4 } else { h / 2 };
+    c8.saturating_mul(n8).saturating_mul(w / 2 + 2 * w)
+}

@@ -6,7 +6,7 @@ use half::f16;
 
 use super::arena::Arena;
 use super::band::band_len;
-use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, DispElem, Numeric};
+use super::blocks::{ch, ch_ref, for_band, gather_rows, head, head_mut, name, up2_source_rows, Blocks, DispElem, Numeric};
 use super::plan::*;
 use super::sites::{conv_sites, gru_prefix, SiteName};
 use super::{check_config, check_frame, EngineError, GruScale, NoObserver, Observer, Probe, Steps};
@@ -197,13 +197,19 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         Ok(())
     }
 
-    fn mono_input(&self, obs: &mut dyn Observer, f4: &[f16], f8: &[f16], mi: &mut [f16]) -> Result<(), EngineError> {
+    fn mono_input(&self, obs: &mut dyn Observer, y0: usize, rows: usize, f4: &[f16], f8: &[f16], mi: &mut [f16], tmp: &mut [f16]) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
-        let px = w * h;
+        let (px, len) = (w * h, rows * w);
         let (c4, c8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
-        ch(mi, px, 0, c4)?.copy_from_slice(ch_ref(f4, px, 0, c4)?);
-        k::upsample_bilinear(c8, h / 2, w / 2, 2, f8, ch(mi, px, c4, c8)?)?;
-        report(obs, "mono.in", mi);
+        gather_rows(ch_ref(f4, px, 0, c4)?, c4, px, y0 * w, len, ch(mi, len, 0, c4)?);
+        let (w8, h8) = (w / 2, h / 2);
+        let (p0, p1) = up2_source_rows(y0, rows, h);
+        let n8 = p1 - p0;
+        let (sub, up) = head_mut(tmp, c8 * n8 * (w8 + 2 * w), "mono input rows")?.split_at_mut(c8 * n8 * w8);
+        gather_rows(head(f8, c8 * h8 * w8, "F8")?, c8, h8 * w8, p0 * w8, n8 * w8, sub);
+        k::upsample_bilinear(c8, n8, w8, 2, sub, &mut up[..c8 * 2 * n8 * w])?;
+        gather_rows(up, c8, 2 * n8 * w, (y0 - 2 * p0) * w, len, ch(mi, len, c4, c8)?);
+        report(obs, "mono.in", head(mi, (c4 + c8) * len, "mono input")?);
         Ok(())
     }
 

@@ -14,7 +14,7 @@ use fixed::types::I32F32;
 
 use super::arena::Arena;
 use super::band::band_len;
-use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, DispElem, Numeric};
+use super::blocks::{ch, ch_ref, for_band, gather_rows, head, head_mut, name, up2_source_rows, Blocks, DispElem, Numeric};
 use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
 use super::{check_config, check_frame, EngineError, GruScale, NoObserver, Observer, Probe, Steps};
@@ -527,15 +527,23 @@ impl<'m> Numeric for Ops<'m> {
         Ok(())
     }
 
-    fn mono_input(&self, _obs: &mut dyn Observer, f4: &[i8], f8: &[i8], mi: &mut [i8]) -> Result<(), EngineError> {
+    fn mono_input(&self, _obs: &mut dyn Observer, y0: usize, rows: usize, f4: &[i8], f8: &[i8], mi: &mut [i8], tmp: &mut [i8]) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
-        let px = w * h;
+        let (px, len) = (w * h, rows * w);
         let (c4, c8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
-        self.p.mono_rq4.copy(ch_ref(f4, px, 0, c4)?, ch(mi, px, 0, c4)?);
-        let up = ch(mi, px, c4, c8)?;
-        k::upsample_bilinear(self.p.f8_zp, c8, h / 2, w / 2, 2, f8, up)?;
+        for c in 0..c4 {
+            self.p.mono_rq4.copy(&ch_ref(f4, px, c, 1)?[y0 * w..][..len], &mut ch(mi, len, c, 1)?[..]);
+        }
+        let (w8, h8) = (w / 2, h / 2);
+        let (p0, p1) = up2_source_rows(y0, rows, h);
+        let n8 = p1 - p0;
+        let (sub, up) = head_mut(tmp, c8 * n8 * (w8 + 2 * w), "mono input rows")?.split_at_mut(c8 * n8 * w8);
+        gather_rows(head(f8, c8 * h8 * w8, "F8")?, c8, h8 * w8, p0 * w8, n8 * w8, sub);
+        k::upsample_bilinear(self.p.f8_zp, c8, n8, w8, 2, sub, up)?;
+        let out = ch(mi, len, c4, c8)?;
+        gather_rows(up, c8, 2 * n8 * w, (y0 - 2 * p0) * w, len, out);
         let rq = self.p.mono_rq8;
-        for v in up.iter_mut() {
+        for v in out.iter_mut() {
             *v = rq.apply(*v);
         }
         Ok(())

@@ -10,6 +10,7 @@
 //! greedy planner idea. `lower_bound` is the largest total of buffers live at one step.
 
 use super::band::{band_len, BAND_ROWS};
+use super::blocks::{chain_len, mono_input_tmp};
 use crate::config::{Config, Scale};
 
 /// Numeric path of the engine.
@@ -177,6 +178,8 @@ pub struct Plan {
     /// Rows per band of the 1/16, 1/8 and 1/4 ConvGRU stages (index [`Scale::index`]);
     /// 0 where the stage runs on whole-frame maps.
     pub gru_band: [usize; 3],
+    /// Rows of the 1/4 map per wave of the mono head's chain (the map's height: one wave).
+    pub mono_band: usize,
 }
 
 const EMPTY: PlanEntry = PlanEntry { id: 0, bytes: 0, len: 0, offset: 0, first_step: 0, last_step: 0 };
@@ -466,10 +469,14 @@ pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: P
     // STEP_MONO + 5), mutual refinement, DEM.
     let p4 = pixels(width, height, 4);
     let f4 = s4.feat as usize;
-    // The mono head's convs run back to back on regions borrowed together.
-    b.push(MONO_IN, m3(cfg.mono_in(), p4, e), STEP_MONO_HEAD, STEP_MONO_HEAD);
-    b.push(MONO_A, m3(max(cfg.mono[0] as usize, cfg.mono[2] as usize), p4, e), STEP_MONO_HEAD, STEP_MONO_HEAD);
-    b.push(MONO_B, m3(cfg.mono[1] as usize, p4, e), STEP_MONO_HEAD, STEP_MONO_HEAD);
+    // The mono head's chain streams through line buffers (`Blocks::chain_bands`) and the
+    // up-sampled F8 rows of its input.
+    let (h4, w4) = (height / 4, width / 4);
+    let mono_band = if band_rows < h4 { max(band_rows, MIN_BAND_ROWS) } else { h4 };
+    let [mo0, mo1, mo2] = [cfg.mono[0] as usize, cfg.mono[1] as usize, cfg.mono[2] as usize];
+    let chain = chain_len(&[(cfg.mono_in(), mo0), (mo0, mo1), (mo1, mo2), (mo2, 1)], mono_band, h4, w4);
+    let mono_tmp = mono_input_tmp(cfg.stages[1].feat as usize, mono_band, h4, w4);
+    b.push(MONO_IN, m2(chain.saturating_add(mono_tmp), e), STEP_MONO_HEAD, STEP_MONO_HEAD);
     b.push(MONO_RAW, m2(p4, e), STEP_MONO_HEAD, STEP_MONO + 5);
     b.push(DISP_MONO, m2(p4, DISP_BYTES), STEP_MONO + 5, STEP_MUTUAL + 2);
     // MUT_IN is also the f32 scratch of the mono fit (+5).
@@ -481,11 +488,11 @@ pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: P
     b.push(SLANT, m3(2, p4, e), STEP_DEM, STEP_DEM + 3);
     b.push(SLANT_D, m3(2, p4, DISP_BYTES), STEP_DEM + 3, STEP_DEM + 3);
 
-    place(b.entries, b.count, gru_band)
+    place(b.entries, b.count, gru_band, mono_band)
 }
 
 /// Greedy placement, largest buffer first.
-const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize; 3]) -> Plan {
+const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize; 3], mono_band: usize) -> Plan {
     let mut placed = [false; MAX_BUFFERS];
     let mut order = [0usize; MAX_BUFFERS];
     let mut n = 0;
@@ -546,7 +553,7 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [u
         entries[scratch_idx].offset = arena;
         arena = arena.saturating_add(entries[scratch_idx].bytes);
     }
-    Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count), gru_band }
+    Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count), gru_band, mono_band }
 }
 
 const fn overlaps_in_time(a: &PlanEntry, b: &PlanEntry) -> bool {

@@ -2,25 +2,37 @@
 
 use crate::config::Scale;
 use crate::engine::arena::Arena;
-use crate::engine::blocks::{ch, elems, numbered, Blocks, DispElem, Numeric};
+use crate::engine::blocks::{ch, elems, mono_input_tmp, numbered, Blocks, DispElem, Numeric};
 use crate::engine::plan::*;
 use crate::engine::{EngineError, Observer};
 
 pub(crate) trait HeadStages: Blocks {
     /// §6 the mono head M (features only, so it runs before the 1/4 stage, and F8L is then
-    /// free): input `[F4 | up2(F8)]`, then `MONO_IN → A → B → A → MONO_RAW`.
+    /// free): input `[F4 | up2(F8)]`, then `conv0 → conv1 → conv2 → out`, streamed through
+    /// line buffers in waves of the plan's band rows (one wave in the whole-frame schedule)
+    /// into `MONO_RAW`.
     fn mono_head_stage(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape().at(4);
-        {
-            let [fl4, fl8, mi] = arena.regions([F4L, F8L, MONO_IN])?;
-            self.mono_input(obs, elems(fl4)?, elems(fl8)?, elems(mi)?)?;
-        }
-        let ([mi, a, b, raw], scr) = arena.regions_s([MONO_IN, MONO_A, MONO_B, MONO_RAW])?;
-        let (a, b, raw) = (elems(a)?, elems(b)?, elems(raw)?);
-        self.conv(obs, "mono.conv0", h, w, elems(mi)?, a, scr)?;
-        self.conv(obs, "mono.conv1", h, w, a, b, scr)?;
-        self.conv(obs, "mono.conv2", h, w, b, a, scr)?;
-        self.conv(obs, "mono.out", h, w, a, raw, scr)?;
+        let band = arena.plan().mono_band;
+        let c8 = self.cfg().stages[1].feat as usize;
+        let ([fl4, fl8, buf, raw], scr) = arena.regions_s([F4L, F8L, MONO_IN, MONO_RAW])?;
+        let (fl4, fl8, buf, raw): (&[Self::E], &[Self::E], &mut [Self::E], &mut [Self::E]) = (elems(fl4)?, elems(fl8)?, elems(buf)?, elems(raw)?);
+        let (chain, tmp) = buf.split_at_mut(buf.len() - mono_input_tmp(c8, band, h, w).min(buf.len()));
+        let layers = ["mono.conv0", "mono.conv1", "mono.conv2", "mono.out"];
+        self.chain_bands(
+            obs,
+            &layers,
+            h,
+            w,
+            band,
+            chain,
+            scr,
+            |obs, y0, rows, mi| self.mono_input(obs, y0, rows, fl4, fl8, mi, tmp),
+            |_, y0, rows, out| {
+                raw.get_mut(y0 * w..(y0 + rows) * w).ok_or(EngineError::Region { what: "mono output", needed: (y0 + rows) * w, available: h * w })?.copy_from_slice(out);
+                Ok(())
+            },
+        )?;
         self.probe_act(obs, "mono.raw", "mono.out", raw)
     }
 
