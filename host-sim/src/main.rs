@@ -134,6 +134,13 @@ enum Cmd {
         /// Print the budget table of memory-layout.md (three frame sizes × Dmax × precision).
         #[arg(long)]
         budget: bool,
+        /// Rows of the 1/4 map per band (default: the plan's choice; ≥ height/4: whole-frame).
+        #[arg(long)]
+        band_rows: Option<usize>,
+        /// Also run the fp16 engine (seeded weights) banded and whole-frame and print the conv
+        /// MACs per stage: the cost of the recomputed halos.
+        #[arg(long)]
+        macs: bool,
     },
     /// Median ms per frame and per stage: f32 reference, fp16 and int8 engine, side by side.
     Bench {
@@ -211,7 +218,9 @@ fn main() -> ExitCode {
             commands::demo(&DemoArgs { model, precision, out, seed, width, height })
         }
         Cmd::Compare { data, model, json, max_width, filter } => commands::compare(&CompareArgs { data, model, json, max_width, filter }),
-        Cmd::Memory { width, height, precision, model, json, png, budget } => commands::memory(&MemoryArgs { width, height, precision, model, json, png, budget }),
+        Cmd::Memory { width, height, precision, model, json, png, budget, band_rows, macs } => {
+            commands::memory(&MemoryArgs { width, height, precision, model, json, png, budget, band_rows, macs })
+        }
         Cmd::Bench { width, height, json, repeats, model } => commands::bench(&BenchArgs { width, height, json, repeats, model }),
         Cmd::InitModel { out, seed } => commands::init_model(&out, seed),
         Cmd::Quantize { model, calib, precision, out, no_equalize } => {

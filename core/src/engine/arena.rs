@@ -9,6 +9,10 @@ pub struct Arena<'a> {
     bytes: &'a mut [u8],
     scratch: &'a mut [u8],
     plan: Plan,
+    /// The schedule steps of the running stage (debug builds refuse a buffer not live in
+    /// them: a schedule that uses a buffer outside its planned lifetime could share its
+    /// bytes with another live buffer).
+    steps: (u16, u16),
 }
 
 impl<'a> Arena<'a> {
@@ -27,7 +31,12 @@ impl<'a> Arena<'a> {
             }
             None => (rest, &mut [][..]),
         };
-        Ok(Arena { bytes, scratch, plan })
+        Ok(Arena { bytes, scratch, plan, steps: (0, u16::MAX) })
+    }
+
+    /// Enters the stage running at plan steps `[first, last]`.
+    pub(crate) fn enter(&mut self, first: u16, last: u16) {
+        self.steps = (first, last);
     }
 
     pub fn plan(&self) -> &Plan {
@@ -36,21 +45,26 @@ impl<'a> Arena<'a> {
 
     /// Like [`Arena::regions`], plus the conv scratch.
     pub fn regions_s<const N: usize>(&mut self, ids: [u8; N]) -> Result<([&mut [u8]; N], &mut [i8]), EngineError> {
-        let Arena { bytes, scratch, plan } = self;
-        let regions = Self::split(bytes, plan, ids)?;
+        let Arena { bytes, scratch, plan, steps } = self;
+        let regions = Self::split(bytes, plan, *steps, ids)?;
         Ok((regions, bytemuck::cast_slice_mut(&mut **scratch)))
     }
 
     /// Disjoint mutable regions for the given buffer ids, in the order asked.
     /// Two requested buffers that share bytes (a schedule/plan mismatch) are an error.
     pub fn regions<const N: usize>(&mut self, ids: [u8; N]) -> Result<[&mut [u8]; N], EngineError> {
-        Self::split(&mut *self.bytes, &self.plan, ids)
+        Self::split(&mut *self.bytes, &self.plan, self.steps, ids)
     }
 
-    fn split<'b, const N: usize>(bytes: &'b mut [u8], plan: &Plan, ids: [u8; N]) -> Result<[&'b mut [u8]; N], EngineError> {
+    fn split<'b, const N: usize>(bytes: &'b mut [u8], plan: &Plan, steps: (u16, u16), ids: [u8; N]) -> Result<[&'b mut [u8]; N], EngineError> {
+        let _ = steps;
         let mut ranges = [(0usize, 0usize, 0usize); N]; // (offset, len, request index)
         for (i, id) in ids.iter().enumerate() {
             let e = plan.entry(*id).ok_or(EngineError::MissingBuffer(*id))?;
+            #[cfg(debug_assertions)]
+            if e.last_step < steps.0 || steps.1 < e.first_step {
+                return Err(EngineError::BufferLifetime { id: *id, first: steps.0, last: steps.1 });
+            }
             ranges[i] = (e.offset, e.len, i);
         }
         ranges.sort_unstable_by_key(|r| r.0);
@@ -74,5 +88,31 @@ impl<'a> Arena<'a> {
             consumed = off + len;
         }
         Ok(core::array::from_fn(|i| out[i].take().unwrap_or(&mut [])))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::plan::{plan, Precision, F4L, STEP_FEAT_R, STEP_F4_L, STEP_DEM};
+    use crate::Config;
+
+    /// A buffer asked for in a stage outside its planned lifetime is refused in debug
+    /// builds (F4L lives from its recompute before the 1/4 stage to the DEM).
+    #[test]
+    fn buffers_are_refused_outside_their_lifetime_in_debug_builds() {
+        const BYTES: usize = crate::engine::arena_size(&Config::DEFAULT, 64, 48, Precision::Int8);
+        let p = plan(&Config::DEFAULT, 64, 48, Precision::Int8);
+        let mut raw = [0u8; BYTES];
+        let mut a = Arena::new(&mut raw, p).unwrap();
+        a.enter(STEP_F4_L, STEP_DEM);
+        assert!(a.regions([F4L]).is_ok());
+        a.enter(STEP_FEAT_R, STEP_FEAT_R + 2);
+        let r = a.regions([F4L]).map(|_| ());
+        if cfg!(debug_assertions) {
+            assert_eq!(r, Err(EngineError::BufferLifetime { id: F4L, first: STEP_FEAT_R, last: STEP_FEAT_R + 2 }));
+        } else {
+            assert!(r.is_ok());
+        }
     }
 }

@@ -93,6 +93,8 @@ pub(crate) trait Numeric {
         self.frame().1
     }
     fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError>;
+    /// The conv MACs of the current frame (each backend's conv adds to it).
+    fn macs(&self) -> &super::MacCount;
     /// Conv `layer` on an `h × w` input, optionally for output channels `[o0, o0 + n)` only
     /// (groups 1); `scratch` is the arena's conv scratch (empty where unused). Returns the
     /// output length.
@@ -276,14 +278,17 @@ pub(crate) trait Blocks: Numeric {
         Ok(v)
     }
 
-    /// A chain of stride-1 convs `layers` (kernel 1 or 3) over an `h × w` map, streamed in
-    /// waves of `band` input rows through line buffers (see [`chain_len`] for `buf`):
-    /// `input(obs, top, rows, dst)` writes input rows `[top, top + rows)` packed
-    /// `c_in × rows × w`; `sink(obs, y0, rows, out)` receives the last layer's rows in order.
+    /// A chain of convs `layers` (3×3 stride 1 or 2, or 1×1, each padding `k/2`) on an
+    /// `h × w` input, streamed in waves of `band` input rows through line buffers (`buf`:
+    /// [`chain_len`] elements): `input(obs, top, rows, dst)` writes input rows
+    /// `[top, top + rows)` packed `c_in × rows × w`; `sink(obs, y0, rows, out)` receives the
+    /// last layer's output rows in order, packed. `report`: report each layer's rows at its
+    /// site (once each).
     ///
-    /// Each layer keeps a window of its input rows; a conv over the window is exact on every
-    /// row whose taps all lie in the window or beyond the frame's edges, so those rows go on
-    /// to the next layer (once each) and the window keeps only the rows later outputs still
+    /// Each layer keeps a window of its input rows (starting at an even row before a stride-2
+    /// conv, so the sub-image's output grid is the frame's); a conv over the window is exact on
+    /// every row whose taps all lie in the window or beyond the frame's edges, so those rows go
+    /// on to the next layer once each, and the window keeps only the rows later outputs still
     /// read. With `band ≥ h` it is one wave: the whole-frame chain.
     #[allow(clippy::too_many_arguments)]
     fn chain_bands(
@@ -293,82 +298,93 @@ pub(crate) trait Blocks: Numeric {
         h: usize,
         w: usize,
         band: usize,
+        report: bool,
         buf: &mut [Self::E],
         scratch: &mut [i8],
         mut input: impl FnMut(&mut dyn Observer, usize, usize, &mut [Self::E]) -> Result<(), EngineError>,
         mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[Self::E]) -> Result<(), EngineError>,
     ) -> Result<(), EngineError> {
-        const MAX_CHAIN: usize = 8;
         let n_layers = layers.len();
         if n_layers == 0 || n_layers > MAX_CHAIN {
             return Err(EngineError::Region { what: "conv chain length", needed: n_layers, available: MAX_CHAIN });
         }
-        let band = band.clamp(1, h);
-        let cap = chain_rows(band, n_layers, h);
-        let mut specs = [(0usize, 0usize, 0usize); MAX_CHAIN]; // (c_in, c_out, halo)
+        let mut specs = [ChainLayer { c_in: 0, c_out: 0, kernel: 1, stride: 1 }; MAX_CHAIN];
         for (i, l) in layers.iter().enumerate() {
             let sp = self.spec(l)?;
-            if sp.stride != 1 || sp.kernel > 3 || sp.groups != 1 && sp.groups != sp.c_in {
+            let ok = (sp.kernel == 1 && sp.stride == 1) || (sp.kernel == 3 && (sp.stride == 1 || sp.stride == 2));
+            if !ok || (sp.groups != 1 && sp.groups != sp.c_in) {
                 return Err(EngineError::Region { what: sp.name, needed: 1, available: sp.stride });
             }
-            specs[i] = (sp.c_in, sp.c_out, sp.kernel / 2);
+            specs[i] = ChainLayer { c_in: sp.c_in, c_out: sp.c_out, kernel: sp.kernel, stride: sp.stride };
         }
-        // Windows, then the conv output (also where `input` writes).
+        let geo = chain_geometry(&specs[..n_layers], band, h, w);
         let mut rest = &mut *buf;
         let mut windows: [&mut [Self::E]; MAX_CHAIN] = Default::default();
         for (i, win) in windows.iter_mut().enumerate().take(n_layers) {
-            let len = specs[i].0 * cap * w;
-            let (a, b) = core::mem::take(&mut rest).split_at_mut_checked(len).ok_or(EngineError::Region { what: "conv chain buffer", needed: len, available: 0 })?;
+            let len = specs[i].c_in * geo.cap[i] * geo.w[i];
+            let avail = rest.len();
+            let (a, b) = core::mem::take(&mut rest).split_at_mut_checked(len).ok_or(EngineError::Region { what: "conv chain buffer", needed: len, available: avail })?;
             *win = a;
             rest = b;
         }
         let tmp = rest;
-        // Per layer: window rows [start, start + rows), next row to produce.
+        // Per layer: window rows [start, start + rows) of its input, next output row to produce.
         let mut start = [0usize; MAX_CHAIN];
         let mut rows = [0usize; MAX_CHAIN];
         let mut done = [0usize; MAX_CHAIN];
+        let band = band.clamp(1, h);
         let mut fed = 0;
-        while done[n_layers - 1] < h {
-            // New rows of layer 0's input.
-            let mut new = band.min(h - fed);
-            if new > 0 {
-                let c = specs[0].0;
-                let t = head_mut(tmp, c * new * w, "conv chain input")?;
-                input(obs, fed, new, t)?;
-                append_rows(windows[0], c, rows[0], new, w, t, cap)?;
-                rows[0] += new;
-                fed += new;
+        while done[n_layers - 1] < geo.h[n_layers] {
+            if fed >= h {
+                // Every input row was fed and a layer still cannot finish: a bug.
+                return Err(EngineError::Region { what: "conv chain rows", needed: geo.h[n_layers], available: done[n_layers - 1] });
             }
+            let new = band.min(h - fed);
+            let (c0, w0) = (specs[0].c_in, w);
+            let t = head_mut(tmp, c0 * new * w0, "conv chain input")?;
+            input(obs, fed, new, t)?;
+            append_rows(windows[0], c0, rows[0], new, w0, t, geo.cap[0])?;
+            rows[0] += new;
+            fed += new;
             for i in 0..n_layers {
-                let (c_in, c_out, r) = specs[i];
-                if new == 0 && done[i] >= h {
+                let ChainLayer { c_in, c_out, kernel, stride } = specs[i];
+                let r = kernel / 2;
+                let (hi_in, wi, wo, ho) = (geo.h[i], geo.w[i], geo.w[i + 1], geo.h[i + 1]);
+                let (s, n) = (start[i], rows[i]);
+                if n == 0 {
                     break;
                 }
-                let (s, n) = (start[i], rows[i]);
-                let lo = if s == 0 { 0 } else { s + r };
-                let hi = if s + n == h { h } else { (s + n).saturating_sub(r) };
+                // Output rows of this window that see all their taps.
+                let (lo, hi, first_out) = if stride == 1 {
+                    (if s == 0 { 0 } else { s + r }, if s + n == hi_in { ho } else { (s + n).saturating_sub(r) }, s)
+                } else {
+                    (if s == 0 { 0 } else { s / 2 + 1 }, (s + n) / 2, s / 2)
+                };
                 let lo = lo.max(done[i]);
-                        if hi <= lo {
-                    new = 0;
-                    continue;
+                if hi <= lo {
+                    break;
                 }
-                let win = head(&*windows[i], c_in * n * w, "conv chain window")?;
-                let out = head_mut(tmp, c_out * n * w, "conv chain output")?;
-                self.conv_range(layers[i], None, n, w, win, out, scratch)?;
-                compact(out, c_out, n * w, (lo - s) * w, (hi - lo) * w);
-                let out = &out[..c_out * (hi - lo) * w];
-                self.report_conv(obs, layers[i], out)?;
+                let n_out = if stride == 1 { n } else { (n + 1) / 2 };
+                let win = head(&*windows[i], c_in * n * wi, "conv chain window")?;
+                let out = head_mut(tmp, c_out * n_out * wo, "conv chain output")?;
+                self.conv_range(layers[i], None, n, wi, win, out, scratch)?;
+                compact(out, c_out, n_out * wo, (lo - first_out) * wo, (hi - lo) * wo);
+                let out = &out[..c_out * (hi - lo) * wo];
+                if report {
+                    self.report_conv(obs, layers[i], out)?;
+                }
                 done[i] = hi;
                 if i + 1 < n_layers {
-                    append_rows(windows[i + 1], c_out, rows[i + 1], hi - lo, w, out, cap)?;
+                    append_rows(windows[i + 1], c_out, rows[i + 1], hi - lo, wo, out, geo.cap[i + 1])?;
                     rows[i + 1] += hi - lo;
                 } else {
                     sink(obs, lo, hi - lo, out)?;
                 }
-                new = hi - lo;
-                // Keep the rows the next outputs read: from `done − r`.
-                let keep_from = done[i].saturating_sub(r).max(s);
-                compact(windows[i], c_in, n * w, (keep_from - s) * w, (s + n - keep_from) * w);
+                // Keep the input rows the next outputs read (from an even row before a
+                // stride-2 conv).
+                let need = if stride == 1 { done[i].saturating_sub(r) } else { (2 * done[i]).saturating_sub(2) };
+                let keep_from = need.max(s).min(s + n);
+                compact(windows[i], c_in, n * wi, (keep_from - s) * wi, (s + n - keep_from) * wi);
                 start[i] = keep_from;
                 rows[i] = s + n - keep_from;
             }
@@ -418,33 +434,70 @@ pub(crate) trait Blocks: Numeric {
 
 impl<T: Numeric> Blocks for T {}
 
-/// Rows a window of [`Blocks::chain_bands`] may hold: a wave's new rows, the 2·halo kept
-/// rows, and one more per layer at the frame's bottom (where every remaining row is exact).
-pub(crate) const fn chain_rows(band: usize, layers: usize, h: usize) -> usize {
-    let r = band + 3 + layers;
-    if r < h {
-        r
-    } else {
-        h
+/// Most layers of a [`Blocks::chain_bands`] chain.
+pub(crate) const MAX_CHAIN: usize = 8;
+
+/// One layer of a conv chain: channels, kernel (1 or 3) and stride (1 or 2).
+#[derive(Clone, Copy)]
+pub(crate) struct ChainLayer {
+    pub c_in: usize,
+    pub c_out: usize,
+    pub kernel: usize,
+    pub stride: usize,
+}
+
+impl ChainLayer {
+    pub(crate) const fn new(c_in: usize, c_out: usize, kernel: usize, stride: usize) -> ChainLayer {
+        ChainLayer { c_in, c_out, kernel, stride }
     }
 }
 
-/// Elements of the buffer of [`Blocks::chain_bands`] for layers `(c_in, c_out)`.
-pub(crate) const fn chain_len(layers: &[(usize, usize)], band: usize, h: usize, w: usize) -> usize {
-    let cap = chain_rows(band, layers.len(), h);
-    let mut total: usize = 0;
-    let mut widest = 0;
+/// Heights and widths of each layer's input (`[L]`: the last output) and the rows each
+/// window may hold: a wave's new rows (`band` at the input, divided by the strides so far),
+/// the ≤ 3 rows a window keeps, and one more per layer at the frame's bottom (where every
+/// remaining row is exact at once); never more than the map.
+pub(crate) struct ChainGeometry {
+    pub h: [usize; MAX_CHAIN + 1],
+    pub w: [usize; MAX_CHAIN + 1],
+    pub cap: [usize; MAX_CHAIN],
+}
+
+pub(crate) const fn chain_geometry(layers: &[ChainLayer], band: usize, h: usize, w: usize) -> ChainGeometry {
+    let mut g = ChainGeometry { h: [0; MAX_CHAIN + 1], w: [0; MAX_CHAIN + 1], cap: [0; MAX_CHAIN] };
+    g.h[0] = h;
+    g.w[0] = w;
+    let mut per_wave = if band < h { band } else { h };
     let mut i = 0;
-    while i < layers.len() {
-        total = total.saturating_add(layers[i].0.saturating_mul(cap));
-        if layers[i].1 > widest {
-            widest = layers[i].1;
+    while i < layers.len() && i < MAX_CHAIN {
+        // A window keeps ≤ 3 rows (2 before a stride-1 3×3 conv, ≤ 3 before a stride-2 one).
+        let cap = per_wave + 3;
+        g.cap[i] = if cap < g.h[i] { cap } else { g.h[i] };
+        g.h[i + 1] = g.h[i] / layers[i].stride;
+        g.w[i + 1] = g.w[i] / layers[i].stride;
+        per_wave = per_wave.div_ceil(layers[i].stride) + 1;
+        i += 1;
+    }
+    g
+}
+
+/// Elements of the buffer of [`Blocks::chain_bands`]: the windows, then one conv output
+/// (where the input's new rows are also written).
+pub(crate) const fn chain_len(layers: &[ChainLayer], band: usize, h: usize, w: usize) -> usize {
+    let g = chain_geometry(layers, band, h, w);
+    let mut total: usize = 0;
+    let first = if band < h { band } else { h };
+    let mut out = layers[0].c_in.saturating_mul(first).saturating_mul(w);
+    let mut i = 0;
+    while i < layers.len() && i < MAX_CHAIN {
+        total = total.saturating_add(layers[i].c_in.saturating_mul(g.cap[i]).saturating_mul(g.w[i]));
+        let n_out = g.cap[i].div_ceil(layers[i].stride);
+        let o = layers[i].c_out.saturating_mul(n_out).saturating_mul(g.w[i + 1]);
+        if o > out {
+            out = o;
         }
         i += 1;
     }
-    let first = layers[0].0.saturating_mul(if band < h { band } else { h });
-    let out = widest.saturating_mul(cap);
-    total.saturating_add(if first > out { first } else { out }).saturating_mul(w)
+    total.saturating_add(out)
 }
 
 /// Appends `new` packed rows (`c × new × w`) to a packed window of `rows` rows (`c × rows × w`),

@@ -75,6 +75,7 @@ struct Ops<'m, W: Fp16Weights> {
     weights: &'m W,
     cfg: Config,
     shape: FrameShape,
+    macs: super::MacCount,
 }
 
 pub struct Fp16Engine<'m, 'a, W: Fp16Weights> {
@@ -113,11 +114,16 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
             return Err(EngineError::PlanOverflow { width, height });
         }
         let arena = Arena::new(arena, plan)?;
-        Ok(Fp16Engine { ops: Ops { weights, cfg, shape }, arena })
+        Ok(Fp16Engine { ops: Ops { weights, cfg, shape, macs: Default::default() }, arena })
     }
 
     pub fn plan(&self) -> &Plan {
         self.arena.plan()
+    }
+
+    /// Conv MACs of the last frame, per module ([`crate::network::Module::ALL`] order).
+    pub fn conv_macs(&self) -> [u64; 11] {
+        self.ops.macs.get()
     }
 
     /// Runs one frame. `left` / `right`: HWC u8 with `c_in` channels at the engine's size;
@@ -168,7 +174,12 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         let inp = head(input, n_in, l.name)?;
         let out = head_mut(output, n_out, l.name)?;
         k::conv2d(&shape, inp, wt, b, l.act, out).map_err(|e| EngineError::Layer { layer: l.name, error: e })?;
+        self.macs.add(l.module, (n_out * fan) as u64);
         Ok(n_out)
+    }
+
+    fn macs(&self) -> &super::MacCount {
+        &self.macs
     }
 
 
@@ -313,7 +324,9 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         let shape = Conv3dShape { c_in: l.c_in, d: self.cfg.d16(), h, w, c_out: l.c_out, kernel: l.kernel };
         let n = shape.output_len();
         k::conv3d(&shape, head(input, shape.input_len(), l.name)?, wt, b, l.act, head_mut(out, n, l.name)?)
-            .map_err(|e| EngineError::Layer { layer: l.name, error: e })
+            .map_err(|e| EngineError::Layer { layer: l.name, error: e })?;
+        self.macs.add(l.module, (n * l.weight_len() / l.c_out) as u64);
+        Ok(())
     }
 
     fn softmax(&self, logits: &[f16], d: &mut [f32]) -> Result<(), EngineError> {

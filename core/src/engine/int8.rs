@@ -206,6 +206,7 @@ struct Ops<'m> {
     shape: FrameShape,
     convs: heapless::Vec<PConv<'m>, MAX_LAYERS>,
     p: Prepared<'m>,
+    macs: super::MacCount,
 }
 
 pub struct Int8Engine<'m, 'a> {
@@ -418,11 +419,16 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
             return Err(EngineError::PlanOverflow { width, height });
         }
         let arena = Arena::new(arena, plan)?;
-        Ok(Int8Engine { ops: Ops { kernels: KernelSet::Optimized, cfg, shape, convs, p }, arena })
+        Ok(Int8Engine { ops: Ops { kernels: KernelSet::Optimized, cfg, shape, convs, p, macs: Default::default() }, arena })
     }
 
     pub fn plan(&self) -> &Plan {
         self.arena.plan()
+    }
+
+    /// Conv MACs of the last frame, per module ([`crate::network::Module::ALL`] order).
+    pub fn conv_macs(&self) -> [u64; 11] {
+        self.ops.macs.get()
     }
 
     pub fn config(&self) -> &Config {
@@ -495,7 +501,12 @@ impl<'m> Numeric for Ops<'m> {
             KernelSet::Reference => k::conv2d_reference(&shape, &q, inp, wt, out),
         };
         r.map_err(|e| EngineError::Layer { layer: l.name, error: e })?;
+        self.macs.add(l.module, (shape.output_len() * fan) as u64);
         Ok(shape.output_len())
+    }
+
+    fn macs(&self) -> &super::MacCount {
+        &self.macs
     }
 
     /// Reports (part of) a conv's output at its site, for observers that want every site.
@@ -627,7 +638,9 @@ impl<'m> Numeric for Ops<'m> {
             KernelSet::Optimized => k::conv3d_direct(&shape, &c.q, inp, c.weights, out),
             KernelSet::Reference => k::conv3d_reference(&shape, &c.q, inp, c.weights, out),
         };
-        r.map_err(|e| EngineError::Layer { layer: l.name, error: e })
+        r.map_err(|e| EngineError::Layer { layer: l.name, error: e })?;
+        self.macs.add(l.module, (shape.output_len() * l.weight_len() / l.c_out) as u64);
+        Ok(())
     }
 
     fn softmax(&self, logits: &[i8], d: &mut [Disp]) -> Result<(), EngineError> {

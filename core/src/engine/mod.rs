@@ -56,6 +56,30 @@ pub trait Observer {
     }
 }
 
+/// Conv multiply-accumulates an engine executed during its last frame, per module of the
+/// layer table ([`crate::network::Module::ALL`] order): what the recomputed halos of the
+/// banded schedule cost shows as the difference to the whole-frame schedule.
+#[derive(Default)]
+pub struct MacCount([core::cell::Cell<u64>; 11]);
+
+impl MacCount {
+    pub(crate) fn add(&self, module: crate::network::Module, macs: u64) {
+        if let Some(i) = crate::network::Module::ALL.iter().position(|&m| m == module) {
+            let c = &self.0[i];
+            c.set(c.get().saturating_add(macs));
+        }
+    }
+    pub(crate) fn reset(&self) {
+        for c in &self.0 {
+            c.set(0);
+        }
+    }
+    /// Per module, in [`crate::network::Module::ALL`] order.
+    pub fn get(&self) -> [u64; 11] {
+        core::array::from_fn(|i| self.0[i].get())
+    }
+}
+
 pub struct NoObserver;
 impl Observer for NoObserver {}
 
@@ -96,6 +120,9 @@ pub enum EngineError {
     MissingBuffer(u8),
     /// Two buffers in use together share bytes (a bug, never input).
     PlanConflict(u8, u8),
+    /// Debug builds: buffer `id` was asked for in a stage running at plan steps
+    /// `first..=last`, outside the buffer's planned lifetime (a bug, never input).
+    BufferLifetime { id: u8, first: u16, last: u16 },
     Kernel(KernelError),
     /// The model blob was refused by the parser.
     Blob(crate::blob::BlobError),
@@ -137,6 +164,7 @@ impl core::fmt::Display for EngineError {
             EngineError::NonFinite { tensor } => write!(f, "fp16 tensor `{tensor}` is not finite (weights overflow f16)"),
             EngineError::MissingBuffer(id) => write!(f, "plan has no buffer {id} (engine bug)"),
             EngineError::PlanConflict(a, b) => write!(f, "buffers {a} and {b} overlap while both in use (engine bug)"),
+            EngineError::BufferLifetime { id, first, last } => write!(f, "buffer {id} used at steps {first}..={last}, outside its planned lifetime (engine bug)"),
             EngineError::Kernel(e) => write!(f, "kernel: {e}"),
             EngineError::Blob(e) => write!(f, "model blob: {e}"),
         }
@@ -201,6 +229,7 @@ pub(crate) fn run_frame(
     obs: &mut dyn Observer,
 ) -> Result<(), EngineError> {
     use stages::{gru_stage, FeaturesStage, HeadStages, UgrsmStage, Volume16Stage};
+    steps.macs().reset();
     let (cfg, shape) = (steps.cfg(), steps.shape());
     let npx = shape.pixels_at(1);
     let img_len = npx * cfg.c_in as usize;
@@ -214,47 +243,69 @@ pub(crate) fn run_frame(
             return Err(EngineError::Io { what, expected: npx, actual: len });
         }
     }
+    use plan::*;
     obs.stage_begin(Stage::Features);
+    arena.enter(STEP_FEAT_R, STEP_FEAT_L + 7);
     steps.features_pass(arena, right, false, obs)?;
     steps.features_pass(arena, left, true, obs)?;
     obs.stage_end(Stage::Features);
     obs.stage_begin(Stage::Volume16);
+    arena.enter(STEP_VOL, STEP_SOFTMAX);
     steps.volume16_stage(arena, obs)?;
     obs.stage_end(Stage::Volume16);
     for s in Scale::ALL {
         if s == Scale::S4 {
+            // The 1/4 features and context, computed again from the images (the stage
+            // reports keep their count: the context once per scale, the mono stage twice).
+            obs.stage_begin(Stage::Context);
+            arena.enter(STEP_F4_L, STEP_F4_L);
+            steps.features4_pass(arena, left, true, obs)?;
+            obs.stage_end(Stage::Context);
             // The mono head needs only features: run it while the 1/4 stage's buffers are
             // not yet live (the mono stage is reported twice, head and fit).
             obs.stage_begin(Stage::Mono);
+            arena.enter(STEP_MONO_HEAD, STEP_MONO_HEAD);
             steps.mono_head_stage(arena, obs)?;
             obs.stage_end(Stage::Mono);
         }
         if s != Scale::S16 {
             let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
             obs.stage_begin(st);
+            if s == Scale::S4 {
+                arena.enter(STEP_F4_R, STEP_F4_R);
+                steps.features4_pass(arena, right, false, obs)?;
+            }
+            arena.enter(step_ugrsm(s), step_ugrsm(s) + 4);
             steps.ugrsm_stage(arena, s, obs)?;
             obs.stage_end(st);
         }
-        // The context stage runs once per scale (observers add up repeated stages).
-        obs.stage_begin(Stage::Context);
-        steps.context_stage(arena, s, obs)?;
-        obs.stage_end(Stage::Context);
+        if s != Scale::S4 {
+            // The context stage runs once per scale (observers add up repeated stages).
+            obs.stage_begin(Stage::Context);
+            arena.enter(step_context(s), step_context(s));
+            steps.context_stage(arena, s, obs)?;
+            obs.stage_end(Stage::Context);
+        }
         let st = match s {
             Scale::S16 => Stage::Gru16,
             Scale::S8 => Stage::Gru8,
             Scale::S4 => Stage::Gru4,
         };
         obs.stage_begin(st);
+        arena.enter(step_gru(s), step_gru(s) + 6);
         gru_stage(steps, arena, s, obs)?;
         obs.stage_end(st);
     }
     obs.stage_begin(Stage::Mono);
+    arena.enter(STEP_MONO + 5, STEP_MONO + 5);
     steps.mono_stage(arena, obs)?;
     obs.stage_end(Stage::Mono);
     obs.stage_begin(Stage::Mutual);
+    arena.enter(STEP_MUTUAL, STEP_MUTUAL + 2);
     steps.mutual_stage(arena, obs)?;
     obs.stage_end(Stage::Mutual);
     obs.stage_begin(Stage::Dem);
+    arena.enter(STEP_DEM, STEP_DEM + 3);
     steps.dem_stage(arena, disparity, uncertainty, obs)?;
     obs.stage_end(Stage::Dem);
     Ok(())

@@ -10,7 +10,7 @@
 //! greedy planner idea. `lower_bound` is the largest total of buffers live at one step.
 
 use super::band::{band_len, BAND_ROWS};
-use super::blocks::{chain_len, mono_input_tmp};
+use super::blocks::{chain_len, mono_input_tmp, ChainLayer};
 use crate::config::{Config, Scale};
 
 /// Numeric path of the engine.
@@ -81,6 +81,11 @@ pub const SLANT: u8 = 31;
 pub const SLANT_D: u8 = 32;
 /// The left image's feature-pass buffers (`INPUT`, `STEM`, `FEAT_A`, `FEAT_B` serve the right).
 pub const INPUT_L: u8 = 33;
+/// The line buffers of the 1/4 feature chain when it runs again before the 1/4 stage.
+pub const F4_CHAIN: u8 = 37;
+pub const F4_CHAIN_R: u8 = 38;
+/// The 1/4 trunk of the right image computed again (`TRUNK4L` serves the left one).
+pub const TRUNK4R: u8 = 39;
 pub const STEM_L: u8 = 34;
 pub const FEAT_A_L: u8 = 35;
 pub const FEAT_B_L: u8 = 36;
@@ -129,7 +134,7 @@ pub const fn step_ugrsm(s: Scale) -> u16 {
     match s {
         Scale::S16 => 20,
         Scale::S8 => 32,
-        Scale::S4 => 48,
+        Scale::S4 => 50,
     }
 }
 /// The context of a scale, computed just before its ConvGRU (the trunk it reads stays
@@ -147,7 +152,12 @@ pub const fn step_gru(s: Scale) -> u16 {
     }
 }
 /// The mono head, between the 1/8 and the 1/4 stages (it reads features only).
-pub const STEP_MONO_HEAD: u16 = 47;
+pub const STEP_MONO_HEAD: u16 = 48;
+/// The 1/4 features of the left image and the 1/4 context, computed again from the image
+/// (stem → res4 in line buffers, then head4 and cnet4), just before the mono head.
+pub const STEP_F4_L: u16 = 47;
+/// The 1/4 features of the right image, computed again just before the 1/4 UGRSM.
+pub const STEP_F4_R: u16 = 49;
 /// The mono fit is `STEP_MONO + 5`.
 pub const STEP_MONO: u16 = 64;
 pub const STEP_MUTUAL: u16 = 72;
@@ -180,6 +190,8 @@ pub struct Plan {
     pub gru_band: [usize; 3],
     /// Rows of the 1/4 map per wave of the mono head's chain (the map's height: one wave).
     pub mono_band: usize,
+    /// Input rows per wave of the 1/4 feature chain ([`feat_band_rows`]).
+    pub feat_band: usize,
 }
 
 const EMPTY: PlanEntry = PlanEntry { id: 0, bytes: 0, len: 0, offset: 0, first_step: 0, last_step: 0 };
@@ -282,21 +294,39 @@ pub const fn plan(cfg: &Config, width: usize, height: usize, precision: Precisio
 /// old hidden state, which must not yet be overwritten).
 pub const MIN_BAND_ROWS: usize = 2;
 
-/// The band height the plan picks: rows of the 1/4 map per band (see [`plan_banded`]).
-/// 8 rows keep the recomputed halos of the ConvGRU stages to a few percent of the frame's
-/// MACs (`host-sim memory` reports them) while the bands stay a fraction of a whole map.
-pub const fn default_band_rows(_cfg: &Config, _width: usize, _height: usize) -> usize {
-    8
+/// Input rows per wave of the feature chain (stem → res4): 4 input rows per row of the
+/// 1/4 map, half the band rows' worth (at least 2 rows of the 1/4 map); the whole image
+/// where the 1/4 stage runs whole-frame.
+pub const fn feat_band_rows(height: usize, band_rows: usize) -> usize {
+    if band_rows >= height / 4 {
+        return height;
+    }
+    4 * max(band_rows / 2, MIN_BAND_ROWS)
 }
 
-/// Rows per band at scale `s` for `band_rows` rows of the 1/4 map (half at 1/8), or 0 where
-/// the stage runs whole-frame: the 1/16 stage always (its maps are small and its volume is
-/// whole anyway), and any stage whose map is not taller than one band.
-pub const fn gru_band_rows(s: Scale, height: usize, band_rows: usize) -> usize {
+/// The 1/4 feature chain of §1: stem (stride 2), down4.dw (stride 2), down4.pw, res4.dw, res4.pw.
+pub(crate) const fn feature_chain(cfg: &Config) -> [ChainLayer; 5] {
+    let (c, st, t4) = (cfg.c_in as usize, cfg.stem as usize, cfg.stages[2].trunk as usize);
+    [ChainLayer::new(c, st, 3, 2), ChainLayer::new(st, st, 3, 2), ChainLayer::new(st, t4, 1, 1), ChainLayer::new(t4, t4, 3, 1), ChainLayer::new(t4, t4, 1, 1)]
+}
+
+/// The band height the plan picks: rows of the 1/4 map per band (see [`plan_banded`]).
+/// 6 rows: at 320×240 the int8 arena is 508.9 KiB for 9.5 % more conv MACs than the layer
+/// table's (each output once); `host-sim memory --band-rows N --macs` shows the trade.
+pub const fn default_band_rows(_cfg: &Config, _width: usize, _height: usize) -> usize {
+    6
+}
+
+/// Rows per band of the ConvGRU stage of `s` for `band_rows` rows of the 1/4 map, or 0 where
+/// it runs whole-frame: the 1/16 stage always (its maps are small and its volume is whole
+/// anyway), a stage of full 3×3 convs at 1/8 (a conv over a band computes its two halo rows
+/// too, and full convs are where the MACs are: whole, it adds no more arena than the 1/4
+/// stage needs), and any stage whose map is not taller than one band.
+pub const fn gru_band_rows(cfg: &Config, s: Scale, height: usize, band_rows: usize) -> usize {
     let rows = match s {
         Scale::S16 => return 0,
-        Scale::S8 => band_rows.div_ceil(2),
-        Scale::S4 => band_rows,
+        Scale::S8 if !cfg.stages[1].separable => return 0,
+        Scale::S8 | Scale::S4 => band_rows,
     };
     let rows = max(rows, MIN_BAND_ROWS);
     if rows >= height / s.factor() {
@@ -334,41 +364,49 @@ pub const fn gru_band_len(cfg: &Config, s: Scale, w: usize, h: usize, rows: usiz
     max(pending.saturating_add(x).saturating_add(max(phase1, phase2)), head_pass)
 }
 
-/// The plan with the ConvGRU stages of 1/8 and 1/4 in bands of `band_rows` rows of the 1/4
-/// map (half as many at 1/8; see [`gru_band_rows`]); `band_rows ≥ height / 4` is the
+/// The plan with the ConvGRU stages of 1/8 and 1/4 in bands of `band_rows` rows (see
+/// [`gru_band_rows`]); `band_rows ≥ height / 4` is the
 /// whole-frame schedule. Outputs are bit-identical for every band height.
 pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: Precision, band_rows: usize) -> Plan {
     let e = precision.element_bytes();
-    let gru_band = [gru_band_rows(Scale::S16, height, band_rows), gru_band_rows(Scale::S8, height, band_rows), gru_band_rows(Scale::S4, height, band_rows)];
+    let gru_band = [gru_band_rows(cfg, Scale::S16, height, band_rows), gru_band_rows(cfg, Scale::S8, height, band_rows), gru_band_rows(cfg, Scale::S4, height, band_rows)];
     let mut b = Builder { entries: [EMPTY; MAX_BUFFERS], count: 0 };
-    let c_in = cfg.c_in as usize;
     let [s16, s8, s4] = cfg.stages;
     let (t4, t8, t16) = (s4.trunk as usize, s8.trunk as usize, s16.trunk as usize);
 
-    // Feature passes: right image first (its trunk is transient), then the left image.
-    let mut ping = max(m2(cfg.stem as usize, pixels(width, height, 4)), m2(t4, pixels(width, height, 4)));
-    ping = max(ping, max(m2(t4, pixels(width, height, 8)), m2(t8, pixels(width, height, 8))));
+    // Feature passes (§1), right image first, then the left: the 1/4 trunk streams out of
+    // the chain stem → down4 → res4 (`Blocks::chain_bands`) into a transient whole map, the
+    // 1/8 and 1/16 stages follow on whole maps. The 1/4 features and context are computed
+    // again from the images just before the 1/4 stage (`STEP_F4_L`, `STEP_F4_R`), so no 1/4
+    // map is kept through the 1/16 and 1/8 stages.
+    let (h4, w4) = (height / 4, width / 4);
+    let feat_band = feat_band_rows(height, band_rows);
+    let chain4 = m2(chain_len(&feature_chain(cfg), feat_band, height, width), e);
+    let mut ping = max(m2(t4, pixels(width, height, 8)), m2(t8, pixels(width, height, 8)));
     ping = max(ping, max(m2(t8, pixels(width, height, 16)), m2(t16, pixels(width, height, 16))));
     let mut k = 0;
     while k < 2 {
         let (f0, ids) = if k == 0 { (STEP_FEAT_R, [INPUT, STEM, FEAT_A, FEAT_B]) } else { (STEP_FEAT_L, [INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L]) };
-        b.push(ids[0], m3(c_in, pixels(width, height, 1), e), f0, f0);
-        b.push(ids[1], m3(cfg.stem as usize, pixels(width, height, 2), e), f0, f0 + 1);
-        b.push(ids[2], m2(ping, e), f0 + 1, f0 + 6);
-        b.push(ids[3], m2(ping, e), f0 + 2, f0 + 6);
+        b.push(ids[0], chain4, f0, f0 + 2);
+        b.push(ids[1], m3(t4, pixels(width, height, 4), e), f0, f0 + 3);
+        b.push(ids[2], m2(ping, e), f0 + 3, f0 + 6);
+        b.push(ids[3], m2(ping, e), f0 + 3, f0 + 6);
         k += 1;
     }
-    b.push(TRUNK4L, m3(t4, pixels(width, height, 4), e), STEP_FEAT_L + 2, step_context(Scale::S4));
+    b.push(F4_CHAIN, chain4, STEP_F4_L, STEP_F4_L);
+    b.push(TRUNK4L, m3(t4, pixels(width, height, 4), e), STEP_F4_L, STEP_F4_L);
+    b.push(F4_CHAIN_R, chain4, STEP_F4_R, STEP_F4_R);
+    b.push(TRUNK4R, m3(t4, pixels(width, height, 4), e), STEP_F4_R, STEP_F4_R);
     b.push(TRUNK8L, m3(t8, pixels(width, height, 8), e), STEP_FEAT_L + 4, step_context(Scale::S8));
     b.push(TRUNK16L, m3(t16, pixels(width, height, 16), e), STEP_FEAT_L + 6, step_context(Scale::S16));
     b.push(F16R, m3(s16.feat as usize, pixels(width, height, 16), e), STEP_FEAT_R + 6, STEP_VOL);
     // A banded 1/8 ConvGRU samples its local volume from the features band by band.
     let f8r_last = if gru_band[1] > 0 { step_gru(Scale::S8) + 6 } else { step_ugrsm(Scale::S8) + 4 };
     b.push(F8R, m3(s8.feat as usize, pixels(width, height, 8), e), STEP_FEAT_R + 4, f8r_last);
-    b.push(F4R, m3(s4.feat as usize, pixels(width, height, 4), e), STEP_FEAT_R + 2, STEP_MUTUAL + 2);
+    b.push(F4R, m3(s4.feat as usize, pixels(width, height, 4), e), STEP_F4_R, STEP_MUTUAL + 2);
     b.push(F16L, m3(s16.feat as usize, pixels(width, height, 16), e), STEP_FEAT_L + 6, STEP_VOL);
     b.push(F8L, m3(s8.feat as usize, pixels(width, height, 8), e), STEP_FEAT_L + 4, STEP_MONO_HEAD);
-    b.push(F4L, m3(s4.feat as usize, pixels(width, height, 4), e), STEP_FEAT_L + 2, STEP_DEM + 1);
+    b.push(F4L, m3(s4.feat as usize, pixels(width, height, 4), e), STEP_F4_L, STEP_DEM + 1);
 
     // Context per scale, read by that scale's GRU: [h0 | cz | cr | cq] after a full conv;
     // after a separable block only its depthwise output (trunk channels), the pointwise
@@ -378,7 +416,8 @@ pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: P
         let s = Scale::ALL[i];
         let st = &cfg.stages[i];
         let c = if st.separable { st.trunk as usize } else { 4 * st.hidden as usize };
-        b.push(CTX16 + i as u8, m3(c, pixels(width, height, s.factor()), e), step_context(s), step_gru(s) + 6);
+        let first = if i == 2 { STEP_F4_L } else { step_context(s) };
+        b.push(CTX16 + i as u8, m3(c, pixels(width, height, s.factor()), e), first, step_gru(s) + 6);
         i += 1;
     }
 
@@ -471,10 +510,11 @@ pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: P
     let f4 = s4.feat as usize;
     // The mono head's chain streams through line buffers (`Blocks::chain_bands`) and the
     // up-sampled F8 rows of its input.
-    let (h4, w4) = (height / 4, width / 4);
-    let mono_band = if band_rows < h4 { max(band_rows, MIN_BAND_ROWS) } else { h4 };
+    // Each wave's convs compute two rows they cannot keep, so the mono chain (whose arena
+    // peak is below the 1/4 stage's) takes twice the band rows per wave.
+    let mono_band = if band_rows < h4 { min(max(band_rows, MIN_BAND_ROWS).saturating_mul(2), h4) } else { h4 };
     let [mo0, mo1, mo2] = [cfg.mono[0] as usize, cfg.mono[1] as usize, cfg.mono[2] as usize];
-    let chain = chain_len(&[(cfg.mono_in(), mo0), (mo0, mo1), (mo1, mo2), (mo2, 1)], mono_band, h4, w4);
+    let chain = chain_len(&[ChainLayer::new(cfg.mono_in(), mo0, 3, 1), ChainLayer::new(mo0, mo1, 3, 1), ChainLayer::new(mo1, mo2, 3, 1), ChainLayer::new(mo2, 1, 3, 1)], mono_band, h4, w4);
     let mono_tmp = mono_input_tmp(cfg.stages[1].feat as usize, mono_band, h4, w4);
     b.push(MONO_IN, m2(chain.saturating_add(mono_tmp), e), STEP_MONO_HEAD, STEP_MONO_HEAD);
     b.push(MONO_RAW, m2(p4, e), STEP_MONO_HEAD, STEP_MONO + 5);
@@ -488,11 +528,11 @@ pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: P
     b.push(SLANT, m3(2, p4, e), STEP_DEM, STEP_DEM + 3);
     b.push(SLANT_D, m3(2, p4, DISP_BYTES), STEP_DEM + 3, STEP_DEM + 3);
 
-    place(b.entries, b.count, gru_band, mono_band)
+    place(b.entries, b.count, gru_band, mono_band, feat_band)
 }
 
 /// Greedy placement, largest buffer first.
-const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize; 3], mono_band: usize) -> Plan {
+const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize; 3], mono_band: usize, feat_band: usize) -> Plan {
     let mut placed = [false; MAX_BUFFERS];
     let mut order = [0usize; MAX_BUFFERS];
     let mut n = 0;
@@ -553,7 +593,7 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [u
         entries[scratch_idx].offset = arena;
         arena = arena.saturating_add(entries[scratch_idx].bytes);
     }
-    Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count), gru_band, mono_band }
+    Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count), gru_band, mono_band, feat_band }
 }
 
 const fn overlaps_in_time(a: &PlanEntry, b: &PlanEntry) -> bool {
@@ -654,12 +694,13 @@ impl Plan {
 
 /// Human-readable buffer names (for audits, `host-sim memory`).
 pub fn buffer_name(id: u8) -> (&'static str, Option<Scale>) {
-    const GLOBAL: [&str; 37] = [
-        "input.R", "stem.R", "features.ping.R", "features.pong.R", "trunk4.L", "trunk8.L", "trunk16.L", "feat16.R", "feat8.R",
+    const GLOBAL: [&str; 40] = [
+        "features.chain.R", "trunk4.R", "features.ping.R", "features.pong.R", "trunk4.again.L", "trunk8.L", "trunk16.L", "feat16.R", "feat8.R",
         "feat4.R", "feat16.L", "feat8.L", "feat4.L", "context16", "context8", "context4", "volume16", "reg16.a",
         "reg16.b", "reg16.logits", "conv.scratch", "mono.input", "mono.a", "mono.b", "mono.raw", "mono.disparity",
         "mutual.input", "mutual.hidden", "mutual.delta", "dem.input", "dem.hidden", "dem.slant", "dem.slant.fixed",
-        "input.L", "stem.L", "features.ping.L", "features.pong.L",
+        "features.chain.L", "trunk4.L", "features.ping.L", "features.pong.L", "features.chain.again.L",
+        "features.chain.again.R", "trunk4.again.R",
     ];
     const PER_SCALE: [&str; GRU_COUNT as usize] = [
         "disparity", "gru.hx", "gru.h_prev", "gru.geometry", "gru.positions", "gru.rh", "gru.z", "gru.one_minus_z_h",

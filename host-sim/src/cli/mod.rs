@@ -357,6 +357,8 @@ pub struct MemoryArgs {
     pub json: bool,
     pub png: Option<PathBuf>,
     pub budget: bool,
+    pub band_rows: Option<usize>,
+    pub macs: bool,
 }
 
 fn engine_precision(p: Precision) -> Result<urs_core::engine::Precision, HostError> {
@@ -377,7 +379,7 @@ pub fn memory(a: &MemoryArgs) -> Result<(), HostError> {
         print!("{}", crate::eval::audit::budget_table(&cfg));
         return Ok(());
     }
-    let v = crate::eval::audit::memory_json(&cfg, a.width, a.height, p);
+    let v = crate::eval::audit::memory_json_banded(&cfg, a.width, a.height, p, a.band_rows);
     if let Some(png) = &a.png {
         image_io::write_png(png, &crate::eval::audit::arena_picture(&cfg, a.width, a.height, p))?;
         eprintln!("arena picture: {} (x: schedule step, y: offset)", png.display());
@@ -397,7 +399,10 @@ pub fn memory(a: &MemoryArgs) -> Result<(), HostError> {
         v["planned_bytes"].as_f64().unwrap_or(0.0) / v["lower_bound_bytes"].as_f64().unwrap_or(1.0),
         v["weights_bytes"]
     );
-    print!("{}", crate::eval::audit::buffers_table(&cfg, a.width, a.height, p));
+    print!("{}", crate::eval::audit::buffers_table_banded(&cfg, a.width, a.height, p, a.band_rows));
+    if a.macs {
+        print!("{}", crate::eval::audit::halo_macs_table(&cfg, a.width, a.height, a.band_rows)?);
+    }
     Ok(())
 }
 

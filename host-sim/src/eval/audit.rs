@@ -51,8 +51,19 @@ pub fn frame_plan(cfg: &Config, width: usize, height: usize, p: Precision) -> Pl
     plan(cfg, s.padded_width, s.padded_height, p)
 }
 
+/// [`frame_plan`] with `band_rows` rows of the 1/4 map per band (`None`: the plan's choice).
+pub fn frame_plan_banded(cfg: &Config, width: usize, height: usize, p: Precision, band_rows: Option<usize>) -> Plan {
+    let s = FrameShape::new(width, height);
+    let rows = band_rows.unwrap_or(urs_core::engine::default_band_rows(cfg, s.padded_width, s.padded_height));
+    urs_core::engine::plan_banded(cfg, s.padded_width, s.padded_height, p, rows)
+}
+
 pub fn memory_json(cfg: &Config, width: usize, height: usize, p: Precision) -> serde_json::Value {
-    let pl = frame_plan(cfg, width, height, p);
+    memory_json_banded(cfg, width, height, p, None)
+}
+
+pub fn memory_json_banded(cfg: &Config, width: usize, height: usize, p: Precision, band_rows: Option<usize>) -> serde_json::Value {
+    let pl = frame_plan_banded(cfg, width, height, p, band_rows);
     let mut buffers: Vec<_> = pl.entries().to_vec();
     buffers.sort_by_key(|e| (e.offset, e.first_step));
     json!({
@@ -98,7 +109,11 @@ pub fn budget_table(cfg: &Config) -> String {
 
 /// The plan's buffers at one size, as a markdown table.
 pub fn buffers_table(cfg: &Config, width: usize, height: usize, p: Precision) -> String {
-    let pl = frame_plan(cfg, width, height, p);
+    buffers_table_banded(cfg, width, height, p, None)
+}
+
+pub fn buffers_table_banded(cfg: &Config, width: usize, height: usize, p: Precision, band_rows: Option<usize>) -> String {
+    let pl = frame_plan_banded(cfg, width, height, p, band_rows);
     let mut e: Vec<_> = pl.entries().to_vec();
     e.sort_by_key(|b| (b.offset, b.first_step));
     let mut s = String::from("| buffer | offset | bytes | steps |\n|---|---:|---:|---|\n");
@@ -151,4 +166,42 @@ fn hsv(h: f32, s: f32, v: f32) -> [u8; 3] {
     };
     let m = v - c;
     [((r + m) * 255.0) as u8, ((g + m) * 255.0) as u8, ((b + m) * 255.0) as u8]
+}
+
+/// Conv MACs per stage of the banded schedule (`band_rows`, `None`: the plan's choice) and of
+/// the whole-frame one, counted by the fp16 engine on one frame of a seeded model of `cfg`
+/// (MACs do not depend on weights or pixels), and the network's nominal MACs (the layer
+/// table: each output computed once).
+pub fn halo_macs_table(cfg: &Config, width: usize, height: usize, band_rows: Option<usize>) -> Result<String, crate::error::HostError> {
+    use urs_core::engine::fp16::Fp16Engine;
+    use urs_core::network::Module;
+    let shape = FrameShape::new(width, height);
+    let (w, h) = (shape.padded_width, shape.padded_height);
+    let model = crate::model::Model::seeded(*cfg, 1);
+    let weights = crate::engine::host::HostFp16Weights::from_model(&model);
+    let img = vec![128u8; w * h * cfg.c_in as usize];
+    let run = |rows: usize| -> Result<[u64; 11], crate::error::HostError> {
+        let mut arena = vec![0u8; urs_core::engine::arena_size_banded(cfg, w, h, Precision::Fp16, rows)];
+        let mut e = Fp16Engine::with_band_rows(&weights, *cfg, w, h, Some(rows), &mut arena).map_err(|e| crate::error::HostError::Input(format!("engine: {e}")))?;
+        let (mut d, mut u) = (vec![urs_core::kernels::Disp::ZERO; w * h], vec![0u8; w * h]);
+        e.run(&img, &img, &mut d, &mut u).map_err(|e| crate::error::HostError::Input(format!("engine: {e}")))?;
+        Ok(e.conv_macs())
+    };
+    let rows = band_rows.unwrap_or(urs_core::engine::default_band_rows(cfg, w, h));
+    let banded = run(rows)?;
+    let whole = run(usize::MAX)?;
+    let mut nominal = [0u64; 11];
+    for_each_layer(cfg, |l| {
+        if let Some(i) = Module::ALL.iter().position(|&m| m == l.module) {
+            nominal[i] += l.macs(cfg, &shape);
+        }
+    });
+    let mut s = format!("conv MACs at {w}x{h}, {rows} rows of the 1/4 map per band (fp16 engine, counted):\n| stage | nominal | whole-frame schedule | banded | banded / whole | banded / nominal |\n|---|---:|---:|---:|---:|---:|\n");
+    let pct = |a: u64, b: u64| if b == 0 { 0.0 } else { 100.0 * (a as f64 / b as f64 - 1.0) };
+    for (i, m) in Module::ALL.iter().enumerate() {
+        s.push_str(&format!("| {} | {} | {} | {} | {:+.1} % | {:+.1} % |\n", m.name(), nominal[i], whole[i], banded[i], pct(banded[i], whole[i]), pct(banded[i], nominal[i])));
+    }
+    let (n, wh, b) = (nominal.iter().sum::<u64>(), whole.iter().sum::<u64>(), banded.iter().sum::<u64>());
+    s.push_str(&format!("| **total** | {n} | {wh} | {b} | {:+.1} % | {:+.1} % |\n", pct(b, wh), pct(b, n)));
+    Ok(s)
 }

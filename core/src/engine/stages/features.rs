@@ -2,38 +2,66 @@
 
 use crate::config::Scale;
 use crate::engine::arena::Arena;
-use crate::engine::blocks::{cnet_name, elems, name, Blocks, Numeric};
+use crate::engine::band::scatter;
+use crate::engine::blocks::{cnet_name, elems, head_mut, name, Blocks, Numeric};
 use crate::engine::plan::*;
 use crate::engine::{EngineError, Observer};
 
 pub(crate) trait FeaturesStage: Blocks {
-    /// §1 for one image (right first, then left, which keeps its trunks for the context):
-    /// the stem, then per scale 4, 8, 16 the down block (dw stride 2 + pw), the res block
-    /// (dw + pw) → trunk, and the head → features.
-    fn features_pass(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
+    /// The 1/4 trunk of one image into `trunk` (`t4 × H/4 × W/4`): the chain stem → down4 →
+    /// res4 streamed from the image's rows through `chain` (waves of the plan's `feat_band`
+    /// input rows); `report`: report the chain's sites (the first time per frame only).
+    fn trunk4(&self, obs: &mut dyn Observer, image: &[u8], chain: &mut [Self::E], trunk: &mut [Self::E], band: usize, report: bool, scratch: &mut [i8]) -> Result<(), EngineError> {
         let c_in = self.cfg().c_in as usize;
         let (w1, h1) = self.shape().at(1);
-        // Each image has its own input, stem and ping-pong buffers, so each is live only
-        // during its own pass.
-        let (input_id, stem_id, a_id, b_id) = if left { (INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L) } else { (INPUT, STEM, FEAT_A, FEAT_B) };
-        let ids = if left { [TRUNK4L, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [b_id, b_id, b_id, F4R, F8R, F16R] };
+        let (w4, h4) = self.shape().at(4);
+        let t4 = self.cfg().stages[2].trunk as usize;
+        let layers = ["fnet.stem", "fnet.down4.dw", "fnet.down4.pw", "fnet.res4.dw", "fnet.res4.pw"];
+        let trunk = head_mut(trunk, t4 * h4 * w4, "1/4 trunk")?;
+        self.chain_bands(
+            obs,
+            &layers,
+            h1,
+            w1,
+            band,
+            report,
+            chain,
+            scratch,
+            |_, top, rows, dst| {
+                let img = image.get(top * w1 * c_in..(top + rows) * w1 * c_in).ok_or(EngineError::Io { what: "image rows", expected: (top + rows) * w1 * c_in, actual: image.len() })?;
+                self.load_input(img, c_in, rows * w1, dst);
+                Ok(())
+            },
+            |_, y0, rows, out| {
+                scatter(out, t4, rows * w4, trunk, h4 * w4, y0 * w4);
+                Ok(())
+            },
+        )
+    }
+
+    /// §1 for one image (right first, then left, which keeps its 1/8 and 1/16 trunks for
+    /// the context): the 1/4 trunk ([`Self::trunk4`]), then per scale 8, 16 the down block
+    /// (dw stride 2 + pw), the res block (dw + pw) → trunk, and the head → features. The 1/4
+    /// features come later ([`Self::features4_pass`]).
+    fn features_pass(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let band = arena.plan().feat_band;
+        let (chain_id, t4_id, a_id, b_id) = if left { (INPUT_L, STEM_L, FEAT_A_L, FEAT_B_L) } else { (INPUT, STEM, FEAT_A, FEAT_B) };
+        let ids = if left { [t4_id, TRUNK8L, TRUNK16L, F4L, F8L, F16L] } else { [t4_id, b_id, b_id, F4R, F8R, F16R] };
         {
-            let ([inp, stem], scr) = arena.regions_s([input_id, stem_id])?;
-            let inp = elems(inp)?;
-            self.load_input(image, c_in, h1 * w1, inp);
-            self.conv(obs, "fnet.stem", h1, w1, inp, elems(stem)?, scr)?;
+            let ([chain, t4], scr) = arena.regions_s([chain_id, t4_id])?;
+            self.trunk4(obs, image, elems(chain)?, elems(t4)?, band, true, scr)?;
         }
-        let stages: [(&str, &str, &str, &str, &str, usize); 3] = [
-            ("fnet.down4.dw", "fnet.down4.pw", "fnet.res4.dw", "fnet.res4.pw", "fnet.head4", 4),
+        let stages: [(&str, &str, &str, &str, &str, usize); 2] = [
             ("fnet.down8.dw", "fnet.down8.pw", "fnet.res8.dw", "fnet.res8.pw", "fnet.head8", 8),
             ("fnet.down16.dw", "fnet.down16.pw", "fnet.res16.dw", "fnet.res16.pw", "fnet.head16", 16),
         ];
-        for (i, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
+        for (j, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
+            let i = j + 1;
             let (wi, hi) = self.shape().at(f / 2);
             let (wo, ho) = self.shape().at(f);
-            let src_id = if i == 0 { stem_id } else { ids[i - 1] };
+            let src_id = ids[i - 1];
             let trunk_id = ids[i];
-            // down.dw: src → A (src is the previous trunk, or the stem).
+            // down.dw: src → A (src is the previous trunk).
             if src_id == b_id {
                 let ([a, b], scr) = arena.regions_s([a_id, b_id])?;
                 self.conv(obs, down_dw, hi, wi, elems(b)?, elems(a)?, scr)?;
@@ -60,11 +88,36 @@ pub(crate) trait FeaturesStage: Blocks {
         Ok(())
     }
 
+    /// The 1/4 features of one image, computed again from the image just before the 1/4
+    /// stage (so no 1/4 map lives through the 1/16 and 1/8 stages): the 1/4 trunk (its sites
+    /// were reported by [`Self::features_pass`]), head4 → F4, and for the left image the 1/4
+    /// context (§2) from the same trunk.
+    fn features4_pass(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let band = arena.plan().feat_band;
+        let (w, h) = self.shape().at(4);
+        let (chain_id, t4_id, f4) = if left { (F4_CHAIN, TRUNK4L, F4L) } else { (F4_CHAIN_R, TRUNK4R, F4R) };
+        {
+            let ([chain, t4], scr) = arena.regions_s([chain_id, t4_id])?;
+            self.trunk4(obs, image, elems(chain)?, elems(t4)?, band, false, scr)?;
+        }
+        let ([t, out], scr) = arena.regions_s([t4_id, f4])?;
+        let t = elems(t)?;
+        self.conv(obs, "fnet.head4", h, w, t, elems(out)?, scr)?;
+        if left {
+            self.context_of(arena, Scale::S4, TRUNK4L, obs)?;
+        }
+        Ok(())
+    }
+
     /// §2: the context of one scale from its left trunk: a full conv stores
     /// `[h0 | cz | cr | cq]`; a separable block only its depthwise output (see
-    /// [`Self::ctx_part`]).
+    /// [`Self::ctx_part`]). The 1/4 context is computed by [`Self::features4_pass`].
     fn context_stage(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let trunk = [TRUNK16L, TRUNK8L, TRUNK4L][s.index()];
+        self.context_of(arena, s, trunk, obs)
+    }
+
+    fn context_of(&self, arena: &mut Arena<'_>, s: Scale, trunk: u8, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let ctx = [CTX16, CTX8, CTX4][s.index()];
         let st = *self.cfg().stage(s);
         let (w, h) = self.shape().at(s.factor());

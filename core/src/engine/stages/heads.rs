@@ -25,6 +25,7 @@ pub(crate) trait HeadStages: Blocks {
             h,
             w,
             band,
+            true,
             chain,
             scr,
             |obs, y0, rows, mi| self.mono_input(obs, y0, rows, fl4, fl8, mi, tmp),
