@@ -40,3 +40,24 @@ fn invalid_configs_are_rejected() {
     c.stages[2].lookup_radius = 4;
     assert!(c.validate().is_err());
 }
+
+/// Issue #12: the banded schedule's int8 arena for a QVGA frame fits a 512 KiB static (the
+/// spec's budget), and is a `const` (firmware sizes its static with it).
+#[test]
+fn qvga_int8_arena_fits_a_512_kib_static() {
+    use urs_core::engine::{arena_size, plan::plan, Precision};
+    const QVGA: usize = arena_size(&Config::DEFAULT, 320, 240, Precision::Int8);
+    assert!(QVGA <= 512 * 1024, "QVGA int8 arena {QVGA} bytes");
+    for (w, h) in [(320, 240), (640, 480), (1248, 384), (320, 960)] {
+        let p = plan(&Config::DEFAULT, w, h, Precision::Int8);
+        assert!(p.arena_bytes as f64 <= 1.15 * p.lower_bound as f64, "{w}x{h}: arena {} vs lower bound {}", p.arena_bytes, p.lower_bound);
+    }
+}
+
+/// An absurd frame saturates instead of wrapping: the banded plan reports overflow.
+#[test]
+fn banded_arena_size_of_an_absurd_frame_is_an_error_value() {
+    use urs_core::engine::{arena_size_banded, try_arena_size_banded, Precision};
+    assert_eq!(arena_size_banded(&Config::DEFAULT, 1 << 40, 1 << 40, Precision::Int8, 6), usize::MAX);
+    assert!(try_arena_size_banded(&Config::DEFAULT, 8192, 8192, Precision::Int8, 6).is_err());
+}

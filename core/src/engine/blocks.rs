@@ -364,7 +364,7 @@ pub(crate) trait Blocks: Numeric {
                 if hi <= lo {
                     break;
                 }
-                let n_out = if stride == 1 { n } else { (n + 1) / 2 };
+                let n_out = if stride == 1 { n } else { n.div_ceil(2) };
                 let win = head(&*windows[i], c_in * n * wi, "conv chain window")?;
                 let out = head_mut(tmp, c_out * n_out * wo, "conv chain output")?;
                 self.conv_range(layers[i], None, n, wi, win, out, scratch)?;
@@ -519,7 +519,7 @@ fn append_rows<E: Copy>(win: &mut [E], c: usize, rows: usize, new: usize, w: usi
 /// rows exactly: bilinear (align_corners = False) output row `y` reads input rows
 /// `⌊(y − 1)/2⌋` and the next, so one more row either side, clipped at the frame.
 pub(crate) fn up2_source_rows(y0: usize, rows: usize, h: usize) -> (usize, usize) {
-    ((y0 / 2).saturating_sub(1), ((y0 + rows + 1) / 2 + 1).min(h / 2))
+    ((y0 / 2).saturating_sub(1), ((y0 + rows).div_ceil(2) + 1).min(h / 2))
 }
 
 /// Elements of the `tmp` of [`Numeric::mono_input`] for bands of `rows` rows of the 1/4 map

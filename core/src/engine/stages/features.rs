@@ -11,6 +11,7 @@ pub(crate) trait FeaturesStage: Blocks {
     /// The 1/4 trunk of one image into `trunk` (`t4 × H/4 × W/4`): the chain stem → down4 →
     /// res4 streamed from the image's rows through `chain` (waves of the plan's `feat_band`
     /// input rows); `report`: report the chain's sites (the first time per frame only).
+    #[allow(clippy::too_many_arguments)]
     fn trunk4(&self, obs: &mut dyn Observer, image: &[u8], chain: &mut [Self::E], trunk: &mut [Self::E], band: usize, report: bool, scratch: &mut [i8]) -> Result<(), EngineError> {
         let c_in = self.cfg().c_in as usize;
         let (w1, h1) = self.shape().at(1);

@@ -114,6 +114,7 @@ fn spans(y0: usize, rows: usize, h: usize, a: usize) -> Spans {
 /// Band region layout (elements; sizes at the largest band, `plan::gru_band_len`):
 /// `pending (hd × B) | X = [h | m | Dn] (gin × n2) | T`, T being, for the lookup,
 /// `lv | fl, fr` then `lv | geodn | m`, and for the gates `conv / context rows | z | q | [r ⊙ h | x]`.
+#[allow(clippy::type_complexity)]
 fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: usize, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
     let GruScale { s, st, w, h, px, hd, m, prefix: p, ctx_id, dw_id } = *g;
     let cfg = *e.cfg();
@@ -205,6 +206,7 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
 
 /// +6 of one banded iteration: ΔD = head2(relu(head1(h))) band by band (head1 over the
 /// band and one halo row either side), D += ΔD.
+#[allow(clippy::type_complexity)]
 fn gru_head_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: usize, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
     let GruScale { s, st, w, h, px, hd, prefix: p, dw_id, .. } = *g;
     let head_c = e.cfg().head as usize;

@@ -11,6 +11,7 @@ pub(crate) trait HeadStages: Blocks {
     /// free): input `[F4 | up2(F8)]`, then `conv0 → conv1 → conv2 → out`, streamed through
     /// line buffers in waves of the plan's band rows (one wave in the whole-frame schedule)
     /// into `MONO_RAW`.
+    #[allow(clippy::type_complexity)]
     fn mono_head_stage(&self, arena: &mut Arena<'_>, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape().at(4);
         let band = arena.plan().mono_band;
