@@ -97,6 +97,12 @@ struct Spans {
     n1: usize,
 }
 
+/// `buf` split at `at`, or the region error (a plan/schedule mismatch, never a panic).
+fn split<E>(buf: &mut [E], at: usize) -> Result<(&mut [E], &mut [E]), EngineError> {
+    let available = buf.len();
+    buf.split_at_mut_checked(at).ok_or(EngineError::Region { what: "ConvGRU band region", needed: at, available })
+}
+
 fn spans(y0: usize, rows: usize, h: usize, a: usize) -> Spans {
     let span = |halo: usize| {
         let t = y0.saturating_sub(halo);
@@ -128,8 +134,8 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
     let (hx, ctx, region): (&mut [S::E], &[S::E], &mut [S::E]) = (elems(hx)?, elems(ctx)?, elems(region)?);
     let (pos, disp, center): (&mut [S::D], &[S::D], &[S::D]) = (elems(pos)?, elems(disp)?, elems(center)?);
     let (fl, fr): (&[S::E], &[S::E]) = (elems(fl)?, elems(fr)?);
-    let (pending, rest) = region.split_at_mut(hd * band * w);
-    let (xbuf, t) = rest.split_at_mut(gin * n2_max * w);
+    let (pending, rest) = split(region, hd * band * w)?;
+    let (xbuf, t) = split(rest, gin * n2_max * w)?;
     let mut waiting: Option<(usize, usize)> = None;
     let (enc, convz, convr, convq) = (name(p, ".enc"), name(p, ".convz"), name(p, ".convr"), name(p, ".convq"));
     let first = it == 1;
@@ -138,10 +144,10 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
         let (rows, own_a) = (b.rows, b.y0 - b.ta);
         // Lookup: positions, the local volume and the geometry over the motion encoder's rows.
         {
-            let (lv, rest) = t.split_at_mut(gk * na_max * w);
+            let (lv, rest) = split(t, gk * na_max * w)?;
             let lv = &mut lv[..gk * b.na * w];
             {
-                let (flb, rest) = rest.split_at_mut(feat * na_max * w);
+                let (flb, rest) = split(rest, feat * na_max * w)?;
                 let frb = head_mut(rest, feat * b.na * w, "band features")?;
                 let flb = &mut flb[..feat * b.na * w];
                 gather_rows(fl, feat, px, b.ta * w, b.na * w, flb);
@@ -149,7 +155,7 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
                 let c = &center[b.ta * w..][..b.na * w];
                 e.local_volume(obs, s, b.na, if first { Some((own_a, rows)) } else { None }, flb, frb, c, lv)?;
             }
-            let (geodn, mt) = rest.split_at_mut((geo + 1) * na_max * w);
+            let (geodn, mt) = split(rest, (geo + 1) * na_max * w)?;
             let geodn = &mut geodn[..(geo + 1) * b.na * w];
             let d = &disp[b.ta * w..][..b.na * w];
             let pos = &mut pos[..b.na * w];
@@ -174,9 +180,9 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
         // Conv outputs and context rows share the front of T (each consumed before the next).
         let conv_len = gin.max(hd).max(cfg.head as usize) * n2_max * w;
         let ctx_len = if st.separable { st.trunk as usize + hd } else { hd } * n2_max * w;
-        let (ct, rest) = t.split_at_mut(conv_len.max(ctx_len));
-        let (zb, rest) = rest.split_at_mut(hd * band * w);
-        let (qc, qin) = rest.split_at_mut(hd * band * w);
+        let (ct, rest) = split(t, conv_len.max(ctx_len))?;
+        let (zb, rest) = split(rest, hd * band * w)?;
+        let (qc, qin) = split(rest, hd * band * w)?;
         let (zb, qc) = (&mut zb[..hd * rows * w], &mut qc[..hd * rows * w]);
         let qin = head_mut(qin, gin * b.n1 * w, "band convq input")?;
         // z over the band's rows.
@@ -186,7 +192,7 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
         // r ⊙ h over the band and one halo row either side, then [r ⊙ h | x] for convq.
         let own1 = b.y0 - b.t1;
         {
-            let (rh, xq) = qin.split_at_mut(hd * b.n1 * w);
+            let (rh, xq) = split(qin, hd * b.n1 * w)?;
             e.block_sub(obs, &convr, st.separable, b.n2, w, x, ct, b.t1 - b.t2, b.n1, rh, (own1, rows), scr)?;
             let cr = e.ctx_band(obs, s, 2, first.then_some((own1, rows)), ctx, ct, scr, b.t1, b.n1)?;
             e.band_rh(obs, s, b.n1 * w, (own1 * w, rows * w), rh, cr, x, b.n2 * w, (b.t1 - b.t2) * w);
@@ -213,9 +219,9 @@ fn gru_head_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: u
     let (_, n2_max, n1_max) = gru_band_spans(e.cfg(), s, band, h);
     let ([hx, region, disp], scr) = arena.regions_s([gru_buf(s, G_HX), dw_id, gru_buf(s, G_DISP)])?;
     let (hx, region, disp): (&[S::E], &mut [S::E], &mut [S::D]) = (elems(hx)?, elems(region)?, elems(disp)?);
-    let (hin, rest) = region.split_at_mut(hd * n2_max * w);
-    let (ct, rest) = rest.split_at_mut(hd.max(head_c) * n2_max * w);
-    let (h1, dd) = rest.split_at_mut(head_c * n1_max * w);
+    let (hin, rest) = split(region, hd * n2_max * w)?;
+    let (ct, rest) = split(rest, hd.max(head_c) * n2_max * w)?;
+    let (h1, dd) = split(rest, head_c * n1_max * w)?;
     let (head1, head2) = (name(p, ".head1"), name(p, ".head2"));
     for y0 in (0..h).step_by(band) {
         let b = spans(y0, band.min(h - y0), h, 2);
