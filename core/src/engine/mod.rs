@@ -3,7 +3,8 @@
 //! - [`plan`]: buffers, lifetimes and offsets (`const fn`, so `arena_size` sizes statics;
 //!   [`try_arena_size`] for run-time sizes);
 //! - [`arena`]: disjoint typed regions of the arena;
-//! - [`band`]: row bands of separable blocks;
+//! - [`band`]: row bands of separable blocks (the banded ConvGRU and the line-buffer conv
+//!   chains live in `stages::gru` and `blocks`; `plan::plan_banded` picks their band rows);
 //! - [`sites`]: the int8 quantisation sites and LUTs (what a blob holds);
 //! - [`int8`]: the int8 executor (integer-only at run time, parameters prepared at creation);
 //! - [`fp16`]: the fp16 executor (f16 storage, f32 accumulation);
