@@ -71,14 +71,15 @@ fn firmware_const(name: &str) -> usize {
 /// frame, in `Stage::ALL` order, and its frame row their sum.
 #[test]
 fn performance_insn_table_macs_match_the_code() {
-    use urs_core::network::{executed_module_costs, total_macs, Module};
+    use host_sim::eval::audit::executed_module_costs;
+    use urs_core::network::{total_macs, Module};
     let doc = read("docs/PERFORMANCE.md");
     let table = section(&doc, "insn-table");
     let blob_bytes = std::fs::read(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/default.int8.urs")).unwrap();
     let aligned = host_sim::engine::host::AlignedBlob::new(&blob_bytes);
     let cfg = urs_core::blob::Blob::parse(aligned.bytes()).unwrap().config();
     let shape = FrameShape::new(firmware_const("WIDTH"), firmware_const("HEIGHT"));
-    let exec = executed_module_costs(&cfg, &shape);
+    let exec = executed_module_costs(&cfg, shape.width, shape.height).unwrap();
     let num = |cell: &str| -> u64 { cell.trim().replace(',', "").parse().unwrap_or_else(|e| panic!("MAC cell '{cell}': {e}")) };
     let rows: Vec<Vec<&str>> = table
         .lines()

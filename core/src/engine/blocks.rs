@@ -6,6 +6,7 @@
 use bytemuck::Pod;
 
 use super::band::{band_len, bands, compact, gather, scatter};
+pub(crate) use super::band::gather as gather_rows;
 use super::{EngineError, Observer, Probe};
 use crate::config::{Config, FrameShape, Scale};
 use crate::network::LayerSpec;
@@ -92,6 +93,8 @@ pub(crate) trait Numeric {
         self.frame().1
     }
     fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError>;
+    /// The conv MACs of the current frame (each backend's conv adds to it).
+    fn macs(&self) -> &super::MacCount;
     /// Conv `layer` on an `h × w` input, optionally for output channels `[o0, o0 + n)` only
     /// (groups 1); `scratch` is the arena's conv scratch (empty where unused). Returns the
     /// output length.
@@ -106,8 +109,10 @@ pub(crate) trait Numeric {
     type D: DispElem;
     /// Reports an activation stage output that sits at conv `layer`'s output site.
     fn probe_act(&self, obs: &mut dyn Observer, name: &str, layer: &str, data: &[Self::E]) -> Result<(), EngineError>;
-    /// §6 the mono head's input `[F4 | up2(F8)]` (at the `mono.in` site).
-    fn mono_input(&self, obs: &mut dyn Observer, f4: &[Self::E], f8: &[Self::E], mi: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §6 rows `[y0, y0 + rows)` of the mono head's input `[F4 | up2(F8)]` (at the `mono.in`
+    /// site), packed in `mi`; `tmp` ([`mono_input_tmp`] elements) holds the up-sampled F8 rows.
+    #[allow(clippy::too_many_arguments)]
+    fn mono_input(&self, obs: &mut dyn Observer, y0: usize, rows: usize, f4: &[Self::E], f8: &[Self::E], mi: &mut [Self::E], tmp: &mut [Self::E]) -> Result<(), EngineError>;
     /// §6 one mutual iteration's input `[F_L − warp(F_R, D_s) | F_L − warp(F_R, D_m) | D_s/n | D_m/n]`.
     #[allow(clippy::too_many_arguments)]
     fn mutual_input(&self, obs: &mut dyn Observer, fl: &[Self::E], fr: &[Self::E], ds: &[Self::D], dm: &[Self::D], inp: &mut [Self::E]) -> Result<(), EngineError>;
@@ -134,8 +139,10 @@ pub(crate) trait Numeric {
     /// from the two heads' raw outputs; reports `u<s>` and `d<s>.center`.
     #[allow(clippy::too_many_arguments)]
     fn ugrsm_centre(&self, obs: &mut dyn Observer, s: Scale, u: &mut [Self::E], off: &mut [Self::E], pred: &[Self::D], center: &mut [Self::D], disp: &mut [Self::D]) -> Result<(), EngineError>;
-    /// §5 the local cost volume around `center`.
-    fn local_volume(&self, obs: &mut dyn Observer, s: Scale, fl: &[Self::E], fr: &[Self::E], center: &[Self::D], lv: &mut [Self::E]) -> Result<(), EngineError>;
+    /// §5 the local cost volume around `center` over `rows` rows (a whole map, or a band's);
+    /// rows `keep = (first, n)` are reported at the volume's site (`None`: not reported).
+    #[allow(clippy::too_many_arguments)]
+    fn local_volume(&self, obs: &mut dyn Observer, s: Scale, rows: usize, keep: Option<(usize, usize)>, fl: &[Self::E], fr: &[Self::E], center: &[Self::D], lv: &mut [Self::E]) -> Result<(), EngineError>;
 }
 
 /// The shared blocks, for every [`Numeric`].
@@ -208,6 +215,183 @@ pub(crate) trait Blocks: Numeric {
         Ok(())
     }
 
+    /// Reports values `[from, from + n)` of each `len`-value channel of a packed band at
+    /// conv `layer`'s site (the band's own rows; the others are its halo), channel by channel.
+    #[allow(clippy::too_many_arguments)]
+    fn report_rows(&self, obs: &mut dyn Observer, layer: &str, buf: &[Self::E], len: usize, from: usize, n: usize) -> Result<(), EngineError> {
+        if !obs.wants_tensors() || len == 0 {
+            return Ok(());
+        }
+        if from == 0 && n == len {
+            return self.report_conv(obs, layer, buf);
+        }
+        for plane in buf.chunks(len) {
+            self.report_conv(obs, layer, &plane[from..from + n])?;
+        }
+        Ok(())
+    }
+
+    /// A block on a packed band `c_in × n × w` (rows that are not the frame's own edges are
+    /// a halo): the depthwise conv (or the full conv) over all `n` rows into `tmp`, then rows
+    /// `[from, from + keep)` (exact: each sees every tap it has in the whole frame) packed
+    /// into `out` as `c_out × keep × w` (a separable block's pointwise conv runs on those
+    /// rows only). Rows `report = (first, rows)` of the kept ones are reported.
+    #[allow(clippy::too_many_arguments)]
+    fn block_sub(&self, obs: &mut dyn Observer, base: &str, separable: bool, n: usize, w: usize, input: &[Self::E], tmp: &mut [Self::E], from: usize, keep: usize, out: &mut [Self::E], report: (usize, usize), scratch: &mut [i8]) -> Result<(), EngineError> {
+        let (rf, rn) = (report.0 * w, report.1 * w);
+        if separable {
+            let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
+            let c = self.spec(&dw)?.c_in;
+            let tmp = head_mut(tmp, c * n * w, "band conv buffer")?;
+            self.conv_range(&dw, None, n, w, input, tmp, scratch)?;
+            compact(tmp, c, n * w, from * w, keep * w);
+            let kept = &tmp[..c * keep * w];
+            self.report_rows(obs, &dw, kept, keep * w, rf, rn)?;
+            let k = self.conv_range(&pw, None, keep, w, kept, out, scratch)?;
+            self.report_rows(obs, &pw, &out[..k], keep * w, rf, rn)
+        } else {
+            let co = self.spec(base)?.c_out;
+            self.conv_range(base, None, n, w, input, tmp, scratch)?;
+            let out = head_mut(out, co * keep * w, "band block output")?;
+            gather(head(tmp, co * n * w, "band conv buffer")?, co, n * w, from * w, keep * w, out);
+            self.report_rows(obs, base, out, keep * w, rf, rn)
+        }
+    }
+
+    /// Rows `[y0, y0 + rows)` of part `part` of the context of scale `s`, packed
+    /// `hidden × rows × w` in `band` (a full-conv context is gathered from its whole map, a
+    /// separable one computed by [`Self::ctx_rows`]); `report` reports rows `keep` of them.
+    #[allow(clippy::too_many_arguments)]
+    fn ctx_band<'b>(&self, obs: &mut dyn Observer, s: Scale, part: usize, report: Option<(usize, usize)>, ctx: &[Self::E], band: &'b mut [Self::E], scratch: &mut [i8], y0: usize, rows: usize) -> Result<&'b [Self::E], EngineError> {
+        let st = *self.cfg().stage(s);
+        let (w, h) = self.shape().at(s.factor());
+        let (px, hd) = (w * h, st.hidden as usize);
+        if !st.separable {
+            let out = head_mut(band, hd * rows * w, "context band")?;
+            gather(ch_ref(ctx, px, part * hd, hd)?, hd, px, y0 * w, rows * w, out);
+            return Ok(out);
+        }
+        let v = self.ctx_rows(obs, s, part, false, ctx, band, scratch, y0, rows)?;
+        if let Some((from, n)) = report {
+            self.report_rows(obs, &name(cnet_name(s), ".pw"), v, rows * w, from * w, n * w)?;
+        }
+        Ok(v)
+    }
+
+    /// A chain of convs `layers` (3×3 stride 1 or 2, or 1×1, each padding `k/2`) on an
+    /// `h × w` input, streamed in waves of `band` input rows through line buffers (`buf`:
+    /// [`chain_len`] elements): `input(obs, top, rows, dst)` writes input rows
+    /// `[top, top + rows)` packed `c_in × rows × w`; `sink(obs, y0, rows, out)` receives the
+    /// last layer's output rows in order, packed. `report`: report each layer's rows at its
+    /// site (once each).
+    ///
+    /// Each layer keeps a window of its input rows (starting at an even row before a stride-2
+    /// conv, so the sub-image's output grid is the frame's); a conv over the window is exact on
+    /// every row whose taps all lie in the window or beyond the frame's edges, so those rows go
+    /// on to the next layer once each, and the window keeps only the rows later outputs still
+    /// read. With `band ≥ h` it is one wave: the whole-frame chain.
+    #[allow(clippy::too_many_arguments)]
+    fn chain_bands(
+        &self,
+        obs: &mut dyn Observer,
+        layers: &[&str],
+        h: usize,
+        w: usize,
+        band: usize,
+        report: bool,
+        buf: &mut [Self::E],
+        scratch: &mut [i8],
+        mut input: impl FnMut(&mut dyn Observer, usize, usize, &mut [Self::E]) -> Result<(), EngineError>,
+        mut sink: impl FnMut(&mut dyn Observer, usize, usize, &[Self::E]) -> Result<(), EngineError>,
+    ) -> Result<(), EngineError> {
+        let n_layers = layers.len();
+        if n_layers == 0 || n_layers > MAX_CHAIN {
+            return Err(EngineError::Region { what: "conv chain length", needed: n_layers, available: MAX_CHAIN });
+        }
+        let mut specs = [ChainLayer { c_in: 0, c_out: 0, kernel: 1, stride: 1 }; MAX_CHAIN];
+        for (i, l) in layers.iter().enumerate() {
+            let sp = self.spec(l)?;
+            let ok = (sp.kernel == 1 && sp.stride == 1) || (sp.kernel == 3 && (sp.stride == 1 || sp.stride == 2));
+            if !ok || (sp.groups != 1 && sp.groups != sp.c_in) {
+                return Err(EngineError::Region { what: sp.name, needed: 1, available: sp.stride });
+            }
+            specs[i] = ChainLayer { c_in: sp.c_in, c_out: sp.c_out, kernel: sp.kernel, stride: sp.stride };
+        }
+        let geo = chain_geometry(&specs[..n_layers], band, h, w);
+        let mut rest = &mut *buf;
+        let mut windows: [&mut [Self::E]; MAX_CHAIN] = Default::default();
+        for (i, win) in windows.iter_mut().enumerate().take(n_layers) {
+            let len = specs[i].c_in * geo.cap[i] * geo.w[i];
+            let avail = rest.len();
+            let (a, b) = core::mem::take(&mut rest).split_at_mut_checked(len).ok_or(EngineError::Region { what: "conv chain buffer", needed: len, available: avail })?;
+            *win = a;
+            rest = b;
+        }
+        let tmp = rest;
+        // Per layer: window rows [start, start + rows) of its input, next output row to produce.
+        let mut start = [0usize; MAX_CHAIN];
+        let mut rows = [0usize; MAX_CHAIN];
+        let mut done = [0usize; MAX_CHAIN];
+        let band = band.clamp(1, h);
+        let mut fed = 0;
+        while done[n_layers - 1] < geo.h[n_layers] {
+            if fed >= h {
+                // Every input row was fed and a layer still cannot finish: a bug.
+                return Err(EngineError::Region { what: "conv chain rows", needed: geo.h[n_layers], available: done[n_layers - 1] });
+            }
+            let new = band.min(h - fed);
+            let (c0, w0) = (specs[0].c_in, w);
+            let t = head_mut(tmp, c0 * new * w0, "conv chain input")?;
+            input(obs, fed, new, t)?;
+            append_rows(windows[0], c0, rows[0], new, w0, t, geo.cap[0])?;
+            rows[0] += new;
+            fed += new;
+            for i in 0..n_layers {
+                let ChainLayer { c_in, c_out, kernel, stride } = specs[i];
+                let r = kernel / 2;
+                let (hi_in, wi, wo, ho) = (geo.h[i], geo.w[i], geo.w[i + 1], geo.h[i + 1]);
+                let (s, n) = (start[i], rows[i]);
+                if n == 0 {
+                    break;
+                }
+                // Output rows of this window that see all their taps.
+                let (lo, hi, first_out) = if stride == 1 {
+                    (if s == 0 { 0 } else { s + r }, if s + n == hi_in { ho } else { (s + n).saturating_sub(r) }, s)
+                } else {
+                    (if s == 0 { 0 } else { s / 2 + 1 }, (s + n) / 2, s / 2)
+                };
+                let lo = lo.max(done[i]);
+                if hi <= lo {
+                    break;
+                }
+                let n_out = if stride == 1 { n } else { n.div_ceil(2) };
+                let win = head(&*windows[i], c_in * n * wi, "conv chain window")?;
+                let out = head_mut(tmp, c_out * n_out * wo, "conv chain output")?;
+                self.conv_range(layers[i], None, n, wi, win, out, scratch)?;
+                compact(out, c_out, n_out * wo, (lo - first_out) * wo, (hi - lo) * wo);
+                let out = &out[..c_out * (hi - lo) * wo];
+                if report {
+                    self.report_conv(obs, layers[i], out)?;
+                }
+                done[i] = hi;
+                if i + 1 < n_layers {
+                    append_rows(windows[i + 1], c_out, rows[i + 1], hi - lo, wo, out, geo.cap[i + 1])?;
+                    rows[i + 1] += hi - lo;
+                } else {
+                    sink(obs, lo, hi - lo, out)?;
+                }
+                // Keep the input rows the next outputs read (from an even row before a
+                // stride-2 conv).
+                let need = if stride == 1 { done[i].saturating_sub(r) } else { (2 * done[i]).saturating_sub(2) };
+                let keep_from = need.max(s).min(s + n);
+                compact(windows[i], c_in, n * wi, (keep_from - s) * wi, (s + n - keep_from) * wi);
+                start[i] = keep_from;
+                rows[i] = s + n - keep_from;
+            }
+        }
+        Ok(())
+    }
+
     /// Part `part` of the context of scale `s` (`[h0 | cz | cr | cq]`, `hidden` channels each,
     /// h0 before its tanh) handed to `sink(first_row, rows, values)`, values packed
     /// `hidden × rows × w`. A full-conv context is stored whole (one band). A separable one is
@@ -249,3 +433,98 @@ pub(crate) trait Blocks: Numeric {
 }
 
 impl<T: Numeric> Blocks for T {}
+
+/// Most layers of a [`Blocks::chain_bands`] chain.
+pub(crate) const MAX_CHAIN: usize = 8;
+
+/// One layer of a conv chain: channels, kernel (1 or 3) and stride (1 or 2).
+#[derive(Clone, Copy)]
+pub(crate) struct ChainLayer {
+    pub c_in: usize,
+    pub c_out: usize,
+    pub kernel: usize,
+    pub stride: usize,
+}
+
+impl ChainLayer {
+    pub(crate) const fn new(c_in: usize, c_out: usize, kernel: usize, stride: usize) -> ChainLayer {
+        ChainLayer { c_in, c_out, kernel, stride }
+    }
+}
+
+/// Heights and widths of each layer's input (`[L]`: the last output) and the rows each
+/// window may hold: a wave's new rows (`band` at the input, divided by the strides so far),
+/// the ≤ 3 rows a window keeps, and one more per layer at the frame's bottom (where every
+/// remaining row is exact at once); never more than the map.
+pub(crate) struct ChainGeometry {
+    pub h: [usize; MAX_CHAIN + 1],
+    pub w: [usize; MAX_CHAIN + 1],
+    pub cap: [usize; MAX_CHAIN],
+}
+
+pub(crate) const fn chain_geometry(layers: &[ChainLayer], band: usize, h: usize, w: usize) -> ChainGeometry {
+    let mut g = ChainGeometry { h: [0; MAX_CHAIN + 1], w: [0; MAX_CHAIN + 1], cap: [0; MAX_CHAIN] };
+    g.h[0] = h;
+    g.w[0] = w;
+    let mut per_wave = if band < h { band } else { h };
+    let mut i = 0;
+    while i < layers.len() && i < MAX_CHAIN {
+        // A window keeps ≤ 3 rows (2 before a stride-1 3×3 conv, ≤ 3 before a stride-2 one).
+        let cap = per_wave + 3;
+        g.cap[i] = if cap < g.h[i] { cap } else { g.h[i] };
+        g.h[i + 1] = g.h[i] / layers[i].stride;
+        g.w[i + 1] = g.w[i] / layers[i].stride;
+        per_wave = per_wave.div_ceil(layers[i].stride) + 1;
+        i += 1;
+    }
+    g
+}
+
+/// Elements of the buffer of [`Blocks::chain_bands`]: the windows, then one conv output
+/// (where the input's new rows are also written).
+pub(crate) const fn chain_len(layers: &[ChainLayer], band: usize, h: usize, w: usize) -> usize {
+    let g = chain_geometry(layers, band, h, w);
+    let mut total: usize = 0;
+    let first = if band < h { band } else { h };
+    let mut out = layers[0].c_in.saturating_mul(first).saturating_mul(w);
+    let mut i = 0;
+    while i < layers.len() && i < MAX_CHAIN {
+        total = total.saturating_add(layers[i].c_in.saturating_mul(g.cap[i]).saturating_mul(g.w[i]));
+        let n_out = g.cap[i].div_ceil(layers[i].stride);
+        let o = layers[i].c_out.saturating_mul(n_out).saturating_mul(g.w[i + 1]);
+        if o > out {
+            out = o;
+        }
+        i += 1;
+    }
+    total.saturating_add(out)
+}
+
+/// Appends `new` packed rows (`c × new × w`) to a packed window of `rows` rows (`c × rows × w`),
+/// re-packing it as `c × (rows + new) × w` (channels moved from the last, so none is overwritten
+/// before it moved).
+fn append_rows<E: Copy>(win: &mut [E], c: usize, rows: usize, new: usize, w: usize, src: &[E], cap: usize) -> Result<(), EngineError> {
+    let total = rows + new;
+    if total > cap || win.len() < c * total * w {
+        return Err(EngineError::Region { what: "conv chain window rows", needed: total, available: cap });
+    }
+    for ch in (0..c).rev() {
+        win.copy_within(ch * rows * w..(ch + 1) * rows * w, ch * total * w);
+        win[ch * total * w + rows * w..][..new * w].copy_from_slice(&src[ch * new * w..][..new * w]);
+    }
+    Ok(())
+}
+
+/// The 1/8 rows `[p0, p1)` whose up-sampling gives rows `[y0, y0 + rows)` of a map of `h`
+/// rows exactly: bilinear (align_corners = False) output row `y` reads input rows
+/// `⌊(y − 1)/2⌋` and the next, so one more row either side, clipped at the frame.
+pub(crate) fn up2_source_rows(y0: usize, rows: usize, h: usize) -> (usize, usize) {
+    ((y0 / 2).saturating_sub(1), ((y0 + rows).div_ceil(2) + 1).min(h / 2))
+}
+
+/// Elements of the `tmp` of [`Numeric::mono_input`] for bands of `rows` rows of the 1/4 map
+/// (`c8` channels at 1/8, `w` the 1/4 width): the 1/8 source rows and their up-sampling.
+pub(crate) const fn mono_input_tmp(c8: usize, rows: usize, h: usize, w: usize) -> usize {
+    let n8 = if rows / 2 + 4 < h / 2 { rows / 2 + 4 } else { h / 2 };
+    c8.saturating_mul(n8).saturating_mul(w / 2 + 2 * w)
+}

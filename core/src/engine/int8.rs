@@ -14,7 +14,7 @@ use fixed::types::I32F32;
 
 use super::arena::Arena;
 use super::band::band_len;
-use super::blocks::{ch, ch_ref, for_band, head, head_mut, name, Blocks, DispElem, Numeric};
+use super::blocks::{ch, ch_ref, for_band, gather_rows, head, head_mut, name, up2_source_rows, Blocks, DispElem, Numeric};
 use super::plan::*;
 use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
 use super::{check_config, check_frame, EngineError, GruScale, NoObserver, Observer, Probe, Steps};
@@ -206,6 +206,7 @@ struct Ops<'m> {
     shape: FrameShape,
     convs: heapless::Vec<PConv<'m>, MAX_LAYERS>,
     p: Prepared<'m>,
+    macs: super::MacCount,
 }
 
 pub struct Int8Engine<'m, 'a> {
@@ -366,6 +367,13 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
     /// accumulator headroom, every site and LUT, the frame size and the arena, and
     /// prepares every parameter a frame needs (see the module documentation).
     pub fn new(blob: Blob<'m>, width: usize, height: usize, arena: &'a mut [u8]) -> Result<Self, EngineError> {
+        Self::with_band_rows(blob, width, height, None, arena)
+    }
+
+    /// [`Int8Engine::new`] with the ConvGRU stages in bands of `band_rows` rows of the 1/4
+    /// map (`None`: the plan's choice, [`default_band_rows`]; `Some(usize::MAX)`: the
+    /// whole-frame schedule); the arena is [`arena_size_banded`] of the same rows.
+    pub fn with_band_rows(blob: Blob<'m>, width: usize, height: usize, band_rows: Option<usize>, arena: &'a mut [u8]) -> Result<Self, EngineError> {
         if blob.precision() != BlobPrecision::Int8 {
             return Err(EngineError::WrongPrecision);
         }
@@ -405,16 +413,22 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
             return Err(model_err("quantisation site or LUT"));
         }
         let p = prepare(&blob, &cfg)?;
-        let plan = plan(&cfg, width, height, Precision::Int8);
+        let rows = band_rows.unwrap_or(default_band_rows(&cfg, width, height));
+        let plan = plan_banded(&cfg, width, height, Precision::Int8, rows);
         if plan.overflowed() {
             return Err(EngineError::PlanOverflow { width, height });
         }
         let arena = Arena::new(arena, plan)?;
-        Ok(Int8Engine { ops: Ops { kernels: KernelSet::Optimized, cfg, shape, convs, p }, arena })
+        Ok(Int8Engine { ops: Ops { kernels: KernelSet::Optimized, cfg, shape, convs, p, macs: Default::default() }, arena })
     }
 
     pub fn plan(&self) -> &Plan {
         self.arena.plan()
+    }
+
+    /// Conv MACs of the last frame, per module ([`crate::network::Module::ALL`] order).
+    pub fn conv_macs(&self) -> [u64; 11] {
+        self.ops.macs.get()
     }
 
     pub fn config(&self) -> &Config {
@@ -487,7 +501,12 @@ impl<'m> Numeric for Ops<'m> {
             KernelSet::Reference => k::conv2d_reference(&shape, &q, inp, wt, out),
         };
         r.map_err(|e| EngineError::Layer { layer: l.name, error: e })?;
+        self.macs.add(l.module, (shape.output_len() * fan) as u64);
         Ok(shape.output_len())
+    }
+
+    fn macs(&self) -> &super::MacCount {
+        &self.macs
     }
 
     /// Reports (part of) a conv's output at its site, for observers that want every site.
@@ -519,15 +538,23 @@ impl<'m> Numeric for Ops<'m> {
         Ok(())
     }
 
-    fn mono_input(&self, _obs: &mut dyn Observer, f4: &[i8], f8: &[i8], mi: &mut [i8]) -> Result<(), EngineError> {
+    fn mono_input(&self, _obs: &mut dyn Observer, y0: usize, rows: usize, f4: &[i8], f8: &[i8], mi: &mut [i8], tmp: &mut [i8]) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
-        let px = w * h;
+        let (px, len) = (w * h, rows * w);
         let (c4, c8) = (self.cfg.stages[2].feat as usize, self.cfg.stages[1].feat as usize);
-        self.p.mono_rq4.copy(ch_ref(f4, px, 0, c4)?, ch(mi, px, 0, c4)?);
-        let up = ch(mi, px, c4, c8)?;
-        k::upsample_bilinear(self.p.f8_zp, c8, h / 2, w / 2, 2, f8, up)?;
+        for c in 0..c4 {
+            self.p.mono_rq4.copy(&ch_ref(f4, px, c, 1)?[y0 * w..][..len], &mut ch(mi, len, c, 1)?[..]);
+        }
+        let (w8, h8) = (w / 2, h / 2);
+        let (p0, p1) = up2_source_rows(y0, rows, h);
+        let n8 = p1 - p0;
+        let (sub, up) = head_mut(tmp, c8 * n8 * (w8 + 2 * w), "mono input rows")?.split_at_mut(c8 * n8 * w8);
+        gather_rows(head(f8, c8 * h8 * w8, "F8")?, c8, h8 * w8, p0 * w8, n8 * w8, sub);
+        k::upsample_bilinear(self.p.f8_zp, c8, n8, w8, 2, sub, up)?;
+        let out = ch(mi, len, c4, c8)?;
+        gather_rows(up, c8, 2 * n8 * w, (y0 - 2 * p0) * w, len, out);
         let rq = self.p.mono_rq8;
-        for v in up.iter_mut() {
+        for v in out.iter_mut() {
             *v = rq.apply(*v);
         }
         Ok(())
@@ -611,7 +638,9 @@ impl<'m> Numeric for Ops<'m> {
             KernelSet::Optimized => k::conv3d_direct(&shape, &c.q, inp, c.weights, out),
             KernelSet::Reference => k::conv3d_reference(&shape, &c.q, inp, c.weights, out),
         };
-        r.map_err(|e| EngineError::Layer { layer: l.name, error: e })
+        r.map_err(|e| EngineError::Layer { layer: l.name, error: e })?;
+        self.macs.add(l.module, (shape.output_len() * l.weight_len() / l.c_out) as u64);
+        Ok(())
     }
 
     fn softmax(&self, logits: &[i8], d: &mut [Disp]) -> Result<(), EngineError> {
@@ -645,12 +674,12 @@ impl<'m> Numeric for Ops<'m> {
         Ok(())
     }
 
-    fn local_volume(&self, _obs: &mut dyn Observer, s: Scale, fl: &[i8], fr: &[i8], center: &[Disp], lv: &mut [i8]) -> Result<(), EngineError> {
+    fn local_volume(&self, _obs: &mut dyn Observer, s: Scale, rows: usize, _keep: Option<(usize, usize)>, fl: &[i8], fr: &[i8], center: &[Disp], lv: &mut [i8]) -> Result<(), EngineError> {
         let st = self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
+        let (w, _) = self.shape.at(s.factor());
         let up = &self.p.ugrsm[if s == Scale::S8 { 0 } else { 1 }];
         let window = k::LocalWindow { radius: st.radius as usize, delta: self.p.delta[s.index()] };
-        Ok(k::correlation_local(&up.corr, st.groups as usize, st.feat as usize, h, w, window, fl, fr, center, lv)?)
+        Ok(k::correlation_local(&up.corr, st.groups as usize, st.feat as usize, rows, w, window, fl, fr, center, lv)?)
     }
 }
 
@@ -683,20 +712,49 @@ impl<'m> Steps for Ops<'m> {
         }
     }
 
-    fn geometry(&self, _obs: &mut dyn Observer, s: Scale, vol: &[i8], pos: &[Disp], disp: &[Disp], geodn: &mut [i8]) -> Result<(), EngineError> {
+    fn geometry(&self, _obs: &mut dyn Observer, s: Scale, rows: usize, _keep: (usize, usize), vol: &[i8], pos: &[Disp], disp: &[Disp], geodn: &mut [i8]) -> Result<(), EngineError> {
         let st = self.cfg.stage(s);
-        let (w, h) = self.shape.at(s.factor());
-        let (px, geo) = (w * h, self.cfg.geo_channels(s));
+        let (w, _) = self.shape.at(s.factor());
+        let (px, geo) = (w * rows, self.cfg.geo_channels(s));
         let vol_k = if s == Scale::S16 { self.cfg.d16() } else { self.cfg.candidates(s) };
         let gp = &self.p.gru[s.index()];
-        k::volume_lookup(gp.geo_zp, st.groups as usize, vol_k, h, w, st.lookup_radius as usize, vol, pos, ch(geodn, px, 0, geo)?)?;
+        k::volume_lookup(gp.geo_zp, st.groups as usize, vol_k, rows, w, st.lookup_radius as usize, vol, pos, ch(geodn, px, 0, geo)?)?;
         gp.dn_geo.fill(disp, ch(geodn, px, geo, 1)?);
         Ok(())
     }
 
-    fn dn_hx(&self, s: Scale, disp: &[Disp], _geodn: &[i8], hx_dn: &mut [i8]) -> Result<(), EngineError> {
+    fn dn_hx(&self, s: Scale, disp: &[Disp], _geo_dn: &[i8], hx_dn: &mut [i8]) -> Result<(), EngineError> {
         self.p.gru[s.index()].dn_hx.fill(disp, hx_dn);
         Ok(())
+    }
+
+    fn band_z(&self, _obs: &mut dyn Observer, s: Scale, zc: &mut [i8], cz: &[i8]) {
+        // z keeps its pre-activation: both LUTs of the update read it.
+        let add_z = self.p.gru[s.index()].add_z;
+        for (z, &c) in zc.iter_mut().zip(cz) {
+            *z = add_z.apply(*z, c);
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn band_rh(&self, _obs: &mut dyn Observer, s: Scale, len: usize, _keep: (usize, usize), rc: &mut [i8], cr: &[i8], h: &[i8], h_plane: usize, h_at: usize) {
+        let gp = &self.p.gru[s.index()];
+        let (add_r, mul_rh, lut_r) = (gp.add_r, gp.mul_rh, gp.lut_r);
+        for (j, (r, &c)) in rc.iter_mut().zip(cr).enumerate() {
+            let hv = h[j / len * h_plane + h_at + j % len];
+            *r = mul_rh.apply(k::lookup(lut_r, add_r.apply(*r, c)), hv);
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn band_update(&self, _obs: &mut dyn Observer, s: Scale, qc: &[i8], cq: &[i8], z: &[i8], h: &[i8], h_plane: usize, h_at: usize, out: &mut [i8]) {
+        let gp = &self.p.gru[s.index()];
+        let len = out.len() / (self.cfg.stage(s).hidden as usize).max(1);
+        for (j, o) in out.iter_mut().enumerate() {
+            let q = k::lookup(gp.lut_q, gp.add_q.apply(qc[j], cq[j]));
+            let (pre, hv) = (z[j], h[j / len * h_plane + h_at + j % len]);
+            *o = gp.add_h.apply(gp.mul_a.apply(k::lookup(gp.lut_zinv, pre), hv), gp.mul_b.apply(k::lookup(gp.lut_z, pre), q));
+        }
     }
 
     /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).

@@ -3,7 +3,8 @@
 //! - [`plan`]: buffers, lifetimes and offsets (`const fn`, so `arena_size` sizes statics;
 //!   [`try_arena_size`] for run-time sizes);
 //! - [`arena`]: disjoint typed regions of the arena;
-//! - [`band`]: row bands of separable blocks;
+//! - [`band`]: row bands of separable blocks (the banded ConvGRU and the line-buffer conv
+//!   chains live in `stages::gru` and `blocks`; `plan::plan_banded` picks their band rows);
 //! - [`sites`]: the int8 quantisation sites and LUTs (what a blob holds);
 //! - [`int8`]: the int8 executor (integer-only at run time, parameters prepared at creation);
 //! - [`fp16`]: the fp16 executor (f16 storage, f32 accumulation);
@@ -27,7 +28,7 @@ use crate::kernels::Disp;
 use arena::Arena;
 use crate::kernels::KernelError;
 
-pub use plan::{arena_size, try_arena_size, Plan, Precision};
+pub use plan::{arena_size, arena_size_banded, default_band_rows, plan_banded, try_arena_size, try_arena_size_banded, Plan, Precision};
 
 /// A stage boundary, reported to an [`Observer`] (logging, cycle counters, logic-analyser
 /// pins). The stages are the modules of the layer table, so per-stage times line up with the
@@ -53,6 +54,30 @@ pub trait Observer {
     /// only the stage outputs; off by default because it costs time.
     fn wants_tensors(&self) -> bool {
         false
+    }
+}
+
+/// Conv multiply-accumulates an engine executed during its last frame, per module of the
+/// layer table ([`crate::network::Module::ALL`] order): what the recomputed halos of the
+/// banded schedule cost shows as the difference to the whole-frame schedule.
+#[derive(Default)]
+pub struct MacCount([core::cell::Cell<u64>; 11]);
+
+impl MacCount {
+    pub(crate) fn add(&self, module: crate::network::Module, macs: u64) {
+        if let Some(i) = crate::network::Module::ALL.iter().position(|&m| m == module) {
+            let c = &self.0[i];
+            c.set(c.get().saturating_add(macs));
+        }
+    }
+    pub(crate) fn reset(&self) {
+        for c in &self.0 {
+            c.set(0);
+        }
+    }
+    /// Per module, in [`crate::network::Module::ALL`] order.
+    pub fn get(&self) -> [u64; 11] {
+        core::array::from_fn(|i| self.0[i].get())
     }
 }
 
@@ -96,6 +121,9 @@ pub enum EngineError {
     MissingBuffer(u8),
     /// Two buffers in use together share bytes (a bug, never input).
     PlanConflict(u8, u8),
+    /// Debug builds: buffer `id` was asked for in a stage running at plan steps
+    /// `first..=last`, outside the buffer's planned lifetime (a bug, never input).
+    BufferLifetime { id: u8, first: u16, last: u16 },
     Kernel(KernelError),
     /// The model blob was refused by the parser.
     Blob(crate::blob::BlobError),
@@ -137,6 +165,7 @@ impl core::fmt::Display for EngineError {
             EngineError::NonFinite { tensor } => write!(f, "fp16 tensor `{tensor}` is not finite (weights overflow f16)"),
             EngineError::MissingBuffer(id) => write!(f, "plan has no buffer {id} (engine bug)"),
             EngineError::PlanConflict(a, b) => write!(f, "buffers {a} and {b} overlap while both in use (engine bug)"),
+            EngineError::BufferLifetime { id, first, last } => write!(f, "buffer {id} used at steps {first}..={last}, outside its planned lifetime (engine bug)"),
             EngineError::Kernel(e) => write!(f, "kernel: {e}"),
             EngineError::Blob(e) => write!(f, "model blob: {e}"),
         }
@@ -165,10 +194,23 @@ pub(crate) trait Steps: blocks::Numeric {
     fn gru_h0(&self, obs: &mut dyn Observer, s: Scale, ctx: &[Self::E], band: &mut [Self::E], scratch: &mut [i8], hx: &mut [Self::E]) -> Result<(), EngineError>;
     /// Local-volume sampling positions `(D − centre)/δ + r`.
     fn lookup_positions(&self, s: Scale, disp: &[Self::D], center: &[Self::D], pos: &mut [Self::D]);
-    /// +0 the geometry feature looked up at `pos`, and `D/norm` as its last channel.
-    fn geometry(&self, obs: &mut dyn Observer, s: Scale, vol: &[Self::E], pos: &[Self::D], disp: &[Self::D], geodn: &mut [Self::E]) -> Result<(), EngineError>;
-    /// +1 `D/norm` as hx's last channel (at the hx site).
-    fn dn_hx(&self, s: Scale, disp: &[Self::D], geodn: &[Self::E], hx_dn: &mut [Self::E]) -> Result<(), EngineError>;
+    /// +0 the geometry feature looked up at `pos`, and `D/norm` as its last channel, over
+    /// `rows` rows; rows `keep = (first, n)` of them are reported (the others are a band's halo).
+    #[allow(clippy::too_many_arguments)]
+    fn geometry(&self, obs: &mut dyn Observer, s: Scale, rows: usize, keep: (usize, usize), vol: &[Self::E], pos: &[Self::D], disp: &[Self::D], geodn: &mut [Self::E]) -> Result<(), EngineError>;
+    /// +1 `D/norm` as hx's last channel (at the hx site); `geo_dn` is geometry's last channel.
+    fn dn_hx(&self, s: Scale, disp: &[Self::D], geo_dn: &[Self::E], hx_dn: &mut [Self::E]) -> Result<(), EngineError>;
+    /// Banded gates (every slice a packed band `hidden × rows × w`): `zc` (convz's output)
+    /// plus `cz` becomes what [`Steps::band_update`] reads as z, in place.
+    fn band_z(&self, obs: &mut dyn Observer, s: Scale, zc: &mut [Self::E], cz: &[Self::E]);
+    /// `rc` (convr's output, `len` values per channel) becomes `r ⊙ h`; h's value `j` is
+    /// `h[j / len · h_plane + h_at + j % len]`. Values `keep = (from, n)` of each channel
+    /// are the band's own (reported), the others its halo.
+    #[allow(clippy::too_many_arguments)]
+    fn band_rh(&self, obs: &mut dyn Observer, s: Scale, len: usize, keep: (usize, usize), rc: &mut [Self::E], cr: &[Self::E], h: &[Self::E], h_plane: usize, h_at: usize);
+    /// `out = (1 − z) ⊙ h + z ⊙ tanh(qc + cq)`, h indexed as in [`Steps::band_rh`].
+    #[allow(clippy::too_many_arguments)]
+    fn band_update(&self, obs: &mut dyn Observer, s: Scale, qc: &[Self::E], cq: &[Self::E], z: &[Self::E], h: &[Self::E], h_plane: usize, h_at: usize, out: &mut [Self::E]);
     /// +2 … +5 the gates and the update of iteration `it` (precision-specific buffers).
     fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError>;
     /// +6 `D += ΔD`.
@@ -188,6 +230,7 @@ pub(crate) fn run_frame(
     obs: &mut dyn Observer,
 ) -> Result<(), EngineError> {
     use stages::{gru_stage, FeaturesStage, HeadStages, UgrsmStage, Volume16Stage};
+    steps.macs().reset();
     let (cfg, shape) = (steps.cfg(), steps.shape());
     let npx = shape.pixels_at(1);
     let img_len = npx * cfg.c_in as usize;
@@ -201,47 +244,69 @@ pub(crate) fn run_frame(
             return Err(EngineError::Io { what, expected: npx, actual: len });
         }
     }
+    use plan::*;
     obs.stage_begin(Stage::Features);
+    arena.enter(STEP_FEAT_R, STEP_FEAT_L + 7);
     steps.features_pass(arena, right, false, obs)?;
     steps.features_pass(arena, left, true, obs)?;
     obs.stage_end(Stage::Features);
     obs.stage_begin(Stage::Volume16);
+    arena.enter(STEP_VOL, STEP_SOFTMAX);
     steps.volume16_stage(arena, obs)?;
     obs.stage_end(Stage::Volume16);
     for s in Scale::ALL {
         if s == Scale::S4 {
+            // The 1/4 features and context, computed again from the images (the stage
+            // reports keep their count: the context once per scale, the mono stage twice).
+            obs.stage_begin(Stage::Context);
+            arena.enter(STEP_F4_L, STEP_F4_L);
+            steps.features4_pass(arena, left, true, obs)?;
+            obs.stage_end(Stage::Context);
             // The mono head needs only features: run it while the 1/4 stage's buffers are
             // not yet live (the mono stage is reported twice, head and fit).
             obs.stage_begin(Stage::Mono);
+            arena.enter(STEP_MONO_HEAD, STEP_MONO_HEAD);
             steps.mono_head_stage(arena, obs)?;
             obs.stage_end(Stage::Mono);
         }
         if s != Scale::S16 {
             let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
             obs.stage_begin(st);
+            if s == Scale::S4 {
+                arena.enter(STEP_F4_R, STEP_F4_R);
+                steps.features4_pass(arena, right, false, obs)?;
+            }
+            arena.enter(step_ugrsm(s), step_ugrsm(s) + 4);
             steps.ugrsm_stage(arena, s, obs)?;
             obs.stage_end(st);
         }
-        // The context stage runs once per scale (observers add up repeated stages).
-        obs.stage_begin(Stage::Context);
-        steps.context_stage(arena, s, obs)?;
-        obs.stage_end(Stage::Context);
+        if s != Scale::S4 {
+            // The context stage runs once per scale (observers add up repeated stages).
+            obs.stage_begin(Stage::Context);
+            arena.enter(step_context(s), step_context(s));
+            steps.context_stage(arena, s, obs)?;
+            obs.stage_end(Stage::Context);
+        }
         let st = match s {
             Scale::S16 => Stage::Gru16,
             Scale::S8 => Stage::Gru8,
             Scale::S4 => Stage::Gru4,
         };
         obs.stage_begin(st);
+        arena.enter(step_gru(s), step_gru(s) + 6);
         gru_stage(steps, arena, s, obs)?;
         obs.stage_end(st);
     }
     obs.stage_begin(Stage::Mono);
+    arena.enter(STEP_MONO + 5, STEP_MONO + 5);
     steps.mono_stage(arena, obs)?;
     obs.stage_end(Stage::Mono);
     obs.stage_begin(Stage::Mutual);
+    arena.enter(STEP_MUTUAL, STEP_MUTUAL + 2);
     steps.mutual_stage(arena, obs)?;
     obs.stage_end(Stage::Mutual);
     obs.stage_begin(Stage::Dem);
+    arena.enter(STEP_DEM, STEP_DEM + 3);
     steps.dem_stage(arena, disparity, uncertainty, obs)?;
     obs.stage_end(Stage::Dem);
     Ok(())

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
-use urs_core::network::{executed_module_costs, for_each_layer, module_costs, total_executed_macs, total_macs, total_params, Module};
+use urs_core::network::{for_each_layer, module_costs, total_macs, total_params, Module};
 use urs_core::FrameShape;
 
 use crate::io::colormap;
@@ -185,8 +185,8 @@ pub fn info(a: &InfoArgs) -> Result<(), HostError> {
     let costs = module_costs(cfg, &shape);
     let macs = total_macs(cfg, &shape);
     // What the engine executes (recomputation included) beside the model's MACs.
-    let executed = executed_module_costs(cfg, &shape);
-    let executed_total = total_executed_macs(cfg, &shape);
+    let executed = crate::eval::audit::executed_module_costs(cfg, a.width, a.height)?;
+    let executed_total: u64 = executed.iter().map(|c| c.macs).sum();
     let buffers = float_buffers::plan(cfg, &shape);
     if a.json {
         let modules: Vec<_> = Module::ALL
@@ -367,6 +367,8 @@ pub struct MemoryArgs {
     pub json: bool,
     pub png: Option<PathBuf>,
     pub budget: bool,
+    pub band_rows: Option<usize>,
+    pub macs: bool,
 }
 
 fn engine_precision(p: Precision) -> Result<urs_core::engine::Precision, HostError> {
@@ -387,7 +389,7 @@ pub fn memory(a: &MemoryArgs) -> Result<(), HostError> {
         print!("{}", crate::eval::audit::budget_table(&cfg));
         return Ok(());
     }
-    let v = crate::eval::audit::memory_json(&cfg, a.width, a.height, p);
+    let v = crate::eval::audit::memory_json_banded(&cfg, a.width, a.height, p, a.band_rows);
     if let Some(png) = &a.png {
         image_io::write_png(png, &crate::eval::audit::arena_picture(&cfg, a.width, a.height, p))?;
         eprintln!("arena picture: {} (x: schedule step, y: offset)", png.display());
@@ -407,7 +409,10 @@ pub fn memory(a: &MemoryArgs) -> Result<(), HostError> {
         v["planned_bytes"].as_f64().unwrap_or(0.0) / v["lower_bound_bytes"].as_f64().unwrap_or(1.0),
         v["weights_bytes"]
     );
-    print!("{}", crate::eval::audit::buffers_table(&cfg, a.width, a.height, p));
+    print!("{}", crate::eval::audit::buffers_table_banded(&cfg, a.width, a.height, p, a.band_rows));
+    if a.macs {
+        print!("{}", crate::eval::audit::halo_macs_table(&cfg, a.width, a.height, a.band_rows)?);
+    }
     Ok(())
 }
 
@@ -445,7 +450,8 @@ pub fn bench(a: &BenchArgs) -> Result<(), HostError> {
     let int8 = if paths.int8 { models.blob(Precision::Int8)? } else { &[] };
     let fp16 = if paths.fp16 { models.blob(Precision::Fp16)? } else { &[] };
     let rows = crate::eval::bench::bench(&models.config, float, int8, fp16, a.width, a.height, a.repeats, paths)?;
-    let (table, v) = crate::eval::bench::report(&models.config, a.width, a.height, a.repeats, &rows);
+    let costs = crate::eval::audit::executed_module_costs(&models.config, a.width, a.height)?;
+    let (table, v) = crate::eval::bench::report(&costs, a.width, a.height, a.repeats, &rows);
     println!("model {}", models.label);
     print!("{table}");
     if let Some(j) = &a.json {

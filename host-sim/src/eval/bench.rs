@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use serde_json::json;
 use urs_core::engine::Stage;
-use urs_core::network::executed_module_costs;
+use urs_core::network::ModuleCost;
 use urs_core::{Config, FrameShape};
 
 use crate::engine::host::{run_blob_timed, AlignedBlob};
@@ -79,11 +79,11 @@ pub fn bench(cfg: &Config, model: Option<&Model>, int8: &[u8], fp16: &[u8], widt
 }
 
 /// Table and JSON of a bench run.
-pub fn report(cfg: &Config, width: usize, height: usize, repeats: usize, rows: &[PrecisionBench]) -> (String, serde_json::Value) {
+/// `costs`: the executed MACs per stage ([`crate::eval::audit::executed_module_costs`]:
+/// recomputation counted in the stage that runs it), so GMAC/s per stage is work per time
+/// of that stage.
+pub fn report(costs: &[ModuleCost; 11], width: usize, height: usize, repeats: usize, rows: &[PrecisionBench]) -> (String, serde_json::Value) {
     let shape = FrameShape::new(width, height);
-    // Executed MACs (recomputation counted in the stage that runs it), so GMAC/s per stage is
-    // work per time of that stage.
-    let costs = executed_module_costs(cfg, &shape);
     let total_macs: u64 = costs.iter().map(|c| c.macs).sum();
     let mut t = format!(
         "bench {}x{} (padded {}x{}), median of {repeats} frames, one thread\n{:<10} {:<10} {:>10} {:>10} {:>8}\n",
