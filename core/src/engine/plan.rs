@@ -256,6 +256,21 @@ impl Builder {
 
 /// Scratch of the int8 im2col convolution: the largest `k·k·c_in/groups × COLS` byte patch
 /// over the network's non-pointwise, non-depthwise convs (see `kernels::int8::conv2d`).
+/// The UGRSM buffers of scale `i` (1/8 or 1/4), the same in the banded and whole-frame
+/// schedules: D_pred, the head's input and hidden maps, U (the 1/4 one lives on to the DEM's
+/// uncertainty output), the offset and the centre the GRU's lookups use.
+const fn push_ugrsm(b: &mut Builder, cfg: &Config, i: usize, px: usize, e: usize) {
+    let s = Scale::ALL[i];
+    let (u, g) = (step_ugrsm(s), step_gru(s));
+    b.push(gru_buf(s, G_PRED), m2(px, DISP_BYTES), u, u + 3);
+    b.push(gru_buf(s, G_UIN), m3(cfg.stages[i].feat as usize + 1, px, e), u + 1, u + 2);
+    b.push(gru_buf(s, G_UHID), m3(cfg.unc as usize, px, e), u + 2, u + 3);
+    let u_last = if i == 2 { STEP_DEM + 3 } else { u + 3 };
+    b.push(gru_buf(s, G_U), m2(px, e), u + 3, u_last);
+    b.push(gru_buf(s, G_OFF), m2(px, e), u + 3, u + 3);
+    b.push(gru_buf(s, G_CENTER), m2(px, DISP_BYTES), u + 3, g + 6);
+}
+
 const fn im2col_scratch(cfg: &Config, precision: Precision) -> usize {
     if let Precision::Fp16 = precision {
         return 0;
@@ -457,13 +472,7 @@ pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: P
             b.push(gru_buf(s, G_HX), m3(h, px, e), g, g + 6);
             b.push(gru_buf(s, G_POS), m3(gru_band_spans(cfg, s, rows, hs).0, w, DISP_BYTES), g, g + 6);
             b.push(gru_buf(s, G_DWTMP), m2(gru_band_len(cfg, s, w, hs, rows), e), g, g + 6);
-            b.push(gru_buf(s, G_PRED), m2(px, DISP_BYTES), u, u + 3);
-            b.push(gru_buf(s, G_UIN), m3(st.feat as usize + 1, px, e), u + 1, u + 2);
-            b.push(gru_buf(s, G_UHID), m3(cfg.unc as usize, px, e), u + 2, u + 3);
-            let u_last = if i == 2 { STEP_DEM + 3 } else { u + 3 };
-            b.push(gru_buf(s, G_U), m2(px, e), u + 3, u_last);
-            b.push(gru_buf(s, G_OFF), m2(px, e), u + 3, u + 3);
-            b.push(gru_buf(s, G_CENTER), m2(px, DISP_BYTES), u + 3, g + 6);
+            push_ugrsm(&mut b, cfg, i, px, e);
             i += 1;
             continue;
         }
@@ -492,13 +501,7 @@ pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: P
         b.push(gru_buf(s, G_HEAD), m3(cfg.head as usize, px, e), g + 6, g + 6);
         b.push(gru_buf(s, G_DD), m2(px, e), g + 6, g + 6);
         if i > 0 {
-            b.push(gru_buf(s, G_PRED), m2(px, DISP_BYTES), u, u + 3);
-            b.push(gru_buf(s, G_UIN), m3(st.feat as usize + 1, px, e), u + 1, u + 2);
-            b.push(gru_buf(s, G_UHID), m3(cfg.unc as usize, px, e), u + 2, u + 3);
-            let u_last = if i == 2 { STEP_DEM + 3 } else { u + 3 };
-            b.push(gru_buf(s, G_U), m2(px, e), u + 3, u_last);
-            b.push(gru_buf(s, G_OFF), m2(px, e), u + 3, u + 3);
-            b.push(gru_buf(s, G_CENTER), m2(px, DISP_BYTES), u + 3, g + 6);
+            push_ugrsm(&mut b, cfg, i, px, e);
             b.push(gru_buf(s, G_LV), m4(st.groups as usize, cfg.candidates(s), px, e), u + 4, g + 6);
         }
         i += 1;
