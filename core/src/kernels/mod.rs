@@ -46,6 +46,7 @@
 
 pub mod fp16;
 pub mod int8;
+pub mod simd;
 
 pub use int8::{Conv2dShape, Conv3dShape};
 

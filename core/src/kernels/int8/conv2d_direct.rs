@@ -10,8 +10,10 @@
 //! `SMLABB` / `MLA` (one MAC per instruction; seen in the thumbv7em-none-eabihf release ELF). Depthwise (`c_in/groups == 1`) and pointwise (`k == 1`) are the same loop with
 //! one tap per input channel, which is why no separate kernels are needed here.
 
-use super::conv::{requantize, valid_range, validate_conv2d, Conv2dShape, ConvQuant};
+use super::conv::{requantize, valid_range, validate_conv2d, Conv2d, Conv2dShape, ConvQuant};
+use crate::kernels::simd::{self, Simd};
 use crate::kernels::KernelError;
+use crate::quant::QuantMultiplier;
 
 const TILE: usize = 64;
 
@@ -46,7 +48,26 @@ fn axpy_strided(acc: &mut [i32], x: &[i8], s: usize, w: i16, zp: i16) {
     }
 }
 
-/// Bit-exact with [`super::conv2d_reference`] for every shape.
+/// How a finished row tile of accumulators becomes int8 outputs (the portable loop, or a
+/// vector variant instantiated inside a `#[target_feature]` function).
+pub(crate) trait RowRequant {
+    fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>);
+}
+
+/// Scalar [`requantize`] per element.
+pub(crate) struct PortableRows;
+
+impl RowRequant for PortableRows {
+    #[inline(always)]
+    fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>) {
+        for (y, &a) in out.iter_mut().zip(acc) {
+            *y = requantize(a, bias, m, q.output_zp, q.act_min, q.act_max);
+        }
+    }
+}
+
+/// Bit-exact with [`super::conv2d_reference`] for every shape. Runs the variant
+/// [`crate::kernels::simd::active`] names.
 pub fn conv2d_direct(
     shape: &Conv2dShape,
     q: &ConvQuant<'_>,
@@ -54,7 +75,39 @@ pub fn conv2d_direct(
     weights: &[i8],
     output: &mut [i8],
 ) -> Result<(), KernelError> {
-    let p = validate_conv2d(shape, q, input, weights, output)?;
+    // SAFETY: `active()` only names variants the process promised through `simd::select`.
+    unsafe { conv2d_direct_on(simd::active(), shape, q, input, weights, output) }
+}
+
+/// [`conv2d_direct`] with an explicit variant (tests run every variant the CPU has).
+///
+/// # Safety
+/// The CPU supports `simd` (see [`crate::kernels::simd::select`]).
+pub unsafe fn conv2d_direct_on(
+    simd: Simd,
+    shape: &Conv2dShape,
+    q: &ConvQuant<'_>,
+    input: &[i8],
+    weights: &[i8],
+    output: &mut [i8],
+) -> Result<(), KernelError> {
+    let plan = validate_conv2d(shape, q, input, weights, output)?;
+    let c = Conv2d { shape, plan, q, input };
+    match simd {
+        // SAFETY: the caller's contract.
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx2 | Simd::Avx512Vnni => unsafe { super::x86::conv2d_direct_avx2(&c, weights, output) },
+        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        Simd::ArmDsp => super::arm::conv2d_direct_dsp(&c, weights, output),
+        _ => direct::<PortableRows>(&c, weights, output),
+    }
+    Ok(())
+}
+
+/// The kernel body on a validated call.
+#[inline(always)]
+pub(crate) fn direct<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
+    let (shape, p, q, input) = (c.shape, &c.plan, c.q, c.input);
     let (h, w, k, s, pad) = (shape.h, shape.w, shape.kernel, shape.stride, p.pad);
     let zp = q.input_zp as i16;
     for o in 0..shape.c_out {
@@ -92,11 +145,8 @@ pub fn conv2d_direct(
                         }
                     }
                 }
-                for (y, &a) in out_tile.iter_mut().zip(&acc[..n]) {
-                    *y = requantize(a, bias, m, q.output_zp, q.act_min, q.act_max);
-                }
+                R::row(&acc[..n], out_tile, bias, m, q);
             }
         }
     }
-    Ok(())
 }

@@ -11,6 +11,7 @@
 //! `MLA` per MAC; a hand-written SMLAD path would need packed i16 operands.
 
 use super::conv::{requantize, validate_conv2d, Conv2d, Conv2dPlan, Conv2dShape, ConvQuant};
+use crate::kernels::simd::{self, Simd};
 use crate::kernels::KernelError;
 
 /// Output pixels per weight pass.
@@ -48,9 +49,22 @@ fn dot4(w: &[i8], c: [&[i8]; 4], zp: i16) -> [i32; 4] {
     [a0, a1, a2, a3]
 }
 
+/// `dst.copy_from_slice(src)` for the few bytes of one kernel row: an inline byte loop,
+/// because a `memcpy` call per 3-byte row was 4 % of a frame.
+#[inline(always)]
+fn copy_row(dst: &mut [i8], src: &[i8]) {
+    if dst.len() <= 16 {
+        for (d, &s) in dst.iter_mut().zip(src) {
+            *d = s;
+        }
+    } else {
+        dst.copy_from_slice(src);
+    }
+}
+
 /// Gathers the receptive field of output pixel `(oy, ox)` of group `g` into `col`.
 #[inline(always)]
-fn fill(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
+pub(super) fn fill(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
     let (s, p) = (c.shape, &c.plan);
     let (h, w, k, st, pad) = (s.h, s.w, s.kernel, s.stride, p.pad);
     let zp8 = c.q.input_zp as i8;
@@ -60,7 +74,7 @@ fn fill(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
         for (i, col_c) in col.chunks_exact_mut(k * k).enumerate() {
             let ic = g * p.cin_g + i;
             for (ky, dst) in col_c.chunks_exact_mut(k).enumerate() {
-                dst.copy_from_slice(&c.input[(ic * h + iy0 + ky) * w + ix0..][..k]);
+                copy_row(dst, &c.input[(ic * h + iy0 + ky) * w + ix0..][..k]);
             }
         }
         return;
@@ -82,8 +96,26 @@ fn fill(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
     }
 }
 
-/// Bit-exact with [`super::conv2d_reference`] for every shape.
+/// Bit-exact with [`super::conv2d_reference`] for every shape. Runs the variant
+/// [`crate::kernels::simd::active`] names.
 pub fn conv2d_im2col(
+    shape: &Conv2dShape,
+    q: &ConvQuant<'_>,
+    input: &[i8],
+    weights: &[i8],
+    scratch: &mut [i8],
+    output: &mut [i8],
+) -> Result<(), KernelError> {
+    // SAFETY: `active()` only names variants the process promised through `simd::select`.
+    unsafe { conv2d_im2col_on(simd::active(), shape, q, input, weights, scratch, output) }
+}
+
+/// [`conv2d_im2col`] with an explicit variant (tests run every variant the CPU has).
+///
+/// # Safety
+/// The CPU supports `simd` (see [`crate::kernels::simd::select`]).
+pub unsafe fn conv2d_im2col_on(
+    simd: Simd,
     shape: &Conv2dShape,
     q: &ConvQuant<'_>,
     input: &[i8],
@@ -97,8 +129,23 @@ pub fn conv2d_im2col(
         return Err(KernelError::Scratch { needed: need, actual: scratch.len() });
     }
     let c = Conv2d { shape, plan, q, input };
-    let fan = plan.fan_in;
     let cols = &mut scratch[..need];
+    match simd {
+        // SAFETY (both): the caller's contract.
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx512Vnni => unsafe { super::x86::conv2d_im2col_vnni(&c, weights, cols, output) },
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx2 => unsafe { super::x86::conv2d_im2col_avx2(&c, weights, cols, output) },
+        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        Simd::ArmDsp => super::arm::conv2d_im2col_dsp(&c, weights, cols, output),
+        _ => im2col_portable(&c, weights, cols, output),
+    }
+    Ok(())
+}
+
+fn im2col_portable(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
+    let (shape, plan, q) = (c.shape, c.plan, c.q);
+    let fan = plan.fan_in;
     let zp = q.input_zp as i16;
     let npix = plan.h_out * plan.w_out;
     for g in 0..shape.groups {
@@ -107,7 +154,7 @@ pub fn conv2d_im2col(
             let n = (npix - p0).min(COLS);
             for (j, col) in cols.chunks_exact_mut(fan).take(n).enumerate() {
                 let p = p0 + j;
-                fill(col, &c, g, p / plan.w_out, p % plan.w_out);
+                fill(col, c, g, p / plan.w_out, p % plan.w_out);
             }
             for o in g * plan.cout_g..(g + 1) * plan.cout_g {
                 let w_o = &weights[o * fan..][..fan];
@@ -128,5 +175,4 @@ pub fn conv2d_im2col(
             p0 += n;
         }
     }
-    Ok(())
 }

@@ -2,7 +2,8 @@
 //! stride 1, zero padding `k/2` on every axis, groups 1, weights OIDHW.
 
 use super::conv::{requantize, valid_range, Conv3dShape, ConvQuant};
-use super::conv2d_direct::axpy;
+use super::conv2d_direct::{axpy, PortableRows, RowRequant};
+use crate::kernels::simd::{self, Simd};
 use crate::kernels::{check_len, KernelError};
 
 fn validate(shape: &Conv3dShape, q: &ConvQuant<'_>, input: &[i8], weights: &[i8], output: &[i8]) -> Result<(), KernelError> {
@@ -54,7 +55,8 @@ pub fn conv3d_reference(
 }
 
 /// Row-vectorised 3D convolution, bit-exact with [`conv3d_reference`]. Output rows are
-/// accumulated in a stack tile, one contiguous axpy per (input channel, kd, ky, kx).
+/// accumulated in a stack tile, one contiguous axpy per (input channel, kd, ky, kx). Runs
+/// the variant [`crate::kernels::simd::active`] names.
 pub fn conv3d_direct(
     shape: &Conv3dShape,
     q: &ConvQuant<'_>,
@@ -62,14 +64,45 @@ pub fn conv3d_direct(
     weights: &[i8],
     output: &mut [i8],
 ) -> Result<(), KernelError> {
-    const TILE: usize = 64;
+    // SAFETY: `active()` only names variants the process promised through `simd::select`.
+    unsafe { conv3d_direct_on(simd::active(), shape, q, input, weights, output) }
+}
+
+/// [`conv3d_direct`] with an explicit variant.
+///
+/// # Safety
+/// The CPU supports `simd` (see [`crate::kernels::simd::select`]).
+pub unsafe fn conv3d_direct_on(
+    simd: Simd,
+    shape: &Conv3dShape,
+    q: &ConvQuant<'_>,
+    input: &[i8],
+    weights: &[i8],
+    output: &mut [i8],
+) -> Result<(), KernelError> {
     validate(shape, q, input, weights, output)?;
+    match simd {
+        // SAFETY: the caller's contract.
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx2 | Simd::Avx512Vnni => unsafe { super::x86::conv3d_direct_avx2(shape, q, input, weights, output) },
+        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+        Simd::ArmDsp => super::arm::conv3d_direct_dsp(shape, q, input, weights, output),
+        _ => direct::<PortableRows>(shape, q, input, weights, output),
+    }
+    Ok(())
+}
+
+/// The kernel body on a validated call.
+#[inline(always)]
+pub(crate) fn direct<R: RowRequant>(shape: &Conv3dShape, q: &ConvQuant<'_>, input: &[i8], weights: &[i8], output: &mut [i8]) {
+    const TILE: usize = 64;
     let (d, h, w, k) = (shape.d, shape.h, shape.w, shape.kernel);
     let pad = k / 2;
     let k3 = k * k * k;
     let zp = q.input_zp as i16;
     for o in 0..shape.c_out {
         let w_o = &weights[o * shape.c_in * k3..][..shape.c_in * k3];
+        let (bias, m) = (q.bias[o], q.multipliers.get(o));
         for z in 0..d {
             for y in 0..h {
                 let out_row = &mut output[((o * d + z) * h + y) * w..][..w];
@@ -102,12 +135,9 @@ pub fn conv3d_direct(
                             }
                         }
                     }
-                    for (yv, &a) in out_tile.iter_mut().zip(&acc[..n]) {
-                        *yv = requantize(a, q.bias[o], q.multipliers.get(o), q.output_zp, q.act_min, q.act_max);
-                    }
+                    R::row(&acc[..n], out_tile, bias, m, q);
                 }
             }
         }
     }
-    Ok(())
 }

@@ -22,14 +22,16 @@ mod sample;
 mod softmax;
 mod upsample;
 mod warp;
+#[cfg(target_arch = "x86_64")]
+mod x86;
 
 pub use align::{apply_scale_shift, fit_scale_shift, FitParams, ScaleShift};
 pub use conv::{activation_range, Conv2dShape, Conv3dShape, ConvQuant, Multipliers};
 pub(crate) use conv::valid_range_pub;
-pub use conv2d_direct::conv2d_direct;
-pub use conv2d_im2col::{conv2d_im2col, conv2d_im2col_buffer_size, COLS as IM2COL_COLS};
+pub use conv2d_direct::{conv2d_direct, conv2d_direct_on};
+pub use conv2d_im2col::{conv2d_im2col, conv2d_im2col_buffer_size, conv2d_im2col_on, COLS as IM2COL_COLS};
 pub use conv2d_reference::conv2d_reference;
-pub use conv3d::{conv3d_direct, conv3d_reference};
+pub use conv3d::{conv3d_direct, conv3d_direct_on, conv3d_reference};
 pub use correlation::{correlation_full, correlation_local, CorrQuant, LocalWindow};
 pub use dem::{dem_expand, dequantize_to_disp};
 pub use elementwise::{add, mul, AddParams, MulParams};
@@ -39,6 +41,7 @@ pub use softmax::{build_exp_lut, softmax_regression, ExpLut};
 pub use upsample::{upsample_bilinear, upsample_bilinear_disp};
 pub use warp::warp_horizontal;
 
+use super::simd::{self, Simd};
 use super::KernelError;
 
 /// Best implementation for the shape (measured on x86-64, see `core/tests/kernels_timing.rs`):
@@ -55,15 +58,34 @@ pub fn conv2d(
     scratch: &mut [i8],
     output: &mut [i8],
 ) -> Result<(), KernelError> {
+    // SAFETY: `active()` only names variants the process promised through `simd::select`.
+    unsafe { conv2d_on(simd::active(), shape, q, input, weights, scratch, output) }
+}
+
+/// [`conv2d`] with an explicit variant.
+///
+/// # Safety
+/// The CPU supports `simd` (see [`crate::kernels::simd::select`]).
+pub unsafe fn conv2d_on(
+    simd: Simd,
+    shape: &Conv2dShape,
+    q: &ConvQuant<'_>,
+    input: &[i8],
+    weights: &[i8],
+    scratch: &mut [i8],
+    output: &mut [i8],
+) -> Result<(), KernelError> {
     let cin_g = shape.c_in.checked_div(shape.groups).unwrap_or(0);
     let depthwise = shape.groups > 1 && cin_g == 1;
     let pointwise = shape.kernel == 1 && shape.stride == 1;
     if depthwise || pointwise {
-        return conv2d_direct(shape, q, input, weights, output);
+        // SAFETY: the caller's contract.
+        return unsafe { conv2d_direct_on(simd, shape, q, input, weights, output) };
     }
     let needed = conv2d_im2col_buffer_size(shape);
     if scratch.len() < needed {
         return Err(KernelError::Scratch { needed, actual: scratch.len() });
     }
-    conv2d_im2col(shape, q, input, weights, scratch, output)
+    // SAFETY: the caller's contract.
+    unsafe { conv2d_im2col_on(simd, shape, q, input, weights, scratch, output) }
 }
