@@ -12,6 +12,7 @@
 //! | [`model`] | float models: safetensors, config JSON, the embedded default |
 //! | [`data`] | real scenes (`scenes.csv`) and the procedural renderer |
 //! | [`io`] | images, disparity maps, pictures, file errors |
+//! | [`simd`] | run-time choice of the int8 kernels' instruction-set variant (CPU feature detection) |
 pub mod cli;
 pub mod data;
 pub mod engine;
@@ -21,3 +22,4 @@ pub mod io;
 pub mod model;
 pub mod quant;
 pub mod reference;
+pub mod simd;

@@ -13,6 +13,10 @@ struct Cli {
     /// PNG header before decoding (default 4194304 = 2048x2048).
     #[arg(long, global = true, default_value_t = host_sim::io::image::DEFAULT_MAX_PIXELS)]
     max_pixels: usize,
+    /// int8 kernel variant: best (default: the best this CPU supports), portable, avx2,
+    /// avx512vnni. Every variant gives bit-identical results.
+    #[arg(long, global = true, default_value = "best")]
+    kernels: String,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -147,6 +151,10 @@ enum Cmd {
         repeats: usize,
         #[arg(long)]
         model: Option<PathBuf>,
+        /// Also time the int8 engine with every other kernel variant this CPU supports,
+        /// interleaved frame by frame with the selected one.
+        #[arg(long)]
+        all_kernels: bool,
     },
     /// Write the documented seeded initialisation of the default config as safetensors.
     InitModel {
@@ -197,6 +205,10 @@ fn main() -> ExitCode {
     }));
     let cli = Cli::parse();
     host_sim::io::image::set_max_pixels(cli.max_pixels);
+    if let Err(e) = host_sim::simd::parse(&cli.kernels).and_then(host_sim::simd::select) {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
     let result = match cli.cmd {
         Cmd::Run { left, right, model, precision, out, png, uncertainty, max_width } => {
             commands::run(&RunArgs { left, right, model, precision, out, png, uncertainty, max_width })
@@ -212,7 +224,9 @@ fn main() -> ExitCode {
         }
         Cmd::Compare { data, model, json, max_width, filter } => commands::compare(&CompareArgs { data, model, json, max_width, filter }),
         Cmd::Memory { width, height, precision, model, json, png, budget } => commands::memory(&MemoryArgs { width, height, precision, model, json, png, budget }),
-        Cmd::Bench { width, height, json, repeats, model } => commands::bench(&BenchArgs { width, height, json, repeats, model }),
+        Cmd::Bench { width, height, json, repeats, model, all_kernels } => {
+            commands::bench(&BenchArgs { width, height, json, repeats, model, all_kernels })
+        }
         Cmd::InitModel { out, seed } => commands::init_model(&out, seed),
         Cmd::Quantize { model, calib, precision, out, no_equalize } => {
             commands::quantize(&QuantizeArgs { model, calib, precision, out, equalize: !no_equalize })

@@ -407,6 +407,8 @@ pub struct BenchArgs {
     pub json: Option<PathBuf>,
     pub repeats: usize,
     pub model: Option<PathBuf>,
+    /// Also time the int8 engine with every other kernel variant the CPU supports.
+    pub all_kernels: bool,
 }
 
 /// `host-sim bench`: f32 reference, fp16 and int8 engine side by side.
@@ -416,9 +418,19 @@ pub fn bench(a: &BenchArgs) -> Result<(), HostError> {
     }
     check_frame_pixels("bench", a.width, a.height)?;
     let models = load_models_for(a.model.as_deref(), &[Precision::F32, Precision::Int8, Precision::Fp16])?;
-    let rows = crate::eval::bench::bench(models.float()?, models.blob(Precision::Int8)?, models.blob(Precision::Fp16)?, a.width, a.height, a.repeats)?;
+    let active = urs_core::kernels::simd::active();
+    let mut rows = crate::eval::bench::bench(models.float()?, models.blob(Precision::Int8)?, models.blob(Precision::Fp16)?, a.width, a.height, a.repeats)?;
+    if a.all_kernels {
+        let others: Vec<_> = crate::simd::available().into_iter().filter(|&v| v != active).collect();
+        rows.extend(crate::eval::bench::bench_int8_kernels(models.float()?, models.blob(Precision::Int8)?, a.width, a.height, a.repeats, &others, active)?);
+    }
     let (table, v) = crate::eval::bench::report(models.float()?, a.width, a.height, a.repeats, &rows);
     println!("model {}", models.label);
+    println!(
+        "int8 kernels: {} (this CPU supports: {})",
+        active.name(),
+        crate::simd::available().iter().map(|s| s.name()).collect::<Vec<_>>().join(", ")
+    );
     print!("{table}");
     if let Some(j) = &a.json {
         write_file(j, &serde_json::to_string_pretty(&v).unwrap_or_default())?;

@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use serde_json::json;
 use urs_core::engine::Stage;
+use urs_core::kernels::simd::Simd;
 use urs_core::network::module_costs;
 use urs_core::FrameShape;
 
@@ -63,13 +64,59 @@ pub fn bench(model: &Model, int8: &[u8], fp16: &[u8], width: usize, height: usiz
     Ok(out)
 }
 
+/// The int8 engine once per kernel variant in `variants` (each supported by the CPU),
+/// interleaved frame by frame so that machine noise hits all alike; `restore` is selected
+/// again at the end. Rows are named `int8:<variant>`.
+pub fn bench_int8_kernels(model: &Model, int8: &[u8], width: usize, height: usize, repeats: usize, variants: &[Simd], restore: Simd) -> Result<Vec<PrecisionBench>, HostError> {
+    let shape = FrameShape::new(width, height);
+    let (l, r, _) = crate::data::procedural::render_pair(shape.padded_width, shape.padded_height, 1, model.config.c_in as usize);
+    let aligned = AlignedBlob::new(int8);
+    let mut frames = vec![Vec::new(); variants.len()];
+    let mut per_stage: Vec<Vec<[f64; 11]>> = vec![Vec::new(); variants.len()];
+    let mut run = || -> Result<(), HostError> {
+        for _ in 0..repeats {
+            for (i, &v) in variants.iter().enumerate() {
+                crate::simd::select(v)?;
+                let (ms, timer) = run_blob_timed(aligned.bytes(), &l, &r)?;
+                frames[i].push(ms);
+                per_stage[i].push(timer.ms);
+            }
+        }
+        Ok(())
+    };
+    let res = run();
+    crate::simd::select(restore)?;
+    res?;
+    Ok(variants
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| {
+            let mut st = [0.0; 11];
+            for (k, x) in st.iter_mut().enumerate() {
+                let mut col: Vec<f64> = per_stage[i].iter().map(|s| s[k]).collect();
+                *x = median(&mut col);
+            }
+            PrecisionBench { precision: int8_row_name(v), frame_ms: median(&mut frames[i]), stage_ms: Some(st) }
+        })
+        .collect())
+}
+
+fn int8_row_name(v: Simd) -> &'static str {
+    match v {
+        Simd::Portable => "int8:portable",
+        Simd::Avx2 => "int8:avx2",
+        Simd::Avx512Vnni => "int8:avx512vnni",
+        Simd::ArmDsp => "int8:arm-dsp",
+    }
+}
+
 /// Table and JSON of a bench run.
 pub fn report(model: &Model, width: usize, height: usize, repeats: usize, rows: &[PrecisionBench]) -> (String, serde_json::Value) {
     let shape = FrameShape::new(width, height);
     let costs = module_costs(&model.config, &shape);
     let total_macs: u64 = costs.iter().map(|c| c.macs).sum();
     let mut t = format!(
-        "bench {}x{} (padded {}x{}), median of {repeats} frames, one thread\n{:<10} {:<10} {:>10} {:>10} {:>8}\n",
+        "bench {}x{} (padded {}x{}), median of {repeats} frames, one thread\n{:<15} {:<10} {:>10} {:>10} {:>8}\n",
         width, height, shape.padded_width, shape.padded_height, "precision", "stage", "ms", "MMAC", "GMAC/s"
     );
     let mut js = Vec::new();
@@ -79,17 +126,23 @@ pub fn report(model: &Model, width: usize, height: usize, repeats: usize, rows: 
             for (i, s) in Stage::ALL.iter().enumerate() {
                 let macs = costs[i].macs;
                 let g = if st[i] > 0.0 { macs as f64 / (st[i] * 1e6) } else { 0.0 };
-                t.push_str(&format!("{:<10} {:<10} {:>10.2} {:>10.2} {:>8.2}\n", r.precision, s.name(), st[i], macs as f64 / 1e6, g));
+                t.push_str(&format!("{:<15} {:<10} {:>10.2} {:>10.2} {:>8.2}\n", r.precision, s.name(), st[i], macs as f64 / 1e6, g));
                 stages.push(json!({"stage": s.name(), "ms": st[i], "macs": macs, "gmacs": g}));
             }
         }
         let g = total_macs as f64 / (r.frame_ms * 1e6);
-        t.push_str(&format!("{:<10} {:<10} {:>10.2} {:>10.2} {:>8.2}\n", r.precision, "frame", r.frame_ms, total_macs as f64 / 1e6, g));
+        t.push_str(&format!("{:<15} {:<10} {:>10.2} {:>10.2} {:>8.2}\n", r.precision, "frame", r.frame_ms, total_macs as f64 / 1e6, g));
         js.push(json!({"precision": r.precision, "frame_ms": r.frame_ms, "macs": total_macs, "gmacs": g, "stages": stages}));
     }
     let f32_ms = rows.first().map(|r| r.frame_ms).unwrap_or(0.0);
     for r in rows.iter().skip(1) {
         t.push_str(&format!("speed-up of {} over the f32 reference: {:.2}x\n", r.precision, f32_ms / r.frame_ms));
+    }
+    // `int8` runs the selected kernels; `int8:<variant>` rows (bench --all-kernels) the others.
+    if let Some(int8) = rows.iter().find(|r| r.precision == "int8") {
+        for r in rows.iter().filter(|r| r.precision.starts_with("int8:")) {
+            t.push_str(&format!("speed-up of int8 over {}: {:.2}x\n", r.precision, r.frame_ms / int8.frame_ms));
+        }
     }
     (t, json!({"width": width, "height": height, "repeats": repeats, "results": js}))
 }

@@ -49,16 +49,21 @@ fn dot4(w: &[i8], c: [&[i8]; 4], zp: i16) -> [i32; 4] {
     [a0, a1, a2, a3]
 }
 
-/// `dst.copy_from_slice(src)` for the few bytes of one kernel row: an inline byte loop,
-/// because a `memcpy` call per 3-byte row was 4 % of a frame.
+/// `dst.copy_from_slice(src)` for the few bytes of one kernel row, with the length known
+/// at compile time for the common kernels: a `memcpy` call per 3-byte row was 4 % of a frame
+/// (LLVM turns a plain byte loop back into that call).
 #[inline(always)]
 fn copy_row(dst: &mut [i8], src: &[i8]) {
-    if dst.len() <= 16 {
-        for (d, &s) in dst.iter_mut().zip(src) {
-            *d = s;
-        }
-    } else {
-        dst.copy_from_slice(src);
+    #[inline(always)]
+    fn fixed<const N: usize>(dst: &mut [i8], src: &[i8]) {
+        dst[..N].copy_from_slice(&src[..N]);
+    }
+    match dst.len() {
+        1 => dst[0] = src[0],
+        3 => fixed::<3>(dst, src),
+        5 => fixed::<5>(dst, src),
+        7 => fixed::<7>(dst, src),
+        _ => dst.copy_from_slice(&src[..dst.len()]),
     }
 }
 
