@@ -14,6 +14,11 @@ use urs_core::quant::{quantize_multiplier, QuantMultiplier};
 
 /// Whether the running CPU supports `v` (the check `host-sim` makes before `simd::select`).
 fn supported(v: Simd) -> bool {
+    // Off Arm, `ArmDsp` runs the DSP kernel with the instructions emulated in Rust: its
+    // layout and tails are tested here, the instructions by the cross-check's QEMU digests.
+    if v == Simd::ArmDsp {
+        return true;
+    }
     if !v.compiled() {
         return false;
     }

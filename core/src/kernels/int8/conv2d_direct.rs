@@ -97,8 +97,6 @@ pub unsafe fn conv2d_direct_on(
         // SAFETY: the caller's contract.
         #[cfg(target_arch = "x86_64")]
         Simd::Avx2 | Simd::Avx512Vnni => unsafe { super::x86::conv2d_direct_avx2(&c, weights, output) },
-        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
-        Simd::ArmDsp => super::arm::conv2d_direct_dsp(&c, weights, output),
         _ => direct::<PortableRows>(&c, weights, output),
     }
     Ok(())

@@ -141,14 +141,16 @@ pub unsafe fn conv2d_im2col_on(
         Simd::Avx512Vnni => unsafe { super::x86::conv2d_im2col_vnni(&c, weights, cols, output) },
         #[cfg(target_arch = "x86_64")]
         Simd::Avx2 => unsafe { super::x86::conv2d_im2col_avx2(&c, weights, cols, output) },
-        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
-        Simd::ArmDsp => super::arm::conv2d_im2col_dsp(&c, weights, cols, output),
-        _ => im2col_portable(&c, weights, cols, output),
+        // On Arm with DSP the real instructions, elsewhere their emulation (for tests).
+        Simd::ArmDsp => im2col_with(&c, weights, cols, output, super::dsp::dot4),
+        _ => im2col_with(&c, weights, cols, output, dot4),
     }
     Ok(())
 }
 
-fn im2col_portable(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
+/// The portable driver; `dot4` is the four-column dot product.
+#[inline(always)]
+fn im2col_with(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8], dot4: impl Fn(&[i8], [&[i8]; COLS], i16) -> [i32; COLS]) {
     let (shape, plan, q) = (c.shape, c.plan, c.q);
     let fan = plan.fan_in;
     let zp = q.input_zp as i16;

@@ -85,8 +85,6 @@ pub unsafe fn conv3d_direct_on(
         // SAFETY: the caller's contract.
         #[cfg(target_arch = "x86_64")]
         Simd::Avx2 | Simd::Avx512Vnni => unsafe { super::x86::conv3d_direct_avx2(shape, q, input, weights, output) },
-        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
-        Simd::ArmDsp => super::arm::conv3d_direct_dsp(shape, q, input, weights, output),
         _ => direct::<PortableRows>(shape, q, input, weights, output),
     }
     Ok(())

@@ -15,6 +15,7 @@ mod conv2d_reference;
 mod conv3d;
 mod correlation;
 mod dem;
+mod dsp;
 mod elementwise;
 mod lookup;
 mod lut;
