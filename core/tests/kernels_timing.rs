@@ -1,10 +1,33 @@
-//! Timings of the int8 convolution implementations on URS-Tiny layer shapes (320×240).
+//! Timings of the int8 convolution implementations, per instruction-set variant the CPU
+//! supports, on URS-Tiny layer shapes (320×240).
 //! Ignored by default; run with
 //! `cargo test --release -p urs-core --test kernels_timing -- --ignored --nocapture`.
 
 use std::time::Instant;
 use urs_core::kernels::int8::*;
+use urs_core::kernels::simd::Simd;
 use urs_core::quant::{quantize_multiplier, QuantMultiplier};
+
+/// The CPU runs the variant natively (the emulated `arm-dsp` is not timed off Arm).
+fn supported(v: Simd) -> bool {
+    if !v.compiled() {
+        return false;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        v.x86_features().iter().all(|f| match *f {
+            "avx2" => std::arch::is_x86_feature_detected!("avx2"),
+            "avx512f" => std::arch::is_x86_feature_detected!("avx512f"),
+            "avx512bw" => std::arch::is_x86_feature_detected!("avx512bw"),
+            "avx512vnni" => std::arch::is_x86_feature_detected!("avx512vnni"),
+            _ => false,
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        true
+    }
+}
 
 /// Best of 9 runs, in ms (the minimum is the least disturbed by other processes).
 fn time(mut f: impl FnMut()) -> f64 {
@@ -41,15 +64,21 @@ fn conv2d_layer_timings() {
         let macs = s.output_len() * s.weight_len() / s.c_out;
         let r = time(|| conv2d_reference(&s, &q, &input, &weights, &mut out).unwrap());
         let want = out.clone();
-        let d = time(|| conv2d_direct(&s, &q, &input, &weights, &mut out).unwrap());
-        assert_eq!(out, want);
-        let i = time(|| conv2d_im2col(&s, &q, &input, &weights, &mut scratch, &mut out).unwrap());
-        assert_eq!(out, want);
-        let a = time(|| conv2d(&s, &q, &input, &weights, &mut scratch, &mut out).unwrap());
-        println!(
-            "{name:32} {:6.2} MMAC  reference {r:7.3} ms  direct {d:7.3} ms  im2col {i:7.3} ms  dispatch {a:7.3} ms  ({:.2} GMAC/s best)",
-            macs as f64 / 1e6,
-            macs as f64 / 1e6 / d.min(i)
-        );
+        let mut line = format!("{name:32} {:6.2} MMAC  reference {r:7.3} ms", macs as f64 / 1e6);
+        for v in Simd::ALL.into_iter().filter(|&v| supported(v)) {
+            // SAFETY (all three): `supported` checked the CPU has the variant's features.
+            let d = time(|| unsafe { conv2d_direct_on(v, &s, &q, &input, &weights, &mut out).unwrap() });
+            assert_eq!(out, want);
+            let i = time(|| unsafe { conv2d_im2col_on(v, &s, &q, &input, &weights, &mut scratch, &mut out).unwrap() });
+            assert_eq!(out, want);
+            let a = time(|| unsafe { conv2d_on(v, &s, &q, &input, &weights, &mut scratch, &mut out).unwrap() });
+            assert_eq!(out, want);
+            line.push_str(&format!(
+                " | {}: direct {d:7.3} im2col {i:7.3} dispatch {a:7.3} ({:.2} GMAC/s)",
+                v.name(),
+                macs as f64 / 1e6 / a
+            ));
+        }
+        println!("{line}");
     }
 }

@@ -8,7 +8,8 @@
 //! `gen` writes `left.raw` and `right.raw` (gray, row-major, `W*H` bytes each) with the
 //! procedural scene of `host_sim::data::procedural`. `digest` runs the int8 engine on them and
 //! prints the same `digest` line as the firmware: CRC-32 (IEEE) of the disparity
-//! (I16F16 bits, little-endian, row-major) and of the uncertainty bytes, and the arena size.
+//! (I16F16 bits, little-endian, row-major) and of the uncertainty bytes, and the arena size;
+//! then the digests with every other kernel variant the CPU supports (exit 1 if any differs).
 use std::path::Path;
 
 use urs_core::blob::{crc32, Blob};
@@ -47,14 +48,29 @@ fn main() {
             let blob = Blob::parse(aligned.bytes()).expect("parse blob");
             let cfg = blob.config();
             let size = arena_size(&cfg, w, h, Precision::Int8);
-            let mut arena = vec![0u8; size];
-            let mut disp = vec![Disp::ZERO; w * h];
-            let mut unc = vec![0u8; w * h];
-            let mut e = Int8Engine::new(blob, w, h, &mut arena).expect("engine");
-            e.run(&left, &right, &mut disp, &mut unc).expect("run");
-            let bytes: Vec<u8> = disp.iter().flat_map(|d| d.to_bits().to_le_bytes()).collect();
+            // Once per kernel variant this CPU supports (portable first): all must agree.
+            let mut digests = Vec::new();
+            for v in host_sim::simd::available() {
+                host_sim::simd::select(v).expect("supported variant");
+                let mut arena = vec![0u8; size];
+                let mut disp = vec![Disp::ZERO; w * h];
+                let mut unc = vec![0u8; w * h];
+                let blob = Blob::parse(aligned.bytes()).expect("parse blob");
+                let mut e = Int8Engine::new(blob, w, h, &mut arena).expect("engine");
+                e.run(&left, &right, &mut disp, &mut unc).expect("run");
+                let bytes: Vec<u8> = disp.iter().flat_map(|d| d.to_bits().to_le_bytes()).collect();
+                digests.push((v, crc32(&bytes), crc32(&unc)));
+            }
+            let (_, d0, u0) = digests[0];
             let default_cfg = cfg == urs_core::Config::DEFAULT;
-            println!("digest disp={:08x} unc={:08x} w={w} h={h} arena={size} default_config={default_cfg}", crc32(&bytes), crc32(&unc));
+            println!("digest disp={d0:08x} unc={u0:08x} w={w} h={h} arena={size} default_config={default_cfg}");
+            for &(v, d, u) in &digests[1..] {
+                println!("kernels {}: disp={d:08x} unc={u:08x}", v.name());
+                if (d, u) != (d0, u0) {
+                    eprintln!("kernel variant {} gives a different frame than portable", v.name());
+                    std::process::exit(1);
+                }
+            }
         }
         _ => usage(),
     }

@@ -96,7 +96,10 @@ pub unsafe fn conv2d_direct_on(
     match simd {
         // SAFETY: the caller's contract.
         #[cfg(target_arch = "x86_64")]
-        Simd::Avx2 | Simd::Avx512Vnni => unsafe { super::x86::conv2d_direct_avx2(&c, weights, output) },
+        Simd::Avx2 => unsafe { super::x86::conv2d_direct_avx2(&c, weights, output) },
+        // SAFETY: the caller's contract (pointwise GEMM with `vpdpbusd`; AVX2 otherwise).
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx512Vnni => unsafe { super::x86::conv2d_direct_vnni(&c, weights, output) },
         _ => direct::<PortableRows>(&c, weights, output),
     }
     Ok(())

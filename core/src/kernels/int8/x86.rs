@@ -235,7 +235,7 @@ impl Dot4 for VnniDot {
 
 /// `vpdpbusd` (unsigned column bytes × signed weights, 4 products per i32 lane), 64 bytes
 /// per step; the tail is a masked load (masked-off bytes read as 0 and never fault).
-#[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vnni")]
 #[inline]
 fn dot4_vnni(w: &[i8], cols: &[i8], fan: usize) -> [i32; COLS] {
     let (w, cols) = (&w[..fan], &cols[..COLS * fan]);
@@ -260,7 +260,14 @@ fn dot4_vnni(w: &[i8], cols: &[i8], fan: usize) -> [i32; COLS] {
             a[j] = _mm512_dpbusd_epi32(a[j], xv, wv);
         }
     }
-    [_mm512_reduce_add_epi32(a[0]), _mm512_reduce_add_epi32(a[1]), _mm512_reduce_add_epi32(a[2]), _mm512_reduce_add_epi32(a[3])]
+    // One joint reduction: halves to 256 bits, then the `hadd` tree of the AVX2 dot.
+    let h = a.map(|v| _mm256_add_epi32(_mm512_castsi512_si256(v), _mm512_extracti64x4_epi64(v, 1)));
+    let s = _mm256_hadd_epi32(_mm256_hadd_epi32(h[0], h[1]), _mm256_hadd_epi32(h[2], h[3]));
+    let r = _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256(s, 1));
+    let mut out = [0i32; COLS];
+    // SAFETY: `out` holds 4 lanes.
+    unsafe { _mm_storeu_si128(out.as_mut_ptr().cast(), r) };
+    out
 }
 
 /// Output channels whose corrected bias and multiplier are prepared at once.
@@ -377,4 +384,152 @@ pub(super) unsafe fn conv2d_direct_avx2(c: &Conv2d<'_>, weights: &[i8], output: 
 #[target_feature(enable = "avx2")]
 pub(super) unsafe fn conv3d_direct_avx2(shape: &crate::kernels::Conv3dShape, q: &ConvQuant<'_>, input: &[i8], weights: &[i8], output: &mut [i8]) {
     super::conv3d::direct::<Avx2Rows>(shape, q, input, weights, output)
+}
+
+// ------------------------------------------------------------------------ pointwise (VNNI)
+
+/// Input channels (in quads) the pointwise panel holds; wider convs use the AVX2 kernel.
+const PW_MAX_QUADS: usize = 64;
+/// Pixels per panel: one 512-bit register of 16 i32 lanes.
+const PW_PIX: usize = 16;
+
+/// Pointwise (1×1, stride 1) convolution as a GEMM with `vpdpbusd`: for each block of 16
+/// pixels the input channels are interleaved once into a panel of quads (lane `t` of quad
+/// `q` holds the bytes of channels `4q … 4q+3` at pixel `t`, biased to unsigned), then every
+/// output channel is `⌈c_in/4⌉` `vpdpbusd` with its broadcast weight quad (64 MACs each).
+/// Missing channels of the last quad have weight 0. Falls back to
+/// [`conv2d_direct_avx2`] for non-pointwise shapes and above `4·PW_MAX_QUADS` channels per group.
+///
+/// # Safety
+/// The CPU supports AVX2, AVX-512 F/BW and AVX-512 VNNI.
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vnni")]
+pub(super) unsafe fn conv2d_direct_vnni(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
+    let (shape, plan, q) = (c.shape, c.plan, c.q);
+    let cin = plan.cin_g;
+    let quads = cin.div_ceil(4);
+    if shape.kernel != 1 || shape.stride != 1 || quads > PW_MAX_QUADS {
+        // SAFETY: AVX2 is part of this function's contract.
+        return unsafe { conv2d_direct_avx2(c, weights, output) };
+    }
+    let npix = plan.h_out * plan.w_out;
+    if plan.cout_g > PW_MAX_CHANNELS {
+        // SAFETY: AVX2 is part of this function's contract.
+        return unsafe { conv2d_direct_avx2(c, weights, output) };
+    }
+    let offset = q.input_zp + VnniDot::BIAS;
+    let mut panel = [_mm512_setzero_si512(); PW_MAX_QUADS];
+    for g in 0..shape.groups {
+        let input = &c.input[g * cin * npix..][..cin * npix];
+        let (o_lo, o_hi) = (g * plan.cout_g, (g + 1) * plan.cout_g);
+        let mut p0 = 0;
+        let pre = PwChannels::new(weights, cin, o_lo, o_hi, offset, q);
+        while p0 < npix {
+            let n = (npix - p0).min(PW_PIX);
+            // The panel: 4 rows of 16 bytes → 16 lanes of 4 bytes.
+            for (qd, slot) in panel[..quads].iter_mut().enumerate() {
+                let mut rows = [[0i8; PW_PIX]; 4];
+                for (r, row) in rows.iter_mut().enumerate() {
+                    let ch = 4 * qd + r;
+                    if ch < cin {
+                        row[..n].copy_from_slice(&input[ch * npix + p0..][..n]);
+                    }
+                }
+                // SAFETY: 16-byte loads from 16-byte arrays.
+                let [r0, r1, r2, r3] = rows.map(|r| unsafe { _mm_loadu_si128(r.as_ptr().cast()) });
+                let flip = _mm_set1_epi8(i8::MIN);
+                let (r0, r1, r2, r3) = (_mm_xor_si128(r0, flip), _mm_xor_si128(r1, flip), _mm_xor_si128(r2, flip), _mm_xor_si128(r3, flip));
+                let (a_lo, a_hi) = (_mm_unpacklo_epi8(r0, r1), _mm_unpackhi_epi8(r0, r1));
+                let (b_lo, b_hi) = (_mm_unpacklo_epi8(r2, r3), _mm_unpackhi_epi8(r2, r3));
+                let l0 = _mm_unpacklo_epi16(a_lo, b_lo);
+                let l1 = _mm_unpackhi_epi16(a_lo, b_lo);
+                let l2 = _mm_unpacklo_epi16(a_hi, b_hi);
+                let l3 = _mm_unpackhi_epi16(a_hi, b_hi);
+                let lo = _mm256_inserti128_si256(_mm256_castsi128_si256(l0), l1, 1);
+                let hi = _mm256_inserti128_si256(_mm256_castsi128_si256(l2), l3, 1);
+                *slot = _mm512_inserti64x4(_mm512_castsi256_si512(lo), hi, 1);
+            }
+            let mut o = o_lo;
+            while o < o_hi {
+                let j0 = o - o_lo;
+                if o + 4 <= o_hi {
+                    // SAFETY: the features are this function's contract.
+                    unsafe { pw_block::<4>(&panel[..quads], weights, cin, o, &pre, j0, q, output, npix, p0, n) };
+                    o += 4;
+                } else {
+                    // SAFETY: as above.
+                    unsafe { pw_block::<1>(&panel[..quads], weights, cin, o, &pre, j0, q, output, npix, p0, n) };
+                    o += 1;
+                }
+            }
+            p0 += n;
+        }
+    }
+}
+
+/// Output channels per group the pointwise kernel prepares at once.
+const PW_MAX_CHANNELS: usize = 256;
+
+/// Per output channel of a group, once: bias with the zero-point correction, multiplier,
+/// and the weight quad of the last (partial) input-channel quad, zero-padded.
+struct PwChannels {
+    bias: [i32; PW_MAX_CHANNELS],
+    mult: [QuantMultiplier; PW_MAX_CHANNELS],
+    tail: [i32; PW_MAX_CHANNELS],
+}
+
+impl PwChannels {
+    fn new(weights: &[i8], cin: usize, o_lo: usize, o_hi: usize, offset: i32, q: &ConvQuant<'_>) -> PwChannels {
+        let mut p = PwChannels { bias: [0; PW_MAX_CHANNELS], mult: [QuantMultiplier::default(); PW_MAX_CHANNELS], tail: [0; PW_MAX_CHANNELS] };
+        let full = cin / 4 * 4;
+        for (j, o) in (o_lo..o_hi).enumerate() {
+            let w_o = &weights[o * cin..][..cin];
+            let wsum = w_o.iter().fold(0i32, |s, &v| s.wrapping_add(v as i32));
+            p.bias[j] = q.bias[o].wrapping_sub(offset.wrapping_mul(wsum));
+            p.mult[j] = q.multipliers.get(o);
+            let mut t = [0u8; 4];
+            for (d, &v) in t.iter_mut().zip(&w_o[full..]) {
+                *d = v as u8;
+            }
+            p.tail[j] = i32::from_le_bytes(t);
+        }
+        p
+    }
+}
+
+/// `NB` output channels (from `o`, index `j0` in `pre`) × 16 pixels of the pointwise GEMM.
+///
+/// # Safety
+/// The CPU supports AVX2, AVX-512 F/BW and AVX-512 VNNI.
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vnni")]
+#[inline]
+#[allow(clippy::too_many_arguments)]
+unsafe fn pw_block<const NB: usize>(panel: &[__m512i], weights: &[i8], cin: usize, o: usize, pre: &PwChannels, j0: usize, q: &ConvQuant<'_>, output: &mut [i8], npix: usize, p0: usize, n: usize) {
+    let full = cin / 4;
+    let mut acc = [_mm512_setzero_si512(); NB];
+    for (qd, &xq) in panel[..full].iter().enumerate() {
+        for (b, a) in acc.iter_mut().enumerate() {
+            let w = &weights[(o + b) * cin + 4 * qd..][..4];
+            let wq = i32::from_le_bytes([w[0] as u8, w[1] as u8, w[2] as u8, w[3] as u8]);
+            *a = _mm512_dpbusd_epi32(*a, xq, _mm512_set1_epi32(wq));
+        }
+    }
+    if full < panel.len() {
+        for (b, a) in acc.iter_mut().enumerate() {
+            *a = _mm512_dpbusd_epi32(*a, panel[full], _mm512_set1_epi32(pre.tail[j0 + b]));
+        }
+    }
+    for (b, a) in acc.into_iter().enumerate() {
+        let j = j0 + b;
+        let p = Rq8::uniform(pre.bias[j], pre.mult[j], q.output_zp, q.act_min, q.act_max);
+        let halves = [_mm512_castsi512_si256(a), _mm512_extracti64x4_epi64(a, 1)];
+        let mut bytes = [0u8; PW_PIX];
+        for (h, v) in halves.into_iter().enumerate() {
+            let [x, y] = pack8(requant8(v, &p));
+            bytes[8 * h..8 * h + 4].copy_from_slice(&x);
+            bytes[8 * h + 4..8 * h + 8].copy_from_slice(&y);
+        }
+        for (d, &s) in output[(o + b) * npix + p0..][..n].iter_mut().zip(&bytes) {
+            *d = s as i8;
+        }
+    }
 }

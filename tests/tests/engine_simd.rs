@@ -1,0 +1,68 @@
+//! The int8 engine with every kernel instruction-set variant this CPU supports gives the
+//! frame of the reference kernels, bit for bit: on the firmware's frame (whose digests the
+//! QEMU runs of `scripts/cross-check.sh` must reproduce) and on the parity fixture model.
+//! Its own test binary: the variant is process-wide state (`urs_core::kernels::simd`).
+
+use std::path::PathBuf;
+
+use host_sim::engine::host::AlignedBlob;
+use urs_core::blob::{crc32, Blob};
+use urs_core::engine::int8::{Int8Engine, KernelSet};
+use urs_core::engine::{arena_size, Precision};
+use urs_core::kernels::simd::Simd;
+use urs_core::kernels::Disp;
+
+fn repo(p: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join(p)
+}
+
+fn frame(blob: &[u8], l: &[u8], r: &[u8], w: usize, h: usize, ks: KernelSet) -> (Vec<Disp>, Vec<u8>) {
+    let aligned = AlignedBlob::new(blob);
+    let b = Blob::parse(aligned.bytes()).unwrap();
+    let mut arena = vec![0u8; arena_size(&b.config(), w, h, Precision::Int8)];
+    let mut e = Int8Engine::new(b, w, h, &mut arena).unwrap();
+    e.set_kernels(ks);
+    let (mut d, mut u) = (vec![Disp::ZERO; w * h], vec![0u8; w * h]);
+    e.run(l, r, &mut d, &mut u).unwrap();
+    (d, u)
+}
+
+fn digest(f: &(Vec<Disp>, Vec<u8>)) -> String {
+    let bytes: Vec<u8> = f.0.iter().flat_map(|d| d.to_bits().to_le_bytes()).collect();
+    format!("disp={:08x} unc={:08x}", crc32(&bytes), crc32(&f.1))
+}
+
+#[test]
+fn every_kernel_variant_gives_the_reference_frame() {
+    let variants = host_sim::simd::available();
+    eprintln!("variants on this CPU: {:?}", variants.iter().map(|v| v.name()).collect::<Vec<_>>());
+    assert!(variants.contains(&Simd::Portable));
+
+    // The firmware frame (firmware/src/lib.rs: 96×64) and its digests (docs: the firmware
+    // digests every target must print).
+    let blob = std::fs::read(repo("models/default.int8.urs")).unwrap();
+    let l = std::fs::read(repo("firmware/data/left.raw")).unwrap();
+    let r = std::fs::read(repo("firmware/data/right.raw")).unwrap();
+    let reference = frame(&blob, &l, &r, 96, 64, KernelSet::Reference);
+    assert_eq!(digest(&reference), "disp=f2ca1c2c unc=84db7041");
+
+    // A second model and frame size (odd scale sizes: 100×60).
+    let m = host_sim::model::Model::from_safetensors(&std::fs::read(repo("tests/fixtures/parity/model.safetensors")).unwrap()).unwrap();
+    let blob2 = host_sim::quant::quantize_model(&m, host_sim::engine::Precision::Int8, &host_sim::quant::CalibSource::Procedural(1)).unwrap();
+    let (l2, r2, _) = host_sim::data::procedural::render_pair(100, 60, 5, 1);
+    let reference2 = frame(&blob2, &l2.data, &r2.data, 100, 60, KernelSet::Reference);
+
+    let mut res = Ok(());
+    for &v in &variants {
+        host_sim::simd::select(v).unwrap();
+        let a = frame(&blob, &l, &r, 96, 64, KernelSet::Optimized);
+        let b = frame(&blob2, &l2.data, &r2.data, 100, 60, KernelSet::Optimized);
+        eprintln!("{}: firmware frame {}", v.name(), digest(&a));
+        if a != reference || b != reference2 {
+            res = Err(format!("kernel variant {} differs from the reference kernels", v.name()));
+            break;
+        }
+    }
+    host_sim::simd::select(Simd::Portable).unwrap();
+    res.unwrap();
+}
