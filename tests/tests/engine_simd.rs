@@ -46,17 +46,17 @@ fn every_kernel_variant_gives_the_reference_frame() {
     let reference = frame(&blob, &l, &r, 96, 64, KernelSet::Reference);
     assert_eq!(digest(&reference), "disp=f2ca1c2c unc=84db7041");
 
-    // A second model and frame size (odd scale sizes: 100×60).
+    // A second model and frame size (odd pixel counts at 1/16: 80×48).
     let m = host_sim::model::Model::from_safetensors(&std::fs::read(repo("tests/fixtures/parity/model.safetensors")).unwrap()).unwrap();
     let blob2 = host_sim::quant::quantize_model(&m, host_sim::engine::Precision::Int8, &host_sim::quant::CalibSource::Procedural(1)).unwrap();
-    let (l2, r2, _) = host_sim::data::procedural::render_pair(100, 60, 5, 1);
-    let reference2 = frame(&blob2, &l2.data, &r2.data, 100, 60, KernelSet::Reference);
+    let (l2, r2, _) = host_sim::data::procedural::render_pair(80, 48, 5, 1);
+    let reference2 = frame(&blob2, &l2.data, &r2.data, 80, 48, KernelSet::Reference);
 
     let mut res = Ok(());
     for &v in &variants {
         host_sim::simd::select(v).unwrap();
         let a = frame(&blob, &l, &r, 96, 64, KernelSet::Optimized);
-        let b = frame(&blob2, &l2.data, &r2.data, 100, 60, KernelSet::Optimized);
+        let b = frame(&blob2, &l2.data, &r2.data, 80, 48, KernelSet::Optimized);
         eprintln!("{}: firmware frame {}", v.name(), digest(&a));
         if a != reference || b != reference2 {
             res = Err(format!("kernel variant {} differs from the reference kernels", v.name()));
