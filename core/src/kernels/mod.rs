@@ -32,17 +32,25 @@
 //! zero (see [`crate::quant`]). The int8 path is integer-only and therefore bit-exact
 //! across platforms.
 //!
-//! # Vectorisation (x86-64, checked with `cargo rustc --release -p urs-core -- --emit asm`)
+//! # Instruction-set variants
+//!
+//! The hot int8 kernels (im2col dot product, direct/pointwise/depthwise conv, 3D conv,
+//! requantisation) come in variants chosen inside this module, so the engine's calls are the
+//! same for all: portable Rust, x86-64 AVX2 and AVX-512 VNNI (run-time, [`simd::select`],
+//! detected by `host-sim`), Armv7E-M DSP (compile time). All are bit-exact with the
+//! `*_reference` kernels; `docs/KERNELS.md` lists them and how they are tested.
+//!
+//! # Vectorisation of the portable code (x86-64, `cargo rustc --release -p urs-core -- --emit asm`)
 //!
 //! - [`int8::conv2d_im2col`]'s dot product (`i8 → i16` operands, i32 accumulator) becomes
-//!   `pmaddwd` on baseline x86-64 and `vpmovsxbw` + `vpmaddwd` with `-C target-cpu=x86-64-v3`;
+//!   SSE2 lanes on baseline x86-64 (the AVX2 variant writes `vpmaddwd` explicitly);
 //! - [`int8::conv2d_direct`] / [`int8::conv3d_direct`]'s row axpy forms its products in
 //!   16-bit lanes (`pmullw` / `vpmullw`, 16 per iteration) and widens into i32
 //!   accumulators (`vpmovsxwd` + `vpaddd`). Written as one i32 loop LLVM emulated a 32-bit
 //!   multiply with `pmuludq` on SSE2; the explicit i16 stage made the pointwise and
 //!   depthwise layers about 1.5× faster.
-//! - `core/tests/kernels_timing.rs` (ignored test) times reference / direct / im2col on
-//!   the URS-Tiny layer shapes; [`int8::conv2d`] dispatches accordingly.
+//! - `core/tests/kernels_timing.rs` (ignored test) times reference / direct / im2col per
+//!   variant on the URS-Tiny layer shapes; [`int8::conv2d`] dispatches accordingly.
 
 pub mod fp16;
 pub mod int8;

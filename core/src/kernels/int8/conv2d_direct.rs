@@ -7,7 +7,9 @@
 //! ([`valid_range`]), so the inner loop is a branch-free zip over two slices. The product
 //! `w·(x − zp)` is formed in i16 (|w| ≤ 128, |x − zp| ≤ 255, so it never exceeds 32 640)
 //! and widened to i32 — `pmullw` + `pmovsxwd` + `paddd` on x86; on Cortex-M4 LLVM emits
-//! `SMLABB` / `MLA` (one MAC per instruction; seen in the thumbv7em-none-eabihf release ELF). Depthwise (`c_in/groups == 1`) and pointwise (`k == 1`) are the same loop with
+//! `SMLABB` / `MLA` (one MAC per instruction; seen in the thumbv7em-none-eabihf release ELF).
+//! On x86-64 the same body is compiled with AVX2 and an 8-lane requantisation, and with
+//! AVX-512 VNNI pointwise convs run a `vpdpbusd` GEMM (`x86.rs`). Depthwise (`c_in/groups == 1`) and pointwise (`k == 1`) are the same loop with
 //! one tap per input channel, which is why no separate kernels are needed here.
 
 use super::conv::{requantize, valid_range, validate_conv2d, Conv2d, Conv2dShape, ConvQuant};

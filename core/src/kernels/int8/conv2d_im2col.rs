@@ -5,10 +5,11 @@
 //! whole kernel rows, border pixels fill taps outside the image with `zp_in`, which
 //! contributes exactly 0), then every output channel of the group is one pass over its
 //! OIHW weight row that produces the dot products with all columns at once (each weight is
-//! loaded and widened once per `COLS` pixels). The dot product widens both operands to i16
-//! and accumulates in i32, which LLVM lowers to `pmaddwd` on x86. On Cortex-M4 it is not
-//! the dual-MAC `SMLAD` (none in the thumbv7em-none-eabihf release ELF) but one `SMLABB` /
-//! `MLA` per MAC; a hand-written SMLAD path would need packed i16 operands.
+//! loaded and widened once per `COLS` pixels). The portable dot product widens both
+//! operands to i16 and accumulates in i32. Variants: AVX2 (`vpmaddwd`) and AVX-512 VNNI
+//! (`vpdpbusd`) in `x86.rs` with their own driver (zero point folded into the bias, 8-lane
+//! requantisation); Armv7E-M DSP (`SXTAB16` + `SMLAD`) in `dsp.rs`, which swaps only the
+//! dot product.
 
 use super::conv::{requantize, validate_conv2d, Conv2d, Conv2dPlan, Conv2dShape, ConvQuant};
 use crate::kernels::simd::{self, Simd};
@@ -142,7 +143,7 @@ pub unsafe fn conv2d_im2col_on(
         #[cfg(target_arch = "x86_64")]
         Simd::Avx2 => unsafe { super::x86::conv2d_im2col_avx2(&c, weights, cols, output) },
         // On Arm with DSP the real instructions, elsewhere their emulation (for tests).
-        Simd::ArmDsp => im2col_with(&c, weights, cols, output, super::dsp::dot4),
+        Simd::ArmDsp => super::dsp::conv2d_im2col_dsp(&c, weights, cols, output),
         _ => im2col_with(&c, weights, cols, output, dot4),
     }
     Ok(())

@@ -8,11 +8,13 @@
 //! `scripts/cross-check.sh` check the real instructions.
 //!
 //! One weight word `[w0 w1 w2 w3]` becomes the halfword pairs `(w0, w2)` = `SXTB16 w` and
-//! `(w1, w3)` = `SXTB16 w, ROR #8`; a column word the same with `−zp` added to both halves
-//! (`SXTAB16`, exact: `|x − zp| ≤ 255`); two `SMLAD`s then add the four products. `SMLAD`
-//! wraps like the portable `wrapping_add` (it only sets the sticky Q flag).
+//! `(w1, w3)` = `SXTB16 w, ROR #8`; the columns are widened once per pixel block into the
+//! matching pairs `(x0 − zp, x2 − zp)`, `(x1 − zp, x3 − zp)` (`SXTAB16`, exact:
+//! `|x − zp| ≤ 255`); two `SMLAD`s then add the four products. `SMLAD` wraps like the
+//! portable `wrapping_add` (it only sets the sticky Q flag).
 
-use super::conv2d_im2col::COLS;
+use super::conv::{requantize, Conv2d};
+use super::conv2d_im2col::fill;
 
 #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
 mod ops {
@@ -97,38 +99,111 @@ fn word(b: &[i8]) -> u32 {
     u32::from_le_bytes([b[0] as u8, b[1] as u8, b[2] as u8, b[3] as u8])
 }
 
-/// `SMLAD`s of one weight word's pairs with one column word (`−zp` added to its halves).
+// ------------------------------------------------------------------------ 2×2 im2col kernel
+
+/// Output pixels per weight pass of [`conv2d_im2col_dsp`].
+const PIX: usize = 2;
+
+/// `[x0 x1 x2 x3]` → the halfword words `(x0−zp, x2−zp)`, `(x1−zp, x3−zp)` (what `SMLAD`
+/// pairs with `SXTB16 w`, `SXTB16 w, ROR #8`).
 #[inline(always)]
-fn mac4(acc: i32, w02: u32, w13: u32, x: u32, nzp: u32) -> i32 {
-    smlad(w13, sxtab16_ror8(nzp, x), smlad(w02, sxtab16(nzp, x), acc))
+fn widen(raw: u32, nzp: u32) -> [u32; 2] {
+    [sxtab16(nzp, raw), sxtab16_ror8(nzp, raw)]
 }
 
-/// Four dot products `Σ w[i]·(c_j[i] − zp)`, two MACs per `SMLAD`: per 4 bytes one weight
-/// word (`LDR` + 2 `SXTB16`) shared by four columns (`LDR` + 2 `SXTAB16` + 2 `SMLAD` each).
-/// Not inlined: inside the large im2col driver the register allocator spilled the loop's
-/// constants.
-#[inline(never)]
-pub(super) fn dot4(w: &[i8], c: [&[i8]; COLS], zp: i16) -> [i32; COLS] {
-    let n = w.len();
-    let (c0, c1, c2, c3) = (&c[0][..n], &c[1][..n], &c[2][..n], &c[3][..n]);
+/// Expands the raw column bytes stored in `col[fan..2·fan]` into `fan` halfwords over all
+/// of `col` (`2·fan` bytes), in place and front to back: quad `q` (4 bytes read from
+/// `fan + 4q`) becomes 8 bytes at `8q`, which never reaches an unread quad
+/// (`8q + 8 ≤ fan + 4q + 4` for every full quad); the tail the same, 1 → 2 bytes.
+#[inline(always)]
+fn widen_column(col: &mut [i8], fan: usize, zp: i16) {
     let nzp = (zp.wrapping_neg() as u16 as u32) * 0x0001_0001;
-    let (mut a0, mut a1, mut a2, mut a3) = (0i32, 0i32, 0i32, 0i32);
-    // Chunk iterators: no bounds check in the loop.
-    let quads = w.chunks_exact(4).zip(c0.chunks_exact(4)).zip(c1.chunks_exact(4)).zip(c2.chunks_exact(4)).zip(c3.chunks_exact(4));
-    for ((((wq, x0), x1), x2), x3) in quads {
-        let wv = word(wq);
-        let (w02, w13) = (sxtb16(wv), sxtb16_ror8(wv));
-        a0 = mac4(a0, w02, w13, word(x0), nzp);
-        a1 = mac4(a1, w02, w13, word(x1), nzp);
-        a2 = mac4(a2, w02, w13, word(x2), nzp);
-        a3 = mac4(a3, w02, w13, word(x3), nzp);
+    let quads = fan / 4;
+    for q in 0..quads {
+        let raw = word(&col[fan + 4 * q..][..4]);
+        let [lo, hi] = widen(raw, nzp);
+        let (lo, hi) = (lo.to_le_bytes(), hi.to_le_bytes());
+        for (d, s) in col[8 * q..8 * q + 8].iter_mut().zip(lo.iter().chain(&hi)) {
+            *d = *s as i8;
+        }
     }
-    for k in n & !3..n {
-        let wk = w[k] as i32;
-        a0 = a0.wrapping_add(wk * (c0[k] as i16 - zp) as i32);
-        a1 = a1.wrapping_add(wk * (c1[k] as i16 - zp) as i32);
-        a2 = a2.wrapping_add(wk * (c2[k] as i16 - zp) as i32);
-        a3 = a3.wrapping_add(wk * (c3[k] as i16 - zp) as i32);
+    for t in 4 * quads..fan {
+        let v = (col[fan + t] as i16 - zp).to_le_bytes();
+        col[2 * t] = v[0] as i8;
+        col[2 * t + 1] = v[1] as i8;
     }
-    [a0, a1, a2, a3]
+}
+
+/// Halfword `k` of a widened column's tail (after the quads, in natural order).
+#[inline(always)]
+fn half(col: &[i8], k: usize) -> i32 {
+    i16::from_le_bytes([col[2 * k] as u8, col[2 * k + 1] as u8]) as i32
+}
+
+/// Dot products of two weight rows with two widened columns: `[[a·c0, a·c1], [b·c0, b·c1]]`.
+/// Per weight quad: 2 `LDR` + 4 `SXTB16` for the weights, 4 `LDR` for the columns and 8
+/// `SMLAD` (16 MACs). Not inlined: its registers are allocated apart from the driver's.
+#[inline(never)]
+fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX]; 2] {
+    let (wa, wb, c0, c1) = (&wa[..fan], &wb[..fan], &c0[..2 * fan], &c1[..2 * fan]);
+    let (mut a0, mut a1, mut b0, mut b1) = (0i32, 0i32, 0i32, 0i32);
+    let quads = wa.chunks_exact(4).zip(wb.chunks_exact(4)).zip(c0.chunks_exact(8)).zip(c1.chunks_exact(8));
+    for (((qa, qb), x0), x1) in quads {
+        let (wa, wb) = (word(qa), word(qb));
+        let (a02, a13, b02, b13) = (sxtb16(wa), sxtb16_ror8(wa), sxtb16(wb), sxtb16_ror8(wb));
+        let (x0l, x0h) = (word(&x0[..4]), word(&x0[4..]));
+        a0 = smlad(a13, x0h, smlad(a02, x0l, a0));
+        b0 = smlad(b13, x0h, smlad(b02, x0l, b0));
+        let (x1l, x1h) = (word(&x1[..4]), word(&x1[4..]));
+        a1 = smlad(a13, x1h, smlad(a02, x1l, a1));
+        b1 = smlad(b13, x1h, smlad(b02, x1l, b1));
+    }
+    for k in fan & !3..fan {
+        let (wak, wbk) = (wa[k] as i32, wb[k] as i32);
+        let (x0, x1) = (half(c0, k), half(c1, k));
+        a0 = a0.wrapping_add(wak * x0);
+        a1 = a1.wrapping_add(wak * x1);
+        b0 = b0.wrapping_add(wbk * x0);
+        b1 = b1.wrapping_add(wbk * x1);
+    }
+    [[a0, a1], [b0, b1]]
+}
+
+/// im2col convolution, CMSIS-NN style: two output pixels' columns are gathered and widened
+/// to `x − zp` halfwords once (the `4·fan`-byte scratch holds exactly two), then two output
+/// channels at a time take their dot products with both (each weight and column word
+/// loaded once per 2×2 block). Bit-exact with the portable kernel: i32 wrapping sums.
+pub(super) fn conv2d_im2col_dsp(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
+    let (shape, plan, q) = (c.shape, c.plan, c.q);
+    let fan = plan.fan_in;
+    let cols = &mut cols[..2 * PIX * fan];
+    let zp = q.input_zp as i16;
+    let npix = plan.h_out * plan.w_out;
+    for g in 0..shape.groups {
+        let mut p0 = 0;
+        while p0 < npix {
+            let n = (npix - p0).min(PIX);
+            for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
+                let p = p0 + j;
+                fill(&mut col[fan..], c, g, p / plan.w_out, p % plan.w_out);
+                widen_column(col, fan, zp);
+            }
+            let (c0, c1) = cols.split_at(2 * fan);
+            let (o_lo, o_hi) = (g * plan.cout_g, (g + 1) * plan.cout_g);
+            let mut o = o_lo;
+            while o < o_hi {
+                // An odd last channel pairs with itself (its second result is dropped).
+                let ob = if o + 1 < o_hi { o + 1 } else { o };
+                let d = dot_2x2(&weights[o * fan..][..fan], &weights[ob * fan..][..fan], c0, c1, fan);
+                for (k, &oc) in [o, ob].iter().enumerate().take(if ob == o { 1 } else { 2 }) {
+                    let (bias, m) = (q.bias[oc], q.multipliers.get(oc));
+                    for j in 0..n {
+                        output[oc * npix + p0 + j] = requantize(d[k][j], bias, m, q.output_zp, q.act_min, q.act_max);
+                    }
+                }
+                o += 2;
+            }
+            p0 += n;
+        }
+    }
 }

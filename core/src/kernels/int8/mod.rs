@@ -5,7 +5,9 @@
 //! Convolutions come in three bit-exact implementations:
 //! [`conv2d_reference`] (readable loops), [`conv2d_direct`] (row-vectorised, no scratch) and
 //! [`conv2d_im2col`] (im2col + dot product, scratch from [`conv2d_im2col_buffer_size`]);
-//! [`conv2d`] dispatches to the best one.
+//! [`conv2d`] dispatches to the best one. Each optimised kernel runs the instruction-set
+//! variant [`crate::kernels::simd::active`] names (x86-64: `x86.rs`, AVX2 / AVX-512 VNNI;
+//! Armv7E-M: `dsp.rs`); the `*_on` entry points take the variant explicitly.
 
 mod align;
 mod conv;
