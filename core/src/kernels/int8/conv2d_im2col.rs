@@ -50,29 +50,26 @@ fn dot4(w: &[i8], c: [&[i8]; 4], zp: i16) -> [i32; 4] {
     [a0, a1, a2, a3]
 }
 
-/// `dst.copy_from_slice(src)` for the few bytes of one kernel row, with the length known
-/// at compile time for the common kernels: a `memcpy` call per 3-byte row was 4 % of a frame
-/// (LLVM turns a plain byte loop back into that call).
+/// Gathers the receptive field of output pixel `(oy, ox)` of group `g` into `col`.
+/// Monomorphised for the common kernel sizes, so that an interior pixel's row copies are
+/// constant-size moves: a `memcpy` call per 3-byte row was 4 % of a frame, and a copy
+/// dispatching on the row length per row still a quarter of the VNNI kernel's time.
 #[inline(always)]
-fn copy_row(dst: &mut [i8], src: &[i8]) {
-    #[inline(always)]
-    fn fixed<const N: usize>(dst: &mut [i8], src: &[i8]) {
-        dst[..N].copy_from_slice(&src[..N]);
-    }
-    match dst.len() {
-        1 => dst[0] = src[0],
-        3 => fixed::<3>(dst, src),
-        5 => fixed::<5>(dst, src),
-        7 => fixed::<7>(dst, src),
-        _ => dst.copy_from_slice(&src[..dst.len()]),
+pub(super) fn fill(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
+    match c.shape.kernel {
+        1 => fill_k::<1>(col, c, g, oy, ox),
+        3 => fill_k::<3>(col, c, g, oy, ox),
+        5 => fill_k::<5>(col, c, g, oy, ox),
+        _ => fill_k::<0>(col, c, g, oy, ox),
     }
 }
 
-/// Gathers the receptive field of output pixel `(oy, ox)` of group `g` into `col`.
+/// [`fill`] for kernel size `K` (`0`: the shape's, not known at compile time).
 #[inline(always)]
-pub(super) fn fill(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
+fn fill_k<const K: usize>(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
     let (s, p) = (c.shape, &c.plan);
-    let (h, w, k, st, pad) = (s.h, s.w, s.kernel, s.stride, p.pad);
+    let k = if K == 0 { s.kernel } else { K };
+    let (h, w, st, pad) = (s.h, s.w, s.stride, p.pad);
     let zp8 = c.q.input_zp as i8;
     let interior = oy * st >= pad && oy * st + k - pad <= h && ox * st >= pad && ox * st + k - pad <= w;
     if interior {
@@ -80,7 +77,7 @@ pub(super) fn fill(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usiz
         for (i, col_c) in col.chunks_exact_mut(k * k).enumerate() {
             let ic = g * p.cin_g + i;
             for (ky, dst) in col_c.chunks_exact_mut(k).enumerate() {
-                copy_row(dst, &c.input[(ic * h + iy0 + ky) * w + ix0..][..k]);
+                dst.copy_from_slice(&c.input[(ic * h + iy0 + ky) * w + ix0..][..k]);
             }
         }
         return;
