@@ -84,8 +84,10 @@ pub unsafe fn select(simd: Simd) {
 }
 
 /// The variant the kernels run: the compile-time one on Arm, the selected one on x86-64.
+/// `--cfg urs_portable_kernels` (RUSTFLAGS) keeps an Arm build on the portable kernels, for
+/// before/after measurements of the same firmware.
 pub fn active() -> Simd {
-    if Simd::ArmDsp.compiled() {
+    if Simd::ArmDsp.compiled() && !cfg!(urs_portable_kernels) {
         return Simd::ArmDsp;
     }
     match SELECTED.load(Ordering::Relaxed) {
