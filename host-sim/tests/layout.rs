@@ -11,10 +11,11 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("model", &["error", "io"]),
     ("reference", &["model"]),
     ("error", &["io", "model"]),
+    ("simd", &["error"]),
     ("engine", &["error", "io", "model", "reference"]),
     ("quant", &["data", "engine", "error", "io", "model", "reference"]),
-    ("eval", &["data", "engine", "error", "io", "model", "reference"]),
-    ("cli", &["data", "engine", "error", "eval", "io", "model", "quant", "reference"]),
+    ("eval", &["data", "engine", "error", "io", "model", "reference", "simd"]),
+    ("cli", &["data", "engine", "error", "eval", "io", "model", "quant", "reference", "simd"]),
 ];
 
 fn sources(p: &Path, out: &mut Vec<std::path::PathBuf>) {
