@@ -52,7 +52,7 @@ impl Simd {
         match self {
             Simd::Portable => true,
             Simd::Avx2 | Simd::Avx512Vnni => cfg!(target_arch = "x86_64"),
-            Simd::ArmDsp => cfg!(all(target_arch = "arm", any(target_feature = "dsp", urs_arm_dsp))),
+            Simd::ArmDsp => cfg!(all(target_arch = "arm", target_feature = "dsp")),
         }
     }
 

@@ -1,8 +1,6 @@
 //! Armv7E-M DSP-extension dot product (`SXTB16` / `SXTAB16` + `SMLAD`: two 16-bit MACs per
 //! instruction), used by the im2col convolution on Cortex-M4/M7 (`thumbv7em`, chosen at
-//! compile time by `target_feature = "dsp"`; on `thumbv8m.main` (Cortex-M55), whose target
-//! does not assume the extension and where rustc does not expose `+dsp` as a cfg, by
-//! `-C target-feature=+dsp --cfg urs_arm_dsp`, as `firmware/.cargo/config.toml` sets).
+//! compile time by `target_feature = "dsp"`).
 //!
 //! Off Arm the three instructions are emulated in Rust (same definitions as the Armv7-M
 //! ARM), so the kernel's data layout, zero-point handling and tails are tested on the host
@@ -18,7 +16,7 @@
 use super::conv::{requantize, Conv2d};
 use super::conv2d_im2col::fill;
 
-#[cfg(all(target_arch = "arm", any(target_feature = "dsp", urs_arm_dsp)))]
+#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
 mod ops {
     use core::arch::asm;
 
@@ -64,7 +62,7 @@ mod ops {
     }
 }
 
-#[cfg(not(all(target_arch = "arm", any(target_feature = "dsp", urs_arm_dsp))))]
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
 mod ops {
     //! The instructions' definitions, for testing the kernel on the host.
     #[inline(always)]
