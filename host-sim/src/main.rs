@@ -13,6 +13,10 @@ struct Cli {
     /// PNG header before decoding (default 4194304 = 2048x2048).
     #[arg(long, global = true, default_value_t = host_sim::io::image::DEFAULT_MAX_PIXELS)]
     max_pixels: usize,
+    /// int8 kernel variant: best (default: the best this CPU supports), portable, avx2,
+    /// avx512vnni. Every variant gives bit-identical results.
+    #[arg(long, global = true, default_value = "best")]
+    kernels: String,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -157,6 +161,10 @@ enum Cmd {
         /// Which paths to time, comma-separated (`int8` alone for scripts/bench_peer.py).
         #[arg(long, value_delimiter = ',', default_value = "f32,fp16,int8")]
         precisions: Vec<String>,
+        /// Also time the int8 engine with every other kernel variant this CPU supports,
+        /// interleaved frame by frame with the selected one.
+        #[arg(long)]
+        all_kernels: bool,
     },
     /// Write the documented seeded initialisation of the default config as safetensors.
     InitModel {
@@ -207,6 +215,10 @@ fn main() -> ExitCode {
     }));
     let cli = Cli::parse();
     host_sim::io::image::set_max_pixels(cli.max_pixels);
+    if let Err(e) = host_sim::simd::parse(&cli.kernels).and_then(host_sim::simd::select) {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
+    }
     let result = match cli.cmd {
         Cmd::Run { left, right, model, precision, out, png, uncertainty, max_width } => {
             commands::run(&RunArgs { left, right, model, precision, out, png, uncertainty, max_width })
@@ -224,7 +236,9 @@ fn main() -> ExitCode {
         Cmd::Memory { width, height, precision, model, json, png, budget, band_rows, macs } => {
             commands::memory(&MemoryArgs { width, height, precision, model, json, png, budget, band_rows, macs })
         }
-        Cmd::Bench { width, height, json, repeats, model, precisions } => commands::bench(&BenchArgs { width, height, json, repeats, model, precisions }),
+        Cmd::Bench { width, height, json, repeats, model, precisions, all_kernels } => {
+            commands::bench(&BenchArgs { width, height, json, repeats, model, precisions, all_kernels })
+        }
         Cmd::InitModel { out, seed } => commands::init_model(&out, seed),
         Cmd::Quantize { model, calib, precision, out, no_equalize } => {
             commands::quantize(&QuantizeArgs { model, calib, precision, out, equalize: !no_equalize })

@@ -424,6 +424,8 @@ pub struct BenchArgs {
     pub model: Option<PathBuf>,
     /// Paths to time, of `f32`, `fp16`, `int8`.
     pub precisions: Vec<String>,
+    /// Also time the int8 engine with every other kernel variant the CPU supports.
+    pub all_kernels: bool,
 }
 
 /// `host-sim bench`: f32 reference, fp16 and int8 engine side by side.
@@ -449,10 +451,23 @@ pub fn bench(a: &BenchArgs) -> Result<(), HostError> {
     let float = if paths.f32 { Some(models.float()?) } else { None };
     let int8 = if paths.int8 { models.blob(Precision::Int8)? } else { &[] };
     let fp16 = if paths.fp16 { models.blob(Precision::Fp16)? } else { &[] };
-    let rows = crate::eval::bench::bench(&models.config, float, int8, fp16, a.width, a.height, a.repeats, paths)?;
+    let active = urs_core::kernels::simd::active();
+    let mut rows = crate::eval::bench::bench(&models.config, float, int8, fp16, a.width, a.height, a.repeats, paths)?;
+    if a.all_kernels {
+        if !paths.int8 {
+            return Err(HostError::Input("--all-kernels times the int8 engine: include int8 in --precisions".into()));
+        }
+        let others: Vec<_> = crate::simd::available().into_iter().filter(|&v| v != active).collect();
+        rows.extend(crate::eval::bench::bench_int8_kernels(&models.config, int8, a.width, a.height, a.repeats, &others, active)?);
+    }
     let costs = crate::eval::audit::executed_module_costs(&models.config, a.width, a.height)?;
     let (table, v) = crate::eval::bench::report(&costs, a.width, a.height, a.repeats, &rows);
     println!("model {}", models.label);
+    println!(
+        "int8 kernels: {} (this CPU supports: {})",
+        active.name(),
+        crate::simd::available().iter().map(|s| s.name()).collect::<Vec<_>>().join(", ")
+    );
     print!("{table}");
     if let Some(j) = &a.json {
         write_file(j, &serde_json::to_string_pretty(&v).unwrap_or_default())?;

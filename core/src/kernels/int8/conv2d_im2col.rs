@@ -5,12 +5,14 @@
 //! whole kernel rows, border pixels fill taps outside the image with `zp_in`, which
 //! contributes exactly 0), then every output channel of the group is one pass over its
 //! OIHW weight row that produces the dot products with all columns at once (each weight is
-//! loaded and widened once per `COLS` pixels). The dot product widens both operands to i16
-//! and accumulates in i32, which LLVM lowers to `pmaddwd` on x86. On Cortex-M4 it is not
-//! the dual-MAC `SMLAD` (none in the thumbv7em-none-eabihf release ELF) but one `SMLABB` /
-//! `MLA` per MAC; a hand-written SMLAD path would need packed i16 operands.
+//! loaded and widened once per `COLS` pixels). The portable dot product widens both
+//! operands to i16 and accumulates in i32. Variants: AVX2 (`vpmaddwd`) and AVX-512 VNNI
+//! (`vpdpbusd`) in `x86.rs` with their own driver (zero point folded into the bias, 8-lane
+//! requantisation); Armv7E-M DSP (`SXTAB16` + `SMLAD`) in `dsp.rs`, which swaps only the
+//! dot product.
 
 use super::conv::{requantize, validate_conv2d, Conv2d, Conv2dPlan, Conv2dShape, ConvQuant};
+use crate::kernels::simd::{self, Simd};
 use crate::kernels::KernelError;
 
 /// Output pixels per weight pass.
@@ -49,10 +51,25 @@ fn dot4(w: &[i8], c: [&[i8]; 4], zp: i16) -> [i32; 4] {
 }
 
 /// Gathers the receptive field of output pixel `(oy, ox)` of group `g` into `col`.
+/// Monomorphised for the common kernel sizes, so that an interior pixel's row copies are
+/// constant-size moves: a `memcpy` call per 3-byte row was 4 % of a frame, and a copy
+/// dispatching on the row length per row still a quarter of the VNNI kernel's time.
 #[inline(always)]
-fn fill(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
+pub(super) fn fill(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
+    match c.shape.kernel {
+        1 => fill_k::<1>(col, c, g, oy, ox),
+        3 => fill_k::<3>(col, c, g, oy, ox),
+        5 => fill_k::<5>(col, c, g, oy, ox),
+        _ => fill_k::<0>(col, c, g, oy, ox),
+    }
+}
+
+/// [`fill`] for kernel size `K` (`0`: the shape's, not known at compile time).
+#[inline(always)]
+fn fill_k<const K: usize>(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
     let (s, p) = (c.shape, &c.plan);
-    let (h, w, k, st, pad) = (s.h, s.w, s.kernel, s.stride, p.pad);
+    let k = if K == 0 { s.kernel } else { K };
+    let (h, w, st, pad) = (s.h, s.w, s.stride, p.pad);
     let zp8 = c.q.input_zp as i8;
     let interior = oy * st >= pad && oy * st + k - pad <= h && ox * st >= pad && ox * st + k - pad <= w;
     if interior {
@@ -82,8 +99,26 @@ fn fill(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, ox: usize) {
     }
 }
 
-/// Bit-exact with [`super::conv2d_reference`] for every shape.
+/// Bit-exact with [`super::conv2d_reference`] for every shape. Runs the variant
+/// [`crate::kernels::simd::active`] names.
 pub fn conv2d_im2col(
+    shape: &Conv2dShape,
+    q: &ConvQuant<'_>,
+    input: &[i8],
+    weights: &[i8],
+    scratch: &mut [i8],
+    output: &mut [i8],
+) -> Result<(), KernelError> {
+    // SAFETY: `active()` only names variants the process promised through `simd::select`.
+    unsafe { conv2d_im2col_on(simd::active(), shape, q, input, weights, scratch, output) }
+}
+
+/// [`conv2d_im2col`] with an explicit variant (tests run every variant the CPU has).
+///
+/// # Safety
+/// The CPU supports `simd` (see [`crate::kernels::simd::select`]).
+pub unsafe fn conv2d_im2col_on(
+    simd: Simd,
     shape: &Conv2dShape,
     q: &ConvQuant<'_>,
     input: &[i8],
@@ -97,8 +132,25 @@ pub fn conv2d_im2col(
         return Err(KernelError::Scratch { needed: need, actual: scratch.len() });
     }
     let c = Conv2d { shape, plan, q, input };
-    let fan = plan.fan_in;
     let cols = &mut scratch[..need];
+    match simd {
+        // SAFETY (both): the caller's contract.
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx512Vnni => unsafe { super::x86::conv2d_im2col_vnni(&c, weights, cols, output) },
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx2 => unsafe { super::x86::conv2d_im2col_avx2(&c, weights, cols, output) },
+        // On Arm with DSP the real instructions, elsewhere their emulation (for tests).
+        Simd::ArmDsp => super::dsp::conv2d_im2col_dsp(&c, weights, cols, output),
+        _ => im2col_with(&c, weights, cols, output, dot4),
+    }
+    Ok(())
+}
+
+/// The portable driver; `dot4` is the four-column dot product.
+#[inline(always)]
+fn im2col_with(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8], dot4: impl Fn(&[i8], [&[i8]; COLS], i16) -> [i32; COLS]) {
+    let (shape, plan, q) = (c.shape, c.plan, c.q);
+    let fan = plan.fan_in;
     let zp = q.input_zp as i16;
     let npix = plan.h_out * plan.w_out;
     for g in 0..shape.groups {
@@ -107,7 +159,7 @@ pub fn conv2d_im2col(
             let n = (npix - p0).min(COLS);
             for (j, col) in cols.chunks_exact_mut(fan).take(n).enumerate() {
                 let p = p0 + j;
-                fill(col, &c, g, p / plan.w_out, p % plan.w_out);
+                fill(col, c, g, p / plan.w_out, p % plan.w_out);
             }
             for o in g * plan.cout_g..(g + 1) * plan.cout_g {
                 let w_o = &weights[o * fan..][..fan];
@@ -128,5 +180,4 @@ pub fn conv2d_im2col(
             p0 += n;
         }
     }
-    Ok(())
 }

@@ -1,0 +1,209 @@
+//! Armv7E-M DSP-extension dot product (`SXTB16` / `SXTAB16` + `SMLAD`: two 16-bit MACs per
+//! instruction), used by the im2col convolution on Cortex-M4/M7 (`thumbv7em`, chosen at
+//! compile time by `target_feature = "dsp"`).
+//!
+//! Off Arm the three instructions are emulated in Rust (same definitions as the Armv7-M
+//! ARM), so the kernel's data layout, zero-point handling and tails are tested on the host
+//! by `core/tests/kernels_simd.rs` (variant `arm-dsp`); on the target, the QEMU digests of
+//! `scripts/cross-check.sh` check the real instructions.
+//!
+//! One weight word `[w0 w1 w2 w3]` becomes the halfword pairs `(w0, w2)` = `SXTB16 w` and
+//! `(w1, w3)` = `SXTB16 w, ROR #8`; the columns are widened once per pixel block into the
+//! matching pairs `(x0 − zp, x2 − zp)`, `(x1 − zp, x3 − zp)` (`SXTAB16`, exact:
+//! `|x − zp| ≤ 255`); two `SMLAD`s then add the four products. `SMLAD` wraps like the
+//! portable `wrapping_add` (it only sets the sticky Q flag).
+
+use super::conv::{requantize, Conv2d};
+use super::conv2d_im2col::fill;
+
+#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+mod ops {
+    use core::arch::asm;
+
+    /// `(sext(x.b0), sext(x.b2))` as halfwords (`SXTB16`).
+    #[inline(always)]
+    pub fn sxtb16(x: u32) -> u32 {
+        let r: u32;
+        // SAFETY: a register-only DSP instruction, present on every `dsp` target.
+        unsafe { asm!("sxtb16 {r}, {x}", r = lateout(reg) r, x = in(reg) x, options(pure, nomem, nostack, preserves_flags)) };
+        r
+    }
+    /// `(sext(x.b1), sext(x.b3))` (`SXTB16 …, ROR #8`).
+    #[inline(always)]
+    pub fn sxtb16_ror8(x: u32) -> u32 {
+        let r: u32;
+        // SAFETY: as above.
+        unsafe { asm!("sxtb16 {r}, {x}, ror #8", r = lateout(reg) r, x = in(reg) x, options(pure, nomem, nostack, preserves_flags)) };
+        r
+    }
+    /// Halfword-wise `a + (sext(x.b0), sext(x.b2))` (`SXTAB16`).
+    #[inline(always)]
+    pub fn sxtab16(a: u32, x: u32) -> u32 {
+        let r: u32;
+        // SAFETY: as above.
+        unsafe { asm!("sxtab16 {r}, {a}, {x}", r = lateout(reg) r, a = in(reg) a, x = in(reg) x, options(pure, nomem, nostack, preserves_flags)) };
+        r
+    }
+    /// Halfword-wise `a + (sext(x.b1), sext(x.b3))` (`SXTAB16 …, ROR #8`).
+    #[inline(always)]
+    pub fn sxtab16_ror8(a: u32, x: u32) -> u32 {
+        let r: u32;
+        // SAFETY: as above.
+        unsafe { asm!("sxtab16 {r}, {a}, {x}, ror #8", r = lateout(reg) r, a = in(reg) a, x = in(reg) x, options(pure, nomem, nostack, preserves_flags)) };
+        r
+    }
+    /// `acc + a.lo·b.lo + a.hi·b.hi` (`SMLAD`; may set the Q flag, hence no `preserves_flags`).
+    #[inline(always)]
+    pub fn smlad(a: u32, b: u32, acc: i32) -> i32 {
+        let r: i32;
+        // SAFETY: as above.
+        unsafe { asm!("smlad {r}, {a}, {b}, {c}", r = lateout(reg) r, a = in(reg) a, b = in(reg) b, c = in(reg) acc, options(pure, nomem, nostack)) };
+        r
+    }
+}
+
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
+mod ops {
+    //! The instructions' definitions, for testing the kernel on the host.
+    #[inline(always)]
+    fn halves(lo: u16, hi: u16) -> u32 {
+        lo as u32 | (hi as u32) << 16
+    }
+    #[inline(always)]
+    fn sext_b(x: u32, byte: u32) -> u16 {
+        (x >> (8 * byte)) as u8 as i8 as i16 as u16
+    }
+    pub fn sxtb16(x: u32) -> u32 {
+        halves(sext_b(x, 0), sext_b(x, 2))
+    }
+    pub fn sxtb16_ror8(x: u32) -> u32 {
+        sxtb16(x.rotate_right(8))
+    }
+    pub fn sxtab16(a: u32, x: u32) -> u32 {
+        halves((a as u16).wrapping_add(sext_b(x, 0)), ((a >> 16) as u16).wrapping_add(sext_b(x, 2)))
+    }
+    pub fn sxtab16_ror8(a: u32, x: u32) -> u32 {
+        sxtab16(a, x.rotate_right(8))
+    }
+    pub fn smlad(a: u32, b: u32, acc: i32) -> i32 {
+        let p = |s: u32| (a >> s) as u16 as i16 as i32 * ((b >> s) as u16 as i16 as i32);
+        acc.wrapping_add(p(0)).wrapping_add(p(16))
+    }
+}
+
+use ops::{smlad, sxtab16, sxtab16_ror8, sxtb16, sxtb16_ror8};
+
+/// Little-endian word of a 4-byte chunk (one `LDR`; unaligned access is allowed on v7-M).
+#[inline(always)]
+fn word(b: &[i8]) -> u32 {
+    u32::from_le_bytes([b[0] as u8, b[1] as u8, b[2] as u8, b[3] as u8])
+}
+
+// ------------------------------------------------------------------------ 2×2 im2col kernel
+
+/// Output pixels per weight pass of [`conv2d_im2col_dsp`].
+const PIX: usize = 2;
+
+/// `[x0 x1 x2 x3]` → the halfword words `(x0−zp, x2−zp)`, `(x1−zp, x3−zp)` (what `SMLAD`
+/// pairs with `SXTB16 w`, `SXTB16 w, ROR #8`).
+#[inline(always)]
+fn widen(raw: u32, nzp: u32) -> [u32; 2] {
+    [sxtab16(nzp, raw), sxtab16_ror8(nzp, raw)]
+}
+
+/// Expands the raw column bytes stored in `col[fan..2·fan]` into `fan` halfwords over all
+/// of `col` (`2·fan` bytes), in place and front to back: quad `q` (4 bytes read from
+/// `fan + 4q`) becomes 8 bytes at `8q`, which never reaches an unread quad
+/// (`8q + 8 ≤ fan + 4q + 4` for every full quad); the tail the same, 1 → 2 bytes.
+#[inline(always)]
+fn widen_column(col: &mut [i8], fan: usize, zp: i16) {
+    let nzp = (zp.wrapping_neg() as u16 as u32) * 0x0001_0001;
+    let quads = fan / 4;
+    for q in 0..quads {
+        let raw = word(&col[fan + 4 * q..][..4]);
+        let [lo, hi] = widen(raw, nzp);
+        let (lo, hi) = (lo.to_le_bytes(), hi.to_le_bytes());
+        for (d, s) in col[8 * q..8 * q + 8].iter_mut().zip(lo.iter().chain(&hi)) {
+            *d = *s as i8;
+        }
+    }
+    for t in 4 * quads..fan {
+        let v = (col[fan + t] as i16 - zp).to_le_bytes();
+        col[2 * t] = v[0] as i8;
+        col[2 * t + 1] = v[1] as i8;
+    }
+}
+
+/// Halfword `k` of a widened column's tail (after the quads, in natural order).
+#[inline(always)]
+fn half(col: &[i8], k: usize) -> i32 {
+    i16::from_le_bytes([col[2 * k] as u8, col[2 * k + 1] as u8]) as i32
+}
+
+/// Dot products of two weight rows with two widened columns: `[[a·c0, a·c1], [b·c0, b·c1]]`.
+/// Per weight quad: 2 `LDR` + 4 `SXTB16` for the weights, 4 `LDR` for the columns and 8
+/// `SMLAD` (16 MACs). Not inlined: its registers are allocated apart from the driver's.
+#[inline(never)]
+fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX]; 2] {
+    let (wa, wb, c0, c1) = (&wa[..fan], &wb[..fan], &c0[..2 * fan], &c1[..2 * fan]);
+    let (mut a0, mut a1, mut b0, mut b1) = (0i32, 0i32, 0i32, 0i32);
+    let quads = wa.chunks_exact(4).zip(wb.chunks_exact(4)).zip(c0.chunks_exact(8)).zip(c1.chunks_exact(8));
+    for (((qa, qb), x0), x1) in quads {
+        let (wa, wb) = (word(qa), word(qb));
+        let (a02, a13, b02, b13) = (sxtb16(wa), sxtb16_ror8(wa), sxtb16(wb), sxtb16_ror8(wb));
+        let (x0l, x0h) = (word(&x0[..4]), word(&x0[4..]));
+        a0 = smlad(a13, x0h, smlad(a02, x0l, a0));
+        b0 = smlad(b13, x0h, smlad(b02, x0l, b0));
+        let (x1l, x1h) = (word(&x1[..4]), word(&x1[4..]));
+        a1 = smlad(a13, x1h, smlad(a02, x1l, a1));
+        b1 = smlad(b13, x1h, smlad(b02, x1l, b1));
+    }
+    for k in fan & !3..fan {
+        let (wak, wbk) = (wa[k] as i32, wb[k] as i32);
+        let (x0, x1) = (half(c0, k), half(c1, k));
+        a0 = a0.wrapping_add(wak * x0);
+        a1 = a1.wrapping_add(wak * x1);
+        b0 = b0.wrapping_add(wbk * x0);
+        b1 = b1.wrapping_add(wbk * x1);
+    }
+    [[a0, a1], [b0, b1]]
+}
+
+/// im2col convolution, CMSIS-NN style: two output pixels' columns are gathered and widened
+/// to `x − zp` halfwords once (the `4·fan`-byte scratch holds exactly two), then two output
+/// channels at a time take their dot products with both (each weight and column word
+/// loaded once per 2×2 block). Bit-exact with the portable kernel: i32 wrapping sums.
+pub(super) fn conv2d_im2col_dsp(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
+    let (shape, plan, q) = (c.shape, c.plan, c.q);
+    let fan = plan.fan_in;
+    let cols = &mut cols[..2 * PIX * fan];
+    let zp = q.input_zp as i16;
+    let npix = plan.h_out * plan.w_out;
+    for g in 0..shape.groups {
+        let mut p0 = 0;
+        while p0 < npix {
+            let n = (npix - p0).min(PIX);
+            for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
+                let p = p0 + j;
+                fill(&mut col[fan..], c, g, p / plan.w_out, p % plan.w_out);
+                widen_column(col, fan, zp);
+            }
+            let (c0, c1) = cols.split_at(2 * fan);
+            let (o_lo, o_hi) = (g * plan.cout_g, (g + 1) * plan.cout_g);
+            let mut o = o_lo;
+            while o < o_hi {
+                // An odd last channel pairs with itself (its second result is dropped).
+                let ob = if o + 1 < o_hi { o + 1 } else { o };
+                let d = dot_2x2(&weights[o * fan..][..fan], &weights[ob * fan..][..fan], c0, c1, fan);
+                for (k, &oc) in [o, ob].iter().enumerate().take(if ob == o { 1 } else { 2 }) {
+                    let (bias, m) = (q.bias[oc], q.multipliers.get(oc));
+                    for j in 0..n {
+                        output[oc * npix + p0 + j] = requantize(d[k][j], bias, m, q.output_zp, q.act_min, q.act_max);
+                    }
+                }
+                o += 2;
+            }
+            p0 += n;
+        }
+    }
+}
