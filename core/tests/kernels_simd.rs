@@ -9,6 +9,8 @@
 use proptest::prelude::*;
 use urs_core::kernels::int8::*;
 use urs_core::kernels::simd::Simd;
+
+mod common;
 use urs_core::network::Act;
 use urs_core::quant::{quantize_multiplier, QuantMultiplier};
 
@@ -19,23 +21,7 @@ fn supported(v: Simd) -> bool {
     if v == Simd::ArmDsp {
         return true;
     }
-    if !v.compiled() {
-        return false;
-    }
-    #[cfg(target_arch = "x86_64")]
-    {
-        v.x86_features().iter().all(|f| match *f {
-            "avx2" => std::arch::is_x86_feature_detected!("avx2"),
-            "avx512f" => std::arch::is_x86_feature_detected!("avx512f"),
-            "avx512bw" => std::arch::is_x86_feature_detected!("avx512bw"),
-            "avx512vnni" => std::arch::is_x86_feature_detected!("avx512vnni"),
-            _ => false,
-        })
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        v.x86_features().is_empty()
-    }
+    common::cpu_runs(v)
 }
 
 #[derive(Clone, Debug)]

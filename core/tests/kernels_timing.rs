@@ -6,27 +6,13 @@
 use std::time::Instant;
 use urs_core::kernels::int8::*;
 use urs_core::kernels::simd::Simd;
+
+mod common;
 use urs_core::quant::{quantize_multiplier, QuantMultiplier};
 
 /// The CPU runs the variant natively (the emulated `arm-dsp` is not timed off Arm).
 fn supported(v: Simd) -> bool {
-    if !v.compiled() {
-        return false;
-    }
-    #[cfg(target_arch = "x86_64")]
-    {
-        v.x86_features().iter().all(|f| match *f {
-            "avx2" => std::arch::is_x86_feature_detected!("avx2"),
-            "avx512f" => std::arch::is_x86_feature_detected!("avx512f"),
-            "avx512bw" => std::arch::is_x86_feature_detected!("avx512bw"),
-            "avx512vnni" => std::arch::is_x86_feature_detected!("avx512vnni"),
-            _ => false,
-        })
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        true
-    }
+    common::cpu_runs(v)
 }
 
 /// Best of 9 runs, in ms (the minimum is the least disturbed by other processes).
