@@ -151,7 +151,7 @@ run_target() {
 #     registers (they are fields of QParams) — `run` and every kernel may not.
 FP_HELPERS='^__(aeabi_(d|f|i2|ui2|l2|ul2)[a-z0-9]*|(add|sub|mul|div|neg|eq|ne|lt|le|gt|ge|unord|cmp)[sdt]f[23]|(fix|fixuns)[sdt]f[sdt]i|float(un)?[sdt]i[sdt]f|(extend|trunc)[sdth]f[sdth]f2|powi[sdt]f2)$'
 # (a demangler may print an inherent method as `<urs_core::…::Type>::new`: hence `>?`)
-FP_CREATION='urs_core::(engine::int8::(Int8Engine.*::new|prepare|prepare_conv|site_params|lut|disp_of|ex|Requant>?::new|DispQuant>?::new|DispDequant>?::new)|config::(Config>?::validate|in_range)|kernels::int8::(elementwise::(AddParams|MulParams)>?::new(_sub)?|correlation::CorrQuant>?::new)|quant::(exact|affine::QParams>?::validate))'
+FP_CREATION='urs_core::(engine::int8::(Int8Engine.*::(new|with_band_rows)|prepare|prepare_conv|site_params|lut|disp_of|ex|Requant>?::new|DispQuant>?::new|DispDequant>?::new)|config::(Config>?::validate|in_range)|kernels::int8::(elementwise::(AddParams|MulParams)>?::new(_sub)?|correlation::CorrQuant>?::new)|quant::(exact|affine::QParams>?::validate))'
 fp_check() {
   local e="$1" t="$2" nm objdump
   nm=$(command -v llvm-nm || true); objdump=$(command -v llvm-objdump || true)
