@@ -78,7 +78,7 @@ def table(dir_: str, info: dict, boards: list[str]) -> str:
         "instructions, not time.**",
         "",
         "MACs are those the engine executes (recomputation included, "
-        "`urs_core::network::executed_module_costs`); the model's are "
+        "counted by the engine, `host_sim::eval::audit::executed_module_costs`); the model's are "
         f"{info['macs']:,} per frame, {total_exec:,} executed.",
         "",
         "| stage | MACs (executed) | " + " | ".join(f"{BOARD_NAMES.get(b, b)} insn | insn/MAC" for b in boards) + " |",
