@@ -24,13 +24,24 @@ mod firmware {
     use urs_core::kernels::Disp;
     use urs_firmware::cell::Aligned;
     use urs_firmware::probe::stage_index;
-    use urs_firmware::{run_frame, CountingPin, CycleCounter, CycleDelay, StageProbe, StaticCell, ARENA_BYTES, HEIGHT, PIXELS, WIDTH};
+    use urs_firmware::{run_frame_sized, CountingPin, CycleCounter, CycleDelay, StageProbe, StaticCell};
+    // The frame: 96×64 by default; 320×240 with `--features qvga` (its own memory map).
+    #[cfg(not(feature = "qvga"))]
+    use urs_firmware::{ARENA_BYTES, HEIGHT, PIXELS, WIDTH};
+    #[cfg(feature = "qvga")]
+    use urs_firmware::qvga::{ARENA_BYTES, HEIGHT, PIXELS, WIDTH};
 
     use crate::semihosting::{self, Console};
 
     static MODEL: &[u8] = urs_core::include_blob!("../../models/default.int8.urs");
+    #[cfg(not(feature = "qvga"))]
     static LEFT: &[u8; PIXELS] = include_bytes!("../data/left.raw");
+    #[cfg(not(feature = "qvga"))]
     static RIGHT: &[u8; PIXELS] = include_bytes!("../data/right.raw");
+    #[cfg(feature = "qvga")]
+    static LEFT: &[u8; PIXELS] = include_bytes!("../data/qvga/left.raw");
+    #[cfg(feature = "qvga")]
+    static RIGHT: &[u8; PIXELS] = include_bytes!("../data/qvga/right.raw");
 
     static ARENA: StaticCell<Aligned<ARENA_BYTES>> = StaticCell::new(Aligned::zeroed());
     static DISPARITY: StaticCell<[Disp; PIXELS]> = StaticCell::new([Disp::ZERO; PIXELS]);
@@ -160,7 +171,7 @@ mod firmware {
         }
 
         let mut probe = StageProbe::new(&mut cycles, CountingPin::default());
-        match run_frame(MODEL, LEFT, RIGHT, &mut arena.0, disparity, uncertainty, &mut probe) {
+        match run_frame_sized(WIDTH, HEIGHT, MODEL, LEFT, RIGHT, &mut arena.0, disparity, uncertainty, &mut probe) {
             Ok(d) => {
                 let _ = writeln!(out, "digest {d} w={WIDTH} h={HEIGHT}");
             }
