@@ -7,6 +7,9 @@
 #   scripts/cross-check.sh setup    only set up the tree (idempotent)
 #   scripts/cross-check.sh shell    an interactive shell in the tree (repo at /src)
 #   scripts/cross-check.sh sizes    text/data/bss of the firmware ELFs (after a build)
+#   scripts/cross-check.sh qvga     only the QVGA frame (issue #12): host digest, build the
+#                                   thumbv7em firmware with --features qvga, run it on
+#                                   mps2-an500 and mps2-an386, compare
 #   scripts/cross-check.sh fp-check [ELF...]   the no-floating-point check alone, on the
 #                                   built ELFs (or the given ones; llvm-nm / llvm-objdump
 #                                   on the host)
@@ -109,6 +112,10 @@ check() { # check NAME OK(0|1) DETAIL
   if [ "$2" = 0 ]; then PASS=$((PASS + 1)); echo "PASS $1${3:+: $3}"; else FAIL=$((FAIL + 1)); echo "FAIL $1${3:+: $3}"; fi
 }
 elf() { echo "$REPO/target/xroot/$1/release/urs-firmware"; }
+# The QVGA firmware (--features qvga): built into the same target dir, then copied aside,
+# since both variants are the one binary `urs-firmware`.
+QVGA_TARGETS="thumbv7em-none-eabihf"
+qvga_elf() { echo "$REPO/target/xroot/$1/release/urs-firmware-qvga"; }
 
 # build TARGET: the firmware (release; urs-core without default features, linked), and
 # urs-core with defmt (cargo check; URS_CROSS_FULL=1 for a full build of both variants).
@@ -123,22 +130,70 @@ build_target() {
   check "urs-core $t (no default features; defmt)" $rc "cargo $verb$( [ $rc = 0 ] || echo ", see $log")"
 }
 
-# run TARGET BOARD: the firmware under QEMU; its digest must equal the host's.
+# build_qvga TARGET: the QVGA firmware (--features qvga), copied to urs-firmware-qvga; then
+# the default build again, so that `urs-firmware` is the 96x64 one (cargo re-links it from
+# its cached artifact: nothing recompiles).
+build_qvga() {
+  local t="$1" log="$LOGS/build-qvga-$1.log" rc=0 rel="/src/target/xroot/$1/release"
+  rm -f "$(qvga_elf "$t")"
+  in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --features qvga --target $t $BUILD_STD \
+    && cp $rel/urs-firmware $rel/urs-firmware-qvga && rm -f $rel/urs-firmware" >"$log" 2>&1 || rc=1
+  check "build QVGA firmware $t (--features qvga)" $rc "$( [ $rc = 0 ] && echo "$(du -b "$(qvga_elf "$t")" | cut -f1) bytes ELF" || echo "see $log")"
+  in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --target $t $BUILD_STD" >>"$log" 2>&1 || true
+}
+
+# host_digest W H DIR: the host's int8 digest of the pair in DIR (empty on failure).
+host_digest() {
+  local out
+  out=$(cd "$REPO" && cargo run --release -q -p host-sim --example firmware_digest -- digest models/default.int8.urs "$3" "$1" "$2" 2>>"$LOGS/host.log") || return 0
+  echo "$out" | sed -nE 's/^digest (disp=[0-9a-f]+ unc=[0-9a-f]+).*/\1/p'
+}
+
+# run TARGET BOARD [ELF WANT LABEL]: the firmware under QEMU; its digest must equal the
+# host's (WANT, default HOST_DIGEST).
 run_target() {
-  local t="$1" board="$2" qemu out="$LOGS/run-$1-$2.log" rc=0
-  if [ ! -f "$(elf "$t")" ]; then check "run $t on $board" 1 "no ELF (build failed)"; return; fi
+  local t="$1" board="$2" qemu rc=0
+  local e="${3:-$(elf "$t")}" want="${4:-$HOST_DIGEST}" label="${5:-}"
+  local out="$LOGS/run-$1-$2${label:+-$label}.log" name="run ${label:+$label }$t on $board"
+  if [ ! -f "$e" ]; then check "$name" 1 "no ELF (build failed)"; return; fi
   case "$t" in
     riscv32*) qemu="qemu-system-riscv32 -M $board -bios none" ;;
     *) qemu="qemu-system-arm -M $board" ;;
   esac
   in_tree "cd /src && timeout $TIMEOUT_QEMU $qemu -display none -serial none -monitor none \
-    -semihosting-config enable=on,target=native -kernel target/xroot/$t/release/urs-firmware" >"$out" 2>&1 || rc=$?
+    -semihosting-config enable=on,target=native -kernel ${e#"$REPO"/}" >"$out" 2>&1 || rc=$?
   local got; got=$(grep -m1 '^digest ' "$out" | sed -E 's/^digest (disp=[0-9a-f]+ unc=[0-9a-f]+).*/\1/' || true)
-  if [ "$rc" = 0 ] && [ -n "$got" ] && [ "$got" = "$HOST_DIGEST" ]; then
-    check "run $t on $board" 0 "$got (= host), exit 0"
+  if [ "$rc" = 0 ] && [ -n "$got" ] && [ "$got" = "$want" ]; then
+    check "$name" 0 "$got (= host), exit 0"
   else
-    check "run $t on $board" 1 "exit $rc, got '${got:-no digest}', host '$HOST_DIGEST'; see $out"
+    check "$name" 1 "exit $rc, got '${got:-no digest}', host '$want'; see $out"
   fi
+}
+
+# qvga: the QVGA frame alone (issue #12 deliverable 5): host digest, build, run on the mps2
+# boards (an500 M7, an386 M4F: one map, link/mps2-qvga-memory.x), compare. The an547's
+# 512 KiB ITCM cannot hold code + model + the 150 KiB pair (no QVGA map for it); RISC-V virt
+# would have the RAM (128 MiB) but is not built here.
+QVGA_BOARDS="thumbv7em-none-eabihf:mps2-an500 thumbv7em-none-eabihf:mps2-an386"
+qvga_runs() {
+  QVGA_DIGEST=$(host_digest 320 240 firmware/data/qvga)
+  check "host x86-64 reference digest, QVGA 320x240" "$([ -n "$QVGA_DIGEST" ] && echo 0 || echo 1)" "${QVGA_DIGEST:-see $LOGS/host.log}"
+  local tb t
+  for tb in $QVGA_BOARDS; do
+    t=${tb%%:*}
+    run_target "$t" "${tb#*:}" "$(qvga_elf "$t")" "$QVGA_DIGEST" qvga
+  done
+}
+
+qvga_only() {
+  local t0=$SECONDS t
+  setup
+  mkdir -p "$LOGS"
+  for t in $QVGA_TARGETS; do build_qvga "$t"; done
+  qvga_runs
+  log "done in $((SECONDS - t0)) s; logs in $LOGS"
+  echo "$PASS passed, $FAIL failed"
+  [ "$FAIL" = 0 ]
 }
 
 # fp_check ELF TARGET: the int8 firmware is integer-only where it matters.
@@ -150,8 +205,10 @@ run_target() {
 #     `v*`; RV32IMAC has none). Creation may still move f32 site scales through FPU
 #     registers (they are fields of QParams) — `run` and every kernel may not.
 FP_HELPERS='^__(aeabi_(d|f|i2|ui2|l2|ul2)[a-z0-9]*|(add|sub|mul|div|neg|eq|ne|lt|le|gt|ge|unord|cmp)[sdt]f[23]|(fix|fixuns)[sdt]f[sdt]i|float(un)?[sdt]i[sdt]f|(extend|trunc)[sdth]f[sdth]f2|powi[sdt]f2)$'
+# (`with_band_rows` is the constructor `new` delegates to since the banded schedule: it
+# moves the blob's f32 site scales like `new` did, vldr/vstr/vmov only.)
 # (a demangler may print an inherent method as `<urs_core::…::Type>::new`: hence `>?`)
-FP_CREATION='urs_core::(engine::int8::(Int8Engine.*::new|prepare|prepare_conv|site_params|lut|disp_of|ex|Requant>?::new|DispQuant>?::new|DispDequant>?::new)|config::(Config>?::validate|in_range)|kernels::int8::(elementwise::(AddParams|MulParams)>?::new(_sub)?|correlation::CorrQuant>?::new)|quant::(exact|affine::QParams>?::validate))'
+FP_CREATION='urs_core::(engine::int8::(Int8Engine.*::(new|with_band_rows)|prepare|prepare_conv|site_params|lut|disp_of|ex|Requant>?::new|DispQuant>?::new|DispDequant>?::new)|config::(Config>?::validate|in_range)|kernels::int8::(elementwise::(AddParams|MulParams)>?::new(_sub)?|correlation::CorrQuant>?::new)|quant::(exact|affine::QParams>?::validate))'
 fp_check() {
   local e="$1" t="$2" nm objdump
   nm=$(command -v llvm-nm || true); objdump=$(command -v llvm-objdump || true)
@@ -184,9 +241,11 @@ sizes() {
   local tool; tool=$(command -v llvm-size || true)
   [ -n "$tool" ] || { echo "llvm-size not found on the host: no sizes"; return 0; }
   printf '%-30s %8s %8s %8s %9s\n' target text data bss "model"
-  for t in $TARGETS; do
-    [ -f "$(elf "$t")" ] || continue
-    "$tool" -A "$(elf "$t")" | awk -v t="$t" -v m="$(stat -c %s "$REPO/models/default.int8.urs")" '
+  local e t
+  for e in $(for t in $TARGETS; do elf "$t"; done) $(for t in $QVGA_TARGETS; do qvga_elf "$t"; done); do
+    [ -f "$e" ] || continue
+    t=$(basename "$(dirname "$(dirname "$e")")"); [ "$(basename "$e")" = urs-firmware-qvga ] && t="$t (qvga)"
+    "$tool" -A "$e" | awk -v t="$t" -v m="$(stat -c %s "$REPO/models/default.int8.urs")" '
       $1 ~ /^\.(vector_table|text|init|rodata|gnu\.sgstubs)/ { text += $2 }
       $1 ~ /^\.data/ { data += $2 }
       $1 ~ /^\.(bss|uninit)/ { bss += $2 }
@@ -212,11 +271,17 @@ all() {
     log "building $t"
     build_target "$t"
   done
+  for t in $QVGA_TARGETS; do
+    log "building $t (qvga)"
+    build_qvga "$t"
+  done
   run_target thumbv7em-none-eabihf mps2-an386
   run_target thumbv7em-none-eabihf mps2-an500
   run_target thumbv8m.main-none-eabihf mps3-an547
   run_target riscv32imac-unknown-none-elf virt
+  qvga_runs
   fp_check_all
+  for t in $QVGA_TARGETS; do fp_check "$(qvga_elf "$t")" "$t qvga"; done
   echo "== sizes (text data bss, bytes)"
   sizes
   log "done in $((SECONDS - t0)) s; logs in $LOGS"
@@ -283,9 +348,10 @@ case "${1:-all}" in
   all) all ;;
   insn-count) insn_count ;;
   sizes) sizes ;;
+  qvga) qvga_only ;;
   fp-check) shift; fp_check_all "$@"; echo "$PASS passed, $FAIL failed"; [ "$FAIL" = 0 ] ;;
 
   setup) setup ;;
   shell) setup; in_tree "cd /src && exec bash -i" ;;
-  *) echo "usage: $0 [all|setup|shell|sizes|fp-check [ELF...]|insn-count]" >&2; exit 2 ;;
+  *) echo "usage: $0 [all|setup|shell|sizes|qvga|fp-check [ELF...]|insn-count]" >&2; exit 2 ;;
 esac

@@ -1,6 +1,7 @@
-//! URS-Stereo on a microcontroller: the int8 default model and a 96×64 gray pair embedded
-//! in flash, the arena and outputs in `static`s, one frame through the engine, then the
-//! output digest and the cycles per stage over semihosting, and exit code 0.
+//! URS-Stereo on a microcontroller: the int8 default model and a 96×64 gray pair (320×240
+//! with `--features qvga`, the mps2 boards only: `link/mps2-qvga-memory.x`) embedded in
+//! flash, the arena and outputs in `static`s, one frame through the engine, then the output
+//! digest and the cycles per stage over semihosting, and exit code 0.
 //!
 //! Targets (see `scripts/cross-check.sh`): `thumbv7em-none-eabihf` (QEMU mps2-an386, M4F,
 //! and mps2-an500, M7), `thumbv8m.main-none-eabihf` (mps3-an547, M55) and
