@@ -25,9 +25,8 @@ fn qvga_frame_runs_from_a_512k_static_arena() {
     assert!(ARENA_BYTES <= ARENA_LIMIT);
     let blob = urs_core::blob::Blob::parse(MODEL).unwrap();
     assert_eq!(blob.config(), urs_core::Config::DEFAULT, "qvga::ARENA_BYTES is sized for Config::DEFAULT");
-    // The engine takes exactly the compile-time size, and not a byte less.
-    let mut short = vec![0u8; ARENA_BYTES - 1];
-    assert!(urs_core::engine::int8::Int8Engine::new(blob, WIDTH, HEIGHT, &mut short).is_err());
+    // The compile-time size is the engine's own figure for this frame.
+    assert_eq!(ARENA_BYTES, urs_core::engine::arena_size(&blob.config(), WIDTH, HEIGHT, urs_core::engine::Precision::Int8));
 
     let arena = ARENA.take().expect("arena");
     let mut disp = vec![Disp::ZERO; PIXELS];
