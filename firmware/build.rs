@@ -18,6 +18,7 @@ fn main() {
     } else if target.starts_with("thumb") {
         "link/arm-memory.x"
     } else if target.starts_with("riscv32") {
+        // (QVGA too: its 16 MiB hold the QVGA frame as well.)
         "link/riscv-memory.x"
     } else {
         return; // host: tests only, no linker scripts

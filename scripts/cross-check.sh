@@ -8,8 +8,8 @@
 #   scripts/cross-check.sh shell    an interactive shell in the tree (repo at /src)
 #   scripts/cross-check.sh sizes    text/data/bss of the firmware ELFs (after a build)
 #   scripts/cross-check.sh qvga     only the QVGA frame (issue #12): host digest, build the
-#                                   thumbv7em firmware with --features qvga, run it on
-#                                   mps2-an500 and mps2-an386, compare
+#                                   thumbv7em and riscv32 firmware with --features qvga,
+#                                   run it on mps2-an500, mps2-an386 and virt, compare
 #   scripts/cross-check.sh fp-check [ELF...]   the no-floating-point check alone, on the
 #                                   built ELFs (or the given ones; llvm-nm / llvm-objdump
 #                                   on the host)
@@ -114,7 +114,7 @@ check() { # check NAME OK(0|1) DETAIL
 elf() { echo "$REPO/target/xroot/$1/release/urs-firmware"; }
 # The QVGA firmware (--features qvga): built into the same target dir, then copied aside,
 # since both variants are the one binary `urs-firmware`.
-QVGA_TARGETS="thumbv7em-none-eabihf"
+QVGA_TARGETS="thumbv7em-none-eabihf riscv32imac-unknown-none-elf"
 qvga_elf() { echo "$REPO/target/xroot/$1/release/urs-firmware-qvga"; }
 
 # build TARGET: the firmware (release; urs-core without default features, linked), and
@@ -173,8 +173,8 @@ run_target() {
 # qvga: the QVGA frame alone (issue #12 deliverable 5): host digest, build, run on the mps2
 # boards (an500 M7, an386 M4F: one map, link/mps2-qvga-memory.x), compare. The an547's
 # 512 KiB ITCM cannot hold code + model + the 150 KiB pair (no QVGA map for it); RISC-V virt
-# would have the RAM (128 MiB) but is not built here.
-QVGA_BOARDS="thumbv7em-none-eabihf:mps2-an500 thumbv7em-none-eabihf:mps2-an386"
+# runs it with its usual map (16 of its 128 MiB).
+QVGA_BOARDS="thumbv7em-none-eabihf:mps2-an500 thumbv7em-none-eabihf:mps2-an386 riscv32imac-unknown-none-elf:virt"
 qvga_runs() {
   QVGA_DIGEST=$(host_digest 320 240 firmware/data/qvga)
   check "host x86-64 reference digest, QVGA 320x240" "$([ -n "$QVGA_DIGEST" ] && echo 0 || echo 1)" "${QVGA_DIGEST:-see $LOGS/host.log}"
@@ -240,7 +240,7 @@ fp_check_all() {
 sizes() {
   local tool; tool=$(command -v llvm-size || true)
   [ -n "$tool" ] || { echo "llvm-size not found on the host: no sizes"; return 0; }
-  printf '%-30s %8s %8s %8s %9s\n' target text data bss "model"
+  printf '%-36s %8s %8s %8s %9s\n' target text data bss "model"
   local e t
   for e in $(for t in $TARGETS; do elf "$t"; done) $(for t in $QVGA_TARGETS; do qvga_elf "$t"; done); do
     [ -f "$e" ] || continue
@@ -249,7 +249,7 @@ sizes() {
       $1 ~ /^\.(vector_table|text|init|rodata|gnu\.sgstubs)/ { text += $2 }
       $1 ~ /^\.data/ { data += $2 }
       $1 ~ /^\.(bss|uninit)/ { bss += $2 }
-      END { printf "%-30s %8d %8d %8d %9d\n", t, text, data, bss, m }'
+      END { printf "%-36s %8d %8d %8d %9d\n", t, text, data, bss, m }'
   done
 }
 

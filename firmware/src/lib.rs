@@ -27,7 +27,8 @@ pub const ARENA_BYTES: usize =
     urs_core::engine::arena_size(&urs_core::Config::DEFAULT, WIDTH, HEIGHT, urs_core::engine::Precision::Int8);
 
 /// The QVGA frame (issue #12): the 320×240 procedural pair in `data/qvga/`, run by the
-/// firmware built with `--features qvga` (the mps2 map of `link/mps2-qvga-memory.x`).
+/// firmware built with `--features qvga` (on thumbv7em the mps2 map of
+/// `link/mps2-qvga-memory.x`; on riscv32 the usual one).
 pub mod qvga {
     pub const WIDTH: usize = 320;
     pub const HEIGHT: usize = 240;
