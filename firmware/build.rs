@@ -9,12 +9,13 @@ fn main() {
     println!("cargo:rerun-if-changed=link");
     println!("cargo:rustc-env=URS_FIRMWARE_TARGET={target}");
     let qvga = std::env::var_os("CARGO_FEATURE_QVGA").is_some();
-    let memory = if qvga && target.starts_with("thumbv7em") {
-        "link/mps2-qvga-memory.x"
+    let memory = if target.starts_with("thumbv7em") {
+        // mps2-an386 / an500: 4 MiB of code memory (the 96x64 and the QVGA frame)
+        "link/mps2-memory.x"
     } else if qvga && target.starts_with("thumb") {
         // The an547 (thumbv8m.main) has the RAM but no QVGA map here yet: its 512 KiB ITCM
         // cannot hold the code, the model and the 150 KiB pair.
-        panic!("--features qvga: no memory map for {target} (link/mps2-qvga-memory.x is for the mps2 boards, thumbv7em)");
+        panic!("--features qvga: no memory map for {target} (link/mps2-memory.x is for the mps2 boards, thumbv7em)");
     } else if target.starts_with("thumb") {
         "link/arm-memory.x"
     } else if target.starts_with("riscv32") {

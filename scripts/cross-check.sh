@@ -106,6 +106,11 @@ plugin_deps() {
 # ---------------------------------------------------------------------------------------
 BUILD_STD="-Z build-std=core -Z build-std-features=compiler-builtins-mem"
 TREE_ENV="export CARGO_TARGET_DIR=/src/target/xroot RUSTC_BOOTSTRAP=1 CARGO_TERM_COLOR=never"
+# opt_flags TARGET: the mps3-an547 (thumbv8m.main) has 512 KiB of code memory for code and
+# the 334 KiB model, so its engine is optimised for size; the mps2 boards (4 MiB) and virt
+# (16 MiB) keep the firmware profile's opt-level 2 (1.73x fewer instructions per frame than
+# "s": 3.59 G vs 6.19 G for the QVGA frame on the an500, same digests).
+opt_flags() { case "$1" in thumbv8m*) echo "--config 'profile.release.package.urs-core.opt-level=\"s\"'" ;; esac; }
 LOGS="$REPO/target/xroot/cross-check"
 PASS=0; FAIL=0
 check() { # check NAME OK(0|1) DETAIL
@@ -121,7 +126,7 @@ qvga_elf() { echo "$REPO/target/xroot/$1/release/urs-firmware-qvga"; }
 # urs-core with defmt (cargo check; URS_CROSS_FULL=1 for a full build of both variants).
 build_target() {
   local t="$1" log="$LOGS/build-$1.log" rc=0
-  in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --target $t $BUILD_STD" >"$log" 2>&1 || rc=1
+  in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --target $t $BUILD_STD $(opt_flags "$t")" >"$log" 2>&1 || rc=1
   check "build firmware $t" $rc "$( [ $rc = 0 ] && echo "$(du -b "$(elf "$t")" | cut -f1) bytes ELF" || echo "see $log")"
   local verb=check; [ "${URS_CROSS_FULL:-0}" = 1 ] && verb=build
   rc=0; log="$LOGS/core-$t.log"
@@ -136,10 +141,10 @@ build_target() {
 build_qvga() {
   local t="$1" log="$LOGS/build-qvga-$1.log" rc=0 rel="/src/target/xroot/$1/release"
   rm -f "$(qvga_elf "$t")"
-  in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --features qvga --target $t $BUILD_STD \
+  in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --features qvga --target $t $BUILD_STD $(opt_flags "$t") \
     && cp $rel/urs-firmware $rel/urs-firmware-qvga && rm -f $rel/urs-firmware" >"$log" 2>&1 || rc=1
   check "build QVGA firmware $t (--features qvga)" $rc "$( [ $rc = 0 ] && echo "$(du -b "$(qvga_elf "$t")" | cut -f1) bytes ELF" || echo "see $log")"
-  in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --target $t $BUILD_STD" >>"$log" 2>&1 || true
+  in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --target $t $BUILD_STD $(opt_flags "$t")" >>"$log" 2>&1 || true
 }
 
 # host_digest W H DIR: the host's int8 digest of the pair in DIR (empty on failure).
@@ -171,7 +176,7 @@ run_target() {
 }
 
 # qvga: the QVGA frame alone (issue #12 deliverable 5): host digest, build, run on the mps2
-# boards (an500 M7, an386 M4F: one map, link/mps2-qvga-memory.x), compare. The an547's
+# boards (an500 M7, an386 M4F: one map, link/mps2-memory.x), compare. The an547's
 # 512 KiB ITCM cannot hold code + model + the 150 KiB pair (no QVGA map for it); RISC-V virt
 # runs it with its usual map (16 of its 128 MiB).
 QVGA_BOARDS="thumbv7em-none-eabihf:mps2-an500 thumbv7em-none-eabihf:mps2-an386 riscv32imac-unknown-none-elf:virt"
@@ -307,7 +312,7 @@ insn_count() {
   [ $rc = 0 ] || { echo "$PASS passed, $FAIL failed"; return 1; }
   for t in $TARGETS; do
     rc=0
-    in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --target $t $BUILD_STD" >"$LOGS/build-$t.log" 2>&1 || rc=1
+    in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --target $t $BUILD_STD $(opt_flags "$t")" >"$LOGS/build-$t.log" 2>&1 || rc=1
     check "build firmware $t" $rc "$( [ $rc = 0 ] || echo "see $LOGS/build-$t.log")"
   done
   nm=$(command -v llvm-nm || true)

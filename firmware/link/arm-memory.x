@@ -1,6 +1,5 @@
-/* Arm (thumbv7em / thumbv8m.main): one map for QEMU mps2-an386 (M4F), mps2-an500 (M7) and
-   mps3-an547 (M55). The an547 is the smallest: ITCM 512 KiB at 0x0, DTCM 512 KiB at
-   0x2000_0000 (the mps2 boards have 4 MiB at each). Code, read-only data and the int8
+/* thumbv8m.main on QEMU mps3-an547 (M55): ITCM 512 KiB at 0x0, DTCM 512 KiB at 0x2000_0000
+   (thumbv7em, the mps2 boards, uses link/mps2-memory.x: 4 MiB at each). Code, read-only data and the int8
    model go to FLASH; .data/.bss (the arena and the outputs) and the stack to RAM. */
 MEMORY
 {

@@ -28,7 +28,7 @@ pub const ARENA_BYTES: usize =
 
 /// The QVGA frame (issue #12): the 320×240 procedural pair in `data/qvga/`, run by the
 /// firmware built with `--features qvga` (on thumbv7em the mps2 map of
-/// `link/mps2-qvga-memory.x`; on riscv32 the usual one).
+/// `link/mps2-memory.x`; on riscv32 the usual one).
 pub mod qvga {
     pub const WIDTH: usize = 320;
     pub const HEIGHT: usize = 240;

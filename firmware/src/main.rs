@@ -1,5 +1,5 @@
 //! URS-Stereo on a microcontroller: the int8 default model and a 96×64 gray pair (320×240
-//! with `--features qvga`: the mps2 boards, `link/mps2-qvga-memory.x`, and virt) embedded in
+//! with `--features qvga`: the mps2 boards, `link/mps2-memory.x`, and virt) embedded in
 //! flash, the arena and outputs in `static`s, one frame through the engine, then the output
 //! digest and the cycles per stage over semihosting, and exit code 0.
 //!
