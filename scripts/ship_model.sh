@@ -26,6 +26,17 @@ HS=target/release/host-sim
 $HS quantize --precision int8 --out models/default.int8.urs
 $HS quantize --precision fp16 --out models/default.fp16.urs
 cargo build --release -q -p host-sim   # re-embed the new model and blobs
+echo "== golden firmware digest (tests/tests/engine_simd.rs, scripts/cross-check.sh)"
+FW_DIGEST=$(cargo run --release -q -p host-sim --example firmware_digest -- digest models/default.int8.urs firmware/data 96 64 \
+  | sed -nE 's/^digest (disp=[0-9a-f]+ unc=[0-9a-f]+).*/\1/p')
+[ -n "$FW_DIGEST" ] || { echo "no firmware digest" >&2; exit 1; }
+mkdir -p tests/fixtures/golden
+{ echo "# int8 digest of the firmware frame (firmware/data, 96x64) with models/default.int8.urs ($NAME, from $CKPT)."
+  echo "# Written by scripts/ship_model.sh (host-sim/examples/firmware_digest.rs) on $(date -u +%Y-%m-%d); every later engine"
+  echo "# change must reproduce it (tests/tests/engine_simd.rs) and every QEMU target prints it (scripts/cross-check.sh)."
+  echo "$FW_DIGEST"; } > tests/fixtures/golden/firmware_frame_int8.txt
+echo "== generated doc tables (memory-layout.md, docs/MODEL-FILES.md; PERFORMANCE.md: cross-check.sh insn-count)"
+cargo run --release -q -p host-sim --example regen_docs
 
 echo "== eval"
 for P in f32 fp16 int8; do
@@ -47,4 +58,4 @@ scripts/.venv/bin/python scripts/montage.py --pictures out/ship/pictures_int8 --
   --data "$DATA" --out docs/img/results_montage.png --title "URS-Tiny int8 (ours) vs OpenCV StereoSGBM"
 python3 scripts/results_table.py --ours docs/results/eval_f32.json --ours docs/results/eval_fp16.json --ours docs/results/eval_int8.json \
   --sgbm docs/results/sgbm.json --out docs/results/RESULTS.md --montage docs/img/results_montage.png
-echo "done: review docs/results/, then commit models/, tests/fixtures/parity/, docs/"
+echo "done: review docs/results/, then commit models/, tests/fixtures/{parity,golden}/, docs/"

@@ -26,7 +26,7 @@ import torch.nn.functional as F
 
 DEFAULT_CONFIG: dict = {
     "c_in": 1,
-    "dmax": 128,
+    "dmax": 160,
     "stem": 16,
     "stages": [
         {"trunk": 48, "feat": 32, "groups": 8, "hidden": 32, "motion": 24, "motion_kernel": 3,

@@ -92,10 +92,10 @@ pub struct Config {
 pub const MAX_CHANNELS: u16 = 512;
 
 impl Config {
-    /// URS-Tiny, the default configuration (0.492 GMAC at 320×240, gray, Dmax 128: `host-sim info`).
+    /// URS-Tiny, the default configuration (0.494 GMAC at 320×240, gray, Dmax 160: `host-sim info`).
     pub const DEFAULT: Config = Config {
         c_in: 1,
-        dmax: 128,
+        dmax: 160,
         stem: 16,
         stages: [
             StageConfig {

@@ -153,7 +153,7 @@ fn info_json_reports_budget_and_tensors() {
     let sum: u64 = v["modules"].as_array().unwrap().iter().map(|m| m["macs"].as_u64().unwrap()).sum();
     assert_eq!(sum, macs);
     assert_eq!(v["tensors"].as_array().unwrap().len(), expected_tensors(&Config::DEFAULT).len());
-    assert_eq!(v["config"]["dmax"], 128);
+    assert_eq!(v["config"]["dmax"], Config::DEFAULT.dmax);
     // A firmware blob has the same config, so `info` reads it too.
     for blob in ["default.int8.urs", "default.fp16.urs"] {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models").join(blob);

@@ -340,7 +340,12 @@ fn equalisation_keeps_the_float_function() {
     // The spread of channel ranges never grows, and shrinks to about its square root
     // (ALPHA = 0.5) where no channel sits at the floor.
     assert!(report.iter().all(|e| e.spread_after <= e.spread_before * 1.0001), "{report:?}");
-    assert!(report.iter().filter(|e| e.spread_before > 1.5).all(|e| e.spread_after < 0.75 * e.spread_before), "{report:?}");
+    assert!(
+        report.iter().filter(|e| e.spread_before > 1.5 && e.at_floor == 0).all(|e| e.spread_after < 0.75 * e.spread_before),
+        "{report:?}"
+    );
+    // At least one producer is really evened out (otherwise the check above is vacuous).
+    assert!(report.iter().any(|e| e.spread_before > 1.5 && e.at_floor == 0), "{report:?}");
     assert!(m.weight("fnet.stem") != eq.weight("fnet.stem"));
     let (lt, rt) = (normalise(&l), normalise(&r));
     let a = forward(&m, &lt, &rt, ForwardOptions::default());

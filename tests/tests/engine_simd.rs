@@ -32,6 +32,14 @@ fn digest(f: &(Vec<Disp>, Vec<u8>)) -> String {
     format!("disp={:08x} unc={:08x}", crc32(&bytes), crc32(&f.1))
 }
 
+/// The digest recorded when the model was shipped (`scripts/ship_model.sh` writes it with
+/// `host-sim/examples/firmware_digest.rs`); every engine change since must reproduce it.
+fn golden_firmware_digest() -> String {
+    let text = std::fs::read_to_string(repo("tests/fixtures/golden/firmware_frame_int8.txt")).unwrap();
+    let line = text.lines().find(|l| !l.starts_with('#') && !l.trim().is_empty()).expect("no digest line");
+    line.trim().to_string()
+}
+
 #[test]
 fn every_kernel_variant_gives_the_reference_frame() {
     let variants = host_sim::simd::available();
@@ -44,7 +52,7 @@ fn every_kernel_variant_gives_the_reference_frame() {
     let l = std::fs::read(repo("firmware/data/left.raw")).unwrap();
     let r = std::fs::read(repo("firmware/data/right.raw")).unwrap();
     let reference = frame(&blob, &l, &r, 96, 64, KernelSet::Reference);
-    assert_eq!(digest(&reference), "disp=f2ca1c2c unc=84db7041");
+    assert_eq!(digest(&reference), golden_firmware_digest());
 
     // A second model and frame size (odd pixel counts at 1/16: 80×48).
     let m = host_sim::model::Model::from_safetensors(&std::fs::read(repo("tests/fixtures/parity/model.safetensors")).unwrap()).unwrap();

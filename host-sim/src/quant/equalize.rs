@@ -113,6 +113,9 @@ pub struct Equalised {
     pub producer: String,
     pub spread_before: f32,
     pub spread_after: f32,
+    /// Channels whose measured range is at or below the floor (dead or nearly dead): they
+    /// pin the spread at `1/FLOOR` before and after, whatever the other channels do.
+    pub at_floor: usize,
 }
 
 /// The scale of every producer channel: its range (floored at [`FLOOR`] of the largest)
@@ -193,7 +196,9 @@ pub fn equalize_features(
             if lo > 0.0 { hi / lo } else { 1.0 }
         };
         let after: Vec<f32> = range.iter().zip(&s).map(|(&r, &sc)| r / sc).collect();
-        report.push(Equalised { producer: p.to_string(), spread_before: spread(range), spread_after: spread(&after) });
+        let hi = range.iter().fold(0f32, |m, &v| m.max(v));
+        let at_floor = range.iter().filter(|&&v| v <= hi * FLOOR).count();
+        report.push(Equalised { producer: p.to_string(), spread_before: spread(range), spread_after: spread(&after), at_floor });
         apply_scales(&mut out, p, &consumers, &s)?;
     }
     Ok((out, report))
