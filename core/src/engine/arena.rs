@@ -1,6 +1,6 @@
 //! Safe access to several planned regions of the arena at once.
 
-use super::plan::{Plan, ALIGN};
+use super::plan::{BufId, Plan, ALIGN};
 use super::EngineError;
 
 /// The arena, aligned to [`ALIGN`], with the plan that carves it. The conv scratch (live
@@ -44,7 +44,7 @@ impl<'a> Arena<'a> {
     }
 
     /// Like [`Arena::regions`], plus the conv scratch.
-    pub fn regions_s<const N: usize>(&mut self, ids: [u8; N]) -> Result<([&mut [u8]; N], &mut [i8]), EngineError> {
+    pub fn regions_s<const N: usize>(&mut self, ids: [BufId; N]) -> Result<([&mut [u8]; N], &mut [i8]), EngineError> {
         let Arena { bytes, scratch, plan, steps } = self;
         let regions = Self::split(bytes, plan, *steps, ids)?;
         Ok((regions, bytemuck::cast_slice_mut(&mut **scratch)))
@@ -52,11 +52,11 @@ impl<'a> Arena<'a> {
 
     /// Disjoint mutable regions for the given buffer ids, in the order asked.
     /// Two requested buffers that share bytes (a schedule/plan mismatch) are an error.
-    pub fn regions<const N: usize>(&mut self, ids: [u8; N]) -> Result<[&mut [u8]; N], EngineError> {
+    pub fn regions<const N: usize>(&mut self, ids: [BufId; N]) -> Result<[&mut [u8]; N], EngineError> {
         Self::split(&mut *self.bytes, &self.plan, self.steps, ids)
     }
 
-    fn split<'b, const N: usize>(bytes: &'b mut [u8], plan: &Plan, steps: (u16, u16), ids: [u8; N]) -> Result<[&'b mut [u8]; N], EngineError> {
+    fn split<'b, const N: usize>(bytes: &'b mut [u8], plan: &Plan, steps: (u16, u16), ids: [BufId; N]) -> Result<[&'b mut [u8]; N], EngineError> {
         let _ = steps;
         let mut ranges = [(0usize, 0usize, 0usize); N]; // (offset, len, request index)
         for (i, id) in ids.iter().enumerate() {

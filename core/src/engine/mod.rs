@@ -118,12 +118,12 @@ pub enum EngineError {
     /// An fp16 tensor became NaN (weights that overflow f16 on this input).
     NonFinite { tensor: &'static str },
     /// The schedule asked for a buffer the plan does not have (a bug, never input).
-    MissingBuffer(u8),
+    MissingBuffer(plan::BufId),
     /// Two buffers in use together share bytes (a bug, never input).
-    PlanConflict(u8, u8),
+    PlanConflict(plan::BufId, plan::BufId),
     /// Debug builds: buffer `id` was asked for in a stage running at plan steps
     /// `first..=last`, outside the buffer's planned lifetime (a bug, never input).
-    BufferLifetime { id: u8, first: u16, last: u16 },
+    BufferLifetime { id: plan::BufId, first: u16, last: u16 },
     Kernel(KernelError),
     /// The model blob was refused by the parser.
     Blob(crate::blob::BlobError),

@@ -46,78 +46,151 @@ pub const DISP_BYTES: usize = 4;
 pub const MAX_BUFFERS: usize = 104;
 
 // ---- Buffer ids ------------------------------------------------------------------------
-pub const INPUT: u8 = 0;
-pub const STEM: u8 = 1;
-pub const FEAT_A: u8 = 2;
-pub const FEAT_B: u8 = 3;
-pub const TRUNK4L: u8 = 4;
-pub const TRUNK8L: u8 = 5;
-pub const TRUNK16L: u8 = 6;
-pub const F16R: u8 = 7;
-pub const F8R: u8 = 8;
-pub const F4R: u8 = 9;
-pub const F16L: u8 = 10;
-pub const F8L: u8 = 11;
-pub const F4L: u8 = 12;
-pub const CTX16: u8 = 13;
-pub const CTX8: u8 = 14;
-pub const CTX4: u8 = 15;
-pub const VOL16: u8 = 16;
-pub const REG_A: u8 = 17;
-pub const REG_B: u8 = 18;
-pub const LOGITS: u8 = 19;
-pub const SCRATCH: u8 = 20;
-pub const MONO_IN: u8 = 21;
-pub const MONO_A: u8 = 22;
-pub const MONO_B: u8 = 23;
-pub const MONO_RAW: u8 = 24;
-pub const DISP_MONO: u8 = 25;
-pub const MUT_IN: u8 = 26;
-pub const MUT_HID: u8 = 27;
-pub const MUT_OUT: u8 = 28;
-pub const DEM_IN: u8 = 29;
-pub const DEM_HID: u8 = 30;
-pub const SLANT: u8 = 31;
-pub const SLANT_D: u8 = 32;
-/// The left image's feature-pass buffers (`INPUT`, `STEM`, `FEAT_A`, `FEAT_B` serve the right).
-pub const INPUT_L: u8 = 33;
-/// The line buffers of the 1/4 feature chain when it runs again before the 1/4 stage.
-pub const F4_CHAIN: u8 = 37;
-pub const F4_CHAIN_R: u8 = 38;
-/// The 1/4 trunk of the right image computed again (`TRUNK4L` serves the left one).
-pub const TRUNK4R: u8 = 39;
-pub const STEM_L: u8 = 34;
-pub const FEAT_A_L: u8 = 35;
-pub const FEAT_B_L: u8 = 36;
+/// A buffer of the plan: one of the global buffers below, or a per-scale one ([`gru_buf`]).
+/// Displays as its name (`feat4.L`, `gru.hx@1/8`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct BufId(u8);
 
-/// Per-scale buffers: `GRU_BASE + scale_index * GRU_COUNT + GRU_*`.
+impl BufId {
+    /// The id's number (the plan's order of ids: globals, then per scale).
+    pub const fn index(self) -> u8 {
+        self.0
+    }
+}
+
+/// The global buffers: id, number and name (for audits, `host-sim memory`).
+macro_rules! buffers {
+    ($($(#[$doc:meta])* $id:ident = $n:literal, $name:literal;)*) => {
+        $($(#[$doc])* pub const $id: BufId = BufId($n);)*
+        const fn global_name(n: u8) -> Option<&'static str> {
+            match n {
+                $($n => Some($name),)*
+                _ => None,
+            }
+        }
+    };
+}
+
+buffers! {
+    INPUT = 0, "features.chain.R";
+    STEM = 1, "trunk4.R";
+    FEAT_A = 2, "features.ping.R";
+    FEAT_B = 3, "features.pong.R";
+    TRUNK4L = 4, "trunk4.again.L";
+    TRUNK8L = 5, "trunk8.L";
+    TRUNK16L = 6, "trunk16.L";
+    F16R = 7, "feat16.R";
+    F8R = 8, "feat8.R";
+    F4R = 9, "feat4.R";
+    F16L = 10, "feat16.L";
+    F8L = 11, "feat8.L";
+    F4L = 12, "feat4.L";
+    CTX16 = 13, "context16";
+    CTX8 = 14, "context8";
+    CTX4 = 15, "context4";
+    VOL16 = 16, "volume16";
+    REG_A = 17, "reg16.a";
+    REG_B = 18, "reg16.b";
+    LOGITS = 19, "reg16.logits";
+    SCRATCH = 20, "conv.scratch";
+    MONO_IN = 21, "mono.input";
+    MONO_A = 22, "mono.a";
+    MONO_B = 23, "mono.b";
+    MONO_RAW = 24, "mono.raw";
+    DISP_MONO = 25, "mono.disparity";
+    MUT_IN = 26, "mutual.input";
+    MUT_HID = 27, "mutual.hidden";
+    MUT_OUT = 28, "mutual.delta";
+    DEM_IN = 29, "dem.input";
+    DEM_HID = 30, "dem.hidden";
+    SLANT = 31, "dem.slant";
+    SLANT_D = 32, "dem.slant.fixed";
+    /// The left image's feature-pass buffers (`INPUT`, `STEM`, `FEAT_A`, `FEAT_B` serve the right).
+    INPUT_L = 33, "features.chain.L";
+    STEM_L = 34, "trunk4.L";
+    FEAT_A_L = 35, "features.ping.L";
+    FEAT_B_L = 36, "features.pong.L";
+    /// The line buffers of the 1/4 feature chain when it runs again before the 1/4 stage.
+    F4_CHAIN = 37, "features.chain.again.L";
+    F4_CHAIN_R = 38, "features.chain.again.R";
+    /// The 1/4 trunk of the right image computed again (`TRUNK4L` serves the left one).
+    TRUNK4R = 39, "trunk4.again.R";
+}
+
+/// The context buffer of a scale.
+pub const fn ctx_buf(s: Scale) -> BufId {
+    match s {
+        Scale::S16 => CTX16,
+        Scale::S8 => CTX8,
+        Scale::S4 => CTX4,
+    }
+}
+
+/// The kinds of per-scale buffers: `gru_buf(s, G_*)`.
+macro_rules! gru_buffers {
+    ($($(#[$doc:meta])* $konst:ident = $variant:ident, $name:literal;)*) => {
+        /// A kind of per-scale buffer (the ConvGRU's and the UGRSM's).
+        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+        #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+        #[repr(u8)]
+        pub enum GruBuf {
+            $($(#[$doc])* $variant,)*
+        }
+
+        impl GruBuf {
+            pub const ALL: [GruBuf; GRU_COUNT as usize] = [$(GruBuf::$variant,)*];
+            pub const fn name(self) -> &'static str {
+                match self {
+                    $(GruBuf::$variant => $name,)*
+                }
+            }
+        }
+
+        $(pub const $konst: GruBuf = GruBuf::$variant;)*
+    };
+}
+
+/// Per-scale buffers: `GRU_BASE + scale_index * GRU_COUNT + kind`.
 pub const GRU_BASE: u8 = 40;
 pub const GRU_COUNT: u8 = 19;
-pub const G_DISP: u8 = 0;
-pub const G_HX: u8 = 1;
-/// fp16: the old h while hx holds `r ⊙ h` (steps +3..+5).
-pub const G_HPREV: u8 = 2;
-pub const G_GEODN: u8 = 3;
-pub const G_POS: u8 = 4;
-/// Separable scales: `r ⊙ h` (hx keeps h; convq's bands feed the update directly).
-pub const G_RH: u8 = 5;
-pub const G_Z: u8 = 6;
-/// int8: `(1 − z) ⊙ h`, the update's first term (steps +2..+5).
-pub const G_ZINV: u8 = 7;
-pub const G_Q: u8 = 8;
-pub const G_DWTMP: u8 = 9;
-pub const G_HEAD: u8 = 10;
-pub const G_DD: u8 = 11;
-pub const G_PRED: u8 = 12;
-pub const G_UIN: u8 = 13;
-pub const G_UHID: u8 = 14;
-pub const G_U: u8 = 15;
-pub const G_OFF: u8 = 16;
-pub const G_CENTER: u8 = 17;
-pub const G_LV: u8 = 18;
 
-pub const fn gru_buf(s: Scale, k: u8) -> u8 {
-    GRU_BASE + s.index() as u8 * GRU_COUNT + k
+gru_buffers! {
+    G_DISP = Disp, "disparity";
+    G_HX = Hx, "gru.hx";
+    /// fp16: the old h while hx holds `r ⊙ h` (steps +3..+5).
+    G_HPREV = HPrev, "gru.h_prev";
+    G_GEODN = GeoDn, "gru.geometry";
+    G_POS = Pos, "gru.positions";
+    /// Separable scales: `r ⊙ h` (hx keeps h; convq's bands feed the update directly).
+    G_RH = Rh, "gru.rh";
+    G_Z = Z, "gru.z";
+    /// int8: `(1 − z) ⊙ h`, the update's first term (steps +2..+5).
+    G_ZINV = Zinv, "gru.one_minus_z_h";
+    G_Q = Q, "gru.q";
+    G_DWTMP = DwTmp, "gru.band";
+    G_HEAD = Head, "gru.head";
+    G_DD = Dd, "gru.delta";
+    G_PRED = Pred, "ugrsm.pred";
+    G_UIN = Uin, "ugrsm.input";
+    G_UHID = Uhid, "ugrsm.hidden";
+    G_U = U, "uncertainty";
+    G_OFF = Off, "ugrsm.offset";
+    G_CENTER = Center, "ugrsm.center";
+    G_LV = Lv, "local_volume";
+}
+
+pub const fn gru_buf(s: Scale, k: GruBuf) -> BufId {
+    BufId(GRU_BASE + s.index() as u8 * GRU_COUNT + k as u8)
+}
+
+impl core::fmt::Display for BufId {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match buffer_name(*self) {
+            (n, Some(s)) => write!(f, "{n}@1/{}", s.factor()),
+            (n, None) => f.write_str(n),
+        }
+    }
 }
 
 // ---- Schedule steps --------------------------------------------------------------------
@@ -167,7 +240,7 @@ pub const STEP_COUNT: u16 = 88;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct PlanEntry {
-    pub id: u8,
+    pub id: BufId,
     /// Footprint in the arena (the length rounded up to [`ALIGN`]).
     pub bytes: usize,
     /// Exact length the schedule uses (regions are handed out with this length).
@@ -192,9 +265,17 @@ pub struct Plan {
     pub mono_band: usize,
     /// Input rows per wave of the 1/4 feature chain ([`feat_band_rows`]).
     pub feat_band: usize,
+    /// Position in `entries` of each buffer id ([`BufId::index`]; `NO_SLOT`: not planned),
+    /// so [`Plan::entry`] is one index.
+    slots: [u8; BUF_SLOTS],
 }
 
-const EMPTY: PlanEntry = PlanEntry { id: 0, bytes: 0, len: 0, offset: 0, first_step: 0, last_step: 0 };
+/// Buffer ids a plan can hold: the globals and three scales of per-scale buffers.
+const BUF_SLOTS: usize = GRU_BASE as usize + 3 * GRU_COUNT as usize;
+const NO_SLOT: u8 = u8::MAX;
+const _: () = assert!(MAX_BUFFERS < NO_SLOT as usize);
+
+const EMPTY: PlanEntry = PlanEntry { id: BufId(0), bytes: 0, len: 0, offset: 0, first_step: 0, last_step: 0 };
 
 /// Pixels of a padded frame at down-sampling factor `f`.
 const fn pixels(width: usize, height: usize, f: usize) -> usize {
@@ -242,7 +323,7 @@ struct Builder {
 }
 
 impl Builder {
-    const fn push(&mut self, id: u8, bytes: usize, first: u16, last: u16) {
+    const fn push(&mut self, id: BufId, bytes: usize, first: u16, last: u16) {
         if bytes == 0 {
             return;
         }
@@ -432,7 +513,7 @@ pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: P
         let st = &cfg.stages[i];
         let c = if st.separable { st.trunk as usize } else { 4 * st.hidden as usize };
         let first = if i == 2 { STEP_F4_L } else { step_context(s) };
-        b.push(CTX16 + i as u8, m3(c, pixels(width, height, s.factor()), e), first, step_gru(s) + 6);
+        b.push(ctx_buf(s), m3(c, pixels(width, height, s.factor()), e), first, step_gru(s) + 6);
         i += 1;
     }
 
@@ -542,7 +623,7 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [u
     let mut scratch_idx = MAX_BUFFERS;
     let mut q = 0;
     while q < count {
-        if entries[q].id == SCRATCH {
+        if entries[q].id.0 == SCRATCH.0 {
             scratch_idx = q;
         }
         q += 1;
@@ -554,7 +635,7 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [u
         let mut best = MAX_BUFFERS;
         let mut j = 0;
         while j < count {
-            if !placed[j] && entries[j].id != SCRATCH && (best == MAX_BUFFERS || entries[j].bytes > entries[best].bytes) {
+            if !placed[j] && entries[j].id.0 != SCRATCH.0 && (best == MAX_BUFFERS || entries[j].bytes > entries[best].bytes) {
                 best = j;
             }
             j += 1;
@@ -596,7 +677,17 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [u
         entries[scratch_idx].offset = arena;
         arena = arena.saturating_add(entries[scratch_idx].bytes);
     }
-    Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count), gru_band, mono_band, feat_band }
+    // Buffer id → entry (the first entry of an id, as a search would find).
+    let mut slots = [NO_SLOT; BUF_SLOTS];
+    let mut k = 0;
+    while k < count {
+        let id = entries[k].id.0 as usize;
+        if id < BUF_SLOTS && slots[id] == NO_SLOT {
+            slots[id] = k as u8;
+        }
+        k += 1;
+    }
+    Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count), gru_band, mono_band, feat_band, slots }
 }
 
 const fn overlaps_in_time(a: &PlanEntry, b: &PlanEntry) -> bool {
@@ -680,8 +771,9 @@ impl Plan {
         // Every size saturates at `usize::MAX`, and the arena total is the largest sum.
         self.arena_bytes > MAX_ARENA_BYTES - ALIGN
     }
-    pub fn entry(&self, id: u8) -> Option<&PlanEntry> {
-        self.entries[..self.count].iter().find(|e| e.id == id)
+    pub fn entry(&self, id: BufId) -> Option<&PlanEntry> {
+        let i = *self.slots.get(id.0 as usize)?;
+        self.entries[..self.count].get(i as usize)
     }
     pub fn entries(&self) -> &[PlanEntry] {
         &self.entries[..self.count]
@@ -695,27 +787,15 @@ impl Plan {
     }
 }
 
-/// Human-readable buffer names (for audits, `host-sim memory`).
-pub fn buffer_name(id: u8) -> (&'static str, Option<Scale>) {
-    const GLOBAL: [&str; 40] = [
-        "features.chain.R", "trunk4.R", "features.ping.R", "features.pong.R", "trunk4.again.L", "trunk8.L", "trunk16.L", "feat16.R", "feat8.R",
-        "feat4.R", "feat16.L", "feat8.L", "feat4.L", "context16", "context8", "context4", "volume16", "reg16.a",
-        "reg16.b", "reg16.logits", "conv.scratch", "mono.input", "mono.a", "mono.b", "mono.raw", "mono.disparity",
-        "mutual.input", "mutual.hidden", "mutual.delta", "dem.input", "dem.hidden", "dem.slant", "dem.slant.fixed",
-        "features.chain.L", "trunk4.L", "features.ping.L", "features.pong.L", "features.chain.again.L",
-        "features.chain.again.R", "trunk4.again.R",
-    ];
-    const PER_SCALE: [&str; GRU_COUNT as usize] = [
-        "disparity", "gru.hx", "gru.h_prev", "gru.geometry", "gru.positions", "gru.rh", "gru.z", "gru.one_minus_z_h",
-        "gru.q", "gru.band", "gru.head", "gru.delta", "ugrsm.pred", "ugrsm.input", "ugrsm.hidden", "uncertainty",
-        "ugrsm.offset", "ugrsm.center", "local_volume",
-    ];
-    if (id as usize) < GLOBAL.len() {
-        return (GLOBAL[id as usize], None);
+/// Human-readable buffer names (for audits, `host-sim memory`), with the scale of a
+/// per-scale buffer.
+pub const fn buffer_name(id: BufId) -> (&'static str, Option<Scale>) {
+    if let Some(n) = global_name(id.0) {
+        return (n, None);
     }
-    if id >= GRU_BASE && id < GRU_BASE + 3 * GRU_COUNT {
-        let k = id - GRU_BASE;
-        return (PER_SCALE[(k % GRU_COUNT) as usize], Some(Scale::ALL[(k / GRU_COUNT) as usize]));
+    if id.0 >= GRU_BASE && id.0 < GRU_BASE + 3 * GRU_COUNT {
+        let k = id.0 - GRU_BASE;
+        return (GruBuf::ALL[(k % GRU_COUNT) as usize].name(), Some(Scale::ALL[(k / GRU_COUNT) as usize]));
     }
     ("?", None)
 }

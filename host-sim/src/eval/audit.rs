@@ -2,7 +2,7 @@
 //! the budget tables of `memory-layout.md` and a picture of the arena over time.
 
 use serde_json::json;
-use urs_core::engine::plan::{buffer_name, plan, Plan, Precision, STEP_COUNT};
+use urs_core::engine::plan::{buffer_name, plan, BufId, Plan, Precision, STEP_COUNT};
 use urs_core::engine::sites::{for_each_lut, for_each_site};
 use urs_core::network::{for_each_layer, ModuleCost};
 use urs_core::{Config, FrameShape};
@@ -29,7 +29,7 @@ pub fn weights_bytes(cfg: &Config, p: Precision) -> usize {
 }
 
 /// A buffer's name with its scale: `gru8.hx`, `ugrsm4.center`, `disparity16`, `input`.
-pub fn buffer_label(id: u8) -> String {
+pub fn buffer_label(id: BufId) -> String {
     match buffer_name(id) {
         (n, Some(s)) => {
             let f = s.factor();

@@ -118,8 +118,8 @@ pub(crate) trait FeaturesStage: Blocks {
         self.context_of(arena, s, trunk, obs)
     }
 
-    fn context_of(&self, arena: &mut Arena<'_>, s: Scale, trunk: u8, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let ctx = [CTX16, CTX8, CTX4][s.index()];
+    fn context_of(&self, arena: &mut Arena<'_>, s: Scale, trunk: BufId, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let ctx = ctx_buf(s);
         let st = *self.cfg().stage(s);
         let (w, h) = self.shape().at(s.factor());
         let ([t, c], scr) = arena.regions_s([trunk, ctx])?;

@@ -20,8 +20,8 @@ pub(crate) struct GruScale {
     pub hd: usize,
     pub m: usize,
     pub prefix: &'static str,
-    pub ctx_id: u8,
-    pub dw_id: u8,
+    pub ctx_id: BufId,
+    pub dw_id: BufId,
 }
 
 /// §4 the ConvGRU iterations of one scale: h0, then per iteration the lookup, the motion
@@ -33,7 +33,7 @@ pub(crate) fn gru_stage<S: Steps>(e: &S, arena: &mut Arena<'_>, s: Scale, obs: &
     let px = w * h;
     let (hd, m) = (st.hidden as usize, st.motion as usize);
     let p = crate::engine::sites::gru_prefix(s);
-    let ctx_id = [CTX16, CTX8, CTX4][s.index()];
+    let ctx_id = ctx_buf(s);
     let vol_id = if s == Scale::S16 { VOL16 } else { gru_buf(s, G_LV) };
     let dw_id = gru_buf(s, G_DWTMP);
     let g = GruScale { s, st, w, h, px, hd, m, prefix: p, ctx_id, dw_id };
