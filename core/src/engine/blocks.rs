@@ -9,18 +9,9 @@ use super::band::{band_len, bands, compact, gather, scatter};
 pub(crate) use super::band::gather as gather_rows;
 use super::{EngineError, Observer, Probe};
 use crate::config::{Config, FrameShape, Scale};
-use crate::network::LayerSpec;
+use crate::network::{context_layers, BlockIds, LayerId, LayerSpec};
 
 pub(crate) type Name = heapless::String<48>;
-
-/// `base` + `suffix` (layer names are at most 24 bytes; a failed push only yields a name
-/// that is not found).
-pub(crate) fn name(base: &str, suffix: &str) -> Name {
-    let mut n = Name::new();
-    let _ = n.push_str(base);
-    let _ = n.push_str(suffix);
-    n
-}
 
 /// `{a}{n}{b}` (a stage output's name with its iteration).
 pub(crate) fn numbered(a: &str, n: usize, b: &str) -> Name {
@@ -54,14 +45,6 @@ pub(crate) fn head_mut<'b, E>(buf: &'b mut [E], n: usize, what: &'static str) ->
     buf.get_mut(..n).ok_or(EngineError::Region { what, needed: n, available: len })
 }
 
-pub(crate) fn cnet_name(s: Scale) -> &'static str {
-    match s {
-        Scale::S16 => "cnet16",
-        Scale::S8 => "cnet8",
-        Scale::S4 => "cnet4",
-    }
-}
-
 /// `f(i, v)` for every value `v` of a packed band `hd × rows × w` from
 /// [`Blocks::ctx_part`], `i` its index in the whole-frame CHW map of `px` pixels per channel.
 pub(crate) fn for_band<E: Copy>(hd: usize, y0: usize, rows: usize, w: usize, px: usize, vals: &[E], mut f: impl FnMut(usize, E)) {
@@ -92,23 +75,23 @@ pub(crate) trait Numeric {
     fn shape(&self) -> &FrameShape {
         self.frame().1
     }
-    fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError>;
+    fn spec(&self, layer: LayerId) -> Result<LayerSpec, EngineError>;
     /// The conv MACs of the current frame (each backend's conv adds to it).
     fn macs(&self) -> &super::MacCount;
     /// Conv `layer` on an `h × w` input, optionally for output channels `[o0, o0 + n)` only
     /// (groups 1); `scratch` is the arena's conv scratch (empty where unused). Returns the
     /// output length.
     #[allow(clippy::too_many_arguments)]
-    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<usize, EngineError>;
+    fn conv_range(&self, layer: LayerId, range: Option<(usize, usize)>, h: usize, w: usize, input: &[Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<usize, EngineError>;
     /// Reports (part of) a conv's output at its site, for observers that want every site.
-    fn report_conv(&self, obs: &mut dyn Observer, layer: &str, out: &[Self::E]) -> Result<(), EngineError>;
+    fn report_conv(&self, obs: &mut dyn Observer, layer: LayerId, out: &[Self::E]) -> Result<(), EngineError>;
     /// The network input `x = (p − 128)/128`, HWC u8 → CHW, at the input site.
     fn load_input(&self, image: &[u8], c_in: usize, px: usize, dst: &mut [Self::E]);
 
     /// The disparity element (`Disp` I16F16, `f32`).
     type D: DispElem;
     /// Reports an activation stage output that sits at conv `layer`'s output site.
-    fn probe_act(&self, obs: &mut dyn Observer, name: &str, layer: &str, data: &[Self::E]) -> Result<(), EngineError>;
+    fn probe_act(&self, obs: &mut dyn Observer, name: &str, layer: LayerId, data: &[Self::E]) -> Result<(), EngineError>;
     /// §6 rows `[y0, y0 + rows)` of the mono head's input `[F4 | up2(F8)]` (at the `mono.in`
     /// site), packed in `mi`; `tmp` ([`mono_input_tmp`] elements) holds the up-sampled F8 rows.
     #[allow(clippy::too_many_arguments)]
@@ -130,7 +113,7 @@ pub(crate) trait Numeric {
     /// §3 the full 1/16 cost volume (groupwise correlation over `d16` disparities).
     fn full_volume(&self, obs: &mut dyn Observer, l: &[Self::E], r: &[Self::E], v: &mut [Self::E]) -> Result<(), EngineError>;
     /// §3 one 3D conv of the 1/16 regularisation over `[C, d16, h, w]`.
-    fn conv3d(&self, layer: &str, input: &[Self::E], out: &mut [Self::E]) -> Result<(), EngineError>;
+    fn conv3d(&self, layer: LayerId, input: &[Self::E], out: &mut [Self::E]) -> Result<(), EngineError>;
     /// §3 the soft-argmin of the logits: the initial 1/16 disparity.
     fn softmax(&self, logits: &[Self::E], d: &mut [Self::D]) -> Result<(), EngineError>;
     /// §5 the UGRSM input `[F_L | D_pred / norm]` of scale `s`.
@@ -148,7 +131,7 @@ pub(crate) trait Numeric {
 /// The shared blocks, for every [`Numeric`].
 pub(crate) trait Blocks: Numeric {
     #[allow(clippy::too_many_arguments)]
-    fn conv(&self, obs: &mut dyn Observer, layer: &str, h: usize, w: usize, input: &[Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<(), EngineError> {
+    fn conv(&self, obs: &mut dyn Observer, layer: LayerId, h: usize, w: usize, input: &[Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<(), EngineError> {
         let n = self.conv_range(layer, None, h, w, input, output, scratch)?;
         self.report_conv(obs, layer, &output[..n])
     }
@@ -156,11 +139,11 @@ pub(crate) trait Blocks: Numeric {
     /// A block: one full conv, or (separable) depthwise + pointwise in row bands through
     /// `band` (see [`super::band`]; sites are reported band by band).
     #[allow(clippy::too_many_arguments)]
-    fn block(&self, obs: &mut dyn Observer, base: &str, separable: bool, h: usize, w: usize, input: &[Self::E], band: &mut [Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<(), EngineError> {
+    fn block(&self, obs: &mut dyn Observer, base: BlockIds, separable: bool, h: usize, w: usize, input: &[Self::E], band: &mut [Self::E], output: &mut [Self::E], scratch: &mut [i8]) -> Result<(), EngineError> {
         if !separable {
-            return self.conv(obs, base, h, w, input, output, scratch);
+            return self.conv(obs, base.full, h, w, input, output, scratch);
         }
-        let c = self.spec(&name(base, ".dw"))?.c_in;
+        let c = self.spec(base.dw)?.c_in;
         let px = h * w;
         let input = head(input, c * px, "separable block input")?;
         self.block_bands(obs, base, h, w, &[input], band, scratch, |_, _, y0, rows, v| {
@@ -178,7 +161,7 @@ pub(crate) trait Blocks: Numeric {
     fn block_bands(
         &self,
         obs: &mut dyn Observer,
-        base: &str,
+        base: BlockIds,
         h: usize,
         w: usize,
         srcs: &[&[Self::E]],
@@ -186,9 +169,9 @@ pub(crate) trait Blocks: Numeric {
         scratch: &mut [i8],
         mut sink: impl FnMut(&mut dyn Observer, &mut [i8], usize, usize, &[Self::E]) -> Result<(), EngineError>,
     ) -> Result<(), EngineError> {
-        let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
-        let ld = self.spec(&dw)?;
-        let lp = self.spec(&pw)?;
+        let (dw, pw) = (base.dw, base.pw);
+        let ld = self.spec(dw)?;
+        let lp = self.spec(pw)?;
         let (c, co, px) = (ld.c_in, lp.c_out, h * w);
         let given = srcs.iter().map(|s| s.len()).sum::<usize>();
         if ld.stride != 1 || given != c * px || srcs.iter().any(|s| s.len() % px != 0) {
@@ -204,12 +187,12 @@ pub(crate) trait Blocks: Numeric {
                 gather(src, ck, px, b.top * w, b.n * w, &mut bin[at..]);
                 at += ck * b.n * w;
             }
-            self.conv_range(&dw, None, b.n, w, bin, bdw, scratch)?;
+            self.conv_range(dw, None, b.n, w, bin, bdw, scratch)?;
             compact(bdw, c, b.n * w, (b.y0 - b.top) * w, b.rows * w);
             let bdw = &bdw[..c * b.rows * w];
-            self.report_conv(obs, &dw, bdw)?;
-            let n = self.conv_range(&pw, None, b.rows, w, bdw, bout, scratch)?;
-            self.report_conv(obs, &pw, &bout[..n])?;
+            self.report_conv(obs, dw, bdw)?;
+            let n = self.conv_range(pw, None, b.rows, w, bdw, bout, scratch)?;
+            self.report_conv(obs, pw, &bout[..n])?;
             sink(obs, scratch, b.y0, b.rows, &bout[..n])?;
         }
         Ok(())
@@ -218,7 +201,7 @@ pub(crate) trait Blocks: Numeric {
     /// Reports values `[from, from + n)` of each `len`-value channel of a packed band at
     /// conv `layer`'s site (the band's own rows; the others are its halo), channel by channel.
     #[allow(clippy::too_many_arguments)]
-    fn report_rows(&self, obs: &mut dyn Observer, layer: &str, buf: &[Self::E], len: usize, from: usize, n: usize) -> Result<(), EngineError> {
+    fn report_rows(&self, obs: &mut dyn Observer, layer: LayerId, buf: &[Self::E], len: usize, from: usize, n: usize) -> Result<(), EngineError> {
         if !obs.wants_tensors() || len == 0 {
             return Ok(());
         }
@@ -237,24 +220,24 @@ pub(crate) trait Blocks: Numeric {
     /// into `out` as `c_out × keep × w` (a separable block's pointwise conv runs on those
     /// rows only). Rows `report = (first, rows)` of the kept ones are reported.
     #[allow(clippy::too_many_arguments)]
-    fn block_sub(&self, obs: &mut dyn Observer, base: &str, separable: bool, n: usize, w: usize, input: &[Self::E], tmp: &mut [Self::E], from: usize, keep: usize, out: &mut [Self::E], report: (usize, usize), scratch: &mut [i8]) -> Result<(), EngineError> {
+    fn block_sub(&self, obs: &mut dyn Observer, base: BlockIds, separable: bool, n: usize, w: usize, input: &[Self::E], tmp: &mut [Self::E], from: usize, keep: usize, out: &mut [Self::E], report: (usize, usize), scratch: &mut [i8]) -> Result<(), EngineError> {
         let (rf, rn) = (report.0 * w, report.1 * w);
         if separable {
-            let (dw, pw) = (name(base, ".dw"), name(base, ".pw"));
-            let c = self.spec(&dw)?.c_in;
+            let (dw, pw) = (base.dw, base.pw);
+            let c = self.spec(dw)?.c_in;
             let tmp = head_mut(tmp, c * n * w, "band conv buffer")?;
-            self.conv_range(&dw, None, n, w, input, tmp, scratch)?;
+            self.conv_range(dw, None, n, w, input, tmp, scratch)?;
             compact(tmp, c, n * w, from * w, keep * w);
             let kept = &tmp[..c * keep * w];
-            self.report_rows(obs, &dw, kept, keep * w, rf, rn)?;
-            let k = self.conv_range(&pw, None, keep, w, kept, out, scratch)?;
-            self.report_rows(obs, &pw, &out[..k], keep * w, rf, rn)
+            self.report_rows(obs, dw, kept, keep * w, rf, rn)?;
+            let k = self.conv_range(pw, None, keep, w, kept, out, scratch)?;
+            self.report_rows(obs, pw, &out[..k], keep * w, rf, rn)
         } else {
-            let co = self.spec(base)?.c_out;
-            self.conv_range(base, None, n, w, input, tmp, scratch)?;
+            let co = self.spec(base.full)?.c_out;
+            self.conv_range(base.full, None, n, w, input, tmp, scratch)?;
             let out = head_mut(out, co * keep * w, "band block output")?;
             gather(head(tmp, co * n * w, "band conv buffer")?, co, n * w, from * w, keep * w, out);
-            self.report_rows(obs, base, out, keep * w, rf, rn)
+            self.report_rows(obs, base.full, out, keep * w, rf, rn)
         }
     }
 
@@ -273,7 +256,7 @@ pub(crate) trait Blocks: Numeric {
         }
         let v = self.ctx_rows(obs, s, part, false, ctx, band, scratch, y0, rows)?;
         if let Some((from, n)) = report {
-            self.report_rows(obs, &name(cnet_name(s), ".pw"), v, rows * w, from * w, n * w)?;
+            self.report_rows(obs, context_layers(s).pw, v, rows * w, from * w, n * w)?;
         }
         Ok(v)
     }
@@ -294,7 +277,7 @@ pub(crate) trait Blocks: Numeric {
     fn chain_bands(
         &self,
         obs: &mut dyn Observer,
-        layers: &[&str],
+        layers: &[LayerId],
         h: usize,
         w: usize,
         band: usize,
@@ -310,7 +293,7 @@ pub(crate) trait Blocks: Numeric {
         }
         let mut specs = [ChainLayer { c_in: 0, c_out: 0, kernel: 1, stride: 1 }; MAX_CHAIN];
         for (i, l) in layers.iter().enumerate() {
-            let sp = self.spec(l)?;
+            let sp = self.spec(*l)?;
             let ok = (sp.kernel == 1 && sp.stride == 1) || (sp.kernel == 3 && (sp.stride == 1 || sp.stride == 2));
             if !ok || (sp.groups != 1 && sp.groups != sp.c_in) {
                 return Err(EngineError::Region { what: sp.name, needed: 1, available: sp.stride });
@@ -421,12 +404,12 @@ pub(crate) trait Blocks: Numeric {
         let st = *self.cfg().stage(s);
         let (w, h) = self.shape().at(s.factor());
         let (px, hd, c) = (w * h, st.hidden as usize, st.trunk as usize);
-        let pw = name(cnet_name(s), ".pw");
+        let pw = context_layers(s).pw;
         let (bin, bout) = head_mut(band, (c + hd) * rows * w, "context band")?.split_at_mut(c * rows * w);
         gather(ch_ref(ctx, px, 0, c)?, c, px, y0 * w, rows * w, bin);
-        self.conv_range(&pw, Some((part * hd, hd)), rows, w, bin, bout, scratch)?;
+        self.conv_range(pw, Some((part * hd, hd)), rows, w, bin, bout, scratch)?;
         if report {
-            self.report_conv(obs, &pw, bout)?;
+            self.report_conv(obs, pw, bout)?;
         }
         Ok(bout)
     }

@@ -6,14 +6,14 @@ use half::f16;
 
 use super::arena::Arena;
 use super::band::band_len;
-use super::blocks::{ch, ch_ref, for_band, gather_rows, head, head_mut, name, up2_source_rows, Blocks, DispElem, Numeric};
+use super::blocks::{ch, ch_ref, for_band, gather_rows, head, head_mut, up2_source_rows, Blocks, DispElem, Numeric};
 use super::plan::*;
-use super::sites::{conv_sites, gru_prefix, SiteName};
+use super::sites::{gru_sites, layer_key, layer_sites, ugrsm_in, LayerTensor, SiteId};
 use super::{check_config, check_frame, EngineError, GruScale, NoObserver, Observer, Probe, Steps};
 use crate::config::{Config, FrameShape, Scale};
 use crate::kernels::fp16 as k;
 use crate::kernels::{Conv2dShape, Conv3dShape, Disp};
-use crate::network::{find_layer, for_each_layer, LayerSpec};
+use crate::network::{for_each_layer, LayerId, LayerSpec};
 
 /// Where the fp16 engine reads its weights: OIHW f16 weights and f32 biases per layer of
 /// the table (the firmware blob implements it; so can a host test).
@@ -30,14 +30,14 @@ fn f32s(r: &mut [u8]) -> Result<&mut [f32], EngineError> {
 }
 
 /// Reports a tensor to an observer that asked for every site (calibration).
-fn report(obs: &mut dyn Observer, site: &str, data: &[f16]) {
+fn report(obs: &mut dyn Observer, site: SiteId, data: &[f16]) {
     if obs.wants_tensors() {
-        obs.tensor(site, Probe::F16(data));
+        obs.tensor(site.name(), Probe::F16(data));
     }
 }
 
 /// Reports values computed on the fly (never stored in f16), in chunks, for calibration.
-fn report_with(obs: &mut dyn Observer, site: &str, n: usize, f: impl Fn(usize) -> f32) {
+fn report_with(obs: &mut dyn Observer, site: SiteId, n: usize, f: impl Fn(usize) -> f32) {
     if !obs.wants_tensors() {
         return;
     }
@@ -48,16 +48,9 @@ fn report_with(obs: &mut dyn Observer, site: &str, n: usize, f: impl Fn(usize) -
         for (j, b) in buf[..m].iter_mut().enumerate() {
             *b = f(i + j);
         }
-        obs.tensor(site, Probe::F32(&buf[..m]));
+        obs.tensor(site.name(), Probe::F32(&buf[..m]));
         i += m;
     }
-}
-
-fn site(prefix: &str, suffix: &str) -> SiteName {
-    let mut n = SiteName::new();
-    let _ = n.push_str(prefix);
-    let _ = n.push_str(suffix);
-    n
 }
 
 fn sigmoid(v: f32) -> f32 {
@@ -70,9 +63,19 @@ fn finite_f16(w: &[f16], b: &[f32]) -> bool {
     w.iter().all(|v| v.is_finite()) && b.iter().all(|v| v.is_finite() && v.abs() <= f16::MAX.to_f32())
 }
 
+/// One conv of the layer table with its weights, resolved and validated at creation.
+#[derive(Clone, Copy)]
+struct FConv<'m> {
+    spec: LayerSpec,
+    weights: &'m [f16],
+    bias: &'m [f32],
+}
+
 /// The immutable half of the engine: model, config and frame shape.
 struct Ops<'m, W: Fp16Weights> {
-    weights: &'m W,
+    /// The config's convs, indexed by [`LayerId::index`] (`None`: not in this config).
+    convs: [Option<FConv<'m>>; LayerId::COUNT],
+    _weights: core::marker::PhantomData<&'m W>,
     cfg: Config,
     shape: FrameShape,
     macs: super::MacCount,
@@ -96,12 +99,15 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
         check_config(&cfg)?;
         let shape = check_frame(width, height)?;
         let mut bad: Option<&'static str> = None;
+        let mut convs = [None; LayerId::COUNT];
         for_each_layer(&cfg, |l| {
             if bad.is_some() {
                 return;
             }
-            match weights.layer(l.name) {
-                Some((w, b)) if w.len() == l.weight_len() && b.len() == l.c_out && finite_f16(w, b) => {}
+            match (weights.layer(l.name), convs.get_mut(l.id.index())) {
+                (Some((w, b)), Some(slot)) if w.len() == l.weight_len() && b.len() == l.c_out && finite_f16(w, b) => {
+                    *slot = Some(FConv { spec: *l, weights: w, bias: b });
+                }
                 _ => bad = Some(l.name),
             }
         });
@@ -114,7 +120,7 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
             return Err(EngineError::PlanOverflow { width, height });
         }
         let arena = Arena::new(arena, plan)?;
-        Ok(Fp16Engine { ops: Ops { weights, cfg, shape, macs: Default::default() }, arena })
+        Ok(Fp16Engine { ops: Ops { convs, _weights: core::marker::PhantomData, cfg, shape, macs: Default::default() }, arena })
     }
 
     pub fn plan(&self) -> &Plan {
@@ -139,10 +145,10 @@ impl<'m, 'a, W: Fp16Weights> Fp16Engine<'m, 'a, W> {
 }
 
 impl<'m, W: Fp16Weights> Ops<'m, W> {
-    fn spec_w(&self, name: &str) -> Result<(LayerSpec, &'m [f16], &'m [f32]), EngineError> {
-        let l = find_layer(&self.cfg, name).ok_or(EngineError::ModelTensor { layer: "?" })?;
-        let (w, b) = self.weights.layer(name).ok_or(EngineError::ModelTensor { layer: l.name })?;
-        Ok((l, w, b))
+    /// The prepared conv of a layer of the table.
+    fn spec_w(&self, layer: LayerId) -> Result<(LayerSpec, &'m [f16], &'m [f32]), EngineError> {
+        let c = self.convs.get(layer.index()).and_then(Option::as_ref).ok_or(EngineError::UnknownLayer)?;
+        Ok((c.spec, c.weights, c.bias))
     }
 
 }
@@ -154,13 +160,13 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         (&self.cfg, &self.shape)
     }
 
-    fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError> {
+    fn spec(&self, layer: LayerId) -> Result<LayerSpec, EngineError> {
         Ok(self.spec_w(layer)?.0)
     }
 
     /// Each output channel is its own weights and bias (f32 accumulation, one rounding to
     /// f16 per output); no scratch.
-    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[f16], output: &mut [f16], _scratch: &mut [i8]) -> Result<usize, EngineError> {
+    fn conv_range(&self, layer: LayerId, range: Option<(usize, usize)>, h: usize, w: usize, input: &[f16], output: &mut [f16], _scratch: &mut [i8]) -> Result<usize, EngineError> {
         let (l, wt, b) = self.spec_w(layer)?;
         let (o0, n) = range.unwrap_or((0, l.c_out));
         let fan = l.weight_len() / l.c_out;
@@ -183,12 +189,8 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
     }
 
 
-    fn report_conv(&self, obs: &mut dyn Observer, layer: &str, out: &[f16]) -> Result<(), EngineError> {
-        if obs.wants_tensors() {
-            if let Some((_, site)) = conv_sites(&self.cfg, layer) {
-                obs.tensor(&site, Probe::F16(out));
-            }
-        }
+    fn report_conv(&self, obs: &mut dyn Observer, layer: LayerId, out: &[f16]) -> Result<(), EngineError> {
+        report(obs, layer_sites(layer).1, out);
         Ok(())
     }
 
@@ -203,7 +205,7 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
 
     type D = f32;
 
-    fn probe_act(&self, obs: &mut dyn Observer, name: &str, _layer: &str, data: &[f16]) -> Result<(), EngineError> {
+    fn probe_act(&self, obs: &mut dyn Observer, name: &str, _layer: LayerId, data: &[f16]) -> Result<(), EngineError> {
         obs.tensor(name, Probe::F16(data));
         Ok(())
     }
@@ -220,7 +222,7 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         gather_rows(head(f8, c8 * h8 * w8, "F8")?, c8, h8 * w8, p0 * w8, n8 * w8, sub);
         k::upsample_bilinear(c8, n8, w8, 2, sub, &mut up[..c8 * 2 * n8 * w])?;
         gather_rows(up, c8, 2 * n8 * w, (y0 - 2 * p0) * w, len, ch(mi, len, c4, c8)?);
-        report(obs, "mono.in", head(mi, (c4 + c8) * len, "mono input")?);
+        report(obs, SiteId::MonoIn, head(mi, (c4 + c8) * len, "mono input")?);
         Ok(())
     }
 
@@ -239,7 +241,7 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
                 *o = f16::from_f32(d / norm);
             }
         }
-        report(obs, "mutual.in", ch_ref(inp, px, 0, 2 * f4 + 2)?);
+        report(obs, SiteId::MutualIn, ch_ref(inp, px, 0, 2 * f4 + 2)?);
         Ok(())
     }
 
@@ -274,7 +276,7 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         for (o, d) in ch(inp, px, f4, 1)?.iter_mut().zip(ds.iter()) {
             *o = f16::from_f32(d / norm);
         }
-        report(obs, "dem.in", ch_ref(inp, px, 0, f4 + 1)?);
+        report(obs, SiteId::DemIn, ch_ref(inp, px, 0, f4 + 1)?);
         Ok(())
     }
 
@@ -314,11 +316,11 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         let st = self.cfg.stage(Scale::S16);
         let (w, h) = self.shape.at(16);
         k::correlation_full(st.groups as usize, st.feat as usize, h, w, self.cfg.d16(), l, r, v)?;
-        report(obs, "gru16.geo", v);
+        report(obs, SiteId::Gru16Geo, v);
         Ok(())
     }
 
-    fn conv3d(&self, layer: &str, input: &[f16], out: &mut [f16]) -> Result<(), EngineError> {
+    fn conv3d(&self, layer: LayerId, input: &[f16], out: &mut [f16]) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(16);
         let (l, wt, b) = self.spec_w(layer)?;
         let shape = Conv3dShape { c_in: l.c_in, d: self.cfg.d16(), h, w, c_out: l.c_out, kernel: l.kernel };
@@ -341,7 +343,7 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         for (o, d) in ch(uin, px, feat, 1)?.iter_mut().zip(pred.iter()) {
             *o = f16::from_f32(d / norm);
         }
-        report(obs, if s == Scale::S8 { "ugrsm8.in" } else { "ugrsm4.in" }, uin);
+        report(obs, ugrsm_in(s), uin);
         Ok(())
     }
 
@@ -365,7 +367,7 @@ impl<'m, W: Fp16Weights> Numeric for Ops<'m, W> {
         let (w, _) = self.shape.at(s.factor());
         k::correlation_local(st.groups as usize, st.feat as usize, rows, w, st.radius as usize, st.delta, fl, fr, center, lv)?;
         if let Some((from, n)) = keep {
-            report_rows(obs, &site(gru_prefix(s), ".geo"), lv, rows * w, from * w, n * w);
+            report_rows(obs, gru_sites(s).geo, lv, rows * w, from * w, n * w);
         }
         Ok(())
     }
@@ -379,16 +381,16 @@ fn band_index(j: usize, len: usize, px: usize, at: usize) -> usize {
 
 /// Reports `n` values from offset `from` of each `len`-value plane of `data` (a row window
 /// of a packed band), plane by plane.
-fn report_rows(obs: &mut dyn Observer, site: &str, data: &[f16], len: usize, from: usize, n: usize) {
+fn report_rows(obs: &mut dyn Observer, site: SiteId, data: &[f16], len: usize, from: usize, n: usize) {
     if !obs.wants_tensors() || len == 0 {
         return;
     }
     if from == 0 && n == len {
-        obs.tensor(site, Probe::F16(data));
+        obs.tensor(site.name(), Probe::F16(data));
         return;
     }
     for plane in data.chunks(len) {
-        obs.tensor(site, Probe::F16(&plane[from..from + n]));
+        obs.tensor(site.name(), Probe::F16(&plane[from..from + n]));
     }
 }
 
@@ -410,7 +412,7 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         self.ctx_part(obs, s, 0, true, ctx, band, &mut [], |_, y0, rows, v| {
             for_band(hd, y0, rows, w, px, v, |i, c| hx[i] = f16::from_f32(k::tanh_f32(c.to_f32())))
         })?;
-        report(obs, &site(gru_prefix(s), ".hx"), ch_ref(hx, px, 0, hd)?);
+        report(obs, gru_sites(s).hx, ch_ref(hx, px, 0, hd)?);
         Ok(())
     }
 
@@ -424,15 +426,15 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
     fn geometry(&self, obs: &mut dyn Observer, s: Scale, rows: usize, keep: (usize, usize), vol: &[f16], pos: &[f32], disp: &[f32], geodn: &mut [f16]) -> Result<(), EngineError> {
         let st = self.cfg.stage(s);
         let (w, _) = self.shape.at(s.factor());
-        let (px, geo, norm, prefix) = (w * rows, self.cfg.geo_channels(s), self.cfg.disp_norm(s), gru_prefix(s));
+        let (px, geo, norm, g) = (w * rows, self.cfg.geo_channels(s), self.cfg.disp_norm(s), gru_sites(s));
         let vol_k = if s == Scale::S16 { self.cfg.d16() } else { self.cfg.candidates(s) };
         k::volume_lookup(st.groups as usize, vol_k, rows, w, st.lookup_radius as usize, vol, pos, ch(geodn, px, 0, geo)?)?;
         for (o, d) in ch(geodn, px, geo, 1)?.iter_mut().zip(disp.iter()) {
             *o = f16::from_f32(d / norm);
         }
         let dn = &ch_ref(geodn, px, geo, 1)?[keep.0 * w..(keep.0 + keep.1) * w];
-        report(obs, &site(prefix, ".geo"), dn);
-        report(obs, &site(prefix, ".hx"), dn);
+        report(obs, g.geo, dn);
+        report(obs, g.hx, dn);
         Ok(())
     }
 
@@ -442,7 +444,7 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
     }
 
     fn band_z(&self, obs: &mut dyn Observer, s: Scale, zc: &mut [f16], cz: &[f16]) {
-        report_with(obs, &site(gru_prefix(s), ".zpre"), zc.len(), |j| zc[j].to_f32() + cz[j].to_f32());
+        report_with(obs, gru_sites(s).zpre, zc.len(), |j| zc[j].to_f32() + cz[j].to_f32());
         for (z, c) in zc.iter_mut().zip(cz) {
             *z = f16::from_f32(sigmoid(z.to_f32() + c.to_f32()));
         }
@@ -450,46 +452,46 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
 
     #[allow(clippy::too_many_arguments)]
     fn band_rh(&self, obs: &mut dyn Observer, s: Scale, len: usize, keep: (usize, usize), rc: &mut [f16], cr: &[f16], h: &[f16], h_plane: usize, h_at: usize) {
-        let p = gru_prefix(s);
+        let p = gru_sites(s);
         let (from, n) = keep;
         let at = |j: usize| j / n * len + from + j % n;
         let c = rc.len() / len.max(1);
-        report_with(obs, &site(p, ".rpre"), c * n, |j| rc[at(j)].to_f32() + cr[at(j)].to_f32());
+        report_with(obs, p.rpre, c * n, |j| rc[at(j)].to_f32() + cr[at(j)].to_f32());
         for (j, (r, cr)) in rc.iter_mut().zip(cr).enumerate() {
             let hv = h[j / len * h_plane + h_at + j % len];
             *r = f16::from_f32(sigmoid(r.to_f32() + cr.to_f32()) * hv.to_f32());
         }
-        report_with(obs, &site(p, ".hx"), c * n, |j| rc[at(j)].to_f32());
+        report_with(obs, p.hx, c * n, |j| rc[at(j)].to_f32());
     }
 
     #[allow(clippy::too_many_arguments)]
     fn band_update(&self, obs: &mut dyn Observer, s: Scale, qc: &[f16], cq: &[f16], z: &[f16], h: &[f16], h_plane: usize, h_at: usize, out: &mut [f16]) {
-        let p = gru_prefix(s);
+        let p = gru_sites(s);
         let (len, n) = (out.len() / (self.cfg.stage(s).hidden as usize).max(1), out.len());
         let hv = |j: usize| h[j / len * h_plane + h_at + j % len].to_f32();
         let q = |j: usize| f16::from_f32(k::tanh_f32(qc[j].to_f32() + cq[j].to_f32())).to_f32();
-        report_with(obs, &site(p, ".qpre"), n, |j| qc[j].to_f32() + cq[j].to_f32());
-        report_with(obs, &site(p, ".upd_a"), n, |j| (1.0 - z[j].to_f32()) * hv(j));
-        report_with(obs, &site(p, ".upd_b"), n, |j| z[j].to_f32() * q(j));
+        report_with(obs, p.qpre, n, |j| qc[j].to_f32() + cq[j].to_f32());
+        report_with(obs, p.upd_a, n, |j| (1.0 - z[j].to_f32()) * hv(j));
+        report_with(obs, p.upd_b, n, |j| z[j].to_f32() * q(j));
         for (j, o) in out.iter_mut().enumerate() {
             let (zf, hf) = (z[j].to_f32(), hv(j));
             *o = f16::from_f32(hf + zf * (q(j) - hf));
         }
-        report(obs, &site(p, ".hx"), out);
+        report(obs, p.hx, out);
     }
 
     /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).
     fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let GruScale { s, st, w, h, px, hd, m, prefix, ctx_id, dw_id } = *g;
+        let GruScale { s, st, w, h, px, hd, m, layers: l, ctx_id, dw_id } = *g;
+        let sites = gru_sites(s);
         // +2 z = σ(convz(hx) + cz), the conv output turned into z in place.
         {
             let [hx, z, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
             let (z, ctx) = (f16s(z)?, f16s(ctx)?);
             let dwb = f16s(dw)?;
-            self.block(obs, &name(prefix, ".convz"), st.separable, h, w, f16s(hx)?, dwb, z, &mut [])?;
-            let zpre = site(prefix, ".zpre");
+            self.block(obs, l.convz, st.separable, h, w, f16s(hx)?, dwb, z, &mut [])?;
             self.ctx_part(obs, s, 1, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
-                report_with(obs, &zpre, hd * rows * w, |j| z[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                report_with(obs, sites.zpre, hd * rows * w, |j| z[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
                 for_band(hd, y0, rows, w, px, v, |i, cz| z[i] = f16::from_f32(sigmoid(z[i].to_f32() + cz.to_f32())))
             })?;
         }
@@ -499,29 +501,27 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
             {
                 let [hx, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
                 let (hx, rh, ctx, band) = (f16s(hx)?, f16s(rh)?, f16s(ctx)?, f16s(band)?);
-                self.block(obs, &name(prefix, ".convr"), true, h, w, hx, band, rh, &mut [])?;
-                let rpre = site(prefix, ".rpre");
+                self.block(obs, l.convr, true, h, w, hx, band, rh, &mut [])?;
                 self.ctx_part(obs, s, 2, it == 1, ctx, band, &mut [], |obs, y0, rows, v| {
-                    report_with(obs, &rpre, hd * rows * w, |j| rh[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    report_with(obs, sites.rpre, hd * rows * w, |j| rh[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
                     for_band(hd, y0, rows, w, px, v, |i, cr| rh[i] = f16::from_f32(sigmoid(rh[i].to_f32() + cr.to_f32()) * hx[i].to_f32()))
                 })?;
-                report(obs, &site(prefix, ".hx"), rh);
+                report(obs, sites.hx, rh);
             }
             {
                 let [hx, z, rh, ctx, band] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
                 let (hx, z, ctx, band) = (f16s(hx)?, f16s(z)?, f16s(ctx)?, f16s(band)?);
                 let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
-                let (qpre, upd_a, upd_b) = (site(prefix, ".qpre"), site(prefix, ".upd_a"), site(prefix, ".upd_b"));
                 // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
                 let (h_part, x_part) = hx.split_at_mut(hd * px);
-                self.block_bands(obs, &name(prefix, ".convq"), h, w, &[&*f16s(rh)?, &*x_part], band, &mut [], |obs, _, y0, rows, qv| {
+                self.block_bands(obs, l.convq, h, w, &[&*f16s(rh)?, &*x_part], band, &mut [], |obs, _, y0, rows, qv| {
                     let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, &mut [], y0, rows)?;
                     let (len, n) = (rows * w, qv.len());
                     let at = |j: usize| band_index(j, len, px, y0 * w);
                     let q = |j: usize| f16::from_f32(k::tanh_f32(qv[j].to_f32() + cq[j].to_f32())).to_f32();
-                    report_with(obs, &qpre, n, |j| qv[j].to_f32() + cq[j].to_f32());
-                    report_with(obs, &upd_a, n, |j| (1.0 - z[at(j)].to_f32()) * h_part[at(j)].to_f32());
-                    report_with(obs, &upd_b, n, |j| z[at(j)].to_f32() * q(j));
+                    report_with(obs, sites.qpre, n, |j| qv[j].to_f32() + cq[j].to_f32());
+                    report_with(obs, sites.upd_a, n, |j| (1.0 - z[at(j)].to_f32()) * h_part[at(j)].to_f32());
+                    report_with(obs, sites.upd_b, n, |j| z[at(j)].to_f32() * q(j));
                     for j in 0..n {
                         let i = at(j);
                         let (zf, hf) = (z[i].to_f32(), h_part[i].to_f32());
@@ -529,7 +529,7 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                     }
                     Ok(())
                 })?;
-                report(obs, &site(prefix, ".hx"), h_part);
+                report(obs, sites.hx, h_part);
             }
         } else {
             // +3 r = σ(convr(hx) + cr) (conv output in the q buffer, free until +4); the old h
@@ -538,27 +538,25 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
                 let [hx, q, hp, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), gru_buf(s, G_HPREV), ctx_id, dw_id])?;
                 let (hx, q, hp, ctx) = (f16s(hx)?, f16s(q)?, f16s(hp)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convr"), st.separable, h, w, hx, dwb, q, &mut [])?;
-                let rpre = site(prefix, ".rpre");
+                self.block(obs, l.convr, st.separable, h, w, hx, dwb, q, &mut [])?;
                 self.ctx_part(obs, s, 2, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
-                    report_with(obs, &rpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    report_with(obs, sites.rpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
                     for_band(hd, y0, rows, w, px, v, |i, cr| {
                         let r = sigmoid(q[i].to_f32() + cr.to_f32());
                         hp[i] = hx[i];
                         hx[i] = f16::from_f32(r * hp[i].to_f32());
                     })
                 })?;
-                report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+                report(obs, sites.hx, ch_ref(hx, px, 0, hd)?);
             }
             // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
             {
                 let [hx, q, ctx, dw] = arena.regions([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
                 let (q, ctx) = (f16s(q)?, f16s(ctx)?);
                 let dwb = f16s(dw)?;
-                self.block(obs, &name(prefix, ".convq"), st.separable, h, w, f16s(hx)?, dwb, q, &mut [])?;
-                let qpre = site(prefix, ".qpre");
+                self.block(obs, l.convq, st.separable, h, w, f16s(hx)?, dwb, q, &mut [])?;
                 self.ctx_part(obs, s, 3, it == 1, ctx, dwb, &mut [], |obs, y0, rows, v| {
-                    report_with(obs, &qpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
+                    report_with(obs, sites.qpre, hd * rows * w, |j| q[band_index(j, rows * w, px, y0 * w)].to_f32() + v[j].to_f32());
                     for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = f16::from_f32(k::tanh_f32(q[i].to_f32() + cq.to_f32())))
                 })?;
             }
@@ -566,11 +564,11 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
             {
                 let [z, q, hp, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_Q), gru_buf(s, G_HPREV), gru_buf(s, G_HX)])?;
                 let (z, q, hp, hx) = (f16s(z)?, f16s(q)?, f16s(hp)?, f16s(hx)?);
-                report_with(obs, &site(prefix, ".upd_a"), hd * px, |i| (1.0 - z[i].to_f32()) * hp[i].to_f32());
-                report_with(obs, &site(prefix, ".upd_b"), hd * px, |i| z[i].to_f32() * q[i].to_f32());
+                report_with(obs, sites.upd_a, hd * px, |i| (1.0 - z[i].to_f32()) * hp[i].to_f32());
+                report_with(obs, sites.upd_b, hd * px, |i| z[i].to_f32() * q[i].to_f32());
                 k::gru_update(z, q, hp)?;
                 ch(hx, px, 0, hd)?.copy_from_slice(hp);
-                report(obs, &site(prefix, ".hx"), ch_ref(hx, px, 0, hd)?);
+                report(obs, sites.hx, ch_ref(hx, px, 0, hd)?);
             }
         }
         Ok(())
@@ -604,8 +602,9 @@ fn bilinear_up_at(src: &[f16], w: usize, h: usize, f: usize, x: usize, y: usize)
 /// A firmware blob of precision fp16 serves its `L.w` (f16) and `L.b` (f32) tensors.
 impl Fp16Weights for crate::blob::Blob<'_> {
     fn layer(&self, name: &str) -> Option<(&[f16], &[f32])> {
-        let w = self.f16(&self::name(name, ".w")).ok()?;
-        let b = self.f32(&self::name(name, ".b")).ok()?;
+        let l = LayerId::from_name(name)?;
+        let w = self.f16(&layer_key(l, LayerTensor::Weights)).ok()?;
+        let b = self.f32(&layer_key(l, LayerTensor::Bias)).ok()?;
         Some((w, b))
     }
 }

@@ -14,24 +14,17 @@ use fixed::types::I32F32;
 
 use super::arena::Arena;
 use super::band::band_len;
-use super::blocks::{ch, ch_ref, for_band, gather_rows, head, head_mut, name, up2_source_rows, Blocks, DispElem, Numeric};
+use super::blocks::{ch, ch_ref, for_band, gather_rows, head, head_mut, up2_source_rows, Blocks, DispElem, Numeric};
 use super::plan::*;
-use super::sites::{gru_prefix, SiteName, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
+use super::sites::{features_site, gru_luts, gru_sites, layer_key, layer_sites, lut_key, site_key, ugrsm_in, ugrsm_luts, LayerTensor, LutId, SiteId, EXP_KEY, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP};
 use super::{check_config, check_frame, EngineError, GruScale, NoObserver, Observer, Probe, Steps};
 use crate::blob::{Blob, BlobPrecision};
 use crate::config::{Config, FrameShape, Scale};
 use crate::kernels::int8 as k;
 use crate::kernels::{Conv2dShape, Conv3dShape, Disp};
-use crate::network::{for_each_layer, LayerSpec};
+use crate::network::{for_each_layer, LayerId, LayerSpec};
 use crate::quant::exact::{ceil_scaled, ratio_multiplier, round_ne_bits, Exact};
 use crate::quant::{check_accumulator_headroom, multiply_by_quantized_multiplier as mbqm, sat_i8, QParams, QuantMultiplier};
-
-fn site(prefix: &str, suffix: &str) -> SiteName {
-    let mut n = SiteName::new();
-    let _ = n.push_str(prefix);
-    let _ = n.push_str(suffix);
-    n
-}
 
 fn i8s(r: &mut [u8]) -> &mut [i8] {
     bytemuck::cast_slice_mut(r)
@@ -126,9 +119,10 @@ pub enum KernelSet {
     Reference,
 }
 
-/// Capacity of the prepared conv table (the largest layer table a valid config makes is
-/// well below; `new` refuses more).
+/// Capacity of the prepared conv table: one slot per row of the layer table
+/// ([`LayerId::COUNT`], checked at compile time).
 pub const MAX_LAYERS: usize = 96;
+const _: () = assert!(LayerId::COUNT <= MAX_LAYERS);
 
 /// One conv of the layer table, resolved and validated at creation.
 #[derive(Clone, Copy)]
@@ -136,8 +130,8 @@ struct PConv<'m> {
     spec: LayerSpec,
     weights: &'m [i8],
     q: k::ConvQuant<'m>,
-    /// Parameters of the site the conv writes (reported to observers that want sites).
-    out_site: Option<QParams>,
+    /// The site the conv writes and its parameters (reported to observers that want sites).
+    out_site: (SiteId, QParams),
 }
 
 /// Element-wise parameters of one ConvGRU scale.
@@ -204,7 +198,8 @@ struct Ops<'m> {
     kernels: KernelSet,
     cfg: Config,
     shape: FrameShape,
-    convs: heapless::Vec<PConv<'m>, MAX_LAYERS>,
+    /// The config's convs, indexed by [`LayerId::index`] (`None`: not in this config).
+    convs: [Option<PConv<'m>>; LayerId::COUNT],
     p: Prepared<'m>,
     macs: super::MacCount,
 }
@@ -220,12 +215,12 @@ fn model_err(layer: &'static str) -> EngineError {
 
 /// Resolves one conv layer's tensors and checks them (sizes, zero points, multipliers,
 /// accumulator headroom).
-fn prepare_conv<'m>(blob: &Blob<'m>, cfg: &Config, l: &LayerSpec) -> Option<PConv<'m>> {
-    let weights = blob.i8(&name(l.name, ".w")).ok()?;
-    let bias = blob.i32(&name(l.name, ".b")).ok()?;
-    let m = blob.i32(&name(l.name, ".m")).ok()?;
-    let s = blob.i32(&name(l.name, ".s")).ok()?;
-    let z = blob.i32(&name(l.name, ".z")).ok()?;
+fn prepare_conv<'m>(blob: &Blob<'m>, l: &LayerSpec) -> Option<PConv<'m>> {
+    let weights = blob.i8(&layer_key(l.id, LayerTensor::Weights)).ok()?;
+    let bias = blob.i32(&layer_key(l.id, LayerTensor::Bias)).ok()?;
+    let m = blob.i32(&layer_key(l.id, LayerTensor::Multiplier)).ok()?;
+    let s = blob.i32(&layer_key(l.id, LayerTensor::Shift)).ok()?;
+    let z = blob.i32(&layer_key(l.id, LayerTensor::ZeroPoints)).ok()?;
     let sizes = weights.len() == l.weight_len() && bias.len() == l.c_out && m.len() == l.c_out && s.len() == l.c_out && z.len() == 2;
     let zps = z.iter().all(|v| (-128..=127).contains(v));
     let mults = m.iter().zip(s).all(|(&m, &s)| QuantMultiplier { multiplier: m, shift: s }.is_valid());
@@ -233,10 +228,8 @@ fn prepare_conv<'m>(blob: &Blob<'m>, cfg: &Config, l: &LayerSpec) -> Option<PCon
         return None;
     }
     let (act_min, act_max) = k::activation_range(l.act, z[1]);
-    let out_site = match super::sites::conv_sites(cfg, l.name) {
-        Some((_, site)) => Some(site_params(blob, &site).ok()?),
-        None => None,
-    };
+    let site = layer_sites(l.id).1;
+    let out_site = (site, site_params(blob, site).ok()?);
     let q = k::ConvQuant {
         input_zp: z[0],
         output_zp: z[1],
@@ -248,8 +241,8 @@ fn prepare_conv<'m>(blob: &Blob<'m>, cfg: &Config, l: &LayerSpec) -> Option<PCon
     Some(PConv { spec: *l, weights, q, out_site })
 }
 
-fn lut<'m>(blob: &Blob<'m>, n: &str) -> Result<&'m [i8; 256], EngineError> {
-    let l = blob.i8(&name("lut.", n)).map_err(|_| model_err("lut"))?;
+fn lut<'m>(blob: &Blob<'m>, n: LutId) -> Result<&'m [i8; 256], EngineError> {
+    let l = blob.i8(&lut_key(n)).map_err(|_| model_err("lut"))?;
     l.try_into().map_err(|_| model_err("lut"))
 }
 
@@ -264,10 +257,10 @@ fn disp_of(v: f32) -> Result<Disp, EngineError> {
 }
 
 fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineError> {
-    let q = |s: &str| site_params(blob, s);
-    let e = blob.i32("exp.reg16").map_err(|_| model_err("exp.reg16"))?;
+    let q = |s: SiteId| site_params(blob, s);
+    let e = blob.i32(EXP_KEY).map_err(|_| model_err(EXP_KEY))?;
     if e.len() != 256 || e[0] != 65536 || e.iter().any(|&v| !(0..=65536).contains(&v)) {
-        return Err(model_err("exp.reg16"));
+        return Err(model_err(EXP_KEY));
     }
     let mut exp = k::ExpLut { q16: [0; 256] };
     for (d, &s) in exp.q16.iter_mut().zip(e) {
@@ -282,52 +275,50 @@ fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineErro
         delta[i] = disp_of(st.delta)?;
     }
     let st16 = cfg.stage(Scale::S16);
-    let f16q = q("fnet.head16")?;
-    let geo16 = q("gru16.geo")?;
+    let f16q = q(SiteId::FnetHead16)?;
+    let geo16 = q(SiteId::Gru16Geo)?;
     let vol_corr = k::CorrQuant::new(f16q, f16q, geo16, (st16.feat / st16.groups) as usize).map_err(perr("volume16 correlation"))?;
     let gru_of = |s: Scale| -> Result<GruParams<'m>, EngineError> {
-        let p = gru_prefix(s);
-        let cnet = ["cnet16", "cnet8", "cnet4"][s.index()];
-        let (hx_q, geo_q, ctx_q) = (q(&site(p, ".hx"))?, q(&site(p, ".geo"))?, q(cnet)?);
-        let (zpre_q, rpre_q, qpre_q) = (q(&site(p, ".zpre"))?, q(&site(p, ".rpre"))?, q(&site(p, ".qpre"))?);
-        let (a_q, b_q) = (q(&site(p, ".upd_a"))?, q(&site(p, ".upd_b"))?);
+        let (p, l) = (gru_sites(s), gru_luts(s));
+        let (hx_q, geo_q, ctx_q) = (q(p.hx)?, q(p.geo)?, q(p.ctx)?);
+        let (zpre_q, rpre_q, qpre_q) = (q(p.zpre)?, q(p.rpre)?, q(p.qpre)?);
+        let (a_q, b_q) = (q(p.upd_a)?, q(p.upd_b)?);
         let gate = perr("GRU gate parameters");
         Ok(GruParams {
             geo_zp: geo_q.zero_point,
             h0_rq: Requant::new(TANH, hx_q, "GRU h0 requantisation")?,
-            lut_h0: lut(blob, &name("h0.", cnet))?,
+            lut_h0: lut(blob, l.h0)?,
             dn_hx: DispQuant::new(cfg, s, hx_q, "GRU disparity to hx")?,
             dn_geo: DispQuant::new(cfg, s, geo_q, "GRU disparity to geo")?,
-            add_z: k::AddParams::new(q(&site(p, ".convz"))?, ctx_q, zpre_q, -128, 127).map_err(&gate)?,
-            add_r: k::AddParams::new(q(&site(p, ".convr"))?, ctx_q, rpre_q, -128, 127).map_err(&gate)?,
-            add_q: k::AddParams::new(q(&site(p, ".convq"))?, ctx_q, qpre_q, -128, 127).map_err(&gate)?,
+            add_z: k::AddParams::new(q(p.convz)?, ctx_q, zpre_q, -128, 127).map_err(&gate)?,
+            add_r: k::AddParams::new(q(p.convr)?, ctx_q, rpre_q, -128, 127).map_err(&gate)?,
+            add_q: k::AddParams::new(q(p.convq)?, ctx_q, qpre_q, -128, 127).map_err(&gate)?,
             mul_rh: k::MulParams::new(SIGMOID, hx_q, hx_q, -128, 127).map_err(&gate)?,
             mul_a: k::MulParams::new(SIGMOID, hx_q, a_q, -128, 127).map_err(&gate)?,
             mul_b: k::MulParams::new(SIGMOID, TANH, b_q, -128, 127).map_err(&gate)?,
             add_h: k::AddParams::new(a_q, b_q, hx_q, -128, 127).map_err(&gate)?,
-            lut_z: lut(blob, &site(p, ".z"))?,
-            lut_zinv: lut(blob, &site(p, ".zinv"))?,
-            lut_r: lut(blob, &site(p, ".r"))?,
-            lut_q: lut(blob, &site(p, ".q"))?,
-            dd: DispDequant::new(q(&site(p, ".head2"))?, "GRU disparity update")?,
+            lut_z: lut(blob, l.z)?,
+            lut_zinv: lut(blob, l.zinv)?,
+            lut_r: lut(blob, l.r)?,
+            lut_q: lut(blob, l.q)?,
+            dd: DispDequant::new(q(p.head2)?, "GRU disparity update")?,
         })
     };
     let gru = [gru_of(Scale::S16)?, gru_of(Scale::S8)?, gru_of(Scale::S4)?];
     let ugrsm_of = |s: Scale| -> Result<UgrsmParams<'m>, EngineError> {
         let st = cfg.stage(s);
-        let (head, u) = if s == Scale::S8 { ("fnet.head8", "ugrsm8") } else { ("fnet.head4", "ugrsm4") };
-        let fq = q(head)?;
-        let in_q = q(&site(u, ".in"))?;
+        let (fq, in_q) = (q(features_site(s))?, q(ugrsm_in(s))?);
+        let (lut_unc, lut_off) = ugrsm_luts(s);
         Ok(UgrsmParams {
             feat_rq: Requant::new(fq, in_q, "UGRSM input requantisation")?,
             dn: DispQuant::new(cfg, s, in_q, "UGRSM disparity input")?,
-            lut_unc: lut(blob, &site(u, ".unc"))?,
-            lut_off: lut(blob, &site(u, ".off"))?,
-            corr: k::CorrQuant::new(fq, fq, q(&site(gru_prefix(s), ".geo"))?, (st.feat / st.groups) as usize).map_err(perr("local correlation"))?,
+            lut_unc: lut(blob, lut_unc)?,
+            lut_off: lut(blob, lut_off)?,
+            corr: k::CorrQuant::new(fq, fq, q(gru_sites(s).geo)?, (st.feat / st.groups) as usize).map_err(perr("local correlation"))?,
         })
     };
     let ugrsm = [ugrsm_of(Scale::S8)?, ugrsm_of(Scale::S4)?];
-    let (f4q, f8q, mono_q, mono_out) = (q("fnet.head4")?, q("fnet.head8")?, q("mono.in")?, q("mono.out")?);
+    let (f4q, f8q, mono_q, mono_out) = (q(SiteId::FnetHead4)?, q(SiteId::FnetHead8)?, q(SiteId::MonoIn)?, q(SiteId::MonoOut)?);
     // U < thr ⇔ (u + 128)/256 < thr ⇔ u < ceil(256·thr) − 128.
     let thr = ceil_scaled(cfg.conf_threshold, 8).ok_or(EngineError::Param { op: "conf_threshold" })?;
     let u_threshold = (thr.saturating_sub(128)).clamp(-128, 127) as i8;
@@ -335,8 +326,8 @@ fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineErro
     let sm = ex(mono_out, "mono fit")?;
     let min_var = crate::quant::exact::ratio_i32f32_bits(Exact::from_f64_const(1e-6), sm.mul(sm).ok_or(EngineError::Param { op: "mono fit" })?);
     let fit = k::FitParams { min_pixels: 16, min_var: I32F32::from_bits(min_var) };
-    let mut_in = q("mutual.in")?;
-    let dem_in = q("dem.in")?;
+    let mut_in = q(SiteId::MutualIn)?;
+    let dem_in = q(SiteId::DemIn)?;
     Ok(Prepared {
         exp,
         omax_bits,
@@ -353,12 +344,12 @@ fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineErro
         fit,
         mut_sub: k::AddParams::new_sub(f4q, f4q, mut_in, -128, 127).map_err(perr("mutual feature difference"))?,
         mut_dn: DispQuant::new(cfg, Scale::S4, mut_in, "mutual disparity input")?,
-        mut_stereo: DispDequant::new(q("mutual.stereo1")?, "mutual stereo update")?,
-        mut_mono: DispDequant::new(q("mutual.mono1")?, "mutual mono update")?,
+        mut_stereo: DispDequant::new(q(SiteId::MutualStereo1)?, "mutual stereo update")?,
+        mut_mono: DispDequant::new(q(SiteId::MutualMono1)?, "mutual mono update")?,
         fq4_zp: f4q.zero_point,
         dem_rq: Requant::new(f4q, dem_in, "DEM input requantisation")?,
         dem_dn: DispQuant::new(cfg, Scale::S4, dem_in, "DEM disparity input")?,
-        slant: DispDequant::new(q("dem.slant")?, "DEM slants")?,
+        slant: DispDequant::new(q(SiteId::DemSlant)?, "DEM slants")?,
     })
 }
 
@@ -380,19 +371,15 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
         let cfg = blob.config();
         check_config(&cfg)?;
         let shape = check_frame(width, height)?;
-        let mut convs = heapless::Vec::new();
+        let mut convs = [None; LayerId::COUNT];
         let mut bad: Option<EngineError> = None;
         for_each_layer(&cfg, |l| {
             if bad.is_some() {
                 return;
             }
-            match prepare_conv(&blob, &cfg, l) {
-                Some(c) => {
-                    if convs.push(c).is_err() {
-                        bad = Some(EngineError::TooManyLayers { max: MAX_LAYERS });
-                    }
-                }
-                None => bad = Some(model_err(l.name)),
+            match (prepare_conv(&blob, l), convs.get_mut(l.id.index())) {
+                (Some(c), Some(slot)) => *slot = Some(c),
+                _ => bad = Some(model_err(l.name)),
             }
         });
         if let Some(e) = bad {
@@ -404,8 +391,8 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
                 bad_site = true;
             }
         });
-        super::sites::for_each_lut(|n, _, _| {
-            if blob.i8(&name("lut.", n)).map(|l| l.len() != 256).unwrap_or(true) {
+        super::sites::for_each_lut(|n| {
+            if blob.i8(&lut_key(n)).map(|l| l.len() != 256).unwrap_or(true) {
                 bad_site = true;
             }
         });
@@ -453,8 +440,8 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
 
 /// A site's `[scale, zero_point]`: scale positive and finite, zero point an integer in
 /// `[-128, 127]` (checked on the bits, without floating point).
-fn site_params(blob: &Blob<'_>, site: &str) -> Result<QParams, EngineError> {
-    let v = blob.f32(&name("q.", site)).map_err(|_| model_err("q.<site>"))?;
+fn site_params(blob: &Blob<'_>, site: SiteId) -> Result<QParams, EngineError> {
+    let v = blob.f32(&site_key(site)).map_err(|_| model_err("q.<site>"))?;
     if v.len() != 2 || Exact::from_f32(v[0]).is_none() {
         return Err(model_err("q.<site>"));
     }
@@ -464,8 +451,8 @@ fn site_params(blob: &Blob<'_>, site: &str) -> Result<QParams, EngineError> {
 
 impl<'m> Ops<'m> {
     /// The prepared conv of a layer of the table.
-    fn pconv(&self, layer: &str) -> Result<&PConv<'m>, EngineError> {
-        self.convs.iter().find(|c| c.spec.name == layer).ok_or(EngineError::UnknownLayer)
+    fn pconv(&self, layer: LayerId) -> Result<&PConv<'m>, EngineError> {
+        self.convs.get(layer.index()).and_then(Option::as_ref).ok_or(EngineError::UnknownLayer)
     }
 }
 
@@ -476,13 +463,13 @@ impl<'m> Numeric for Ops<'m> {
         (&self.cfg, &self.shape)
     }
 
-    fn spec(&self, layer: &str) -> Result<LayerSpec, EngineError> {
+    fn spec(&self, layer: LayerId) -> Result<LayerSpec, EngineError> {
         Ok(self.pconv(layer)?.spec)
     }
 
     /// Each output channel is its own weights, bias and multiplier, so a channel range is
     /// sub-slices of the prepared conv.
-    fn conv_range(&self, layer: &str, range: Option<(usize, usize)>, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<usize, EngineError> {
+    fn conv_range(&self, layer: LayerId, range: Option<(usize, usize)>, h: usize, w: usize, input: &[i8], output: &mut [i8], scratch: &mut [i8]) -> Result<usize, EngineError> {
         let c = self.pconv(layer)?;
         let l = &c.spec;
         let (o0, n) = range.unwrap_or((0, l.c_out));
@@ -510,12 +497,10 @@ impl<'m> Numeric for Ops<'m> {
     }
 
     /// Reports (part of) a conv's output at its site, for observers that want every site.
-    fn report_conv(&self, obs: &mut dyn Observer, layer: &str, out: &[i8]) -> Result<(), EngineError> {
+    fn report_conv(&self, obs: &mut dyn Observer, layer: LayerId, out: &[i8]) -> Result<(), EngineError> {
         if obs.wants_tensors() {
-            let c = self.pconv(layer)?;
-            if let (Some((_, site)), Some(q)) = (super::sites::conv_sites(&self.cfg, layer), c.out_site) {
-                obs.tensor(&site, Probe::I8(out, q));
-            }
+            let (site, q) = self.pconv(layer)?.out_site;
+            obs.tensor(site.name(), Probe::I8(out, q));
         }
         Ok(())
     }
@@ -531,10 +516,8 @@ impl<'m> Numeric for Ops<'m> {
 
     type D = Disp;
 
-    fn probe_act(&self, obs: &mut dyn Observer, name: &str, layer: &str, data: &[i8]) -> Result<(), EngineError> {
-        if let Some(q) = self.pconv(layer)?.out_site {
-            obs.tensor(name, Probe::I8(data, q));
-        }
+    fn probe_act(&self, obs: &mut dyn Observer, name: &str, layer: LayerId, data: &[i8]) -> Result<(), EngineError> {
+        obs.tensor(name, Probe::I8(data, self.pconv(layer)?.out_site.1));
         Ok(())
     }
 
@@ -623,12 +606,12 @@ impl<'m> Numeric for Ops<'m> {
         let (w, h) = self.shape.at(16);
         k::correlation_full(&self.p.vol_corr, st.groups as usize, st.feat as usize, h, w, self.cfg.d16(), l, r, v)?;
         if obs.wants_tensors() {
-            obs.tensor("gru16.geo", Probe::I8(v, self.p.geo16));
+            obs.tensor(SiteId::Gru16Geo.name(), Probe::I8(v, self.p.geo16));
         }
         Ok(())
     }
 
-    fn conv3d(&self, layer: &str, input: &[i8], out: &mut [i8]) -> Result<(), EngineError> {
+    fn conv3d(&self, layer: LayerId, input: &[i8], out: &mut [i8]) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(16);
         let c = self.pconv(layer)?;
         let l = &c.spec;
@@ -759,7 +742,7 @@ impl<'m> Steps for Ops<'m> {
 
     /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).
     fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let GruScale { s, st, w, h, px, hd, m, prefix: p, ctx_id, dw_id } = *g;
+        let GruScale { s, st, w, h, px, hd, m, layers: p, ctx_id, dw_id } = *g;
         let gp = &self.p.gru[s.index()];
         let (add_z, add_r, add_q, add_h) = (gp.add_z, gp.add_r, gp.add_q, gp.add_h);
         let (mul_rh, mul_a, mul_b) = (gp.mul_rh, gp.mul_a, gp.mul_b);
@@ -771,13 +754,13 @@ impl<'m> Steps for Ops<'m> {
             {
                 let ([hx, zp, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
                 let (zp, ctx, band) = (i8s(zp), i8s(ctx), i8s(band));
-                self.block(obs, &name(p, ".convz"), true, h, w, i8s(hx), band, zp, scr)?;
+                self.block(obs, p.convz, true, h, w, i8s(hx), band, zp, scr)?;
                 self.ctx_part(obs, s, 1, it == 1, ctx, band, scr, |_, y0, rows, v| for_band(hd, y0, rows, w, px, v, |i, cz| zp[i] = add_z.apply(zp[i], cz)))?;
             }
             {
                 let ([hx, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
                 let (hx, rh, ctx, band) = (i8s(hx), i8s(rh), i8s(ctx), i8s(band));
-                self.block(obs, &name(p, ".convr"), true, h, w, hx, band, rh, scr)?;
+                self.block(obs, p.convr, true, h, w, hx, band, rh, scr)?;
                 self.ctx_part(obs, s, 2, it == 1, ctx, band, scr, |_, y0, rows, v| {
                     for_band(hd, y0, rows, w, px, v, |i, cr| {
                         let r = k::lookup(lut_r, add_r.apply(rh[i], cr));
@@ -791,7 +774,7 @@ impl<'m> Steps for Ops<'m> {
                 let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
                 // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
                 let (h_part, x_part) = hx.split_at_mut(hd * px);
-                self.block_bands(obs, &name(p, ".convq"), h, w, &[&*i8s(rh), &*x_part], band, scr, |obs, scr, y0, rows, qv| {
+                self.block_bands(obs, p.convq, h, w, &[&*i8s(rh), &*x_part], band, scr, |obs, scr, y0, rows, qv| {
                     let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, scr, y0, rows)?;
                     let len = rows * w;
                     for (j, (&qc, &c)) in qv.iter().zip(cq).enumerate() {
@@ -809,7 +792,7 @@ impl<'m> Steps for Ops<'m> {
             {
                 let ([hx, z, za, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
                 let (hx, z, za, ctx, dw) = (i8s(hx), i8s(z), i8s(za), i8s(ctx), i8s(dw));
-                self.block(obs, &name(p, ".convz"), st.separable, h, w, hx, dw, z, scr)?;
+                self.block(obs, p.convz, st.separable, h, w, hx, dw, z, scr)?;
                 self.ctx_part(obs, s, 1, it == 1, ctx, dw, scr, |_, y0, rows, v| {
                     for_band(hd, y0, rows, w, px, v, |i, cz| {
                         let pre = add_z.apply(z[i], cz);
@@ -822,7 +805,7 @@ impl<'m> Steps for Ops<'m> {
             {
                 let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
                 let (hx, q, ctx, dw) = (i8s(hx), i8s(q), i8s(ctx), i8s(dw));
-                self.block(obs, &name(p, ".convr"), st.separable, h, w, hx, dw, q, scr)?;
+                self.block(obs, p.convr, st.separable, h, w, hx, dw, q, scr)?;
                 self.ctx_part(obs, s, 2, it == 1, ctx, dw, scr, |_, y0, rows, v| {
                     for_band(hd, y0, rows, w, px, v, |i, cr| {
                         let r = k::lookup(lut_r, add_r.apply(q[i], cr));
@@ -834,7 +817,7 @@ impl<'m> Steps for Ops<'m> {
             {
                 let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
                 let (q, ctx, dw) = (i8s(q), i8s(ctx), i8s(dw));
-                self.block(obs, &name(p, ".convq"), st.separable, h, w, i8s(hx), dw, q, scr)?;
+                self.block(obs, p.convq, st.separable, h, w, i8s(hx), dw, q, scr)?;
                 self.ctx_part(obs, s, 3, it == 1, ctx, dw, scr, |_, y0, rows, v| {
                     for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = k::lookup(lut_q, add_q.apply(q[i], cq)))
                 })?;

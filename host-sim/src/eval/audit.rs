@@ -22,7 +22,7 @@ pub fn weights_bytes(cfg: &Config, p: Precision) -> usize {
     });
     if p == Precision::Int8 {
         for_each_site(cfg, |_, _| n += 8);
-        for_each_lut(|_, _, _| n += 256);
+        for_each_lut(|_| n += 256);
         n += 1024; // softmax exp table
     }
     n

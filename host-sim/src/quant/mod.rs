@@ -352,14 +352,14 @@ pub fn qparams_for_range(min: f32, max: f32) -> Result<QParams, QuantError> {
 /// The sites of a config in `for_each_site` order.
 pub fn sites(cfg: &Config) -> Vec<(String, SiteKind)> {
     let mut v = Vec::new();
-    for_each_site(cfg, |n, k| v.push((n.to_string(), k)));
+    for_each_site(cfg, |n, k| v.push((n.name().to_string(), k)));
     v
 }
 
 /// The LUTs `(name, input site, function)` in `for_each_lut` order.
 pub fn luts() -> Vec<(String, String, LutFn)> {
     let mut v = Vec::new();
-    for_each_lut(|n, i, f| v.push((n.to_string(), i.to_string(), f)));
+    for_each_lut(|l| v.push((l.name().to_string(), l.input().name().to_string(), l.function())));
     v
 }
 

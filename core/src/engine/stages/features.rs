@@ -3,9 +3,10 @@
 use crate::config::Scale;
 use crate::engine::arena::Arena;
 use crate::engine::band::scatter;
-use crate::engine::blocks::{cnet_name, elems, head_mut, name, Blocks, Numeric};
+use crate::engine::blocks::{elems, head_mut, Blocks, Numeric};
 use crate::engine::plan::*;
 use crate::engine::{EngineError, Observer};
+use crate::network::{context_layers, LayerId};
 
 pub(crate) trait FeaturesStage: Blocks {
     /// The 1/4 trunk of one image into `trunk` (`t4 × H/4 × W/4`): the chain stem → down4 →
@@ -17,7 +18,7 @@ pub(crate) trait FeaturesStage: Blocks {
         let (w1, h1) = self.shape().at(1);
         let (w4, h4) = self.shape().at(4);
         let t4 = self.cfg().stages[2].trunk as usize;
-        let layers = ["fnet.stem", "fnet.down4.dw", "fnet.down4.pw", "fnet.res4.dw", "fnet.res4.pw"];
+        let layers = [LayerId::FnetStem, LayerId::FnetDown4Dw, LayerId::FnetDown4Pw, LayerId::FnetRes4Dw, LayerId::FnetRes4Pw];
         let trunk = head_mut(trunk, t4 * h4 * w4, "1/4 trunk")?;
         self.chain_bands(
             obs,
@@ -52,9 +53,10 @@ pub(crate) trait FeaturesStage: Blocks {
             let ([chain, t4], scr) = arena.regions_s([chain_id, t4_id])?;
             self.trunk4(obs, image, elems(chain)?, elems(t4)?, band, true, scr)?;
         }
-        let stages: [(&str, &str, &str, &str, &str, usize); 2] = [
-            ("fnet.down8.dw", "fnet.down8.pw", "fnet.res8.dw", "fnet.res8.pw", "fnet.head8", 8),
-            ("fnet.down16.dw", "fnet.down16.pw", "fnet.res16.dw", "fnet.res16.pw", "fnet.head16", 16),
+        use LayerId::*;
+        let stages: [(LayerId, LayerId, LayerId, LayerId, LayerId, usize); 2] = [
+            (FnetDown8Dw, FnetDown8Pw, FnetRes8Dw, FnetRes8Pw, FnetHead8, 8),
+            (FnetDown16Dw, FnetDown16Pw, FnetRes16Dw, FnetRes16Pw, FnetHead16, 16),
         ];
         for (j, (down_dw, down_pw, res_dw, res_pw, head, f)) in stages.into_iter().enumerate() {
             let i = j + 1;
@@ -103,7 +105,7 @@ pub(crate) trait FeaturesStage: Blocks {
         }
         let ([t, out], scr) = arena.regions_s([t4_id, f4])?;
         let t = elems(t)?;
-        self.conv(obs, "fnet.head4", h, w, t, elems(out)?, scr)?;
+        self.conv(obs, LayerId::FnetHead4, h, w, t, elems(out)?, scr)?;
         if left {
             self.context_of(arena, Scale::S4, TRUNK4L, obs)?;
         }
@@ -123,9 +125,9 @@ pub(crate) trait FeaturesStage: Blocks {
         let st = *self.cfg().stage(s);
         let (w, h) = self.shape().at(s.factor());
         let ([t, c], scr) = arena.regions_s([trunk, ctx])?;
-        let base = cnet_name(s);
-        let layer = if st.separable { name(base, ".dw") } else { name(base, "") };
-        self.conv(obs, &layer, h, w, elems(t)?, elems(c)?, scr)
+        let base = context_layers(s);
+        let layer = if st.separable { base.dw } else { base.full };
+        self.conv(obs, layer, h, w, elems(t)?, elems(c)?, scr)
     }
 
 }

@@ -4,10 +4,11 @@
 
 use crate::config::Scale;
 use crate::engine::arena::Arena;
-use crate::engine::blocks::{ch, ch_ref, elems, gather_rows, head, head_mut, name, numbered, Blocks, DispElem};
+use crate::engine::blocks::{ch, ch_ref, elems, gather_rows, head, head_mut, numbered, Blocks, DispElem};
 use crate::engine::band::scatter;
 use crate::engine::plan::*;
 use crate::engine::{EngineError, Observer, Steps};
+use crate::network::{gru_layers, GruLayers};
 
 /// The sizes and buffers of one ConvGRU scale, computed once by [`gru_stage`].
 #[derive(Clone, Copy)]
@@ -19,7 +20,8 @@ pub(crate) struct GruScale {
     pub px: usize,
     pub hd: usize,
     pub m: usize,
-    pub prefix: &'static str,
+    /// The scale's ConvGRU layers.
+    pub layers: GruLayers,
     pub ctx_id: BufId,
     pub dw_id: BufId,
 }
@@ -32,11 +34,11 @@ pub(crate) fn gru_stage<S: Steps>(e: &S, arena: &mut Arena<'_>, s: Scale, obs: &
     let (w, h) = e.shape().at(f);
     let px = w * h;
     let (hd, m) = (st.hidden as usize, st.motion as usize);
-    let p = crate::engine::sites::gru_prefix(s);
+    let p = gru_layers(s);
     let ctx_id = ctx_buf(s);
     let vol_id = if s == Scale::S16 { VOL16 } else { gru_buf(s, G_LV) };
     let dw_id = gru_buf(s, G_DWTMP);
-    let g = GruScale { s, st, w, h, px, hd, m, prefix: p, ctx_id, dw_id };
+    let g = GruScale { s, st, w, h, px, hd, m, layers: p, ctx_id, dw_id };
     {
         let ([ctx, hx, band], scr) = arena.regions_s([ctx_id, gru_buf(s, G_HX), dw_id])?;
         e.gru_h0(obs, s, elems(ctx)?, elems(band)?, scr, elems(hx)?)?;
@@ -64,7 +66,7 @@ pub(crate) fn gru_stage<S: Steps>(e: &S, arena: &mut Arena<'_>, s: Scale, obs: &
         {
             let ([geodn, hx, disp], scr) = arena.regions_s([gru_buf(s, G_GEODN), gru_buf(s, G_HX), gru_buf(s, G_DISP)])?;
             let (geodn, hx) = (elems(geodn)?, elems(hx)?);
-            e.conv(obs, &name(p, ".enc"), h, w, geodn, ch(hx, px, hd, m)?, scr)?;
+            e.conv(obs, p.enc, h, w, geodn, ch(hx, px, hd, m)?, scr)?;
             let geo = e.cfg().geo_channels(s);
             e.dn_hx(s, elems(disp)?, ch_ref(geodn, px, geo, 1)?, ch(hx, px, hd + m, 1)?)?;
         }
@@ -73,8 +75,8 @@ pub(crate) fn gru_stage<S: Steps>(e: &S, arena: &mut Arena<'_>, s: Scale, obs: &
         {
             let ([hx, head, dd, disp, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_HEAD), gru_buf(s, G_DD), gru_buf(s, G_DISP), dw_id])?;
             let (head, dd, disp) = (elems(head)?, elems(dd)?, elems(disp)?);
-            e.block(obs, &name(p, ".head1"), st.separable, h, w, ch_ref(elems(hx)?, px, 0, hd)?, elems(dw)?, head, scr)?;
-            e.conv(obs, &name(p, ".head2"), h, w, head, dd, scr)?;
+            e.block(obs, p.head1, st.separable, h, w, ch_ref(elems(hx)?, px, 0, hd)?, elems(dw)?, head, scr)?;
+            e.conv(obs, p.head2, h, w, head, dd, scr)?;
             e.head_update(s, dd, disp);
             obs.tensor(&numbered("d", f, &numbered(".iter", it, "")), <S::D as DispElem>::probe(disp));
         }
@@ -122,7 +124,7 @@ fn spans(y0: usize, rows: usize, h: usize, a: usize) -> Spans {
 /// `lv | fl, fr` then `lv | geodn | m`, and for the gates `conv / context rows | z | q | [r ⊙ h | x]`.
 #[allow(clippy::type_complexity)]
 fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: usize, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
-    let GruScale { s, st, w, h, px, hd, m, prefix: p, ctx_id, dw_id } = *g;
+    let GruScale { s, st, w, h, px, hd, m, layers: p, ctx_id, dw_id } = *g;
     let cfg = *e.cfg();
     let (fl_id, fr_id) = if s == Scale::S8 { (F8L, F8R) } else { (F4L, F4R) };
     let (feat, gin) = (st.feat as usize, hd + m + 1);
@@ -137,7 +139,7 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
     let (pending, rest) = split(region, hd * band * w)?;
     let (xbuf, t) = split(rest, gin * n2_max * w)?;
     let mut waiting: Option<(usize, usize)> = None;
-    let (enc, convz, convr, convq) = (name(p, ".enc"), name(p, ".convz"), name(p, ".convr"), name(p, ".convq"));
+    let (enc, convz, convr, convq) = (p.enc, p.convz, p.convr, p.convq);
     let first = it == 1;
     for y0 in (0..h).step_by(band) {
         let b = spans(y0, band.min(h - y0), h, a);
@@ -163,8 +165,8 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
             e.geometry(obs, s, b.na, (own_a, rows), lv, pos, d, geodn)?;
             // m = enc(geodn) over the lookup rows, kept for the gates' rows.
             let mt = head_mut(mt, m * b.na * w, "band motion")?;
-            e.conv_range(&enc, None, b.na, w, geodn, mt, scr)?;
-            e.report_rows(obs, &enc, mt, b.na * w, own_a * w, rows * w)?;
+            e.conv_range(enc, None, b.na, w, geodn, mt, scr)?;
+            e.report_rows(obs, enc, mt, b.na * w, own_a * w, rows * w)?;
             let x = &mut xbuf[..gin * b.n2 * w];
             let off = (b.t2 - b.ta) * w;
             gather_rows(mt, m, b.na * w, off, b.n2 * w, &mut x[hd * b.n2 * w..]);
@@ -186,20 +188,20 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
         let (zb, qc) = (&mut zb[..hd * rows * w], &mut qc[..hd * rows * w]);
         let qin = head_mut(qin, gin * b.n1 * w, "band convq input")?;
         // z over the band's rows.
-        e.block_sub(obs, &convz, st.separable, b.n2, w, x, ct, b.y0 - b.t2, rows, zb, (0, rows), scr)?;
+        e.block_sub(obs, convz, st.separable, b.n2, w, x, ct, b.y0 - b.t2, rows, zb, (0, rows), scr)?;
         let cz = e.ctx_band(obs, s, 1, first.then_some((0, rows)), ctx, ct, scr, b.y0, rows)?;
         e.band_z(obs, s, zb, cz);
         // r ⊙ h over the band and one halo row either side, then [r ⊙ h | x] for convq.
         let own1 = b.y0 - b.t1;
         {
             let (rh, xq) = split(qin, hd * b.n1 * w)?;
-            e.block_sub(obs, &convr, st.separable, b.n2, w, x, ct, b.t1 - b.t2, b.n1, rh, (own1, rows), scr)?;
+            e.block_sub(obs, convr, st.separable, b.n2, w, x, ct, b.t1 - b.t2, b.n1, rh, (own1, rows), scr)?;
             let cr = e.ctx_band(obs, s, 2, first.then_some((own1, rows)), ctx, ct, scr, b.t1, b.n1)?;
             e.band_rh(obs, s, b.n1 * w, (own1 * w, rows * w), rh, cr, x, b.n2 * w, (b.t1 - b.t2) * w);
             gather_rows(&x[hd * b.n2 * w..], m + 1, b.n2 * w, (b.t1 - b.t2) * w, b.n1 * w, xq);
         }
         // q and the update over the band's rows, into `pending`.
-        e.block_sub(obs, &convq, st.separable, b.n1, w, qin, ct, own1, rows, qc, (0, rows), scr)?;
+        e.block_sub(obs, convq, st.separable, b.n1, w, qin, ct, own1, rows, qc, (0, rows), scr)?;
         let cq = e.ctx_band(obs, s, 3, first.then_some((0, rows)), ctx, ct, scr, b.y0, rows)?;
         e.band_update(obs, s, qc, cq, zb, x, b.n2 * w, (b.y0 - b.t2) * w, &mut pending[..hd * rows * w]);
         waiting = Some((b.y0, rows));
@@ -214,7 +216,7 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
 /// band and one halo row either side), D += ΔD.
 #[allow(clippy::type_complexity)]
 fn gru_head_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: usize, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
-    let GruScale { s, st, w, h, px, hd, prefix: p, dw_id, .. } = *g;
+    let GruScale { s, st, w, h, px, hd, layers: p, dw_id, .. } = *g;
     let head_c = e.cfg().head as usize;
     let (_, n2_max, n1_max) = gru_band_spans(e.cfg(), s, band, h);
     let ([hx, region, disp], scr) = arena.regions_s([gru_buf(s, G_HX), dw_id, gru_buf(s, G_DISP)])?;
@@ -222,18 +224,18 @@ fn gru_head_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: u
     let (hin, rest) = split(region, hd * n2_max * w)?;
     let (ct, rest) = split(rest, hd.max(head_c) * n2_max * w)?;
     let (h1, dd) = split(rest, head_c * n1_max * w)?;
-    let (head1, head2) = (name(p, ".head1"), name(p, ".head2"));
+    let (head1, head2) = (p.head1, p.head2);
     for y0 in (0..h).step_by(band) {
         let b = spans(y0, band.min(h - y0), h, 2);
         let own1 = b.y0 - b.t1;
         let hin = &mut hin[..hd * b.n2 * w];
         gather_rows(hx, hd, px, b.t2 * w, b.n2 * w, hin);
         let h1 = &mut h1[..head_c * b.n1 * w];
-        e.block_sub(obs, &head1, st.separable, b.n2, w, hin, ct, b.t1 - b.t2, b.n1, h1, (own1, b.rows), scr)?;
+        e.block_sub(obs, head1, st.separable, b.n2, w, hin, ct, b.t1 - b.t2, b.n1, h1, (own1, b.rows), scr)?;
         let dd = head_mut(dd, b.n1 * w, "band disparity update")?;
-        e.conv_range(&head2, None, b.n1, w, h1, dd, scr)?;
+        e.conv_range(head2, None, b.n1, w, h1, dd, scr)?;
         let own = &dd[own1 * w..][..b.rows * w];
-        e.report_conv(obs, &head2, own)?;
+        e.report_conv(obs, head2, own)?;
         e.head_update(s, own, &mut disp[b.y0 * w..][..b.rows * w]);
     }
     let _ = head(disp, px, "disparity")?;

@@ -5,6 +5,7 @@ use crate::engine::arena::Arena;
 use crate::engine::blocks::{ch, elems, mono_input_tmp, numbered, Blocks, DispElem, Numeric};
 use crate::engine::plan::*;
 use crate::engine::{EngineError, Observer};
+use crate::network::LayerId;
 
 pub(crate) trait HeadStages: Blocks {
     /// §6 the mono head M (features only, so it runs before the 1/4 stage, and F8L is then
@@ -19,7 +20,7 @@ pub(crate) trait HeadStages: Blocks {
         let ([fl4, fl8, buf, raw], scr) = arena.regions_s([F4L, F8L, MONO_IN, MONO_RAW])?;
         let (fl4, fl8, buf, raw): (&[Self::E], &[Self::E], &mut [Self::E], &mut [Self::E]) = (elems(fl4)?, elems(fl8)?, elems(buf)?, elems(raw)?);
         let (chain, tmp) = buf.split_at_mut(buf.len() - mono_input_tmp(c8, band, h, w).min(buf.len()));
-        let layers = ["mono.conv0", "mono.conv1", "mono.conv2", "mono.out"];
+        let layers = [LayerId::MonoConv0, LayerId::MonoConv1, LayerId::MonoConv2, LayerId::MonoOut];
         self.chain_bands(
             obs,
             &layers,
@@ -35,7 +36,7 @@ pub(crate) trait HeadStages: Blocks {
                 Ok(())
             },
         )?;
-        self.probe_act(obs, "mono.raw", "mono.out", raw)
+        self.probe_act(obs, "mono.raw", LayerId::MonoOut, raw)
     }
 
     /// §6 second half: mutual refinement of the stereo and mono disparities; per iteration
@@ -51,10 +52,10 @@ pub(crate) trait HeadStages: Blocks {
             {
                 let ([inp, hid, out], scr) = arena.regions_s([MUT_IN, MUT_HID, MUT_OUT])?;
                 let (inp, hid, out) = (elems(inp)?, elems(hid)?, elems(out)?);
-                self.conv(obs, "mutual.stereo0", h, w, inp, hid, scr)?;
-                self.conv(obs, "mutual.stereo1", h, w, hid, ch(out, px, 0, 1)?, scr)?;
-                self.conv(obs, "mutual.mono0", h, w, inp, hid, scr)?;
-                self.conv(obs, "mutual.mono1", h, w, hid, ch(out, px, 1, 1)?, scr)?;
+                self.conv(obs, LayerId::MutualStereo0, h, w, inp, hid, scr)?;
+                self.conv(obs, LayerId::MutualStereo1, h, w, hid, ch(out, px, 0, 1)?, scr)?;
+                self.conv(obs, LayerId::MutualMono0, h, w, inp, hid, scr)?;
+                self.conv(obs, LayerId::MutualMono1, h, w, hid, ch(out, px, 1, 1)?, scr)?;
             }
             let [out, ds, dm] = arena.regions([MUT_OUT, gru_buf(Scale::S4, G_DISP), DISP_MONO])?;
             let (ds, dm) = (elems(ds)?, elems(dm)?);
@@ -85,8 +86,8 @@ pub(crate) trait HeadStages: Blocks {
         {
             let ([inp, hid, slant], scr) = arena.regions_s([DEM_IN, DEM_HID, SLANT])?;
             let hid = elems(hid)?;
-            self.conv(obs, "dem.conv0", h, w, elems(inp)?, hid, scr)?;
-            self.conv(obs, "dem.slant", h, w, hid, elems(slant)?, scr)?;
+            self.conv(obs, LayerId::DemConv0, h, w, elems(inp)?, hid, scr)?;
+            self.conv(obs, LayerId::DemSlant, h, w, hid, elems(slant)?, scr)?;
         }
         let [slant, sd, ds, u4] = arena.regions([SLANT, SLANT_D, gru_buf(Scale::S4, G_DISP), gru_buf(Scale::S4, G_U)])?;
         self.dem_output(obs, elems(slant)?, elems(sd)?, elems(ds)?, elems(u4)?, disparity, uncertainty)

@@ -2,9 +2,10 @@
 
 use crate::config::Scale;
 use crate::engine::arena::Arena;
-use crate::engine::blocks::{elems, name, Blocks, DispElem, Numeric};
+use crate::engine::blocks::{elems, Blocks, DispElem, Numeric};
 use crate::engine::plan::*;
 use crate::engine::{EngineError, Observer};
+use crate::network::ugrsm_layers;
 
 pub(crate) trait UgrsmStage: Blocks {
     /// §5 UGRSM at scale `s` (1/8, 1/4): D_pred, the uncertainty and offset heads, the moved
@@ -12,7 +13,8 @@ pub(crate) trait UgrsmStage: Blocks {
     fn ugrsm_stage(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let (w, h) = self.shape().at(s.factor());
         let coarser = if s == Scale::S8 { Scale::S16 } else { Scale::S8 };
-        let (fl_id, fr_id, u_name) = if s == Scale::S8 { (F8L, F8R, "ugrsm8") } else { (F4L, F4R, "ugrsm4") };
+        let (fl_id, fr_id) = if s == Scale::S8 { (F8L, F8R) } else { (F4L, F4R) };
+        let ul = ugrsm_layers(s);
         {
             let [prev, pred] = arena.regions([gru_buf(coarser, G_DISP), gru_buf(s, G_PRED)])?;
             let pred = elems(pred)?;
@@ -23,14 +25,14 @@ pub(crate) trait UgrsmStage: Blocks {
             let ([fl, pred, uin, uhid], scr) = arena.regions_s([fl_id, gru_buf(s, G_PRED), gru_buf(s, G_UIN), gru_buf(s, G_UHID)])?;
             let uin = elems(uin)?;
             self.ugrsm_input(obs, s, elems(fl)?, elems(pred)?, uin)?;
-            self.conv(obs, &name(u_name, ".conv"), h, w, uin, elems(uhid)?, scr)?;
+            self.conv(obs, ul.conv, h, w, uin, elems(uhid)?, scr)?;
         }
         {
             let ([uhid, u, off, pred, center, disp], scr) =
                 arena.regions_s([gru_buf(s, G_UHID), gru_buf(s, G_U), gru_buf(s, G_OFF), gru_buf(s, G_PRED), gru_buf(s, G_CENTER), gru_buf(s, G_DISP)])?;
             let (uhid, u, off) = (elems(uhid)?, elems(u)?, elems(off)?);
-            self.conv(obs, &name(u_name, ".unc"), h, w, uhid, u, scr)?;
-            self.conv(obs, &name(u_name, ".off"), h, w, uhid, off, scr)?;
+            self.conv(obs, ul.unc, h, w, uhid, u, scr)?;
+            self.conv(obs, ul.off, h, w, uhid, off, scr)?;
             self.ugrsm_centre(obs, s, u, off, elems(pred)?, elems(center)?, elems(disp)?)?;
         }
         if arena.plan().gru_band_at(s).is_some() {

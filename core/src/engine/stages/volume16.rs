@@ -5,6 +5,7 @@ use crate::engine::arena::Arena;
 use crate::engine::blocks::{elems, Blocks, DispElem, Numeric};
 use crate::engine::plan::*;
 use crate::engine::{EngineError, Observer};
+use crate::network::LayerId;
 
 pub(crate) trait Volume16Stage: Blocks {
     /// §3 full volume, 3D regularisation, softmax regression.
@@ -16,12 +17,12 @@ pub(crate) trait Volume16Stage: Blocks {
         {
             let [v, a, b, lg] = arena.regions([VOL16, REG_A, REG_B, LOGITS])?;
             let (a, b, lg) = (elems(a)?, elems(b)?, elems(lg)?);
-            self.conv3d("reg16.conv0", elems(v)?, a)?;
-            self.report_conv(obs, "reg16.conv0", a)?;
-            self.conv3d("reg16.conv1", a, b)?;
-            self.report_conv(obs, "reg16.conv1", b)?;
-            self.conv3d("reg16.cls", b, lg)?;
-            self.report_conv(obs, "reg16.cls", lg)?;
+            self.conv3d(LayerId::Reg16Conv0, elems(v)?, a)?;
+            self.report_conv(obs, LayerId::Reg16Conv0, a)?;
+            self.conv3d(LayerId::Reg16Conv1, a, b)?;
+            self.report_conv(obs, LayerId::Reg16Conv1, b)?;
+            self.conv3d(LayerId::Reg16Cls, b, lg)?;
+            self.report_conv(obs, LayerId::Reg16Cls, lg)?;
         }
         let [lg, d] = arena.regions([LOGITS, gru_buf(Scale::S16, G_DISP)])?;
         let d = elems(d)?;
