@@ -45,7 +45,8 @@ use half::f16;
 use urs_core::blob::{Blob, BlobPrecision};
 use urs_core::engine::fp16::Fp16Engine;
 use urs_core::engine::sites::{
-    conv_sites, for_each_lut, for_each_site, LutFn, SiteKind, SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP,
+    for_each_lut, for_each_site, layer_key, layer_sites, lut_key, site_key, LayerTensor, LutFn, SiteId, SiteKind, EXP_KEY,
+    SIGMOID_SCALE, SIGMOID_ZP, TANH_SCALE, TANH_ZP,
 };
 use urs_core::engine::{arena_size, Observer, Precision as EnginePrecision, Probe};
 use urs_core::kernels::int8::{build_exp_lut, build_lut};
@@ -533,8 +534,8 @@ fn fp16_blob(model: &Model) -> Result<QuantizeOutput, HostError> {
         weight_bytes += 2 * w.len();
         tensors += 2;
         res = bw
-            .add_f16(&format!("{}.w", l.name), &w)
-            .and_then(|bw| bw.add_f32(&format!("{}.b", l.name), model.bias(l.name)))
+            .add_f16(&layer_key(l.id, LayerTensor::Weights), &w)
+            .and_then(|bw| bw.add_f32(&layer_key(l.id, LayerTensor::Bias), model.bias(l.name)))
             .map(|_| ())
             .map_err(write_err);
     });
@@ -582,10 +583,14 @@ pub fn int8_blob_from_ranges(
     let cfg = model.config;
 
     // Sites.
-    let mut site_params: BTreeMap<String, QParams> = BTreeMap::new();
+    let mut site_params: BTreeMap<SiteId, QParams> = BTreeMap::new();
     let mut site_list = Vec::new();
+    let mut site_ids = Vec::new();
     let mut unobserved = Vec::new();
-    for (name, kind) in sites(&cfg) {
+    let mut ids = Vec::new();
+    for_each_site(&cfg, |n, k| ids.push((n, k)));
+    for (id, kind) in ids {
+        let name = id.name().to_string();
         let (observed, qp) = match kind {
             SiteKind::Input => (None, INPUT_QPARAMS),
             SiteKind::Calibrated => match ranges.get(&name) {
@@ -599,7 +604,8 @@ pub fn int8_blob_from_ranges(
                 }
             },
         };
-        site_params.insert(name.clone(), qp);
+        site_params.insert(id, qp);
+        site_ids.push(id);
         site_list.push(SiteRange { name, kind, observed, qparams: qp });
     }
     if !unobserved.is_empty() {
@@ -611,8 +617,8 @@ pub fn int8_blob_from_ranges(
             if n > shown.len() { ", …" } else { "" }
         )));
     }
-    let qp = |site: &str| -> Result<QParams, HostError> {
-        site_params.get(site).copied().ok_or_else(|| HostError::Input(format!("site {site} is used but not defined by sites.rs")))
+    let qp = |site: SiteId| -> Result<QParams, HostError> {
+        site_params.get(&site).copied().ok_or_else(|| HostError::Input(format!("site {site} is used but not defined by sites.rs")))
     };
 
     let mut bw = BlobWriter::new(BlobPrecision::Int8, &cfg);
@@ -620,36 +626,40 @@ pub fn int8_blob_from_ranges(
 
     // Layers.
     let mut layers = Vec::new();
-    for_each_layer(&cfg, |l| layers.push((l.name, l.weight_len(), l.c_out)));
-    for (name, _, _) in &layers {
-        let (si, so) = conv_sites(&cfg, name).ok_or_else(|| HostError::Input(format!("sites.rs defines no sites for layer {name}")))?;
-        let (pin, pout) = (qp(&si)?, qp(&so)?);
+    for_each_layer(&cfg, |l| layers.push(l.id));
+    for id in layers {
+        let name = id.name();
+        let (si, so) = layer_sites(id);
+        let (pin, pout) = (qp(si)?, qp(so)?);
         let q = quantize_layer(name, model.weight(name), model.bias(name), pin, pout)?;
-        bw.add_i8(&format!("{name}.w"), &q.weights).map_err(write_err)?;
-        bw.add_i32(&format!("{name}.b"), &q.bias).map_err(write_err)?;
-        bw.add_i32(&format!("{name}.m"), &q.multiplier).map_err(write_err)?;
-        bw.add_i32(&format!("{name}.s"), &q.shift).map_err(write_err)?;
-        bw.add_i32(&format!("{name}.z"), &[pin.zero_point, pout.zero_point]).map_err(write_err)?;
+        bw.add_i8(&layer_key(id, LayerTensor::Weights), &q.weights).map_err(write_err)?;
+        bw.add_i32(&layer_key(id, LayerTensor::Bias), &q.bias).map_err(write_err)?;
+        bw.add_i32(&layer_key(id, LayerTensor::Multiplier), &q.multiplier).map_err(write_err)?;
+        bw.add_i32(&layer_key(id, LayerTensor::Shift), &q.shift).map_err(write_err)?;
+        bw.add_i32(&layer_key(id, LayerTensor::ZeroPoints), &[pin.zero_point, pout.zero_point]).map_err(write_err)?;
         tensors += 5;
         weight_bytes += q.weights.len();
     }
 
     // Sites.
-    for s in &site_list {
-        bw.add_f32(&format!("q.{}", s.name), &[s.qparams.scale, s.qparams.zero_point as f32]).map_err(write_err)?;
+    for (id, s) in site_ids.iter().zip(&site_list) {
+        bw.add_f32(&site_key(*id), &[s.qparams.scale, s.qparams.zero_point as f32]).map_err(write_err)?;
         tensors += 1;
     }
 
     // LUTs.
-    for (name, input, f) in luts() {
-        let lut = build_lut(qp(&input)?, lut_output_qparams(f), lut_fn(f));
-        bw.add_i8(&format!("lut.{name}"), &lut).map_err(write_err)?;
+    let mut lut_ids = Vec::new();
+    for_each_lut(|l| lut_ids.push(l));
+    for l in lut_ids {
+        let f = l.function();
+        let lut = build_lut(qp(l.input())?, lut_output_qparams(f), lut_fn(f));
+        bw.add_i8(&lut_key(l), &lut).map_err(write_err)?;
         tensors += 1;
     }
-    let cls = qp("reg16.cls")?;
+    let cls = qp(SiteId::Reg16Cls)?;
     let e = build_exp_lut(cls.scale, exp);
     let table: Vec<i32> = e.q16.iter().map(|&v| v as i32).collect();
-    bw.add_i32("exp.reg16", &table).map_err(write_err)?;
+    bw.add_i32(EXP_KEY, &table).map_err(write_err)?;
     tensors += 1;
 
     let blob = bw.finish();
