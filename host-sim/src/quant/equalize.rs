@@ -21,29 +21,34 @@ use std::collections::BTreeMap;
 use urs_core::config::Config;
 use urs_core::engine::Observer;
 use urs_core::engine::Probe;
-use urs_core::network::find_layer;
+use urs_core::config::Scale;
+use urs_core::engine::sites::SiteId;
+use urs_core::network::{context_layers, LayerId};
 
 use crate::error::HostError;
 use crate::model::Model;
 
 /// `(producer, consumers)` of the feature extractor, producers in execution order. A
-/// consumer named without `.dw` that is a separable block in this config reads through its
-/// depthwise half.
-pub const FEATURE_PAIRS: [(&str, &[&str]); 13] = [
-    ("fnet.stem", &["fnet.down4.dw"]),
-    ("fnet.down4.dw", &["fnet.down4.pw"]),
-    ("fnet.down4.pw", &["fnet.res4.dw"]),
-    ("fnet.res4.dw", &["fnet.res4.pw"]),
-    ("fnet.res4.pw", &["fnet.head4", "fnet.down8.dw", "cnet4"]),
-    ("fnet.down8.dw", &["fnet.down8.pw"]),
-    ("fnet.down8.pw", &["fnet.res8.dw"]),
-    ("fnet.res8.dw", &["fnet.res8.pw"]),
-    ("fnet.res8.pw", &["fnet.head8", "fnet.down16.dw", "cnet8"]),
-    ("fnet.down16.dw", &["fnet.down16.pw"]),
-    ("fnet.down16.pw", &["fnet.res16.dw"]),
-    ("fnet.res16.dw", &["fnet.res16.pw"]),
-    ("fnet.res16.pw", &["fnet.head16", "cnet16"]),
-];
+/// consumer that is the full conv of a context block (`cnet4`) reads through its depthwise
+/// half where the block is separable in this config.
+pub const FEATURE_PAIRS: [(LayerId, &[LayerId]); 13] = {
+    use LayerId::*;
+    [
+        (FnetStem, &[FnetDown4Dw]),
+        (FnetDown4Dw, &[FnetDown4Pw]),
+        (FnetDown4Pw, &[FnetRes4Dw]),
+        (FnetRes4Dw, &[FnetRes4Pw]),
+        (FnetRes4Pw, &[FnetHead4, FnetDown8Dw, Cnet4]),
+        (FnetDown8Dw, &[FnetDown8Pw]),
+        (FnetDown8Pw, &[FnetRes8Dw]),
+        (FnetRes8Dw, &[FnetRes8Pw]),
+        (FnetRes8Pw, &[FnetHead8, FnetDown16Dw, Cnet8]),
+        (FnetDown16Dw, &[FnetDown16Pw]),
+        (FnetDown16Pw, &[FnetRes16Dw]),
+        (FnetRes16Dw, &[FnetRes16Pw]),
+        (FnetRes16Pw, &[FnetHead16, Cnet16]),
+    ]
+};
 
 /// Channels below this fraction of the largest channel's range are not scaled up beyond
 /// it (dead or nearly dead channels would otherwise get huge factors).
@@ -94,16 +99,21 @@ impl Observer for ChannelRangeObserver {
     }
 }
 
-/// The consumer's layer name in this config (`cnet4` → `cnet4.dw` when separable).
-fn resolve(cfg: &Config, name: &str) -> Result<String, HostError> {
-    if find_layer(cfg, name).is_some() {
-        return Ok(name.to_string());
+/// The consumer's layer in this config (`cnet4` → `cnet4.dw` when separable).
+fn resolve(cfg: &Config, id: LayerId) -> Result<LayerId, HostError> {
+    if id.spec(cfg).is_some() {
+        return Ok(id);
     }
-    let dw = format!("{name}.dw");
-    if find_layer(cfg, &dw).is_some() {
-        return Ok(dw);
+    match Scale::ALL.into_iter().map(context_layers).find(|b| b.full == id) {
+        Some(b) if b.dw.spec(cfg).is_some() => Ok(b.dw),
+        _ => Err(HostError::Input(format!("equalisation: layer {id} is not in this config's layer table"))),
     }
-    Err(HostError::Input(format!("equalisation: layer {name} is not in the layer table")))
+}
+
+/// The site a producer's output is reported at (the feature extractor's convs write sites
+/// of their own name).
+fn site_name(producer: LayerId) -> Result<&'static str, HostError> {
+    SiteId::of_layer(producer).map(SiteId::name).ok_or_else(|| HostError::Input(format!("equalisation: {producer} has no site of its own")))
 }
 
 /// One equalised producer: its channel-range spread (max / min over channels, after the
@@ -129,9 +139,9 @@ pub fn channel_scales(range: &[f32]) -> Vec<f32> {
 
 /// Divides output channel `c` of `producer` by `s[c]` and multiplies what each consumer
 /// reads from channel `c` by `s[c]`. The float function is unchanged (up to rounding).
-pub fn apply_scales(model: &mut Model, producer: &str, consumers: &[String], s: &[f32]) -> Result<(), HostError> {
+pub fn apply_scales(model: &mut Model, producer: LayerId, consumers: &[LayerId], s: &[f32]) -> Result<(), HostError> {
     let cfg = model.config;
-    let p = find_layer(&cfg, producer).ok_or_else(|| HostError::Input(format!("equalisation: no layer {producer}")))?;
+    let p = producer.spec(&cfg).ok_or_else(|| HostError::Input(format!("equalisation: no layer {producer}")))?;
     if p.c_out != s.len() || s.iter().any(|&v| !(v.is_finite() && v > 0.0)) {
         return Err(HostError::Input(format!("equalisation of {producer}: bad channel scales")));
     }
@@ -142,8 +152,8 @@ pub fn apply_scales(model: &mut Model, producer: &str, consumers: &[String], s: 
     }
     let b = model.tensors.get_mut(&format!("{producer}.bias")).ok_or_else(|| HostError::Input(format!("no tensor {producer}.bias")))?;
     b.iter_mut().zip(s).for_each(|(v, &sc)| *v /= sc);
-    for name in consumers {
-        let l = find_layer(&cfg, name).ok_or_else(|| HostError::Input(format!("equalisation: no layer {name}")))?;
+    for &name in consumers {
+        let l = name.spec(&cfg).ok_or_else(|| HostError::Input(format!("equalisation: no layer {name}")))?;
         if l.c_in != s.len() || l.is_3d {
             return Err(HostError::Input(format!("equalisation: {name} does not read the {} channels of {producer}", s.len())));
         }
@@ -177,15 +187,15 @@ pub fn equalize_features(
     let cfg = model.config;
     let mut obs = ChannelRangeObserver::default();
     for (p, _) in FEATURE_PAIRS {
-        let l = find_layer(&cfg, p).ok_or_else(|| HostError::Input(format!("equalisation: no layer {p}")))?;
-        obs.channels.insert(p.to_string(), l.c_out);
+        let l = p.spec(&cfg).ok_or_else(|| HostError::Input(format!("equalisation: no layer {p}")))?;
+        obs.channels.insert(site_name(p)?.to_string(), l.c_out);
     }
     measure(model, &mut obs)?;
     let mut out = model.clone();
     let mut report = Vec::new();
     for (p, consumers) in FEATURE_PAIRS {
-        let consumers: Vec<String> = consumers.iter().map(|c| resolve(&cfg, c)).collect::<Result<_, _>>()?;
-        let range = obs.max.get(p).ok_or_else(|| HostError::Input(format!("equalisation: calibration never reported {p}")))?;
+        let consumers: Vec<LayerId> = consumers.iter().map(|&c| resolve(&cfg, c)).collect::<Result<_, _>>()?;
+        let range = obs.max.get(site_name(p)?).ok_or_else(|| HostError::Input(format!("equalisation: calibration never reported {p}")))?;
         let s = channel_scales(range);
         let spread = |r: &[f32]| {
             let hi = r.iter().fold(0f32, |m, &v| m.max(v));

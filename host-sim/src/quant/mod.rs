@@ -25,7 +25,7 @@
 //! 3. **Weights**: symmetric per output channel, `s_w[o] = max|w[o]|/127` (1 if all zero),
 //!    `w_q = round(w/s_w)` clamped to ±127; `b_q[o] = round(b[o]/(s_in·s_w[o]))` (i32, an
 //!    overflow is an error); `L.m` / `L.s` = `quantize_multiplier(s_in·s_w[o]/s_out)`;
-//!    `L.z = [zp_in, zp_out]` from `conv_sites`. Every channel's worst-case accumulator is
+//!    `L.z = [zp_in, zp_out]` from `layer_sites`. Every channel's worst-case accumulator is
 //!    checked with `check_accumulator_headroom` (the same check the firmware does at load).
 //!    Scales enter the multipliers as the f32 values stored in `q.S`, so the device and the
 //!    host agree on them exactly.
