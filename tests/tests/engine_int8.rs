@@ -268,3 +268,45 @@ fn mutated_site_parameters_are_refused_at_creation_or_run() {
     eprintln!("mutated site parameters: {refused} refused by new, {ran} ran");
     assert!(refused > 0 && ran > 0, "refused {refused}, ran {ran}");
 }
+
+/// A refused blob names what failed: the layer or site and the check (issue #11,
+/// errors with context). One entry of the fixture blob is corrupted at a time (CRC recomputed).
+#[test]
+fn refusals_name_the_layer_or_site_and_the_check() {
+    use host_sim::engine::host::AlignedBlob;
+    use urs_core::blob::{crc32, Blob, CRC_START};
+    use urs_core::engine::int8::Int8Engine;
+    use urs_core::engine::{arena_size, EngineError, Precision};
+    let good = AlignedBlob::new(fixture_blob(host_sim::engine::Precision::Int8));
+    let cfg = Blob::parse(good.bytes()).unwrap().config();
+    let mut arena = vec![0u8; arena_size(&cfg, 64, 48, Precision::Int8)];
+    // (entry, byte offset in it, new bytes) → the error the engine must give.
+    let mut corrupt = |entry: &str, at: usize, v: [u8; 4]| -> Result<(), EngineError> {
+        let mut bytes = good.bytes().to_vec();
+        let off = {
+            let b = Blob::parse(good.bytes()).unwrap();
+            let e = b.entries().find(|e| e.name == entry).unwrap_or_else(|| panic!("no entry {entry}"));
+            e.offset
+        };
+        bytes[off + at..off + at + 4].copy_from_slice(&v);
+        let total = u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize;
+        let c = crc32(&bytes[CRC_START..total]);
+        bytes[12..16].copy_from_slice(&c.to_le_bytes());
+        let bad = AlignedBlob::new(&bytes);
+        Int8Engine::new(Blob::parse(bad.bytes()).unwrap(), 64, 48, &mut arena).map(|_| ())
+    };
+    // A zero point of 300 in a conv's `.z`.
+    let e = corrupt("fnet.head4.z", 4, 300i32.to_le_bytes()).unwrap_err();
+    assert!(matches!(e, EngineError::ConvParams { layer, check } if layer.to_string() == "fnet.head4" && check.contains("zero point")), "{e:?}");
+    assert_eq!(e.to_string(), "int8 layer `fnet.head4`: zero points outside [-128, 127]");
+    // A shift of 99 in a conv's `.s`.
+    let e = corrupt("gru8.convz.s", 0, 99i32.to_le_bytes()).unwrap_err();
+    assert!(matches!(e, EngineError::ConvParams { layer, check } if layer.to_string() == "gru8.convz" && check.contains("multiplier")), "{e:?}");
+    // A negative scale at a site.
+    let e = corrupt("q.mono.in", 0, (-1.0f32).to_le_bytes()).unwrap_err();
+    assert!(matches!(e, EngineError::SiteParams { site, check } if site.to_string() == "mono.in" && check.contains("scale")), "{e:?}");
+    assert_eq!(e.to_string(), "quantisation site `q.mono.in`: scale not positive and finite");
+    // A fractional zero point at a site.
+    let e = corrupt("q.mono.in", 4, 0.5f32.to_le_bytes()).unwrap_err();
+    assert!(matches!(e, EngineError::SiteParams { check, .. } if check.contains("zero point")), "{e:?}");
+}

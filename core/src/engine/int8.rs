@@ -214,22 +214,30 @@ fn model_err(layer: &'static str) -> EngineError {
 }
 
 /// Resolves one conv layer's tensors and checks them (sizes, zero points, multipliers,
-/// accumulator headroom).
-fn prepare_conv<'m>(blob: &Blob<'m>, l: &LayerSpec) -> Option<PConv<'m>> {
-    let weights = blob.i8(&layer_key(l.id, LayerTensor::Weights)).ok()?;
-    let bias = blob.i32(&layer_key(l.id, LayerTensor::Bias)).ok()?;
-    let m = blob.i32(&layer_key(l.id, LayerTensor::Multiplier)).ok()?;
-    let s = blob.i32(&layer_key(l.id, LayerTensor::Shift)).ok()?;
-    let z = blob.i32(&layer_key(l.id, LayerTensor::ZeroPoints)).ok()?;
-    let sizes = weights.len() == l.weight_len() && bias.len() == l.c_out && m.len() == l.c_out && s.len() == l.c_out && z.len() == 2;
-    let zps = z.iter().all(|v| (-128..=127).contains(v));
-    let mults = m.iter().zip(s).all(|(&m, &s)| QuantMultiplier { multiplier: m, shift: s }.is_valid());
-    if !(sizes && zps && mults && check_accumulator_headroom(weights, bias, z[0]).is_ok()) {
-        return None;
+/// accumulator headroom); `Err` names the failed check.
+fn prepare_conv<'m>(blob: &Blob<'m>, l: &LayerSpec) -> Result<PConv<'m>, EngineError> {
+    let fail = |check: &'static str| EngineError::ConvParams { layer: l.id, check };
+    let missing = |_| fail("a tensor (.w .b .m .s .z) is missing or of the wrong type");
+    let weights = blob.i8(&layer_key(l.id, LayerTensor::Weights)).map_err(missing)?;
+    let bias = blob.i32(&layer_key(l.id, LayerTensor::Bias)).map_err(missing)?;
+    let m = blob.i32(&layer_key(l.id, LayerTensor::Multiplier)).map_err(missing)?;
+    let s = blob.i32(&layer_key(l.id, LayerTensor::Shift)).map_err(missing)?;
+    let z = blob.i32(&layer_key(l.id, LayerTensor::ZeroPoints)).map_err(missing)?;
+    if !(weights.len() == l.weight_len() && bias.len() == l.c_out && m.len() == l.c_out && s.len() == l.c_out && z.len() == 2) {
+        return Err(fail("tensor sizes do not match the layer table"));
+    }
+    if !z.iter().all(|v| (-128..=127).contains(v)) {
+        return Err(fail("zero points outside [-128, 127]"));
+    }
+    if !m.iter().zip(s).all(|(&m, &s)| QuantMultiplier { multiplier: m, shift: s }.is_valid()) {
+        return Err(fail("a requantisation multiplier or shift is out of range"));
+    }
+    if check_accumulator_headroom(weights, bias, z[0]).is_err() {
+        return Err(fail("weights and bias can overflow the i32 accumulator"));
     }
     let (act_min, act_max) = k::activation_range(l.act, z[1]);
     let site = layer_sites(l.id).1;
-    let out_site = (site, site_params(blob, site).ok()?);
+    let out_site = (site, site_params(blob, site)?);
     let q = k::ConvQuant {
         input_zp: z[0],
         output_zp: z[1],
@@ -238,12 +246,12 @@ fn prepare_conv<'m>(blob: &Blob<'m>, l: &LayerSpec) -> Option<PConv<'m>> {
         act_min,
         act_max,
     };
-    Some(PConv { spec: *l, weights, q, out_site })
+    Ok(PConv { spec: *l, weights, q, out_site })
 }
 
 fn lut<'m>(blob: &Blob<'m>, n: LutId) -> Result<&'m [i8; 256], EngineError> {
-    let l = blob.i8(&lut_key(n)).map_err(|_| model_err("lut"))?;
-    l.try_into().map_err(|_| model_err("lut"))
+    let l = blob.i8(&lut_key(n)).map_err(|_| EngineError::LutTable { lut: n, check: "missing or not i8" })?;
+    l.try_into().map_err(|_| EngineError::LutTable { lut: n, check: "not 256 entries" })
 }
 
 /// `I16F16` bits of a non-negative config value (`Disp::saturating_from_num`, in integers:
@@ -378,26 +386,27 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
                 return;
             }
             match (prepare_conv(&blob, l), convs.get_mut(l.id.index())) {
-                (Some(c), Some(slot)) => *slot = Some(c),
-                _ => bad = Some(model_err(l.name)),
+                (Ok(c), Some(slot)) => *slot = Some(c),
+                (Err(e), _) => bad = Some(e),
+                (Ok(_), None) => bad = Some(EngineError::UnknownLayer),
             }
         });
         if let Some(e) = bad {
             return Err(e);
         }
-        let mut bad_site = false;
+        let mut bad_site: Option<EngineError> = None;
         super::sites::for_each_site(&cfg, |n, _| {
-            if site_params(&blob, n).is_err() {
-                bad_site = true;
+            if let (None, Err(e)) = (bad_site, site_params(&blob, n)) {
+                bad_site = Some(e);
             }
         });
         super::sites::for_each_lut(|n| {
-            if blob.i8(&lut_key(n)).map(|l| l.len() != 256).unwrap_or(true) {
-                bad_site = true;
+            if let (None, Err(e)) = (bad_site, lut(&blob, n)) {
+                bad_site = Some(e);
             }
         });
-        if bad_site {
-            return Err(model_err("quantisation site or LUT"));
+        if let Some(e) = bad_site {
+            return Err(e);
         }
         let p = prepare(&blob, &cfg)?;
         let rows = band_rows.unwrap_or(default_band_rows(&cfg, width, height));
@@ -441,11 +450,15 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
 /// A site's `[scale, zero_point]`: scale positive and finite, zero point an integer in
 /// `[-128, 127]` (checked on the bits, without floating point).
 fn site_params(blob: &Blob<'_>, site: SiteId) -> Result<QParams, EngineError> {
-    let v = blob.f32(&site_key(site)).map_err(|_| model_err("q.<site>"))?;
-    if v.len() != 2 || Exact::from_f32(v[0]).is_none() {
-        return Err(model_err("q.<site>"));
+    let fail = |check: &'static str| EngineError::SiteParams { site, check };
+    let v = blob.f32(&site_key(site)).map_err(|_| fail("missing or not f32"))?;
+    if v.len() != 2 {
+        return Err(fail("not [scale, zero_point]"));
     }
-    let zp = crate::quant::exact::small_int(v[1]).filter(|z| (-128..=127).contains(z)).ok_or(model_err("q.<site>"))?;
+    if Exact::from_f32(v[0]).is_none() {
+        return Err(fail("scale not positive and finite"));
+    }
+    let zp = crate::quant::exact::small_int(v[1]).filter(|z| (-128..=127).contains(z)).ok_or(fail("zero point not an integer in [-128, 127]"))?;
     Ok(QParams { scale: v[0], zero_point: zp })
 }
 

@@ -98,6 +98,13 @@ pub enum EngineError {
     Io { what: &'static str, expected: usize, actual: usize },
     /// The model lacks a tensor or has one of the wrong size.
     ModelTensor { layer: &'static str },
+    /// An int8 conv layer's tensors fail `check` (missing, sizes, zero points, multipliers,
+    /// accumulator headroom, output site): the blob is refused at creation.
+    ConvParams { layer: crate::network::LayerId, check: &'static str },
+    /// A quantisation site's `q.S` entry fails `check`.
+    SiteParams { site: crate::engine::sites::SiteId, check: &'static str },
+    /// A LUT entry `lut.T` fails `check`.
+    LutTable { lut: crate::engine::sites::LutId, check: &'static str },
     /// The model was made for another precision.
     WrongPrecision,
     /// A region of the arena is not aligned for its element type (a bug, never input).
@@ -108,8 +115,6 @@ pub enum EngineError {
     Channels { from: usize, n: usize, available: usize },
     /// The schedule named a layer the table does not have (a bug).
     UnknownLayer,
-    /// The layer table has more convs than the engine's table holds.
-    TooManyLayers { max: usize },
     /// An int8 parameter of `op` cannot run (a multiplier too large, a scale not positive):
     /// the blob is refused at creation.
     Param { op: &'static str },
@@ -154,12 +159,14 @@ impl core::fmt::Display for EngineError {
             EngineError::PlanOverflow { width, height } => write!(f, "the arena plan of a {width}x{height} frame overflows the address space"),
             EngineError::Io { what, expected, actual } => write!(f, "{what} has {actual} elements, expected {expected}"),
             EngineError::ModelTensor { layer } => write!(f, "model tensor for layer `{layer}` is missing or misshapen"),
+            EngineError::ConvParams { layer, check } => write!(f, "int8 layer `{layer}`: {check}"),
+            EngineError::SiteParams { site, check } => write!(f, "quantisation site `q.{site}`: {check}"),
+            EngineError::LutTable { lut, check } => write!(f, "LUT `lut.{lut}`: {check}"),
             EngineError::WrongPrecision => write!(f, "model blob is for another precision"),
             EngineError::Misaligned { what } => write!(f, "{what}: arena region misaligned (engine bug)"),
             EngineError::Region { what, needed, available } => write!(f, "{what}: needs {needed} elements, the region has {available} (engine bug)"),
             EngineError::Channels { from, n, available } => write!(f, "channels {from}..{} of {available} (engine bug)", from + n),
             EngineError::UnknownLayer => write!(f, "the schedule named a layer the table lacks (engine bug)"),
-            EngineError::TooManyLayers { max } => write!(f, "the layer table has more than {max} convs"),
             EngineError::Param { op } => write!(f, "model parameters of {op} cannot run (multiplier out of range)"),
             EngineError::Layer { layer, error } => write!(f, "layer `{layer}`: {error}"),
             EngineError::NonFinite { tensor } => write!(f, "fp16 tensor `{tensor}` is not finite (weights overflow f16)"),

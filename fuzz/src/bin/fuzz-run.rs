@@ -11,10 +11,13 @@
 //! `all` splits the iterations: blob 90 %, safetensors 6 %, image 3.9 %, config 0.1 %.
 //! `--run-every N`: a blob accepted by engine creation runs a whole frame only on every Nth
 //! execution (creation is microseconds, a frame milliseconds); default 1.
+//! `--jobs N`: N worker threads share the iterations; worker `k` draws from seed `seed + k`
+//! (its own scratch directory, its own artifacts), so a run is reproducible per worker.
 
 use std::panic;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 use urs_fuzz::mutate::{mutate, Rng};
@@ -97,7 +100,8 @@ pub fn main() -> ExitCode {
     let seed: u64 = arg("--seed").and_then(|v| v.parse().ok()).unwrap_or(1);
     let target = arg("--target").unwrap_or_else(|| "all".into());
     let run_every: u64 = arg("--run-every").and_then(|v| v.parse().ok()).unwrap_or(1).max(1);
-    match run(&target, iterations, seed, run_every) {
+    let jobs: u64 = arg("--jobs").and_then(|v| v.parse().ok()).unwrap_or(1).clamp(1, 64);
+    match run_jobs(&target, iterations, seed, run_every, jobs) {
         Ok(()) => ExitCode::SUCCESS,
         Err(msg) => {
             eprintln!("error: {msg}");
@@ -106,20 +110,71 @@ pub fn main() -> ExitCode {
     }
 }
 
-/// Runs `iterations` executions; `Err` names the first panicking input.
-pub fn run(target: &str, iterations: u64, seed: u64, run_every: u64) -> Result<(), String> {
+type Stats = std::collections::BTreeMap<&'static str, [u64; 3]>;
+
+/// Runs `iterations` executions split over `jobs` threads (worker `k`: seed `seed + k`);
+/// `Err` names the first panicking input (the other workers stop at their next execution).
+pub fn run_jobs(target: &str, iterations: u64, seed: u64, run_every: u64, jobs: u64) -> Result<(), String> {
     if !["all", "blob", "safetensors", "image", "config"].contains(&target) {
         return Err(format!("unknown target {target:?} (blob, safetensors, image, config, all)"));
     }
     panic::set_hook(Box::new(|_| {})); // the driver reports panics itself
     let corpus = corpus();
-    let scratch = std::env::temp_dir().join(format!("urs-fuzz-{}", std::process::id()));
-    std::fs::create_dir_all(&scratch).map_err(|e| format!("scratch dir: {e}"))?;
-    let mut rng = Rng::new(seed);
-    let mut stats = std::collections::BTreeMap::<&str, [u64; 3]>::new();
+    let (done, stop) = (AtomicU64::new(0), AtomicBool::new(false));
     let t0 = Instant::now();
+    let results: Vec<Result<Stats, String>> = std::thread::scope(|sc| {
+        let workers: Vec<_> = (0..jobs)
+            .map(|k| {
+                let share = iterations / jobs + u64::from(k < iterations % jobs);
+                let (corpus, done, stop) = (&corpus, &done, &stop);
+                sc.spawn(move || {
+                    let scratch = std::env::temp_dir().join(format!("urs-fuzz-{}-{k}", std::process::id()));
+                    std::fs::create_dir_all(&scratch).map_err(|e| format!("scratch dir: {e}"))?;
+                    let r = worker(target, share, seed.wrapping_add(k), run_every, corpus, &scratch, (done, stop, iterations, t0));
+                    let _ = std::fs::remove_dir_all(&scratch);
+                    r
+                })
+            })
+            .collect();
+        workers.into_iter().map(|w| w.join().unwrap_or_else(|_| Err("fuzz worker died".into()))).collect()
+    });
+    let mut stats = Stats::new();
+    for r in results {
+        for (k, v) in r? {
+            let s = stats.entry(k).or_default();
+            (0..3).for_each(|i| s[i] += v[i]);
+        }
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    for (k, [refused, ran, skipped]) in &stats {
+        println!("{k:12} {:>10} executions: {refused} refused, {ran} ran, {skipped} skipped", refused + ran + skipped);
+    }
+    println!(
+        "fuzz: {iterations} executions in {secs:.1} s ({:.0}/s), seed {seed}{}, no panic",
+        iterations as f64 / secs.max(1e-9),
+        if jobs > 1 { format!("..{} ({jobs} workers)", seed.wrapping_add(jobs - 1)) } else { String::new() }
+    );
+    Ok(())
+}
+
+/// One worker's executions; `progress` is the shared (count, stop flag, total, start).
+fn worker(
+    target: &str,
+    iterations: u64,
+    seed: u64,
+    run_every: u64,
+    corpus: &Corpus,
+    scratch: &Path,
+    progress: (&AtomicU64, &AtomicBool, u64, Instant),
+) -> Result<Stats, String> {
+    let (done, stop, total, t0) = progress;
+    let mut rng = Rng::new(seed);
+    let mut stats = Stats::new();
     for i in 0..iterations {
-        let pick = if target == "all" {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        let pick: &'static str = if target == "all" {
             match rng.below(1000) {
                 0 => "config",
                 1..=39 => "image",
@@ -127,7 +182,12 @@ pub fn run(target: &str, iterations: u64, seed: u64, run_every: u64) -> Result<(
                 _ => "blob",
             }
         } else {
-            target
+            match target {
+                "blob" => "blob",
+                "safetensors" => "safetensors",
+                "image" => "image",
+                _ => "config",
+            }
         };
         let input: Vec<u8> = match pick {
             "blob" => {
@@ -149,11 +209,12 @@ pub fn run(target: &str, iterations: u64, seed: u64, run_every: u64) -> Result<(
         let result = panic::catch_unwind(|| match pick {
             "blob" => targets::blob_with(&input, i % run_every == 0),
             "safetensors" => targets::safetensors(&input),
-            "image" => targets::image(&input, &scratch),
+            "image" => targets::image(&input, scratch),
             _ => targets::config(u64::from_le_bytes(input[..8].try_into().unwrap_or([0; 8]))),
         });
-        if (i + 1) % 100_000 == 0 {
-            eprintln!("fuzz: {} / {iterations} executions, {:.0} s, no panic so far", i + 1, t0.elapsed().as_secs_f64());
+        let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+        if n % 100_000 == 0 {
+            eprintln!("fuzz: {n} / {total} executions, {:.0} s, no panic so far", t0.elapsed().as_secs_f64());
         }
         match result {
             Ok(o) => {
@@ -172,15 +233,10 @@ pub fn run(target: &str, iterations: u64, seed: u64, run_every: u64) -> Result<(
                 let _ = std::fs::create_dir_all(&dir);
                 let path = dir.join(format!("{pick}-{seed}-{i}.bin"));
                 let _ = std::fs::write(&path, &input);
+                stop.store(true, Ordering::Relaxed);
                 return Err(format!("panic in target {pick} at iteration {i} (seed {seed}): {msg}; input saved to {}", path.display()));
             }
         }
     }
-    let _ = std::fs::remove_dir_all(&scratch);
-    let secs = t0.elapsed().as_secs_f64();
-    for (k, [refused, ran, skipped]) in &stats {
-        println!("{k:12} {:>10} executions: {refused} refused, {ran} ran, {skipped} skipped", refused + ran + skipped);
-    }
-    println!("fuzz: {iterations} executions in {secs:.1} s ({:.0}/s), seed {seed}, no panic", iterations as f64 / secs.max(1e-9));
-    Ok(())
+    Ok(stats)
 }
