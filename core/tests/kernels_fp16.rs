@@ -94,6 +94,28 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, failure_persistence: None, ..ProptestConfig::default() })]
+    /// The output-channel-blocked kernel against the one-channel reference loop: bit-equal
+    /// f16 outputs, on shapes with partial blocks (c_out per group 1–9), several tiles per
+    /// row (w up to 150), strides 1–3, kernels 1/3/5, groups and both activations.
+    #[test]
+    fn conv2d_f16_is_bit_identical_to_the_reference(cig in 1usize..5, cog in 1usize..10, groups in 1usize..4, hh in 1usize..6,
+                                                   ww in 1usize..150, k in prop_oneof![Just(1usize), Just(3), Just(5)],
+                                                   stride in 1usize..4, relu in any::<bool>(), seed in 0u32..1000) {
+        let s = Conv2dShape { c_in: cig * groups, h: hh, w: ww, c_out: cog * groups, kernel: k, stride, groups };
+        let gen = |n: usize, m: u32| -> Vec<f32> { (0..n).map(|i| (((i as u32).wrapping_mul(2654435761u32).wrapping_add(seed.wrapping_mul(m)) >> 13) % 60001) as f32 / 3000.0 - 10.0).collect() };
+        let (x, wt, b) = (h(&gen(s.input_len(), 3)), h(&gen(s.weight_len(), 7)), gen(s.c_out, 11));
+        let act = if relu { Act::Relu } else { Act::None };
+        let mut want = vec![f16::ZERO; s.output_len()];
+        fp16::conv2d_reference(&s, &x, &wt, &b, act, &mut want).unwrap();
+        let mut got = vec![f16::from_f32(7.0); s.output_len()];
+        fp16::conv2d(&s, &x, &wt, &b, act, &mut got).unwrap();
+        let differ = got.iter().zip(&want).filter(|(a, b)| a.to_bits() != b.to_bits()).count();
+        prop_assert_eq!(differ, 0, "{:?}", s);
+    }
+}
+
 #[test]
 fn conv3d_f16_matches_f32() {
     let s = Conv3dShape { c_in: 2, d: 4, h: 3, w: 9, c_out: 3, kernel: 3 };

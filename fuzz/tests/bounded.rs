@@ -4,10 +4,10 @@
 
 use std::process::Command;
 
-fn fuzz(target: &str, iterations: u32, seed: u32, run_every: u32) {
+fn fuzz(target: &str, iterations: u32, seed: u32, run_every: u32, jobs: u32) {
     let out = Command::new(env!("CARGO_BIN_EXE_fuzz-run"))
         .args(["--target", target, "--iterations", &iterations.to_string(), "--seed", &seed.to_string()])
-        .args(["--run-every", &run_every.to_string()])
+        .args(["--run-every", &run_every.to_string(), "--jobs", &jobs.to_string()])
         .output()
         .expect("runs fuzz-run");
     let text = String::from_utf8_lossy(&out.stdout);
@@ -24,17 +24,18 @@ fn fuzz(target: &str, iterations: u32, seed: u32, run_every: u32) {
 
 #[test]
 fn blobs_never_panic() {
-    // every mutant through parse and engine creation, one in four also through a frame
-    fuzz("blob", 5000, 11, 4);
+    // every mutant through parse and engine creation, one in four also through a frame;
+    // two workers (seeds 11 and 12), the largest target
+    fuzz("blob", 5000, 11, 4, 2);
 }
 
 #[test]
 fn model_files_and_images_never_panic() {
-    fuzz("safetensors", 3000, 12, 1);
-    fuzz("image", 1500, 13, 1);
+    fuzz("safetensors", 3000, 12, 1, 1);
+    fuzz("image", 1500, 13, 1, 1);
 }
 
 #[test]
 fn random_valid_configs_run_or_are_refused() {
-    fuzz("config", 12, 14, 1);
+    fuzz("config", 12, 14, 1, 1);
 }

@@ -60,23 +60,47 @@ fn same(what: &str, a: &Out, b: &Out) {
     assert!(a.1 == b.1, "{what}: uncertainty differs");
 }
 
-#[test]
-fn banded_gru_is_bit_identical_to_the_whole_frame_schedule() {
-    for (k, (name, cfg)) in configs().into_iter().enumerate() {
-        cfg.validate().unwrap();
-        let m = Model::seeded(cfg, 11 + k as u64);
-        let blob = quantize_model(&m, HostPrecision::Int8, &CalibSource::Procedural(1)).unwrap();
-        let blob = AlignedBlob::new(&blob);
-        for (w, h) in [(64, 48), (96, 80), (48, 112)] {
-            let (l, r, _) = render_pair(w, h, 3 + k as u64, cfg.c_in as usize);
-            let whole8 = run_int8(blob.bytes(), w, h, WHOLE, &l.data, &r.data);
-            let whole16 = run_fp16(&m, w, h, WHOLE, &l.data, &r.data);
-            assert!(plan_banded(&cfg, w, h, Precision::Int8, WHOLE).gru_band_at(Scale::S4).is_none());
-            for band in [2, 3, 5, 8] {
-                assert!(plan_banded(&cfg, w, h, Precision::Int8, band).gru_band_at(Scale::S4).is_some(), "{name} {w}x{h} band {band}");
-                same(&format!("{name} int8 {w}x{h} band {band}"), &whole8, &run_int8(blob.bytes(), w, h, band, &l.data, &r.data));
-                same(&format!("{name} fp16 {w}x{h} band {band}"), &whole16, &run_fp16(&m, w, h, band, &l.data, &r.data));
-            }
+/// One config of [`configs`] (its own test, so the configs run on all test threads).
+fn banded_matches_whole_frame(k: usize) {
+    let (name, cfg) = configs().swap_remove(k);
+    cfg.validate().unwrap();
+    let m = Model::seeded(cfg, 11 + k as u64);
+    let blob = quantize_model(&m, HostPrecision::Int8, &CalibSource::Procedural(1)).unwrap();
+    let blob = AlignedBlob::new(&blob);
+    for (w, h) in [(64, 48), (96, 80), (48, 112)] {
+        let (l, r, _) = render_pair(w, h, 3 + k as u64, cfg.c_in as usize);
+        let whole8 = run_int8(blob.bytes(), w, h, WHOLE, &l.data, &r.data);
+        let whole16 = run_fp16(&m, w, h, WHOLE, &l.data, &r.data);
+        assert!(plan_banded(&cfg, w, h, Precision::Int8, WHOLE).gru_band_at(Scale::S4).is_none());
+        for band in [2, 3, 5, 8] {
+            assert!(plan_banded(&cfg, w, h, Precision::Int8, band).gru_band_at(Scale::S4).is_some(), "{name} {w}x{h} band {band}");
+            same(&format!("{name} int8 {w}x{h} band {band}"), &whole8, &run_int8(blob.bytes(), w, h, band, &l.data, &r.data));
+            same(&format!("{name} fp16 {w}x{h} band {band}"), &whole16, &run_fp16(&m, w, h, band, &l.data, &r.data));
         }
     }
+}
+
+#[test]
+fn banded_gru_is_bit_identical_to_the_whole_frame_schedule_default() {
+    banded_matches_whole_frame(0);
+}
+
+#[test]
+fn banded_gru_is_bit_identical_to_the_whole_frame_schedule_motion3x3() {
+    banded_matches_whole_frame(1);
+}
+
+#[test]
+fn banded_gru_is_bit_identical_to_the_whole_frame_schedule_full4_sep8() {
+    banded_matches_whole_frame(2);
+}
+
+#[test]
+fn banded_gru_is_bit_identical_to_the_whole_frame_schedule_rgb() {
+    banded_matches_whole_frame(3);
+}
+
+#[test]
+fn every_config_has_a_test() {
+    assert_eq!(configs().len(), 4, "add a test function for the new config");
 }

@@ -70,27 +70,51 @@ pub struct ChannelRangeObserver {
 }
 
 impl ChannelRangeObserver {
-    fn record(&mut self, name: &str, values: &mut dyn Iterator<Item = f32>, len: usize) {
+    /// Folds another observer's maxima into this one (element-wise max: the same as one
+    /// observer seeing both reports).
+    pub fn merge(&mut self, other: ChannelRangeObserver) {
+        for (name, m) in other.max {
+            match self.max.get_mut(&name) {
+                Some(mine) if mine.len() == m.len() => {
+                    for (a, b) in mine.iter_mut().zip(m) {
+                        if b > *a {
+                            *a = b;
+                        }
+                    }
+                }
+                Some(_) => {}
+                None => {
+                    self.max.insert(name, m);
+                }
+            }
+        }
+    }
+
+    fn record(&mut self, name: &str, len: usize, chunks: impl FnOnce(&mut dyn FnMut(&[f32]))) {
         let Some(&c) = self.channels.get(name) else { return };
         if c == 0 || len % c != 0 {
             return;
         }
         let px = len / c;
         let m = self.max.entry(name.to_string()).or_insert_with(|| vec![0.0; c]);
-        for (i, v) in values.enumerate() {
-            let a = v.abs();
-            if a.is_finite() && a > m[i / px] {
-                m[i / px] = a;
+        let mut i = 0;
+        chunks(&mut |values| {
+            for &v in values {
+                let a = v.abs();
+                if a.is_finite() && a > m[i / px] {
+                    m[i / px] = a;
+                }
+                i += 1;
             }
-        }
+        });
     }
 }
 
 impl Observer for ChannelRangeObserver {
     fn tensor(&mut self, name: &str, data: Probe<'_>) {
         match data {
-            Probe::F16(d) => self.record(name, &mut d.iter().map(|v| v.to_f32()), d.len()),
-            Probe::F32(d) => self.record(name, &mut d.iter().copied(), d.len()),
+            Probe::F16(d) => self.record(name, d.len(), |f| crate::quant::widen_chunks(d, f)),
+            Probe::F32(d) => self.record(name, d.len(), |f| f(d)),
             Probe::I8(..) | Probe::Disp(..) => {}
         }
     }

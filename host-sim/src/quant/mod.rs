@@ -213,6 +213,16 @@ pub fn load_calib_frames(source: &CalibSource, c_in: usize) -> Result<Vec<CalibF
     }
 }
 
+/// Hands `d` to `f` as f32 chunks (one bulk conversion per chunk, F16C where the CPU has it).
+pub fn widen_chunks(d: &[f16], f: &mut dyn FnMut(&[f32])) {
+    use half::slice::HalfFloatSliceExt;
+    let mut buf = [0f32; 1024];
+    for c in d.chunks(buf.len()) {
+        c.convert_to_f32_slice(&mut buf[..c.len()]);
+        f(&buf[..c.len()]);
+    }
+}
+
 /// Records the running min / max of every tensor the engine reports (finite values only).
 #[derive(Default, Debug)]
 pub struct RangeObserver {
@@ -223,7 +233,7 @@ pub struct RangeObserver {
 
 impl RangeObserver {
     /// Folds another observer's ranges and non-finite counts into this one.
-    fn merge(&mut self, other: RangeObserver) {
+    pub fn merge(&mut self, other: RangeObserver) {
         for (name, (lo, hi)) in other.ranges {
             let e = self.ranges.entry(name).or_insert((lo, hi));
             e.0 = e.0.min(lo);
@@ -234,16 +244,18 @@ impl RangeObserver {
         }
     }
 
-    fn record(&mut self, name: &str, values: impl Iterator<Item = f32>) {
+    fn record(&mut self, name: &str, chunks: impl FnOnce(&mut dyn FnMut(&[f32]))) {
         let (mut lo, mut hi, mut bad) = (f32::INFINITY, f32::NEG_INFINITY, 0u64);
-        for v in values {
-            if v.is_finite() {
-                lo = lo.min(v);
-                hi = hi.max(v);
-            } else {
-                bad += 1;
+        chunks(&mut |values| {
+            for &v in values {
+                if v.is_finite() {
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                } else {
+                    bad += 1;
+                }
             }
-        }
+        });
         if bad > 0 {
             *self.non_finite.entry(name.to_string()).or_default() += bad;
         }
@@ -258,8 +270,8 @@ impl RangeObserver {
 impl Observer for RangeObserver {
     fn tensor(&mut self, name: &str, data: Probe<'_>) {
         match data {
-            Probe::F16(d) => self.record(name, d.iter().map(|v| v.to_f32())),
-            Probe::F32(d) => self.record(name, d.iter().copied()),
+            Probe::F16(d) => self.record(name, |f| widen_chunks(d, f)),
+            Probe::F32(d) => self.record(name, |f| f(d)),
             // Only the fp16 engine is calibrated; int8 probes carry nothing new.
             Probe::I8(..) | Probe::Disp(..) => {}
         }
@@ -276,32 +288,45 @@ pub fn calibrate(model: &Model, frames: &[CalibFrame]) -> Result<BTreeMap<String
 }
 
 pub fn calibrate_observed(model: &Model, frames: &[CalibFrame]) -> Result<RangeObserver, HostError> {
-    // Frames are independent and the ranges are min / max (and counts), so running them on
-    // all cores and merging gives the same ranges as one pass, in any order.
+    observe_frames_parallel(model, frames, RangeObserver::default, RangeObserver::merge)
+}
+
+/// Runs the fp16 engine on every frame, on all cores: each thread reports the frames it
+/// takes to its own observer from `make`, and the observers are folded with `merge`. The observers used here keep
+/// minima, maxima and counts, so the result is that of one pass in any order.
+pub fn observe_frames_parallel<O: Observer + Send>(
+    model: &Model,
+    frames: &[CalibFrame],
+    make: impl Fn() -> O + Sync,
+    merge: impl Fn(&mut O, O),
+) -> Result<O, HostError> {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(frames.len()).max(1);
     if threads == 1 {
-        let mut obs = RangeObserver::default();
+        let mut obs = make();
         run_fp16_frames(model, frames, &mut obs)?;
         return Ok(obs);
     }
-    // round-robin, so the large frames (every third size) spread over the threads
-    let parts: Vec<Vec<CalibFrame>> =
-        (0..threads).map(|t| frames.iter().skip(t).step_by(threads).cloned().collect()).collect();
-    let results: Vec<Result<RangeObserver, HostError>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = parts
-            .iter()
-            .map(|part| {
+    // each thread takes the next frame when it is free (the sizes differ up to 6×)
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let (make, next) = (&make, &next);
+    let results: Vec<Result<O, HostError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
                 scope.spawn(move || {
-                    let mut obs = RangeObserver::default();
-                    run_fp16_frames(model, part, &mut obs).map(|()| obs)
+                    let mut obs = make();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(f) = frames.get(i) else { return Ok(obs) };
+                        run_fp16_frames(model, std::slice::from_ref(f), &mut obs)?;
+                    }
                 })
             })
             .collect();
         handles.into_iter().map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p))).collect()
     });
-    let mut all = RangeObserver::default();
+    let mut all = make();
     for r in results {
-        all.merge(r?);
+        merge(&mut all, r?);
     }
     Ok(all)
 }
@@ -561,7 +586,12 @@ pub fn int8_blob_from_frames(model: &Model, frames: &[CalibFrame], source: Strin
 /// the feature extractor (for comparisons).
 pub fn int8_blob_with(model: &Model, frames: &[CalibFrame], source: String, equalize: bool) -> Result<QuantizeOutput, HostError> {
     let (model, equalised) = if equalize {
-        crate::quant::equalize::equalize_features(model, |m, obs| run_fp16_frames(m, frames, obs))?
+        crate::quant::equalize::equalize_features(model, |m, obs| {
+            let channels = obs.channels.clone();
+            let make = || crate::quant::equalize::ChannelRangeObserver { channels: channels.clone(), ..Default::default() };
+            *obs = observe_frames_parallel(m, frames, make, crate::quant::equalize::ChannelRangeObserver::merge)?;
+            Ok(())
+        })?
     } else {
         (model.clone(), Vec::new())
     };

@@ -46,8 +46,81 @@ fn finish(acc: &mut [f32], bias: f32, act: Act, out: &mut [f16]) {
     out.convert_from_f32_slice(acc);
 }
 
+/// Output channels [`conv2d`] accumulates together: each widened input span is read by
+/// this many filters instead of being converted once per output channel.
+const OUT_BLOCK: usize = 8;
+
 /// 2D convolution (CHW, OIHW weights, zero padding `k/2`, any stride and groups).
+///
+/// Bit-identical with [`conv2d_reference`]: every output element sums the same products in
+/// the same order (input channel, then ky, then kx), with one f32 rounding per step. The
+/// speed comes from sharing each f16 → f32 span conversion and each tap range among up to
+/// [`OUT_BLOCK`] output channels of a group, and from unit-stride slices that vectorise.
 pub fn conv2d(shape: &Conv2dShape, input: &[f16], weights: &[f16], bias: &[f32], act: Act, output: &mut [f16]) -> Result<(), KernelError> {
+    let p = shape.plan()?;
+    check_len("input", input.len(), shape.input_len())?;
+    check_len("weights", weights.len(), shape.weight_len())?;
+    check_len("bias", bias.len(), shape.c_out)?;
+    check_len("output", output.len(), shape.output_len())?;
+    let (h, w, k, s, pad) = (shape.h, shape.w, shape.kernel, shape.stride, p.pad);
+    let plane = p.h_out * p.w_out;
+    let mut span = [0f32; SPAN];
+    let mut o0 = 0;
+    while o0 < shape.c_out {
+        let g = o0 / p.cout_g;
+        // a block never crosses a group boundary (its filters read the same input channels)
+        let nb = OUT_BLOCK.min((g + 1) * p.cout_g - o0);
+        for oy in 0..p.h_out {
+            for ox0 in (0..p.w_out).step_by(TILE) {
+                let n = TILE.min(p.w_out - ox0);
+                let mut acc = [[0f32; TILE]; OUT_BLOCK];
+                for i in 0..p.cin_g {
+                    let ic = g * p.cin_g + i;
+                    for ky in 0..k {
+                        let iy = oy * s + ky;
+                        if iy < pad || iy - pad >= h {
+                            continue;
+                        }
+                        let row = &input[(ic * h + iy - pad) * w..][..w];
+                        let (first, len) = widen_span(row, ox0, n, s, k, pad, &mut span);
+                        for kx in 0..k {
+                            let (lo, hi) = crate::kernels::int8::valid_range_pub(kx, pad, s, w, p.w_out);
+                            let (lo, hi) = (lo.max(ox0), hi.min(ox0 + n));
+                            if lo >= hi {
+                                continue;
+                            }
+                            let ix0 = lo * s + kx - pad - first;
+                            let tap = (i * k + ky) * k + kx;
+                            for (j, acc_j) in acc[..nb].iter_mut().enumerate() {
+                                let wt = weights[(o0 + j) * p.fan_in + tap].to_f32();
+                                let acc_j = &mut acc_j[lo - ox0..hi - ox0];
+                                if s == 1 {
+                                    for (a, v) in acc_j.iter_mut().zip(&span[ix0..ix0 + (hi - lo)]) {
+                                        *a += wt * v;
+                                    }
+                                } else {
+                                    for (a, v) in acc_j.iter_mut().zip(span[ix0..len].iter().step_by(s)) {
+                                        *a += wt * v;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+                for (j, acc_j) in acc[..nb].iter_mut().enumerate() {
+                    let o = o0 + j;
+                    finish(&mut acc_j[..n], bias[o], act, &mut output[o * plane + oy * p.w_out + ox0..][..n]);
+                }
+            }
+        }
+        o0 += nb;
+    }
+    Ok(())
+}
+
+/// 2D convolution (CHW, OIHW weights, zero padding `k/2`, any stride and groups): the
+/// reference loop, one output channel at a time. [`conv2d`] gives bit-identical outputs.
+pub fn conv2d_reference(shape: &Conv2dShape, input: &[f16], weights: &[f16], bias: &[f32], act: Act, output: &mut [f16]) -> Result<(), KernelError> {
     let p = shape.plan()?;
     check_len("input", input.len(), shape.input_len())?;
     check_len("weights", weights.len(), shape.weight_len())?;

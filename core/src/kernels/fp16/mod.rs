@@ -18,7 +18,7 @@ mod softmax;
 
 pub use activation::{exp_f32, map, sigmoid, sigmoid_f32, tanh, tanh_f32};
 pub use align::{apply_scale_shift, fit_scale_shift, ScaleShiftF32};
-pub use conv::{conv2d, conv3d};
+pub use conv::{conv2d, conv2d_reference, conv3d};
 pub use correlation::{correlation_full, correlation_local, volume_lookup};
 pub use dem::dem_expand;
 pub use elementwise::{add, gru_update, mul, sub};
