@@ -248,12 +248,11 @@ impl RangeObserver {
         let (mut lo, mut hi, mut bad) = (f32::INFINITY, f32::NEG_INFINITY, 0u64);
         chunks(&mut |values| {
             for &v in values {
-                if v.is_finite() {
-                    lo = lo.min(v);
-                    hi = hi.max(v);
-                } else {
-                    bad += 1;
-                }
+                // branch-free, so it vectorises; NaN and ±∞ fail `ok`
+                let ok = v.abs() < f32::INFINITY;
+                lo = if ok && v < lo { v } else { lo };
+                hi = if ok && v > hi { v } else { hi };
+                bad += u64::from(!ok);
             }
         });
         if bad > 0 {

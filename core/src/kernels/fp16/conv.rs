@@ -50,6 +50,61 @@ fn finish(acc: &mut [f32], bias: f32, act: Act, out: &mut [f16]) {
 /// this many filters instead of being converted once per output channel.
 const OUT_BLOCK: usize = 8;
 
+/// One output tile's view of a widened input row (stride 1).
+struct Tile<'a> {
+    span: &'a [f32],
+    first: usize,
+    ox0: usize,
+    n: usize,
+    pad: usize,
+    w: usize,
+    w_out: usize,
+}
+
+#[inline(always)]
+fn widen<const K: usize>(w: &[f16]) -> [f32; K] {
+    core::array::from_fn(|i| w[i].to_f32())
+}
+
+/// The `K` taps of one filter row added into a tile (stride 1), in kx order per output
+/// element as [`conv2d_reference`] adds them, but all `K` in one pass over the tile: the
+/// accumulator is loaded and stored once instead of `K` times. Elements where every tap
+/// lies inside the row take the branch-free loop; the few at the borders check each tap.
+#[inline(always)]
+fn taps_unit_stride<const K: usize>(acc: &mut [f32; TILE], wk: &[f32; K], t: &Tile<'_>) {
+    let range = |kx: usize| crate::kernels::int8::valid_range_pub(kx, t.pad, 1, t.w, t.w_out);
+    let end = t.ox0 + t.n;
+    let (mut lo, mut hi) = (t.ox0, end);
+    for kx in 0..K {
+        let (l, h) = range(kx);
+        lo = lo.max(l);
+        hi = hi.min(h);
+    }
+    let lo = lo.min(end);
+    let hi = hi.max(lo);
+    for x in (t.ox0..lo).chain(hi..end) {
+        let mut a = acc[x - t.ox0];
+        for (kx, wt) in wk.iter().enumerate() {
+            let (l, h) = range(kx);
+            if x >= l && x < h {
+                a += wt * t.span[x + kx - t.pad - t.first];
+            }
+        }
+        acc[x - t.ox0] = a;
+    }
+    if lo < hi {
+        let base = lo - t.pad - t.first;
+        let sp = &t.span[base..base + (hi - lo) + K - 1];
+        for (x, a) in acc[lo - t.ox0..hi - t.ox0].iter_mut().enumerate() {
+            let mut v = *a;
+            for kx in 0..K {
+                v += wk[kx] * sp[x + kx];
+            }
+            *a = v;
+        }
+    }
+}
+
 /// 2D convolution (CHW, OIHW weights, zero padding `k/2`, any stride and groups).
 ///
 /// Bit-identical with [`conv2d_reference`]: every output element sums the same products in
@@ -83,6 +138,19 @@ pub fn conv2d(shape: &Conv2dShape, input: &[f16], weights: &[f16], bias: &[f32],
                         }
                         let row = &input[(ic * h + iy - pad) * w..][..w];
                         let (first, len) = widen_span(row, ox0, n, s, k, pad, &mut span);
+                        let tap0 = (i * k + ky) * k;
+                        if s == 1 && (k == 3 || k == 5) {
+                            let at = Tile { span: &span[..len], first, ox0, n, pad, w, w_out: p.w_out };
+                            for (j, acc_j) in acc[..nb].iter_mut().enumerate() {
+                                let wr = &weights[(o0 + j) * p.fan_in + tap0..][..k];
+                                if k == 3 {
+                                    taps_unit_stride::<3>(acc_j, &widen::<3>(wr), &at);
+                                } else {
+                                    taps_unit_stride::<5>(acc_j, &widen::<5>(wr), &at);
+                                }
+                            }
+                            continue;
+                        }
                         for kx in 0..k {
                             let (lo, hi) = crate::kernels::int8::valid_range_pub(kx, pad, s, w, p.w_out);
                             let (lo, hi) = (lo.max(ox0), hi.min(ox0 + n));
@@ -90,7 +158,7 @@ pub fn conv2d(shape: &Conv2dShape, input: &[f16], weights: &[f16], bias: &[f32],
                                 continue;
                             }
                             let ix0 = lo * s + kx - pad - first;
-                            let tap = (i * k + ky) * k + kx;
+                            let tap = tap0 + kx;
                             for (j, acc_j) in acc[..nb].iter_mut().enumerate() {
                                 let wt = weights[(o0 + j) * p.fan_in + tap].to_f32();
                                 let acc_j = &mut acc_j[lo - ox0..hi - ox0];
