@@ -63,7 +63,11 @@ struct Tile<'a> {
 
 #[inline(always)]
 fn widen<const K: usize>(w: &[f16]) -> [f32; K] {
-    core::array::from_fn(|i| w[i].to_f32())
+    let mut out = [0f32; K];
+    for (o, v) in out.iter_mut().zip(w) {
+        *o = v.to_f32();
+    }
+    out
 }
 
 /// The `K` taps of one filter row added into a tile (stride 1), in kx order per output
