@@ -109,8 +109,13 @@ TREE_ENV="export CARGO_TARGET_DIR=/src/target/xroot RUSTC_BOOTSTRAP=1 CARGO_TERM
 # opt_flags TARGET: the mps3-an547 (thumbv8m.main) has 512 KiB of code memory for code and
 # the 334 KiB model, so its engine is optimised for size; the mps2 boards (4 MiB) and virt
 # (16 MiB) keep the firmware profile's opt-level 2 (1.73x fewer instructions per frame than
-# "s": 3.59 G vs 6.19 G for the QVGA frame on the an500, same digests).
-opt_flags() { case "$1" in thumbv8m*) echo "--config 'profile.release.package.urs-core.opt-level=\"s\"'" ;; esac; }
+# "s": 3.59 G vs 6.19 G for the QVGA frame on the an500, same digests). The M55 is built
+# for its own CPU (`target-cpu=cortex-m55`: the DSP extension, so the SMLAD kernels, and
+# MVE for LLVM's vectoriser); the generic thumbv8m.main baseline has neither (530.9 M vs
+# 361.5 M instructions for the firmware frame, same digests, 444 bytes less text).
+# URS_M55_RUSTFLAGS replaces those flags (a quoted, comma-separated TOML list) for experiments.
+M55_RUSTFLAGS=${URS_M55_RUSTFLAGS:-'"-C","target-cpu=cortex-m55"'}
+opt_flags() { case "$1" in thumbv8m*) echo "--config 'profile.release.package.urs-core.opt-level=\"s\"' --config 'target.thumbv8m.main-none-eabihf.rustflags=[$M55_RUSTFLAGS]'" ;; esac; }
 LOGS="$REPO/target/xroot/cross-check"
 PASS=0; FAIL=0
 check() { # check NAME OK(0|1) DETAIL
@@ -209,6 +214,8 @@ qvga_only() {
 #  2. No function outside the engine's creation-time code contains an FPU instruction (ARM
 #     `v*`; RV32IMAC has none). Creation may still move f32 site scales through FPU
 #     registers (they are fields of QParams) — `run` and every kernel may not.
+#     On thumbv8m.main (Cortex-M55, Helium) Helium's integer instructions and integer
+#     spills to s/d registers are allowed: the rule is in scripts/fp_insn.awk.
 FP_HELPERS='^__(aeabi_(d|f|i2|ui2|l2|ul2)[a-z0-9]*|(add|sub|mul|div|neg|eq|ne|lt|le|gt|ge|unord|cmp)[sdt]f[23]|(fix|fixuns)[sdt]f[sdt]i|float(un)?[sdt]i[sdt]f|(extend|trunc)[sdth]f[sdth]f2|powi[sdt]f2)$'
 # (`with_band_rows` is the constructor `new` delegates to since the banded schedule: it
 # moves the blob's f32 site scales like `new` did, vldr/vstr/vmov only.)
@@ -223,10 +230,8 @@ fp_check() {
   helpers=$("$nm" "$e" | awk '{print $NF}' | grep -E "$FP_HELPERS" | sort -u | tr '\n' ' ' || true)
   check "int8 firmware links no FP helper ($t)" "$([ -z "$helpers" ] && echo 0 || echo 1)" "${helpers:-none of __aeabi_[df]*, __*[sd]f[23], __fix*, __float*, __extend*, __trunc*}"
   # Functions (mapping symbols $t/$a/$d/$x skipped) with an FPU instruction or an FP-helper call.
-  bad=$("$objdump" -d -C --no-show-raw-insn "$e" | awk -v helpers="$FP_HELPERS" '
-      /^[0-9a-f]+ <.*>:$/ { if ($0 !~ /<\$[atdx][.0-9]*>:$/) { fn = $0; sub(/^[0-9a-f]+ </, "", fn); sub(/>:$/, "", fn) } next }
-      { split($0, f, "\t") } f[2] ~ /^v[a-z]/ { print fn; next }   # the mnemonic column
-      /<__[a-z0-9_]+>/ { if (match($0, /<__[a-z0-9_]+>/)) { h = substr($0, RSTART + 1, RLENGTH - 2); if (h ~ helpers) print fn } }' \
+  local mve=""; case "$t" in thumbv8m*) mve=1 ;; esac
+  bad=$("$objdump" -d -C --no-show-raw-insn "$e" | awk -v helpers="$FP_HELPERS" -v mve="$mve" -f "$REPO/scripts/fp_insn.awk" \
     | sort -u | grep -vE "$FP_CREATION" | grep -vE "$FP_HELPERS" | head -n 20 | tr '\n' ';' || true)
   check "int8 run code has no FPU instruction ($t)" "$([ -z "$bad" ] && echo 0 || echo 1)" "${bad:-only creation-time functions touch FPU registers}"
 }

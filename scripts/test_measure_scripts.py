@@ -1,14 +1,17 @@
 #!/usr/bin/env python3
 """Known-answer checks for the measurement scripts that run without QEMU or onnxruntime:
-scripts/qemu-insn-count/insn_table.py (the PERFORMANCE.md table from plugin outputs) and the
-file helpers of scripts/bench_peer.py (PNG writer, PFM reader; need numpy, skipped without).
+scripts/qemu-insn-count/insn_table.py (the PERFORMANCE.md table from plugin outputs), the
+FP-instruction classifier of the cross-check (scripts/fp_insn.awk; needs awk) and the file
+helpers of scripts/bench_peer.py (PNG writer, PFM reader; need numpy, skipped without).
 
     python3 scripts/test_measure_scripts.py        (or: pytest scripts/test_measure_scripts.py)
 """
 
 import json
 import os
+import shutil
 import struct
+import subprocess
 import sys
 import tempfile
 import zlib
@@ -121,6 +124,51 @@ def test_bench_peer_png_and_pfm():
         with open(q, "wb") as f:
             f.write(b"Pf\n2 2\n-1.0\n" + np.flipud(vals).astype("<f4").tobytes())  # PFM: bottom row first
         assert bp.read_pfm(q).tolist() == vals.tolist()
+
+
+# A synthetic `llvm-objdump -d -C --no-show-raw-insn` listing: tab-separated address, mnemonic,
+# operands, as llvm-objdump prints them.
+_LISTING = """
+00000100 <$t>:
+00000100 <helium_int8>:
+     100: \tvldrw.u32\tq0, [r0]
+     104: \tvmla.s32\tq1, q0, r2
+     108: \tvpush\t{d8, d9}
+     10c: \tvmov\ts0, r1
+     110: \tvldr\ts2, [sp, #4]
+     114: \tvmrs\tr0, p0
+     118: \tbx\tlr
+00000200 <float_add>:
+     200: \tvadd.f32\ts0, s1, s2
+00000300 <float_convert>:
+     300: \tvcvt.s32.f32\ts0, s0
+00000400 <fpscr_read>:
+     400: \tvmrs\tr0, fpscr
+00000500 <double_compare>:
+     500: \tvcmp.f64\td0, d1
+00000600 <soft_float_call>:
+     600: \tbl\t0x700 <__aeabi_fadd>
+00000800 <vector_abs_on_d>:
+     800: \tvabs\td0, d1
+"""
+
+
+def _fp_functions(mve):
+    awk = os.path.join(HERE, "fp_insn.awk")
+    out = subprocess.run(["awk", "-v", "helpers=^__aeabi_f", "-v", "mve=" + ("1" if mve else ""), "-f", awk],
+                         input=_LISTING, capture_output=True, text=True, check=True).stdout
+    return sorted(set(out.split()))
+
+
+def test_fp_classifier_strict_and_helium():
+    if shutil.which("awk") is None:
+        print("skip: no awk")
+        return
+    fp = ["double_compare", "float_add", "float_convert", "fpscr_read", "soft_float_call", "vector_abs_on_d"]
+    # everywhere but thumbv8m.main, any v* instruction counts (the Helium function too)
+    assert _fp_functions(mve=False) == sorted(fp + ["helium_int8"]), _fp_functions(mve=False)
+    # on the Cortex-M55 build, Helium integer code and s/d register moves are not FP
+    assert _fp_functions(mve=True) == sorted(fp), _fp_functions(mve=True)
 
 
 if __name__ == "__main__":
