@@ -106,16 +106,19 @@ plugin_deps() {
 # ---------------------------------------------------------------------------------------
 BUILD_STD="-Z build-std=core -Z build-std-features=compiler-builtins-mem"
 TREE_ENV="export CARGO_TARGET_DIR=/src/target/xroot RUSTC_BOOTSTRAP=1 CARGO_TERM_COLOR=never"
-# opt_flags TARGET: the mps3-an547 (thumbv8m.main) has 512 KiB of code memory for code and
-# the 334 KiB model, so its engine is optimised for size; the mps2 boards (4 MiB) and virt
-# (16 MiB) keep the firmware profile's opt-level 2 (1.73x fewer instructions per frame than
-# "s": 3.59 G vs 6.19 G for the QVGA frame on the an500, same digests). The M55 is built
-# for its own CPU (`target-cpu=cortex-m55`: the DSP extension, so the SMLAD kernels, and
-# MVE for LLVM's vectoriser); the generic thumbv8m.main baseline has neither (530.9 M vs
-# 361.5 M instructions for the firmware frame, same digests, 444 bytes less text).
-# URS_M55_RUSTFLAGS replaces those flags (a quoted, comma-separated TOML list) for experiments.
+# opt_flags TARGET: the mps3-an547 (thumbv8m.main) has 512 KiB of code memory (ITCM) for
+# code and the 334 KiB model. The M55 is built for its own CPU (`target-cpu=cortex-m55`:
+# the DSP extension, so the SMLAD kernels, and MVE for LLVM's vectoriser); the generic
+# thumbv8m.main baseline has neither. Firmware frame, same digests throughout: baseline at
+# opt-level "s" 530.9 M instructions; cortex-m55 at "s" 361.5 M (485 928 B of text);
+# cortex-m55 at the firmware's opt-level 2 258.0 M (520 456 B: 3 832 B of ITCM left, so
+# URS_M55_OPT=s is the fallback when the code or the model grows). The mps2 boards (4 MiB)
+# and virt (16 MiB) use the firmware profile's opt-level 2 as it is.
+# URS_M55_RUSTFLAGS (a quoted, comma-separated TOML list) and URS_M55_OPT replace the
+# flags and the opt-level, for experiments.
 M55_RUSTFLAGS=${URS_M55_RUSTFLAGS:-'"-C","target-cpu=cortex-m55"'}
-opt_flags() { case "$1" in thumbv8m*) echo "--config 'profile.release.package.urs-core.opt-level=\"s\"' --config 'target.thumbv8m.main-none-eabihf.rustflags=[$M55_RUSTFLAGS]'" ;; esac; }
+M55_OPT=${URS_M55_OPT:-2}; case "$M55_OPT" in s|z) M55_OPT="\"$M55_OPT\"" ;; esac
+opt_flags() { case "$1" in thumbv8m*) echo "--config 'profile.release.package.urs-core.opt-level=$M55_OPT' --config 'target.thumbv8m.main-none-eabihf.rustflags=[$M55_RUSTFLAGS]'" ;; esac; }
 LOGS="$REPO/target/xroot/cross-check"
 PASS=0; FAIL=0
 check() { # check NAME OK(0|1) DETAIL
