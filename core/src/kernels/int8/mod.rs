@@ -65,6 +65,10 @@ pub fn conv2d(
     unsafe { conv2d_on(simd::active(), shape, q, input, weights, scratch, output) }
 }
 
+/// Input channels (per group) from which [`conv2d_on`] runs a pointwise conv through the
+/// im2col kernel on [`Simd::ArmDsp`].
+pub const DSP_POINTWISE_MIN_CHANNELS: usize = 8;
+
 /// [`conv2d`] with an explicit variant.
 ///
 /// # Safety
@@ -81,7 +85,14 @@ pub unsafe fn conv2d_on(
     let cin_g = shape.c_in.checked_div(shape.groups).unwrap_or(0);
     let depthwise = shape.groups > 1 && cin_g == 1;
     let pointwise = shape.kernel == 1 && shape.stride == 1;
-    if depthwise || pointwise {
+    // With the DSP extension a pointwise conv over enough channels is faster as im2col: one
+    // gather of each pixel's channel vector, then SMLAD dot products over contiguous bytes
+    // (two MACs per instruction) instead of one strided axpy per input channel. Both
+    // kernels are exact, so the choice never changes a result; without the scratch the
+    // direct kernel runs.
+    let dsp_pointwise = simd == Simd::ArmDsp && pointwise && cin_g >= DSP_POINTWISE_MIN_CHANNELS
+        && scratch.len() >= conv2d_im2col_buffer_size(shape);
+    if depthwise || (pointwise && !dsp_pointwise) {
         // SAFETY: the caller's contract.
         return unsafe { conv2d_direct_on(simd, shape, q, input, weights, output) };
     }
