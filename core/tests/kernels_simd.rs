@@ -235,6 +235,15 @@ macro_rules! variant_tests {
                     }
                 }
 
+                /// Pointwise convs take the im2col kernel where `conv2d_on` prefers it (Arm DSP,
+                /// portable on RV32): here on every variant, whatever this build dispatches.
+                #[test]
+                fn im2col_is_bit_exact_on_direct_shapes(c in direct_case()) {
+                    if !skip() {
+                        prop_assert_eq!(im2col(&c), reference(&c), "{:?}", c.shape);
+                    }
+                }
+
                 #[test]
                 fn conv3d_is_bit_exact(c in case3()) {
                     if !skip() {

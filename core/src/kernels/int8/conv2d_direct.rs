@@ -42,6 +42,42 @@ pub(crate) fn axpy(acc: &mut [i32], x: &[i8], w: i16, zp: i16) {
     }
 }
 
+/// The three taps of one 3-wide filter row, stride 1, added into a tile of accumulators in
+/// one pass (the accumulators are loaded and stored once, not once per tap): the columns
+/// where all three taps are inside the row take the branch-free loop, the border columns
+/// add their valid taps one by one. Integer sums, so the order of the terms is immaterial.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn taps3(acc: &mut [i32], row: &[i8], wk: [i16; 3], zp: i16, ox0: usize, n: usize, pad: usize, w: usize, w_out: usize) {
+    let end = ox0 + n;
+    let (mut lo, mut hi) = (ox0, end);
+    for kx in 0..3 {
+        let (l, h) = valid_range(kx, pad, 1, w, w_out);
+        lo = lo.max(l);
+        hi = hi.min(h);
+    }
+    let lo = lo.min(end);
+    let hi = hi.max(lo);
+    for x in (ox0..lo).chain(hi..end) {
+        for (kx, &wt) in wk.iter().enumerate() {
+            let (l, h) = valid_range(kx, pad, 1, w, w_out);
+            if x >= l && x < h {
+                acc[x - ox0] = acc[x - ox0].wrapping_add(wt as i32 * (row[x + kx - pad] as i16 - zp) as i32);
+            }
+        }
+    }
+    if lo < hi {
+        let (base, m) = (lo - pad, hi - lo);
+        let tap = |kx: usize| &row[base + kx..base + kx + m];
+        let (w0, w1, w2) = (wk[0] as i32, wk[1] as i32, wk[2] as i32);
+        let z = zp as i32;
+        for (((a, &x0), &x1), &x2) in acc[lo - ox0..hi - ox0].iter_mut().zip(tap(0)).zip(tap(1)).zip(tap(2)) {
+            let t = w0 * (x0 as i32 - z) + w1 * (x1 as i32 - z) + w2 * (x2 as i32 - z);
+            *a = a.wrapping_add(t);
+        }
+    }
+}
+
 /// `acc[i] += w · (x[i·s] − zp)` (strided).
 #[inline(always)]
 fn axpy_strided(acc: &mut [i32], x: &[i8], s: usize, w: i16, zp: i16) {
@@ -132,6 +168,10 @@ pub(crate) fn direct<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut
                         }
                         let row = &input[(ic * h + iy - pad) * w..][..w];
                         let w_row = &w_o[(i * k + ky) * k..][..k];
+                        if k == 3 && s == 1 {
+                            taps3(&mut acc, row, [w_row[0] as i16, w_row[1] as i16, w_row[2] as i16], zp, ox0, n, pad, w, p.w_out);
+                            continue;
+                        }
                         for (kx, &wt) in w_row.iter().enumerate() {
                             let (lo, hi) = valid_range(kx, pad, s, w, p.w_out);
                             let (lo, hi) = (lo.max(ox0), hi.min(ox0 + n));

@@ -5,8 +5,9 @@
 //! whole kernel rows, border pixels fill taps outside the image with `zp_in`, which
 //! contributes exactly 0), then every output channel of the group is one pass over its
 //! OIHW weight row that produces the dot products with all columns at once (each weight is
-//! loaded and widened once per `COLS` pixels). The portable dot product widens both
-//! operands to i16 and accumulates in i32. Variants: AVX2 (`vpmaddwd`) and AVX-512 VNNI
+//! loaded and widened once per `COLS` pixels). The portable dot product runs on the raw
+//! bytes (the zero point folded into the bias as `zp·Σw` once per channel and call) with i32
+//! products and accumulator. Variants: AVX2 (`vpmaddwd`) and AVX-512 VNNI
 //! (`vpdpbusd`) in `x86.rs` with their own driver (zero point folded into the bias, 8-lane
 //! requantisation); Armv7E-M DSP (`SXTAB16` + `SMLAD`) in `dsp.rs`, which swaps only the
 //! dot product.
@@ -26,26 +27,24 @@ pub fn conv2d_im2col_buffer_size(shape: &Conv2dShape) -> usize {
     (shape.c_in / shape.groups).saturating_mul(shape.kernel.saturating_mul(shape.kernel)).saturating_mul(COLS)
 }
 
-/// `Σ w[i]·(x[i] − zp)` with i16 operands and an i32 accumulator.
+/// `Σ w[i]·x[i]` with i32 products and accumulator (the zero point is folded into the bias).
 #[inline(always)]
-fn dot1(w: &[i8], x: &[i8], zp: i16) -> i32 {
-    w.iter()
-        .zip(x)
-        .fold(0i32, |acc, (&a, &b)| acc.wrapping_add((a as i16 as i32) * ((b as i16 - zp) as i32)))
+fn dot1(w: &[i8], x: &[i8]) -> i32 {
+    w.iter().zip(x).fold(0i32, |acc, (&a, &b)| acc.wrapping_add(a as i32 * b as i32))
 }
 
 /// Four dot products of one weight row with four columns.
 #[inline(always)]
-fn dot4(w: &[i8], c: [&[i8]; 4], zp: i16) -> [i32; 4] {
+fn dot4(w: &[i8], c: [&[i8]; 4]) -> [i32; 4] {
     let n = w.len();
     let (c0, c1, c2, c3) = (&c[0][..n], &c[1][..n], &c[2][..n], &c[3][..n]);
     let (mut a0, mut a1, mut a2, mut a3) = (0i32, 0i32, 0i32, 0i32);
     for i in 0..n {
-        let wi = w[i] as i16 as i32;
-        a0 = a0.wrapping_add(wi * ((c0[i] as i16 - zp) as i32));
-        a1 = a1.wrapping_add(wi * ((c1[i] as i16 - zp) as i32));
-        a2 = a2.wrapping_add(wi * ((c2[i] as i16 - zp) as i32));
-        a3 = a3.wrapping_add(wi * ((c3[i] as i16 - zp) as i32));
+        let wi = w[i] as i32;
+        a0 = a0.wrapping_add(wi * c0[i] as i32);
+        a1 = a1.wrapping_add(wi * c1[i] as i32);
+        a2 = a2.wrapping_add(wi * c2[i] as i32);
+        a3 = a3.wrapping_add(wi * c3[i] as i32);
     }
     [a0, a1, a2, a3]
 }
@@ -147,37 +146,51 @@ pub unsafe fn conv2d_im2col_on(
 }
 
 /// The portable driver; `dot4` is the four-column dot product.
+/// Output channels whose folded biases [`im2col_with`] keeps at once (1 KiB of stack).
+const BIAS_BLOCK: usize = 256;
+
 #[inline(always)]
-fn im2col_with(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8], dot4: impl Fn(&[i8], [&[i8]; COLS], i16) -> [i32; COLS]) {
+fn im2col_with(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8], dot4: impl Fn(&[i8], [&[i8]; COLS]) -> [i32; COLS]) {
     let (shape, plan, q) = (c.shape, c.plan, c.q);
     let fan = plan.fan_in;
-    let zp = q.input_zp as i16;
+    let zp = q.input_zp as i32;
     let npix = plan.h_out * plan.w_out;
+    let mut folded = [0i32; BIAS_BLOCK];
     for g in 0..shape.groups {
-        let mut p0 = 0;
-        while p0 < npix {
-            let n = (npix - p0).min(COLS);
-            for (j, col) in cols.chunks_exact_mut(fan).take(n).enumerate() {
-                let p = p0 + j;
-                fill(col, c, g, p / plan.w_out, p % plan.w_out);
+        // Σ w·(x − zp) = Σ w·x − zp·Σw (exact in wrapping i32): the dot products run on the
+        // raw columns and the zero point is folded into each channel's bias, once per call.
+        let (o_first, o_end) = (g * plan.cout_g, (g + 1) * plan.cout_g);
+        for ob in (o_first..o_end).step_by(BIAS_BLOCK) {
+            let oe = (ob + BIAS_BLOCK).min(o_end);
+            for (o, f) in (ob..oe).zip(folded.iter_mut()) {
+                let w_sum = weights[o * fan..][..fan].iter().fold(0i32, |s, &v| s.wrapping_add(v as i32));
+                *f = q.bias[o].wrapping_sub(w_sum.wrapping_mul(zp));
             }
-            for o in g * plan.cout_g..(g + 1) * plan.cout_g {
-                let w_o = &weights[o * fan..][..fan];
-                let out_o = &mut output[o * npix..][..npix];
-                let (bias, m) = (q.bias[o], q.multipliers.get(o));
-                let r = |acc: i32| requantize(acc, bias, m, q.output_zp, q.act_min, q.act_max);
-                if n == COLS {
-                    let acc = dot4(w_o, [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]], zp);
-                    for (j, a) in acc.into_iter().enumerate() {
-                        out_o[p0 + j] = r(a);
-                    }
-                } else {
-                    for (j, col) in cols.chunks_exact(fan).take(n).enumerate() {
-                        out_o[p0 + j] = r(dot1(w_o, col, zp));
+            let mut p0 = 0;
+            while p0 < npix {
+                let n = (npix - p0).min(COLS);
+                for (j, col) in cols.chunks_exact_mut(fan).take(n).enumerate() {
+                    let p = p0 + j;
+                    fill(col, c, g, p / plan.w_out, p % plan.w_out);
+                }
+                for (o, &bias) in (ob..oe).zip(folded.iter()) {
+                    let w_o = &weights[o * fan..][..fan];
+                    let out_o = &mut output[o * npix..][..npix];
+                    let m = q.multipliers.get(o);
+                    let r = |acc: i32| requantize(acc, bias, m, q.output_zp, q.act_min, q.act_max);
+                    if n == COLS {
+                        let acc = dot4(w_o, [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]]);
+                        for (j, a) in acc.into_iter().enumerate() {
+                            out_o[p0 + j] = r(a);
+                        }
+                    } else {
+                        for (j, col) in cols.chunks_exact(fan).take(n).enumerate() {
+                            out_o[p0 + j] = r(dot1(w_o, col));
+                        }
                     }
                 }
+                p0 += n;
             }
-            p0 += n;
         }
     }
 }

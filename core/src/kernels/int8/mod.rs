@@ -66,8 +66,8 @@ pub fn conv2d(
 }
 
 /// Input channels (per group) from which [`conv2d_on`] runs a pointwise conv through the
-/// im2col kernel on [`Simd::ArmDsp`].
-pub const DSP_POINTWISE_MIN_CHANNELS: usize = 8;
+/// im2col kernel on [`Simd::ArmDsp`] (and the portable kernels on RV32).
+pub const POINTWISE_IM2COL_MIN_CHANNELS: usize = 8;
 
 /// [`conv2d`] with an explicit variant.
 ///
@@ -90,9 +90,13 @@ pub unsafe fn conv2d_on(
     // (two MACs per instruction) instead of one strided axpy per input channel. Both
     // kernels are exact, so the choice never changes a result; without the scratch the
     // direct kernel runs.
-    let dsp_pointwise = simd == Simd::ArmDsp && pointwise && cin_g >= DSP_POINTWISE_MIN_CHANNELS
+    // The same holds for the portable kernels on targets without vector units (RV32IMAC:
+    // the gathered dot product needs no zero-point subtraction and no accumulator traffic
+    // per MAC); on x86-64 the portable direct kernel vectorises and stays.
+    let dot_friendly = simd == Simd::ArmDsp || (simd == Simd::Portable && cfg!(target_arch = "riscv32"));
+    let im2col_pointwise = dot_friendly && pointwise && cin_g >= POINTWISE_IM2COL_MIN_CHANNELS
         && scratch.len() >= conv2d_im2col_buffer_size(shape);
-    if depthwise || (pointwise && !dsp_pointwise) {
+    if depthwise || (pointwise && !im2col_pointwise) {
         // SAFETY: the caller's contract.
         return unsafe { conv2d_direct_on(simd, shape, q, input, weights, output) };
     }
