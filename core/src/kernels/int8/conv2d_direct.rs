@@ -48,7 +48,7 @@ pub(crate) fn axpy(acc: &mut [i32], x: &[i8], w: i16, zp: i16) {
 /// add their valid taps one by one. Integer sums, so the order of the terms is immaterial.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn taps3(acc: &mut [i32], row: &[i8], wk: [i16; 3], zp: i16, ox0: usize, n: usize, pad: usize, w: usize, w_out: usize) {
+pub(crate) fn taps3(acc: &mut [i32], row: &[i8], wk: [i16; 3], zp: i16, ox0: usize, n: usize, pad: usize, w: usize, w_out: usize) {
     let end = ox0 + n;
     let (mut lo, mut hi) = (ox0, end);
     for kx in 0..3 {

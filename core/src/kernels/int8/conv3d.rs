@@ -2,7 +2,7 @@
 //! stride 1, zero padding `k/2` on every axis, groups 1, weights OIDHW.
 
 use super::conv::{requantize, valid_range, Conv3dShape, ConvQuant};
-use super::conv2d_direct::{axpy, PortableRows, RowRequant};
+use super::conv2d_direct::{axpy, taps3, PortableRows, RowRequant};
 use crate::kernels::simd::{self, Simd};
 use crate::kernels::{check_len, KernelError};
 
@@ -121,6 +121,10 @@ pub(crate) fn direct<R: RowRequant>(shape: &Conv3dShape, q: &ConvQuant<'_>, inpu
                                 }
                                 let row = &input[((i * d + iz - pad) * h + iy - pad) * w..][..w];
                                 let w_row = &w_o[((i * k + kd) * k + ky) * k..][..k];
+                                if k == 3 {
+                                    taps3(&mut acc, row, [w_row[0] as i16, w_row[1] as i16, w_row[2] as i16], zp, x0, n, pad, w, w);
+                                    continue;
+                                }
                                 for (kx, &wt) in w_row.iter().enumerate() {
                                     let (lo, hi) = valid_range(kx, pad, 1, w, w);
                                     let (lo, hi) = (lo.max(x0), hi.min(x0 + n));
