@@ -212,3 +212,37 @@ fn headroom_bound_is_tight() {
     assert_eq!(check_accumulator_headroom(&ws, &[0; 4], 0), Err(QuantError::Shape));
     assert_eq!(check_accumulator_headroom(&ws, &[], 0), Err(QuantError::Shape));
 }
+
+/// gemmlowp's `SaturatingRoundingDoublingHighMul` as written there: a sign-dependent nudge
+/// and a division truncating towards zero (the core computes `(a·b + 2^30) >> 31`).
+fn srdhm_gemmlowp(a: i32, b: i32) -> i32 {
+    if a == i32::MIN && b == i32::MIN {
+        return i32::MAX;
+    }
+    let ab = a as i64 * b as i64;
+    let nudge: i64 = if ab >= 0 { 1 << 30 } else { 1 - (1 << 30) };
+    ((ab + nudge) / (1i64 << 31)) as i32
+}
+
+#[test]
+fn srdhm_equals_gemmlowp_at_ties_and_extremes() {
+    // every product that is an exact tie (a·b = (2k+1)·2^30), around zero and at the ends
+    let specials = [i32::MIN, i32::MIN + 1, -(1 << 30) - 1, -(1 << 30), -(1 << 30) + 1, -3, -2, -1, 0, 1, 2, 3, (1 << 30) - 1, 1 << 30, (1 << 30) + 1, i32::MAX - 1, i32::MAX];
+    for &a in &specials {
+        for &b in &specials {
+            assert_eq!(saturating_rounding_doubling_high_mul(a, b), srdhm_gemmlowp(a, b), "{a} {b}");
+        }
+    }
+    for k in -1000i32..1000 {
+        let a = 2 * k + 1;
+        assert_eq!(saturating_rounding_doubling_high_mul(a, 1 << 30), srdhm_gemmlowp(a, 1 << 30), "tie {a}");
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 20_000, failure_persistence: None, ..ProptestConfig::default() })]
+    #[test]
+    fn srdhm_equals_gemmlowp(a in any::<i32>(), b in any::<i32>()) {
+        prop_assert_eq!(saturating_rounding_doubling_high_mul(a, b), srdhm_gemmlowp(a, b));
+    }
+}

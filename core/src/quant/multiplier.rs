@@ -94,15 +94,18 @@ pub fn quantize_multiplier(real: f64) -> Result<QuantMultiplier, QuantError> {
 /// division truncating towards zero — i.e. round to nearest, **ties towards +∞**
 /// (`+0.5 → 1`, `−0.5 → 0`). The only overflowing case, `a = b = i32::MIN`, saturates to
 /// `i32::MAX`.
+///
+/// Computed as `(a·b + 2^30) >> 31` (arithmetic): for a negative product `p = −v`,
+/// gemmlowp's `trunc((p + 1 − 2^30) / 2^31) = −⌊(v + 2^30 − 1) / 2^31⌋ = −⌈(v − 2^30) / 2^31⌉
+/// = ⌊(p + 2^30) / 2^31⌋`, the same value without the sign-dependent nudge and the
+/// truncating division (a multiply-long, an add and a shift on Arm). The gemmlowp form is
+/// kept in `core/tests/quant_multiplier.rs`, which compares the two.
 #[inline(always)]
 pub fn saturating_rounding_doubling_high_mul(a: i32, b: i32) -> i32 {
     if a == i32::MIN && b == i32::MIN {
         return i32::MAX;
     }
-    let ab = a as i64 * b as i64;
-    let nudge: i64 = if ab >= 0 { 1 << 30 } else { 1 - (1 << 30) };
-    // Division by 2^31 truncating towards zero (as C++ `/`); result fits in i32.
-    ((ab + nudge) / (1i64 << 31)) as i32
+    ((a as i64 * b as i64 + (1 << 30)) >> 31) as i32
 }
 
 /// gemmlowp / TFLite `RoundingDivideByPOT`: `round(x / 2^exponent)`, ties away from zero.
