@@ -113,8 +113,8 @@ fn taps_unit_stride<const K: usize>(acc: &mut [f32; TILE], wk: &[f32; K], t: &Ti
         } else {
             for (x, a) in acc.iter_mut().enumerate() {
                 let mut v = *a;
-                for kx in 0..K {
-                    v += wk[kx] * t.span[base + x + kx];
+                for (kx, wt) in wk.iter().enumerate() {
+                    v += wt * t.span[base + x + kx];
                 }
                 *a = v;
             }

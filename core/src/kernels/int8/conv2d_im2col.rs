@@ -153,7 +153,7 @@ const BIAS_BLOCK: usize = 256;
 fn im2col_with(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8], dot4: impl Fn(&[i8], [&[i8]; COLS]) -> [i32; COLS]) {
     let (shape, plan, q) = (c.shape, c.plan, c.q);
     let fan = plan.fan_in;
-    let zp = q.input_zp as i32;
+    let zp = q.input_zp;
     let npix = plan.h_out * plan.w_out;
     let mut folded = [0i32; BIAS_BLOCK];
     for g in 0..shape.groups {
