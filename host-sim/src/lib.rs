@@ -9,7 +9,7 @@
 //! | [`quant`] | float model → fp16 / int8 firmware blob (calibration, equalisation, blob writer) |
 //! | [`engine`] | one frame end to end: [`engine::Precision`], input preparation, the f32 reference or the core engine, output finishing |
 //! | [`simd`] | run-time choice of the int8 kernels' instruction-set variant (CPU feature detection) |
-//! | [`reference`] | the f32 reference network (the oracle) |
+//! | [`reference`](mod@reference) | the f32 reference network (the oracle) |
 //! | [`model`] | float models: safetensors, config JSON, the embedded default |
 //! | [`data`] | real scenes (`scenes.csv`) and the procedural renderer |
 //! | [`io`] | images, disparity maps, pictures, file errors |

@@ -8,7 +8,7 @@
 //!   `s_in·s_w[o]`), `L.m` / `L.s` i32 per output channel (Q31 multiplier and shift of
 //!   `s_in·s_w[o]/s_out`), `L.z` i32 `[input_zp, output_zp]`;
 //! - per site `S`: `q.S` f32 `[scale, zero_point]`;
-//! - per LUT `T`: `lut.T` i8[256]; the softmax table `exp.reg16` i32[256] (Q16).
+//! - per LUT `T`: `lut.T` `i8[256]`; the softmax table `exp.reg16` `i32[256]` (Q16).
 //!
 //! Concatenated tensors (CHW buffers placed side by side) share one site: every producer
 //! writes its channels at that site's parameters.
@@ -464,12 +464,12 @@ pub fn site_key(s: SiteId) -> BlobKey {
     key("q.", s.name())
 }
 
-/// `lut.T` of LUT `T`: i8[256].
+/// `lut.T` of LUT `T`: `i8[256]`.
 pub fn lut_key(l: LutId) -> BlobKey {
     key("lut.", l.name())
 }
 
-/// The softmax table of the 1/16 regression: i32[256] (Q16).
+/// The softmax table of the 1/16 regression: `i32[256]` (Q16).
 pub const EXP_KEY: &str = "exp.reg16";
 
 #[cfg(test)]

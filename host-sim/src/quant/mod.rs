@@ -31,7 +31,7 @@
 //!    host agree on them exactly.
 //! 4. `q.S` = f32 `[scale, zp]` per site; `lut.T` = `build_lut(q(input), fixed output, f)`
 //!    per LUT of `for_each_lut`; `exp.reg16` = `build_exp_lut(scale of reg16.cls, exp)` as
-//!    i32[256] (Q16).
+//!    `i32[256]` (Q16).
 //!
 //! Host float → integer conversions round to nearest, ties away from zero (`round_f64`).
 

@@ -127,7 +127,7 @@ fn taps_unit_stride<const K: usize>(acc: &mut [f32; TILE], wk: &[f32; K], t: &Ti
 /// Bit-identical with [`conv2d_reference`]: every output element sums the same products in
 /// the same order (input channel, then ky, then kx), with one f32 rounding per step. The
 /// speed comes from sharing each f16 → f32 span conversion and each tap range among up to
-/// [`OUT_BLOCK`] output channels of a group, and from unit-stride slices that vectorise.
+/// `OUT_BLOCK` (8) output channels of a group, and from unit-stride slices that vectorise.
 pub fn conv2d(shape: &Conv2dShape, input: &[f16], weights: &[f16], bias: &[f32], act: Act, output: &mut [f16]) -> Result<(), KernelError> {
     let p = shape.plan()?;
     check_len("input", input.len(), shape.input_len())?;
