@@ -198,3 +198,41 @@ fn bad_engine_inputs_are_typed_errors() {
     // A valid frame after the refusals still runs.
     e.run(&img, &img, &mut d, &mut u).unwrap();
 }
+
+/// An observer that is `finished` after the feature stage ends the frame there: no later
+/// stage begins and the outputs are left as they were (the equalisation pass of
+/// `host-sim quantize` relies on it).
+#[test]
+fn a_finished_observer_ends_the_frame_after_its_stage() {
+    use urs_core::engine::{Observer, Stage};
+    #[derive(Default)]
+    struct StopAfterFeatures {
+        begun: Vec<Stage>,
+        done: bool,
+    }
+    impl Observer for StopAfterFeatures {
+        fn stage_begin(&mut self, s: Stage) {
+            self.begun.push(s);
+        }
+        fn stage_end(&mut self, s: Stage) {
+            self.done |= s == Stage::Features;
+        }
+        fn finished(&self) -> bool {
+            self.done
+        }
+    }
+    let m = fixture_model();
+    let (l, r) = procedural(64, 48);
+    let weights = HostFp16Weights::from_model(&m);
+    let mut arena = vec![0u8; arena_size(&m.config, 64, 48, Precision::Fp16)];
+    let mut e = Fp16Engine::new(&weights, m.config, 64, 48, &mut arena).unwrap();
+    let sentinel = Disp::from_num(-3);
+    let (mut d, mut u) = (vec![sentinel; 64 * 48], vec![7u8; 64 * 48]);
+    let mut obs = StopAfterFeatures::default();
+    e.run_observed(&l.data, &r.data, &mut d, &mut u, &mut obs).unwrap();
+    assert_eq!(obs.begun, vec![Stage::Features]);
+    assert!(d.iter().all(|&v| v == sentinel) && u.iter().all(|&v| v == 7), "outputs written");
+    // the same engine then runs whole frames again
+    e.run(&l.data, &r.data, &mut d, &mut u).unwrap();
+    assert!(d.iter().any(|&v| v != sentinel));
+}

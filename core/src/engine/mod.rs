@@ -55,6 +55,13 @@ pub trait Observer {
     fn wants_tensors(&self) -> bool {
         false
     }
+    /// Whether the observer has seen all it needs, asked after every stage: `true` ends
+    /// the frame there (`run` returns `Ok` without writing the outputs). For measurements
+    /// of the early stages only, such as the calibration pass of the cross-layer
+    /// equalisation, which needs the feature extractor alone.
+    fn finished(&self) -> bool {
+        false
+    }
 }
 
 /// Conv multiply-accumulates an engine executed during its last frame, per module of the
@@ -257,10 +264,16 @@ pub(crate) fn run_frame(
     steps.features_pass(arena, right, false, obs)?;
     steps.features_pass(arena, left, true, obs)?;
     obs.stage_end(Stage::Features);
+    if obs.finished() {
+        return Ok(());
+    }
     obs.stage_begin(Stage::Volume16);
     arena.enter(STEP_VOL, STEP_SOFTMAX);
     steps.volume16_stage(arena, obs)?;
     obs.stage_end(Stage::Volume16);
+    if obs.finished() {
+        return Ok(());
+    }
     for s in Scale::ALL {
         if s == Scale::S4 {
             // The 1/4 features and context, computed again from the images (the stage
@@ -269,12 +282,18 @@ pub(crate) fn run_frame(
             arena.enter(STEP_F4_L, STEP_F4_L);
             steps.features4_pass(arena, left, true, obs)?;
             obs.stage_end(Stage::Context);
+            if obs.finished() {
+                return Ok(());
+            }
             // The mono head needs only features: run it while the 1/4 stage's buffers are
             // not yet live (the mono stage is reported twice, head and fit).
             obs.stage_begin(Stage::Mono);
             arena.enter(STEP_MONO_HEAD, STEP_MONO_HEAD);
             steps.mono_head_stage(arena, obs)?;
             obs.stage_end(Stage::Mono);
+            if obs.finished() {
+                return Ok(());
+            }
         }
         if s != Scale::S16 {
             let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
@@ -286,6 +305,9 @@ pub(crate) fn run_frame(
             arena.enter(step_ugrsm(s), step_ugrsm(s) + 4);
             steps.ugrsm_stage(arena, s, obs)?;
             obs.stage_end(st);
+            if obs.finished() {
+                return Ok(());
+            }
         }
         if s != Scale::S4 {
             // The context stage runs once per scale (observers add up repeated stages).
@@ -293,6 +315,9 @@ pub(crate) fn run_frame(
             arena.enter(step_context(s), step_context(s));
             steps.context_stage(arena, s, obs)?;
             obs.stage_end(Stage::Context);
+            if obs.finished() {
+                return Ok(());
+            }
         }
         let st = match s {
             Scale::S16 => Stage::Gru16,
@@ -303,18 +328,30 @@ pub(crate) fn run_frame(
         arena.enter(step_gru(s), step_gru(s) + 6);
         gru_stage(steps, arena, s, obs)?;
         obs.stage_end(st);
+        if obs.finished() {
+            return Ok(());
+        }
     }
     obs.stage_begin(Stage::Mono);
     arena.enter(STEP_MONO + 5, STEP_MONO + 5);
     steps.mono_stage(arena, obs)?;
     obs.stage_end(Stage::Mono);
+    if obs.finished() {
+        return Ok(());
+    }
     obs.stage_begin(Stage::Mutual);
     arena.enter(STEP_MUTUAL, STEP_MUTUAL + 2);
     steps.mutual_stage(arena, obs)?;
     obs.stage_end(Stage::Mutual);
+    if obs.finished() {
+        return Ok(());
+    }
     obs.stage_begin(Stage::Dem);
     arena.enter(STEP_DEM, STEP_DEM + 3);
     steps.dem_stage(arena, disparity, uncertainty, obs)?;
     obs.stage_end(Stage::Dem);
+    if obs.finished() {
+        return Ok(());
+    }
     Ok(())
 }

@@ -19,7 +19,7 @@
 use std::collections::BTreeMap;
 
 use urs_core::config::Config;
-use urs_core::engine::Observer;
+use urs_core::engine::{Observer, Stage};
 use urs_core::engine::Probe;
 use urs_core::config::Scale;
 use urs_core::engine::sites::SiteId;
@@ -67,9 +67,19 @@ pub const ALPHA: f32 = 0.5;
 pub struct ChannelRangeObserver {
     pub channels: BTreeMap<String, usize>,
     pub max: BTreeMap<String, Vec<f32>>,
+    /// The frame's feature stage has ended: every producer of [`FEATURE_PAIRS`] has been
+    /// reported for both images, so the engine may stop the frame there
+    /// ([`Observer::finished`]; the later stages would only report the 1/4 features again,
+    /// recomputed to the same values).
+    features_done: bool,
 }
 
 impl ChannelRangeObserver {
+    /// An observer of the per-channel maxima of `channels` (site name → channel count).
+    pub fn new(channels: BTreeMap<String, usize>) -> ChannelRangeObserver {
+        ChannelRangeObserver { channels, ..Default::default() }
+    }
+
     /// Folds another observer's maxima into this one (element-wise max: the same as one
     /// observer seeing both reports).
     pub fn merge(&mut self, other: ChannelRangeObserver) {
@@ -111,6 +121,19 @@ impl ChannelRangeObserver {
 }
 
 impl Observer for ChannelRangeObserver {
+    fn stage_begin(&mut self, stage: Stage) {
+        if stage == Stage::Features {
+            self.features_done = false;
+        }
+    }
+    fn stage_end(&mut self, stage: Stage) {
+        if stage == Stage::Features {
+            self.features_done = true;
+        }
+    }
+    fn finished(&self) -> bool {
+        self.features_done
+    }
     fn tensor(&mut self, name: &str, data: Probe<'_>) {
         match data {
             Probe::F16(d) => self.record(name, d.len(), |f| crate::quant::widen_chunks(d, f)),

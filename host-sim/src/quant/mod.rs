@@ -587,7 +587,7 @@ pub fn int8_blob_with(model: &Model, frames: &[CalibFrame], source: String, equa
     let (model, equalised) = if equalize {
         crate::quant::equalize::equalize_features(model, |m, obs| {
             let channels = obs.channels.clone();
-            let make = || crate::quant::equalize::ChannelRangeObserver { channels: channels.clone(), ..Default::default() };
+            let make = || crate::quant::equalize::ChannelRangeObserver::new(channels.clone());
             *obs = observe_frames_parallel(m, frames, make, crate::quant::equalize::ChannelRangeObserver::merge)?;
             Ok(())
         })?
