@@ -16,6 +16,9 @@
 #   scripts/cross-check.sh insn-count   build the firmware and the QEMU instruction-count
 #                                   plugin (scripts/qemu-insn-count), run all four boards
 #                                   with it and write the table into docs/PERFORMANCE.md
+#   scripts/cross-check.sh insn-profile [TARGET BOARD]   per-function executed instructions
+#                                   of the frame on one board (default the M4, an386),
+#                                   from the plugin's per-block counts (after insn-count)
 #
 # The tree lives outside the repo (URS_XROOT, default /opt/urs-xroot); its build output goes
 # to target/xroot. Every command in the tree runs in a private mount namespace, so no bind
@@ -307,6 +310,29 @@ all() {
 # plugin (instructions, not time: QEMU is not cycle-accurate).
 INSN="$REPO/target/xroot/insn-count"
 BOARDS="thumbv7em-none-eabihf:mps2-an386 thumbv7em-none-eabihf:mps2-an500 thumbv8m.main-none-eabihf:mps3-an547 riscv32imac-unknown-none-elf:virt"
+# insn_profile [TARGET BOARD]: per-function executed instructions of the firmware frame on
+# one board (default thumbv7em on mps2-an386), from the plugin's per-block counts; the ELF
+# must have been built (insn-count or the cross-check). Prints the top functions.
+insn_profile() {
+  local t="${1:-thumbv7em-none-eabihf}" board="${2:-mps2-an386}" qemu addr nm
+  setup
+  mkdir -p "$INSN"
+  nm=$(command -v llvm-nm || true)
+  [ -n "$nm" ] || { echo "llvm-nm not on the host"; return 1; }
+  [ -f "$INSN/libinsn_count.so" ] || { echo "build the plugin first: scripts/cross-check.sh insn-count"; return 1; }
+  addr=$("$nm" "$(elf "$t")" | awk '$3 == "urs_insn_mark" {print $1; exit}')
+  case "$t" in
+    riscv32*) qemu="qemu-system-riscv32 -M $board -bios none" ;;
+    *) qemu="qemu-system-arm -M $board" ;;
+  esac
+  in_tree "cd /src && timeout $((TIMEOUT_QEMU * 10)) $qemu -display none -serial none -monitor none \
+    -semihosting-config enable=on,target=native \
+    -plugin target/xroot/insn-count/libinsn_count.so,mark=0x$addr,out=target/xroot/insn-count/$board.profile.txt,blocks=target/xroot/insn-count/$board.blocks \
+    -kernel target/xroot/$t/release/urs-firmware" >"$INSN/$board.profile.log" 2>&1 || { echo "QEMU failed: $INSN/$board.profile.log"; return 1; }
+  "$nm" -n -C --defined-only "$(elf "$t")" > "$INSN/$t.nm"
+  python3 "$REPO/scripts/qemu-insn-count/profile.py" "$INSN/$board.blocks" "$INSN/$t.nm" --top "${TOP:-30}"
+}
+
 insn_count() {
   local t0=$SECONDS t board rc nm addr qemu
   setup
@@ -360,6 +386,7 @@ insn_count() {
 case "${1:-all}" in
   all) all ;;
   insn-count) insn_count ;;
+  insn-profile) shift; insn_profile "$@" ;;
   sizes) sizes ;;
   qvga) qvga_only ;;
   fp-check) shift; fp_check_all "$@"; echo "$PASS passed, $FAIL failed"; [ "$FAIL" = 0 ] ;;

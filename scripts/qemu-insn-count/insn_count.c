@@ -18,6 +18,10 @@
  * count read at a mark includes the whole block the mark starts: every span is off by the
  * same few instructions of the mark function at either end, which the totals cannot see.
  * FILE gets `key value` lines (see write_report); without `out` they go to QEMU's log.
+ *
+ * `blocks=BFILE` also writes one line per translated block, `block 0xVADDR INSNS EXECS`
+ * (a callback per block execution: several times slower), for a per-function profile of
+ * the run (scripts/qemu-insn-count/profile.py maps the addresses to the ELF's symbols).
  */
 #include <glib.h>
 #include <inttypes.h>
@@ -43,6 +47,21 @@ static uint64_t stage_begin_at[MAX_STAGES], stage_insns[MAX_STAGES], stage_spans
 static int stage_open[MAX_STAGES], stage_seen[MAX_STAGES];
 static uint64_t marks, bad_marks;
 static int frame_done;
+
+/* per-block profile (blocks=BFILE) */
+struct block {
+    uint64_t vaddr;
+    uint64_t insns;
+    uint64_t execs;
+};
+static char *blocks_path;
+static GHashTable *blocks;
+
+static void on_block_exec(unsigned int vcpu, void *udata)
+{
+    (void)vcpu;
+    ((struct block *)udata)->execs++;
+}
 
 static uint64_t now(unsigned int vcpu)
 {
@@ -94,6 +113,21 @@ static void on_tb_trans(qemu_plugin_id_t id, struct qemu_plugin_tb *tb)
     (void)id;
     size_t n = qemu_plugin_tb_n_insns(tb);
     qemu_plugin_register_vcpu_tb_exec_inline_per_vcpu(tb, QEMU_PLUGIN_INLINE_ADD_U64, insns, n);
+    if (blocks) {
+        /* a block translated again (same start, same length) keeps its entry */
+        uint64_t va = qemu_plugin_tb_vaddr(tb);
+        uint64_t key = va ^ ((uint64_t)n << 48);
+        struct block *b = g_hash_table_lookup(blocks, &key);
+        if (!b) {
+            b = g_new0(struct block, 1);
+            b->vaddr = va;
+            b->insns = n;
+            uint64_t *k = g_new(uint64_t, 1);
+            *k = key;
+            g_hash_table_insert(blocks, k, b);
+        }
+        qemu_plugin_register_vcpu_tb_exec_cb(tb, on_block_exec, QEMU_PLUGIN_CB_NO_REGS, b);
+    }
     if (!have_mark) {
         return;
     }
@@ -162,6 +196,23 @@ static void report_at_exit(qemu_plugin_id_t id, void *p)
         qemu_plugin_outs(s->str);
     }
     g_string_free(s, TRUE);
+    if (blocks && blocks_path) {
+        FILE *f = fopen(blocks_path, "w");
+        if (f) {
+            GHashTableIter it;
+            gpointer k, v;
+            g_hash_table_iter_init(&it, blocks);
+            while (g_hash_table_iter_next(&it, &k, &v)) {
+                struct block *b = v;
+                if (b->execs) {
+                    fprintf(f, "block 0x%" PRIx64 " %" PRIu64 " %" PRIu64 "\n", b->vaddr, b->insns, b->execs);
+                }
+            }
+            fclose(f);
+        } else {
+            fprintf(stderr, "insn_count: cannot write %s\n", blocks_path);
+        }
+    }
     qemu_plugin_scoreboard_free(counts);
 }
 
@@ -181,8 +232,11 @@ QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_
             have_mark = 1;
         } else if (!strncmp(a, "out=", 4)) {
             out_path = g_strdup(a + 4);
+        } else if (!strncmp(a, "blocks=", 7)) {
+            blocks_path = g_strdup(a + 7);
+            blocks = g_hash_table_new_full(g_int64_hash, g_int64_equal, g_free, g_free);
         } else {
-            fprintf(stderr, "insn_count: unknown argument '%s' (mark=ADDR, out=FILE)\n", a);
+            fprintf(stderr, "insn_count: unknown argument '%s' (mark=ADDR, out=FILE, blocks=FILE)\n", a);
             return -1;
         }
     }

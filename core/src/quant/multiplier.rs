@@ -113,7 +113,8 @@ pub fn saturating_rounding_doubling_high_mul(a: i32, b: i32) -> i32 {
 #[inline(always)]
 pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
     let e = exponent.clamp(0, 31) as u32;
-    let mask: i32 = ((1i64 << e) - 1) as i32;
+    // 2^e − 1 in 32 bits (e ≤ 31): no 64-bit shift on 32-bit cores
+    let mask: i32 = (1u32 << e).wrapping_sub(1) as i32;
     let remainder = x & mask;
     let threshold = (mask >> 1) + (x < 0) as i32;
     (x >> e) + (remainder > threshold) as i32
