@@ -140,9 +140,47 @@ fn half(col: &[i8], k: usize) -> i32 {
     i16::from_le_bytes([col[2 * k] as u8, col[2 * k + 1] as u8]) as i32
 }
 
+/// Dot products of one weight row with two widened columns: `[w·c0, w·c1]`. Per weight
+/// quad: 1 `LDR` + 2 `SXTB16` for the weights, 4 `LDR` for the columns and 4 `SMLAD`
+/// (8 MACs); few enough live values that nothing is spilled in the loop (the 2×2 form,
+/// both weight rows at once, needed 16 registers and spilled six values per quad).
+#[cfg_attr(urs_mve, allow(dead_code))]
+#[inline(always)]
+fn dot_1x2(w: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [i32; PIX] {
+    let (w, c0, c1) = (&w[..fan], &c0[..2 * fan], &c1[..2 * fan]);
+    let (mut a0, mut a1) = (0i32, 0i32);
+    for ((q, x0), x1) in w.chunks_exact(4).zip(c0.chunks_exact(8)).zip(c1.chunks_exact(8)) {
+        let wq = word(q);
+        let (w02, w13) = (sxtb16(wq), sxtb16_ror8(wq));
+        a0 = smlad(w13, word(&x0[4..]), smlad(w02, word(&x0[..4]), a0));
+        a1 = smlad(w13, word(&x1[4..]), smlad(w02, word(&x1[..4]), a1));
+    }
+    for k in fan & !3..fan {
+        let wk = w[k] as i32;
+        a0 = a0.wrapping_add(wk * half(c0, k));
+        a1 = a1.wrapping_add(wk * half(c1, k));
+    }
+    [a0, a1]
+}
+
+/// Dot products of two weight rows with two widened columns: `[[a·c0, a·c1], [b·c0, b·c1]]`,
+/// one row at a time ([`dot_1x2`]). Not inlined: its registers are allocated apart from the
+/// driver's.
+#[cfg(not(urs_mve))]
+#[inline(never)]
+fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX]; 2] {
+    [dot_1x2(wa, c0, c1, fan), dot_1x2(wb, c0, c1, fan)]
+}
+
 /// Dot products of two weight rows with two widened columns: `[[a·c0, a·c1], [b·c0, b·c1]]`.
 /// Per weight quad: 2 `LDR` + 4 `SXTB16` for the weights, 4 `LDR` for the columns and 8
 /// `SMLAD` (16 MACs). Not inlined: its registers are allocated apart from the driver's.
+/// The Cortex-M55 build (`--cfg urs_mve`, set by the cross-check with `target-cpu=cortex-m55`)
+/// keeps the joint loop: LLVM parks values in the vector
+/// register file there, and the joint loop executes 6 % fewer instructions per frame than
+/// two [`dot_1x2`] passes; on the M4 the joint loop spills six values per quad to the stack
+/// and the two passes are 2.4 % fewer instructions per frame.
+#[cfg(urs_mve)]
 #[inline(never)]
 fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX]; 2] {
     let (wa, wb, c0, c1) = (&wa[..fan], &wb[..fan], &c0[..2 * fan], &c1[..2 * fan]);
