@@ -1,6 +1,7 @@
-//! CI's bounded fuzz run: every target, a fixed seed, a count that takes well under a
-//! minute in the (opt-level 2) test build. The long run is `cargo run --release -p urs-fuzz --bin
-//! fuzz-run -- --iterations 10000000` (docs in fuzz/README.md).
+//! A short fuzz smoke run of every target in `cargo test` (a fixed seed; every target
+//! reached, the blob mutants through whole frames). CI's bounded run, ten times these
+//! counts, is a release build of the same runner in `.ci/run`; the long run is
+//! `cargo run --release -p urs-fuzz --bin fuzz-run -- --iterations 10000000` (fuzz/README.md).
 
 use std::process::Command;
 
@@ -26,16 +27,16 @@ fn fuzz(target: &str, iterations: u32, seed: u32, run_every: u32, jobs: u32) {
 fn blobs_never_panic() {
     // every mutant through parse and engine creation, one in four also through a frame;
     // two workers (seeds 11 and 12), the largest target
-    fuzz("blob", 5000, 11, 4, 2);
+    fuzz("blob", 500, 11, 4, 2);
 }
 
 #[test]
 fn model_files_and_images_never_panic() {
-    fuzz("safetensors", 3000, 12, 1, 1);
-    fuzz("image", 1500, 13, 1, 1);
+    fuzz("safetensors", 300, 12, 1, 1);
+    fuzz("image", 150, 13, 1, 1);
 }
 
 #[test]
 fn random_valid_configs_run_or_are_refused() {
-    fuzz("config", 12, 14, 1, 1);
+    fuzz("config", 4, 14, 1, 1);
 }
