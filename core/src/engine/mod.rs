@@ -244,6 +244,15 @@ pub(crate) fn run_frame(
     obs: &mut dyn Observer,
 ) -> Result<(), EngineError> {
     use stages::{gru_stage, FeaturesStage, HeadStages, UgrsmStage, Volume16Stage};
+    // A stage ends; an observer that has seen all it needs ends the frame there.
+    macro_rules! end_stage {
+        ($stage:expr) => {
+            obs.stage_end($stage);
+            if obs.finished() {
+                return Ok(());
+            }
+        };
+    }
     steps.macs().reset();
     let (cfg, shape) = (steps.cfg(), steps.shape());
     let npx = shape.pixels_at(1);
@@ -263,17 +272,11 @@ pub(crate) fn run_frame(
     arena.enter(STEP_FEAT_R, STEP_FEAT_L + 7);
     steps.features_pass(arena, right, false, obs)?;
     steps.features_pass(arena, left, true, obs)?;
-    obs.stage_end(Stage::Features);
-    if obs.finished() {
-        return Ok(());
-    }
+    end_stage!(Stage::Features);
     obs.stage_begin(Stage::Volume16);
     arena.enter(STEP_VOL, STEP_SOFTMAX);
     steps.volume16_stage(arena, obs)?;
-    obs.stage_end(Stage::Volume16);
-    if obs.finished() {
-        return Ok(());
-    }
+    end_stage!(Stage::Volume16);
     for s in Scale::ALL {
         if s == Scale::S4 {
             // The 1/4 features and context, computed again from the images (the stage
@@ -281,19 +284,13 @@ pub(crate) fn run_frame(
             obs.stage_begin(Stage::Context);
             arena.enter(STEP_F4_L, STEP_F4_L);
             steps.features4_pass(arena, left, true, obs)?;
-            obs.stage_end(Stage::Context);
-            if obs.finished() {
-                return Ok(());
-            }
+            end_stage!(Stage::Context);
             // The mono head needs only features: run it while the 1/4 stage's buffers are
             // not yet live (the mono stage is reported twice, head and fit).
             obs.stage_begin(Stage::Mono);
             arena.enter(STEP_MONO_HEAD, STEP_MONO_HEAD);
             steps.mono_head_stage(arena, obs)?;
-            obs.stage_end(Stage::Mono);
-            if obs.finished() {
-                return Ok(());
-            }
+            end_stage!(Stage::Mono);
         }
         if s != Scale::S16 {
             let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
@@ -304,20 +301,14 @@ pub(crate) fn run_frame(
             }
             arena.enter(step_ugrsm(s), step_ugrsm(s) + 4);
             steps.ugrsm_stage(arena, s, obs)?;
-            obs.stage_end(st);
-            if obs.finished() {
-                return Ok(());
-            }
+            end_stage!(st);
         }
         if s != Scale::S4 {
             // The context stage runs once per scale (observers add up repeated stages).
             obs.stage_begin(Stage::Context);
             arena.enter(step_context(s), step_context(s));
             steps.context_stage(arena, s, obs)?;
-            obs.stage_end(Stage::Context);
-            if obs.finished() {
-                return Ok(());
-            }
+            end_stage!(Stage::Context);
         }
         let st = match s {
             Scale::S16 => Stage::Gru16,
@@ -327,31 +318,19 @@ pub(crate) fn run_frame(
         obs.stage_begin(st);
         arena.enter(step_gru(s), step_gru(s) + 6);
         gru_stage(steps, arena, s, obs)?;
-        obs.stage_end(st);
-        if obs.finished() {
-            return Ok(());
-        }
+        end_stage!(st);
     }
     obs.stage_begin(Stage::Mono);
     arena.enter(STEP_MONO + 5, STEP_MONO + 5);
     steps.mono_stage(arena, obs)?;
-    obs.stage_end(Stage::Mono);
-    if obs.finished() {
-        return Ok(());
-    }
+    end_stage!(Stage::Mono);
     obs.stage_begin(Stage::Mutual);
     arena.enter(STEP_MUTUAL, STEP_MUTUAL + 2);
     steps.mutual_stage(arena, obs)?;
-    obs.stage_end(Stage::Mutual);
-    if obs.finished() {
-        return Ok(());
-    }
+    end_stage!(Stage::Mutual);
     obs.stage_begin(Stage::Dem);
     arena.enter(STEP_DEM, STEP_DEM + 3);
     steps.dem_stage(arena, disparity, uncertainty, obs)?;
     obs.stage_end(Stage::Dem);
-    if obs.finished() {
-        return Ok(());
-    }
     Ok(())
 }

@@ -99,25 +99,13 @@ fn taps_unit_stride<const K: usize>(acc: &mut [f32; TILE], wk: &[f32; K], t: &Ti
     if lo < hi {
         let (base, m) = (lo - t.pad - t.first, hi - lo);
         let acc = &mut acc[lo - t.ox0..hi - t.ox0];
-        // one shifted slice per tap, zipped: no index arithmetic left, so the loop vectorises
-        let tap = |kx: usize| &t.span[base + kx..base + kx + m];
-        if K == 3 {
-            for (((a, x0), x1), x2) in acc.iter_mut().zip(tap(0)).zip(tap(1)).zip(tap(2)) {
-                *a = *a + wk[0] * x0 + wk[1] * x1 + wk[2] * x2;
+        let sp = &t.span[base..base + m + K - 1];
+        for (x, a) in acc.iter_mut().enumerate() {
+            let mut v = *a;
+            for (kx, wt) in wk.iter().enumerate() {
+                v += wt * sp[x + kx];
             }
-        } else if K == 5 {
-            let taps = acc.iter_mut().zip(tap(0)).zip(tap(1)).zip(tap(2)).zip(tap(3)).zip(tap(4));
-            for (((((a, x0), x1), x2), x3), x4) in taps {
-                *a = *a + wk[0] * x0 + wk[1] * x1 + wk[2] * x2 + wk[3] * x3 + wk[4] * x4;
-            }
-        } else {
-            for (x, a) in acc.iter_mut().enumerate() {
-                let mut v = *a;
-                for (kx, wt) in wk.iter().enumerate() {
-                    v += wt * t.span[base + x + kx];
-                }
-                *a = v;
-            }
+            *a = v;
         }
     }
 }
