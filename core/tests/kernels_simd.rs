@@ -16,9 +16,9 @@ use urs_core::quant::{quantize_multiplier, QuantMultiplier};
 
 /// Whether the running CPU supports `v` (the check `host-sim` makes before `simd::select`).
 fn supported(v: Simd) -> bool {
-    // Off Arm, `ArmDsp` runs the DSP kernel with the instructions emulated in Rust: its
-    // layout and tails are tested here, the instructions by the cross-check's QEMU digests.
-    if v == Simd::ArmDsp {
+    // Off Arm, `ArmDsp` and `Helium` run their kernels with the instructions emulated in
+    // Rust: layout and tails are tested here, the instructions by the cross-check's QEMU digests.
+    if matches!(v, Simd::ArmDsp | Simd::Helium) {
         return true;
     }
     common::cpu_runs(v)
@@ -263,4 +263,5 @@ variant_tests!(
     avx2 => Simd::Avx2,
     avx512vnni => Simd::Avx512Vnni,
     arm_dsp => Simd::ArmDsp,
+    helium => Simd::Helium,
 );

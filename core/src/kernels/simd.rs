@@ -6,7 +6,8 @@
 //!   the portable code. The chosen variant is a process-wide [`AtomicU8`], read once per
 //!   kernel call (not per inner loop).
 //! - **Arm** (`thumbv7em` with the DSP extension): chosen at compile time by
-//!   `target_feature = "dsp"`; [`active`] reports it, [`select`] cannot change it.
+//!   `target_feature = "dsp"` (Helium on top of it with `--cfg urs_mve`, the Cortex-M55
+//!   build); [`active`] reports it, [`select`] cannot change it.
 //!
 //! Every variant is bit-exact with the portable reference kernels (`core/tests/kernels_simd.rs`
 //! runs each variant the machine supports against them).
@@ -26,11 +27,15 @@ pub enum Simd {
     Avx512Vnni = 2,
     /// Armv7E-M DSP extension (`SXTB16` + `SMLAD` dual 16-bit MACs), compile-time.
     ArmDsp = 3,
+    /// Armv8.1-M Helium / MVE (`VMLADAVA.S8`: 16 int8 MACs per instruction) for the im2col
+    /// dot products, the DSP/portable kernels for the rest; compile-time (Cortex-M55 builds
+    /// with `-C target-cpu=cortex-m55 --cfg urs_mve`).
+    Helium = 4,
 }
 
 impl Simd {
     /// Every variant, in order of preference (best last).
-    pub const ALL: [Simd; 4] = [Simd::Portable, Simd::ArmDsp, Simd::Avx2, Simd::Avx512Vnni];
+    pub const ALL: [Simd; 5] = [Simd::Portable, Simd::ArmDsp, Simd::Helium, Simd::Avx2, Simd::Avx512Vnni];
 
     /// Short name (`bench` prints it).
     pub fn name(self) -> &'static str {
@@ -39,6 +44,7 @@ impl Simd {
             Simd::Avx2 => "avx2",
             Simd::Avx512Vnni => "avx512vnni",
             Simd::ArmDsp => "arm-dsp",
+            Simd::Helium => "helium",
         }
     }
 
@@ -53,6 +59,7 @@ impl Simd {
             Simd::Portable => true,
             Simd::Avx2 | Simd::Avx512Vnni => cfg!(target_arch = "x86_64"),
             Simd::ArmDsp => cfg!(all(target_arch = "arm", target_feature = "dsp")),
+            Simd::Helium => cfg!(all(target_arch = "arm", target_feature = "dsp", urs_mve)),
         }
     }
 
@@ -62,7 +69,7 @@ impl Simd {
         match self {
             Simd::Avx2 => &["avx2"],
             Simd::Avx512Vnni => &["avx2", "avx512f", "avx512bw", "avx512vnni"],
-            Simd::Portable | Simd::ArmDsp => &[],
+            Simd::Portable | Simd::ArmDsp | Simd::Helium => &[],
         }
     }
 }
@@ -87,6 +94,9 @@ pub unsafe fn select(simd: Simd) {
 /// `--cfg urs_portable_kernels` (RUSTFLAGS) keeps an Arm build on the portable kernels, for
 /// before/after measurements of the same firmware.
 pub fn active() -> Simd {
+    if Simd::Helium.compiled() && !cfg!(urs_portable_kernels) {
+        return Simd::Helium;
+    }
     if Simd::ArmDsp.compiled() && !cfg!(urs_portable_kernels) {
         return Simd::ArmDsp;
     }

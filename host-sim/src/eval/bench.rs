@@ -122,6 +122,7 @@ fn int8_row_name(v: Simd) -> &'static str {
         Simd::Avx2 => "int8:avx2",
         Simd::Avx512Vnni => "int8:avx512vnni",
         Simd::ArmDsp => "int8:arm-dsp",
+        Simd::Helium => "int8:helium",
     }
 }
 

@@ -10,7 +10,8 @@
 //! products and accumulator. Variants: AVX2 (`vpmaddwd`) and AVX-512 VNNI
 //! (`vpdpbusd`) in `x86.rs` with their own driver (zero point folded into the bias, 8-lane
 //! requantisation); Armv7E-M DSP (`SXTAB16` + `SMLAD`) in `dsp.rs`, which swaps only the
-//! dot product.
+//! dot product; Helium (`VMLADAVA.S8` on the raw columns) in `helium.rs`, which reuses this
+//! driver with its own four-column dot product.
 
 use super::conv::{requantize, validate_conv2d, Conv2d, Conv2dPlan, Conv2dShape, ConvQuant};
 use crate::kernels::simd::{self, Simd};
@@ -140,6 +141,7 @@ pub unsafe fn conv2d_im2col_on(
         Simd::Avx2 => unsafe { super::x86::conv2d_im2col_avx2(&c, weights, cols, output) },
         // On Arm with DSP the real instructions, elsewhere their emulation (for tests).
         Simd::ArmDsp => super::dsp::conv2d_im2col_dsp(&c, weights, cols, output),
+        Simd::Helium => super::helium::conv2d_im2col_helium(&c, weights, cols, output),
         _ => im2col_with(&c, weights, cols, output, dot4),
     }
     Ok(())
@@ -150,7 +152,7 @@ pub unsafe fn conv2d_im2col_on(
 const BIAS_BLOCK: usize = 256;
 
 #[inline(always)]
-fn im2col_with(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8], dot4: impl Fn(&[i8], [&[i8]; COLS]) -> [i32; COLS]) {
+pub(super) fn im2col_with(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8], dot4: impl Fn(&[i8], [&[i8]; COLS]) -> [i32; COLS]) {
     let (shape, plan, q) = (c.shape, c.plan, c.q);
     let fan = plan.fan_in;
     let zp = q.input_zp;

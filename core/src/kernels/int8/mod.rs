@@ -19,6 +19,7 @@ mod correlation;
 mod dem;
 mod dsp;
 mod elementwise;
+mod helium;
 mod lookup;
 mod lut;
 mod sample;
@@ -93,7 +94,7 @@ pub unsafe fn conv2d_on(
     // The same holds for the portable kernels on targets without vector units (RV32IMAC:
     // the gathered dot product needs no zero-point subtraction and no accumulator traffic
     // per MAC); on x86-64 the portable direct kernel vectorises and stays.
-    let dot_friendly = simd == Simd::ArmDsp || (simd == Simd::Portable && cfg!(target_arch = "riscv32"));
+    let dot_friendly = matches!(simd, Simd::ArmDsp | Simd::Helium) || (simd == Simd::Portable && cfg!(target_arch = "riscv32"));
     let im2col_pointwise = dot_friendly && pointwise && cin_g >= POINTWISE_IM2COL_MIN_CHANNELS
         && scratch.len() >= conv2d_im2col_buffer_size(shape);
     if depthwise || (pointwise && !im2col_pointwise) {
