@@ -114,12 +114,12 @@ TREE_ENV="export CARGO_TARGET_DIR=/src/target/xroot RUSTC_BOOTSTRAP=1 CARGO_TERM
 # the DSP extension, so the SMLAD kernels, and MVE for LLVM's vectoriser); the generic
 # thumbv8m.main baseline has neither. Firmware frame, same digests throughout: baseline at
 # opt-level "s" 530.9 M instructions; cortex-m55 at "s" 361.5 M (485 928 B of text);
-# cortex-m55 at the firmware's opt-level 2 258.0 M (520 456 B then, 520 632 B now: 3 656 B of ITCM left, so
+# cortex-m55 at the firmware's opt-level 2 258.0 M (520 456 B then; 520 008 B with the Helium kernel, 4 280 B of ITCM left, so
 # URS_M55_OPT=s is the fallback when the code or the model grows). The mps2 boards (4 MiB)
 # and virt (16 MiB) use the firmware profile's opt-level 2 as it is.
 # URS_M55_RUSTFLAGS (a quoted, comma-separated TOML list) and URS_M55_OPT replace the
 # flags and the opt-level, for experiments.
-# `--cfg urs_mve` picks the kernels' MVE-friendly forms (core/src/kernels/int8/dsp.rs).
+# `--cfg urs_mve` selects the Helium im2col kernel (Simd::Helium, core/src/kernels/int8/helium.rs).
 M55_RUSTFLAGS=${URS_M55_RUSTFLAGS:-'"-C","target-cpu=cortex-m55","--cfg","urs_mve"'}
 M55_OPT=${URS_M55_OPT:-2}; case "$M55_OPT" in s|z) M55_OPT="\"$M55_OPT\"" ;; esac
 opt_flags() { case "$1" in thumbv8m*) echo "--config 'profile.release.package.urs-core.opt-level=$M55_OPT' --config 'target.thumbv8m.main-none-eabihf.rustflags=[$M55_RUSTFLAGS]'" ;; esac; }

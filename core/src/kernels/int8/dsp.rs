@@ -20,27 +20,11 @@ use super::conv2d_im2col::fill;
 mod ops {
     use core::arch::asm;
 
-    /// `(sext(x.b0), sext(x.b2))` as halfwords (`SXTB16`).
-    #[inline(always)]
-    pub fn sxtb16(x: u32) -> u32 {
-        let r: u32;
-        // SAFETY: a register-only DSP instruction, present on every `dsp` target.
-        unsafe { asm!("sxtb16 {r}, {x}", r = lateout(reg) r, x = in(reg) x, options(pure, nomem, nostack, preserves_flags)) };
-        r
-    }
-    /// `(sext(x.b1), sext(x.b3))` (`SXTB16 …, ROR #8`).
-    #[inline(always)]
-    pub fn sxtb16_ror8(x: u32) -> u32 {
-        let r: u32;
-        // SAFETY: as above.
-        unsafe { asm!("sxtb16 {r}, {x}, ror #8", r = lateout(reg) r, x = in(reg) x, options(pure, nomem, nostack, preserves_flags)) };
-        r
-    }
     /// Halfword-wise `a + (sext(x.b0), sext(x.b2))` (`SXTAB16`).
     #[inline(always)]
     pub fn sxtab16(a: u32, x: u32) -> u32 {
         let r: u32;
-        // SAFETY: as above.
+        // SAFETY: a register-only DSP instruction, present on every `dsp` target.
         unsafe { asm!("sxtab16 {r}, {a}, {x}", r = lateout(reg) r, a = in(reg) a, x = in(reg) x, options(pure, nomem, nostack, preserves_flags)) };
         r
     }
@@ -50,14 +34,6 @@ mod ops {
         let r: u32;
         // SAFETY: as above.
         unsafe { asm!("sxtab16 {r}, {a}, {x}, ror #8", r = lateout(reg) r, a = in(reg) a, x = in(reg) x, options(pure, nomem, nostack, preserves_flags)) };
-        r
-    }
-    /// `acc + a.lo·b.lo + a.hi·b.hi` (`SMLAD`; may set the Q flag, hence no `preserves_flags`).
-    #[inline(always)]
-    pub fn smlad(a: u32, b: u32, acc: i32) -> i32 {
-        let r: i32;
-        // SAFETY: as above.
-        unsafe { asm!("smlad {r}, {a}, {b}, {c}", r = lateout(reg) r, a = in(reg) a, b = in(reg) b, c = in(reg) acc, options(pure, nomem, nostack)) };
         r
     }
 }
@@ -91,7 +67,10 @@ mod ops {
     }
 }
 
-use ops::{smlad, sxtab16, sxtab16_ror8, sxtb16, sxtb16_ror8};
+use ops::{sxtab16, sxtab16_ror8};
+// The dot product's instructions are `asm!` on the target; their definitions serve the host.
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
+use ops::{smlad, sxtb16, sxtb16_ror8};
 
 /// Little-endian word of a 4-byte chunk (one `LDR`; unaligned access is allowed on v7-M).
 #[inline(always)]
@@ -140,48 +119,79 @@ fn half(col: &[i8], k: usize) -> i32 {
     i16::from_le_bytes([col[2 * k] as u8, col[2 * k + 1] as u8]) as i32
 }
 
-/// Dot products of one weight row with two widened columns: `[w·c0, w·c1]`. Per weight
-/// quad: 1 `LDR` + 2 `SXTB16` for the weights, 4 `LDR` for the columns and 4 `SMLAD`
-/// (8 MACs); few enough live values that nothing is spilled in the loop (the 2×2 form,
-/// both weight rows at once, needed 16 registers and spilled six values per quad).
-#[cfg_attr(urs_mve, allow(dead_code))]
-#[inline(always)]
-fn dot_1x2(w: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [i32; PIX] {
-    let (w, c0, c1) = (&w[..fan], &c0[..2 * fan], &c1[..2 * fan]);
-    let (mut a0, mut a1) = (0i32, 0i32);
-    for ((q, x0), x1) in w.chunks_exact(4).zip(c0.chunks_exact(8)).zip(c1.chunks_exact(8)) {
-        let wq = word(q);
-        let (w02, w13) = (sxtb16(wq), sxtb16_ror8(wq));
-        a0 = smlad(w13, word(&x0[4..]), smlad(w02, word(&x0[..4]), a0));
-        a1 = smlad(w13, word(&x1[4..]), smlad(w02, word(&x1[..4]), a1));
-    }
-    for k in fan & !3..fan {
-        let wk = w[k] as i32;
-        a0 = a0.wrapping_add(wk * half(c0, k));
-        a1 = a1.wrapping_add(wk * half(c1, k));
-    }
-    [a0, a1]
-}
-
-/// Dot products of two weight rows with two widened columns: `[[a·c0, a·c1], [b·c0, b·c1]]`,
-/// one row at a time ([`dot_1x2`]). Not inlined: its registers are allocated apart from the
-/// driver's.
-#[cfg(not(urs_mve))]
+/// Dot products of two weight rows with two widened columns: `[[a·c0, a·c1], [b·c0, b·c1]]`.
+/// Per weight quad: 2 `LDR` + 4 `SXTB16` for the weights, 4 `LDR` for the columns, 8 `SMLAD`
+/// (16 MACs) and the loop's `SUBS`/`BNE`: 20 instructions, written out in `asm!` because
+/// LLVM, given the same loop in Rust, spilled six values per quad to the stack (it needs 14
+/// registers: the 13 an operand may take, and `r7`, the Thumb frame pointer, which the block
+/// saves and restores around the loop).
+/// Not inlined: its registers are allocated apart from the driver's.
+#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
 #[inline(never)]
 fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX]; 2] {
-    [dot_1x2(wa, c0, c1, fan), dot_1x2(wb, c0, c1, fan)]
+    use core::arch::asm;
+    let (wa, wb, c0, c1) = (&wa[..fan], &wb[..fan], &c0[..2 * fan], &c1[..2 * fan]);
+    let quads = fan / 4;
+    let (mut a0, mut a1, mut b0, mut b1) = (0i32, 0i32, 0i32, 0i32);
+    if quads > 0 {
+        // SAFETY: reads `4·quads ≤ fan` bytes of each weight row and `8·quads ≤ 2·fan` bytes
+        // of each widened column, all inside the slices; r7 is pushed and popped around its
+        // use; only SMLAD touches the flags (Q), which nothing here reads.
+        unsafe {
+            asm!(
+                "push {{r7}}",
+                "2:",
+                "ldr {t0}, [{wa}], #4",
+                "ldr {t1}, [{wb}], #4",
+                "sxtb16 {t2}, {t0}",
+                "sxtb16 {t0}, {t0}, ror #8",
+                "sxtb16 {t3}, {t1}",
+                "sxtb16 {t1}, {t1}, ror #8",
+                "ldr r7, [{c0}], #4",
+                "smlad {a0}, {t2}, r7, {a0}",
+                "smlad {b0}, {t3}, r7, {b0}",
+                "ldr r7, [{c0}], #4",
+                "smlad {a0}, {t0}, r7, {a0}",
+                "smlad {b0}, {t1}, r7, {b0}",
+                "ldr r7, [{c1}], #4",
+                "smlad {a1}, {t2}, r7, {a1}",
+                "smlad {b1}, {t3}, r7, {b1}",
+                "ldr r7, [{c1}], #4",
+                "smlad {a1}, {t0}, r7, {a1}",
+                "smlad {b1}, {t1}, r7, {b1}",
+                "subs {n}, {n}, #1",
+                "bne 2b",
+                "pop {{r7}}",
+                wa = inout(reg) wa.as_ptr() => _,
+                wb = inout(reg) wb.as_ptr() => _,
+                c0 = inout(reg) c0.as_ptr() => _,
+                c1 = inout(reg) c1.as_ptr() => _,
+                n = inout(reg) quads => _,
+                a0 = inout(reg) a0,
+                a1 = inout(reg) a1,
+                b0 = inout(reg) b0,
+                b1 = inout(reg) b1,
+                t0 = out(reg) _,
+                t1 = out(reg) _,
+                t2 = out(reg) _,
+                t3 = out(reg) _,
+                options(readonly),
+            );
+        }
+    }
+    for k in 4 * quads..fan {
+        let (wak, wbk) = (wa[k] as i32, wb[k] as i32);
+        let (x0, x1) = (half(c0, k), half(c1, k));
+        a0 = a0.wrapping_add(wak * x0);
+        a1 = a1.wrapping_add(wak * x1);
+        b0 = b0.wrapping_add(wbk * x0);
+        b1 = b1.wrapping_add(wbk * x1);
+    }
+    [[a0, a1], [b0, b1]]
 }
 
-/// Dot products of two weight rows with two widened columns: `[[a·c0, a·c1], [b·c0, b·c1]]`.
-/// Per weight quad: 2 `LDR` + 4 `SXTB16` for the weights, 4 `LDR` for the columns and 8
-/// `SMLAD` (16 MACs). Not inlined: its registers are allocated apart from the driver's.
-/// The Cortex-M55 build (`--cfg urs_mve`, set by the cross-check with `target-cpu=cortex-m55`)
-/// keeps the joint loop: LLVM parks values in the vector
-/// register file there, and the joint loop executes 6 % fewer instructions per frame than
-/// two [`dot_1x2`] passes; on the M4 the joint loop spills six values per quad to the stack
-/// and the two passes are 2.4 % fewer instructions per frame.
-#[cfg(urs_mve)]
-#[inline(never)]
+/// The same dot products on the emulated instructions (tests on the host).
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
 fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX]; 2] {
     let (wa, wb, c0, c1) = (&wa[..fan], &wb[..fan], &c0[..2 * fan], &c1[..2 * fan]);
     let (mut a0, mut a1, mut b0, mut b1) = (0i32, 0i32, 0i32, 0i32);
