@@ -16,6 +16,7 @@
 use super::conv::{requantize, validate_conv2d, Conv2d, Conv2dPlan, Conv2dShape, ConvQuant};
 use crate::kernels::simd::{self, Simd};
 use crate::kernels::KernelError;
+use crate::quant::QuantMultiplier;
 
 /// Output pixels per weight pass.
 pub const COLS: usize = 4;
@@ -142,17 +143,30 @@ pub unsafe fn conv2d_im2col_on(
         // On Arm with DSP the real instructions, elsewhere their emulation (for tests).
         Simd::ArmDsp => super::dsp::conv2d_im2col_dsp(&c, weights, cols, output),
         Simd::Helium => super::helium::conv2d_im2col_helium(&c, weights, cols, output),
-        _ => im2col_with(&c, weights, cols, output, dot4),
+        _ => im2col_with(&c, weights, cols, output, |w, cols, bias, m, out| {
+            let acc = dot4(w, cols);
+            for (y, a) in out.iter_mut().zip(acc) {
+                *y = requantize(a, bias, m, q.output_zp, q.act_min, q.act_max);
+            }
+        }),
     }
     Ok(())
 }
 
-/// The portable driver; `dot4` is the four-column dot product.
 /// Output channels whose folded biases [`im2col_with`] keeps at once (1 KiB of stack).
 const BIAS_BLOCK: usize = 256;
 
+/// The portable driver. `block(w, cols, bias, m, out)` writes the requantised dot products
+/// of one weight row with [`COLS`] raw columns into `out[..COLS]` (`bias` has the zero point
+/// folded in); a last block of fewer pixels is done here, scalar.
 #[inline(always)]
-pub(super) fn im2col_with(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8], dot4: impl Fn(&[i8], [&[i8]; COLS]) -> [i32; COLS]) {
+pub(super) fn im2col_with(
+    c: &Conv2d<'_>,
+    weights: &[i8],
+    cols: &mut [i8],
+    output: &mut [i8],
+    block: impl Fn(&[i8], [&[i8]; COLS], i32, QuantMultiplier, &mut [i8]),
+) {
     let (shape, plan, q) = (c.shape, c.plan, c.q);
     let fan = plan.fan_in;
     let zp = q.input_zp;
@@ -181,10 +195,8 @@ pub(super) fn im2col_with(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], outpu
                     let m = q.multipliers.get(o);
                     let r = |acc: i32| requantize(acc, bias, m, q.output_zp, q.act_min, q.act_max);
                     if n == COLS {
-                        let acc = dot4(w_o, [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]]);
-                        for (j, a) in acc.into_iter().enumerate() {
-                            out_o[p0 + j] = r(a);
-                        }
+                        let blk = [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]];
+                        block(w_o, blk, bias, m, &mut out_o[p0..p0 + COLS]);
                     } else {
                         for (j, col) in cols.chunks_exact(fan).take(n).enumerate() {
                             out_o[p0 + j] = r(dot1(w_o, col));
