@@ -207,6 +207,65 @@ pub(crate) fn requantize(acc: i32, bias: i32, m: QuantMultiplier, zp_out: i32, l
     v.clamp(lo as i32, hi as i32) as i8
 }
 
+/// One output channel's requantisation, prepared once per channel and call: the same
+/// result as [`requantize`] for every input, with a shorter path for the channels that
+/// allow it (a right shift of 1..=23, no left shift, multiplier ≠ `i32::MIN`, which is
+/// every channel of a `quantize_multiplier` model below 1/2). There, with `p` the
+/// doubling high multiply:
+/// - SRDHM is `(x·m + 2^30) >> 31` without the `MIN·MIN` check (it cannot occur);
+/// - `RoundingDivideByPOT(p, e)` (ties away from zero) is `(p + 2^(e−1) − [p < 0]) >> e`,
+///   with the first add saturating: it only saturates for `p > MAX − 2^(e−1)`, where both
+///   forms give at least `2^(31−e) − 1 ≥ 255` and the output clamps to `hi` either way.
+///
+/// Other channels take [`requantize`] itself.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ChannelQuant {
+    bias: i32,
+    m: QuantMultiplier,
+    right: u32,
+    half: i32,
+    zp: i32,
+    lo: i32,
+    hi: i32,
+    fast: bool,
+}
+
+impl ChannelQuant {
+    #[inline(always)]
+    pub fn new(bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>) -> Self {
+        let right = if m.shift < 0 { m.shift.unsigned_abs().min(31) } else { 0 };
+        let fast = m.shift < 0 && right <= 23 && m.multiplier != i32::MIN;
+        let half = if right > 0 { 1i32 << (right - 1) } else { 0 };
+        ChannelQuant { bias, m, right, half, zp: q.output_zp, lo: q.act_min as i32, hi: q.act_max as i32, fast }
+    }
+
+    /// `requantize(acc, bias, m, zp, lo, hi)`.
+    #[inline(always)]
+    pub fn apply(&self, acc: i32) -> i8 {
+        if !self.fast {
+            return requantize(acc, self.bias, self.m, self.zp, self.lo as i8, self.hi as i8);
+        }
+        let x = acc.wrapping_add(self.bias);
+        let p = ((x as i64 * self.m.multiplier as i64 + (1 << 30)) >> 31) as i32;
+        let r = p.saturating_add(self.half).wrapping_add(p >> 31) >> self.right;
+        r.saturating_add(self.zp).clamp(self.lo, self.hi) as i8
+    }
+
+    /// [`ChannelQuant::apply`] over a row (the branch on the path is taken once).
+    #[inline(always)]
+    pub fn row(&self, acc: &[i32], out: &mut [i8]) {
+        if self.fast {
+            for (y, &a) in out.iter_mut().zip(acc) {
+                *y = self.apply(a);
+            }
+        } else {
+            for (y, &a) in out.iter_mut().zip(acc) {
+                *y = requantize(a, self.bias, self.m, self.zp, self.lo as i8, self.hi as i8);
+            }
+        }
+    }
+}
+
 /// Validates the slices of a 2D conv call; returns the plan.
 pub(crate) fn validate_conv2d(
     shape: &Conv2dShape,
@@ -244,4 +303,45 @@ pub(crate) struct Conv2d<'a> {
     pub plan: Conv2dPlan,
     pub q: &'a ConvQuant<'a>,
     pub input: &'a [i8],
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// [`ChannelQuant::apply`] equals [`requantize`] on every shift, the multiplier and
+    /// accumulator extremes and 200 000 random cases (both paths, and the edge of the
+    /// saturating add: `p` near `i32::MAX` with right shifts up to 23).
+    #[test]
+    fn channel_quant_equals_requantize() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state as u32 as i32
+        };
+        let specials = [i32::MIN, i32::MIN + 1, -1, 0, 1, 1 << 30, (1 << 30) + 1, i32::MAX - 1, i32::MAX];
+        for shift in -33..=33 {
+            for &mult in specials.iter().chain([1_518_500_250, 1_073_741_824, 2_147_000_000].iter()) {
+                for k in 0..400 {
+                    let acc = if k < specials.len() { specials[k] } else { next() };
+                    let bias = if k % 7 == 0 { specials[k % specials.len()] } else { next() >> (k % 20) };
+                    let zp = (next() % 128).clamp(-128, 127);
+                    let (lo, hi) = if k % 3 == 0 { (-128i8, 127i8) } else { (zp as i8, 127) };
+                    let q = ConvQuant { input_zp: 0, output_zp: zp, bias: &[], multipliers: Multipliers::Pairs(&[]), act_min: lo, act_max: hi };
+                    let m = QuantMultiplier { multiplier: mult, shift };
+                    let want = requantize(acc, bias, m, zp, lo, hi);
+                    assert_eq!(ChannelQuant::new(bias, m, &q).apply(acc), want, "acc {acc} bias {bias} m {m:?} zp {zp} lo {lo}");
+                }
+            }
+        }
+        for _ in 0..200_000 {
+            let shift = -((next() as u32 % 32) as i32);
+            let m = QuantMultiplier { multiplier: next(), shift };
+            let (acc, bias, zp) = (next(), next() >> (next() as u32 % 32), (next() % 128).clamp(-128, 127));
+            let q = ConvQuant { input_zp: 0, output_zp: zp, bias: &[], multipliers: Multipliers::Pairs(&[]), act_min: -128, act_max: 127 };
+            assert_eq!(ChannelQuant::new(bias, m, &q).apply(acc), requantize(acc, bias, m, zp, -128, 127), "acc {acc} bias {bias} m {m:?} zp {zp}");
+        }
+    }
 }

@@ -12,7 +12,7 @@
 //! AVX-512 VNNI pointwise convs run a `vpdpbusd` GEMM (`x86.rs`). Depthwise (`c_in/groups == 1`) and pointwise (`k == 1`) are the same loop with
 //! one tap per input channel, which is why no separate kernels are needed here.
 
-use super::conv::{requantize, valid_range, validate_conv2d, Conv2d, Conv2dShape, ConvQuant};
+use super::conv::{valid_range, ChannelQuant, validate_conv2d, Conv2d, Conv2dShape, ConvQuant};
 use crate::kernels::simd::{self, Simd};
 use crate::kernels::KernelError;
 use crate::quant::QuantMultiplier;
@@ -98,9 +98,7 @@ pub(crate) struct PortableRows;
 impl RowRequant for PortableRows {
     #[inline(always)]
     fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>) {
-        for (y, &a) in out.iter_mut().zip(acc) {
-            *y = requantize(a, bias, m, q.output_zp, q.act_min, q.act_max);
-        }
+        ChannelQuant::new(bias, m, q).row(acc, out);
     }
 }
 

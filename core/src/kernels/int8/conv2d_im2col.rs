@@ -13,7 +13,7 @@
 //! dot product; Helium (`VMLADAVA.S8` on the raw columns) in `helium.rs`, which reuses this
 //! driver with its own four-column dot product.
 
-use super::conv::{requantize, validate_conv2d, Conv2d, Conv2dPlan, Conv2dShape, ConvQuant};
+use super::conv::{requantize, validate_conv2d, ChannelQuant, Conv2d, Conv2dPlan, Conv2dShape, ConvQuant};
 use crate::kernels::simd::{self, Simd};
 use crate::kernels::KernelError;
 use crate::quant::QuantMultiplier;
@@ -144,9 +144,9 @@ pub unsafe fn conv2d_im2col_on(
         Simd::ArmDsp => super::dsp::conv2d_im2col_dsp(&c, weights, cols, output),
         Simd::Helium => super::helium::conv2d_im2col_helium(&c, weights, cols, output),
         _ => im2col_with(&c, weights, cols, output, |w, cols, bias, m, out| {
-            let acc = dot4(w, cols);
-            for (y, a) in out.iter_mut().zip(acc) {
-                *y = requantize(a, bias, m, q.output_zp, q.act_min, q.act_max);
+            let cq = ChannelQuant::new(bias, m, q);
+            for (y, a) in out.iter_mut().zip(dot4(w, cols)) {
+                *y = cq.apply(a);
             }
         }),
     }

@@ -13,7 +13,7 @@
 //! `|x − zp| ≤ 255`); two `SMLAD`s then add the four products. `SMLAD` wraps like the
 //! portable `wrapping_add` (it only sets the sticky Q flag).
 
-use super::conv::{requantize, Conv2d};
+use super::conv::{ChannelQuant, Conv2d};
 use super::conv2d_im2col::fill;
 
 #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
@@ -244,9 +244,9 @@ pub(super) fn conv2d_im2col_dsp(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8],
                 let ob = if o + 1 < o_hi { o + 1 } else { o };
                 let d = dot_2x2(&weights[o * fan..][..fan], &weights[ob * fan..][..fan], c0, c1, fan);
                 for (k, &oc) in [o, ob].iter().enumerate().take(if ob == o { 1 } else { 2 }) {
-                    let (bias, m) = (q.bias[oc], q.multipliers.get(oc));
+                    let cq = ChannelQuant::new(q.bias[oc], q.multipliers.get(oc), q);
                     for j in 0..n {
-                        output[oc * npix + p0 + j] = requantize(d[k][j], bias, m, q.output_zp, q.act_min, q.act_max);
+                        output[oc * npix + p0 + j] = cq.apply(d[k][j]);
                     }
                 }
                 o += 2;
