@@ -18,7 +18,8 @@
 #                                   with it and write the table into docs/PERFORMANCE.md
 #   scripts/cross-check.sh insn-profile [TARGET BOARD]   per-function executed instructions
 #                                   of the frame on one board (default the M4, an386),
-#                                   from the plugin's per-block counts (after insn-count)
+#                                   from the plugin's per-block counts (after insn-count);
+#                                   STAGE=gru4 (a firmware stage name) profiles one stage
 #
 # The tree lives outside the repo (URS_XROOT, default /opt/urs-xroot); its build output goes
 # to target/xroot. Every command in the tree runs in a private mount namespace, so no bind
@@ -331,7 +332,8 @@ insn_profile() {
     -plugin target/xroot/insn-count/libinsn_count.so,mark=0x$addr,out=target/xroot/insn-count/$board.profile.txt,blocks=target/xroot/insn-count/$board.blocks \
     -kernel target/xroot/$t/release/urs-firmware" >"$INSN/$board.profile.log" 2>&1 || { echo "QEMU failed: $INSN/$board.profile.log"; return 1; }
   "$nm" -n -C --defined-only "$(elf "$t")" > "$INSN/$t.nm"
-  python3 "$REPO/scripts/qemu-insn-count/profile.py" "$INSN/$board.blocks" "$INSN/$t.nm" --top "${TOP:-30}"
+  python3 "$REPO/scripts/qemu-insn-count/profile.py" "$INSN/$board.blocks" "$INSN/$t.nm" --top "${TOP:-30}" \
+    ${STAGE:+--stage "$STAGE" --log "$INSN/$board.log"}
 }
 
 insn_count() {

@@ -171,6 +171,33 @@ def test_fp_classifier_strict_and_helium():
     assert _fp_functions(mve=True) == sorted(fp), _fp_functions(mve=True)
 
 
+def test_profile_whole_run_and_one_stage():
+    """profile.py charges blocks to the symbol at or below them, whole run or one stage."""
+    with tempfile.TemporaryDirectory() as tmp:
+        nm = os.path.join(tmp, "fw.nm")
+        with open(nm, "w") as f:
+            f.write("00001000 T alpha\n00001101 T beta\n00002000 t $t.0\n00002000 T gamma\n")
+        blocks = os.path.join(tmp, "fw.blocks")
+        with open(blocks, "w") as f:
+            # alpha 10x3 + 4x5; beta (Thumb bit set on the symbol) 6x10; gamma 2x7
+            f.write("block 0x1000 10 3\nblock 0x1080 4 5\nblock 0x1101 6 10\nblock 0x2004 2 7\n")
+            f.write("stage_block 2 0x1000 10 1\nstage_block 2 0x2004 2 7\nstage_block 0 0x1101 6 10\n")
+        log = os.path.join(tmp, "fw.log")
+        with open(log, "w") as f:
+            f.write("".join(f"cycles {n:<9} {1:>12}\n" for n in ["features", "context", "gru4"]))
+            f.write("cycles total 3 (SysTick)\n")
+        run = [sys.executable, os.path.join(HERE, "qemu-insn-count", "profile.py"), blocks, nm]
+        whole = subprocess.run(run, capture_output=True, text=True, check=True).stdout.splitlines()
+        assert whole[0].startswith("124 instructions in 3 functions"), whole
+        assert whole[1].split()[0] == "60" and whole[1].endswith("beta"), whole
+        assert whole[2].split()[0] == "50" and whole[2].endswith("alpha"), whole
+        one = subprocess.run(run + ["--stage", "gru4", "--log", log], capture_output=True, text=True, check=True).stdout.splitlines()
+        assert one[0] == "24 instructions in 2 functions (stage gru4)", one
+        assert one[1].split()[0] == "14" and one[1].endswith("gamma"), one
+        bad = subprocess.run(run + ["--stage", "nope", "--log", log], capture_output=True, text=True)
+        assert bad.returncode == 2 and "unknown stage" in bad.stderr, bad
+
+
 if __name__ == "__main__":
     for name, fn in sorted(globals().items()):
         if name.startswith("test_") and callable(fn):

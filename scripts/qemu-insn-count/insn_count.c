@@ -21,7 +21,9 @@
  *
  * `blocks=BFILE` also writes one line per translated block, `block 0xVADDR INSNS EXECS`
  * (a callback per block execution: several times slower), for a per-function profile of
- * the run (scripts/qemu-insn-count/profile.py maps the addresses to the ELF's symbols).
+ * the run (scripts/qemu-insn-count/profile.py maps the addresses to the ELF's symbols),
+ * and `stage_block I 0xVADDR INSNS EXECS` for the executions inside stage i (the stage most
+ * recently opened and not yet closed), so one stage can be profiled (`profile.py --stage I`).
  */
 #include <glib.h>
 #include <inttypes.h>
@@ -53,14 +55,22 @@ struct block {
     uint64_t vaddr;
     uint64_t insns;
     uint64_t execs;
+    uint64_t stage_execs[MAX_STAGES];
 };
+/* open stages, innermost last (stages may nest) */
+static int open_stack[MAX_STAGES];
+static int open_depth;
 static char *blocks_path;
 static GHashTable *blocks;
 
 static void on_block_exec(unsigned int vcpu, void *udata)
 {
     (void)vcpu;
-    ((struct block *)udata)->execs++;
+    struct block *b = udata;
+    b->execs++;
+    if (open_depth > 0) {
+        b->stage_execs[open_stack[open_depth - 1]]++;
+    }
 }
 
 static uint64_t now(unsigned int vcpu)
@@ -98,9 +108,19 @@ static void on_mark(unsigned int vcpu, void *udata)
     } else if ((code & ~0xffu) == 0x100 && i < MAX_STAGES && !stage_open[i]) {
         stage_open[i] = 1;
         stage_begin_at[i] = t;
+        if (open_depth < MAX_STAGES) {
+            open_stack[open_depth++] = (int)i;
+        }
     } else if ((code & ~0xffu) == 0x200 && i < MAX_STAGES && stage_open[i]) {
         stage_open[i] = 0;
         stage_seen[i] = 1;
+        for (int d = open_depth - 1; d >= 0; d--) {
+            if (open_stack[d] == (int)i) {
+                memmove(&open_stack[d], &open_stack[d + 1], (size_t)(open_depth - 1 - d) * sizeof open_stack[0]);
+                open_depth--;
+                break;
+            }
+        }
         stage_insns[i] += t - stage_begin_at[i];
         stage_spans[i]++;
     } else {
@@ -206,6 +226,12 @@ static void report_at_exit(qemu_plugin_id_t id, void *p)
                 struct block *b = v;
                 if (b->execs) {
                     fprintf(f, "block 0x%" PRIx64 " %" PRIu64 " %" PRIu64 "\n", b->vaddr, b->insns, b->execs);
+                }
+                for (int st = 0; st < MAX_STAGES; st++) {
+                    if (b->stage_execs[st]) {
+                        fprintf(f, "stage_block %d 0x%" PRIx64 " %" PRIu64 " %" PRIu64 "\n", st, b->vaddr, b->insns,
+                                b->stage_execs[st]);
+                    }
                 }
             }
             fclose(f);

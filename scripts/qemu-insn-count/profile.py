@@ -1,16 +1,19 @@
 #!/usr/bin/env python3
 """Per-function executed instructions from the insn_count plugin's `blocks=` output.
 
-    profile.py BLOCKS NM_OUTPUT [--top N]
+    profile.py BLOCKS NM_OUTPUT [--top N] [--stage I]
 
 BLOCKS: `block 0xVADDR INSNS EXECS` lines; NM_OUTPUT: `llvm-nm -n -C --defined-only ELF`
 (address, type, name). A block is charged to the function symbol at or below its start
 address (the Thumb bit cleared); instructions = INSNS x EXECS. Prints the top functions
-with their share of all counted instructions. Standard library only."""
+with their share of all counted instructions. `--stage I` counts only the executions inside
+firmware stage I (`stage_block I 0xVADDR INSNS EXECS` lines; the index is the firmware's
+`Stage` order, printed by --stages). Standard library only."""
 
 import argparse
 import bisect
 import collections
+import os
 import sys
 
 
@@ -28,14 +31,20 @@ def load_symbols(lines):
     return syms
 
 
-def profile(block_lines, syms):
+def profile(block_lines, syms, stage=None):
+    """Instructions per function: of the whole run, or (`stage` = index) of one stage."""
     addrs = [a for a, _ in syms]
     per_fn = collections.Counter()
     total = 0
     for line in block_lines:
         f = line.split()
-        if len(f) != 4 or f[0] != "block":
-            continue
+        if stage is None:
+            if len(f) != 4 or f[0] != "block":
+                continue
+        else:
+            if len(f) != 5 or f[0] != "stage_block" or int(f[1]) != stage:
+                continue
+            f = f[1:]
         va, n, execs = int(f[1], 16) & ~1, int(f[2]), int(f[3])
         i = bisect.bisect_right(addrs, va) - 1
         name = syms[i][1] if i >= 0 else "?"
@@ -49,12 +58,27 @@ def main():
     ap.add_argument("blocks")
     ap.add_argument("nm")
     ap.add_argument("--top", type=int, default=30)
+    ap.add_argument("--stage", help="only this stage: its index, or its name with --log")
+    ap.add_argument("--log", help="the board's firmware log (its `cycles NAME` lines give the stage order)")
     a = ap.parse_args()
+    stage = None
+    if a.stage is not None:
+        if a.stage.isdigit():
+            stage = int(a.stage)
+        else:
+            sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+            from insn_table import stage_names
+
+            names = stage_names(a.log) if a.log else []
+            if a.stage not in names:
+                print(f"unknown stage {a.stage!r} (stages in the log: {', '.join(names) or 'none, give --log'})", file=sys.stderr)
+                return 2
+            stage = names.index(a.stage)
     with open(a.nm) as f:
         syms = load_symbols(f)
     with open(a.blocks) as f:
-        per_fn, total = profile(f, syms)
-    print(f"{total:,} instructions in {len(per_fn)} functions")
+        per_fn, total = profile(f, syms, stage)
+    print(f"{total:,} instructions in {len(per_fn)} functions" + ("" if stage is None else f" (stage {a.stage})"))
     for name, n in per_fn.most_common(a.top):
         print(f"{n:>14,} {100.0 * n / max(total, 1):6.2f} %  {name[:150]}")
     return 0
