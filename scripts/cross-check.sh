@@ -20,6 +20,8 @@
 #                                   of the frame on one board (default the M4, an386),
 #                                   from the plugin's per-block counts (after insn-count);
 #                                   STAGE=gru4 (a firmware stage name) profiles one stage
+#   scripts/cross-check.sh insn-count-qvga   the instruction count of the QVGA firmware
+#                                   (320x240) on the boards with its RAM (M4, M7, RV32)
 #
 # The tree lives outside the repo (URS_XROOT, default /opt/urs-xroot); its build output goes
 # to target/xroot. Every command in the tree runs in a private mount namespace, so no bind
@@ -336,51 +338,80 @@ insn_profile() {
     ${STAGE:+--stage "$STAGE" --log "$INSN/$board.log"}
 }
 
-insn_count() {
-  local t0=$SECONDS t board rc nm addr qemu
-  setup
-  mkdir -p "$LOGS" "$INSN"
-  rc=0
+# build_plugin: the instruction-count plugin, against the tree's own QEMU headers.
+build_plugin() {
+  local rc=0
   in_tree 'cd /src && v=$(dpkg-query -W -f="\${Version}" qemu-system-arm); up=${v#*:}; up=${up%%+*}; up=${up%%-*}
     gcc -O2 -Wall -Wextra -shared -fPIC -I/usr/local/include/qemu-$up $(pkg-config --cflags glib-2.0) \
       -o target/xroot/insn-count/libinsn_count.so scripts/qemu-insn-count/insn_count.c $(pkg-config --libs glib-2.0)' \
     >"$LOGS/insn-plugin.log" 2>&1 || rc=1
   check "build the instruction-count plugin" $rc "$( [ $rc = 0 ] && echo "target/xroot/insn-count/libinsn_count.so" || echo "see $LOGS/insn-plugin.log")"
-  [ $rc = 0 ] || { echo "$PASS passed, $FAIL failed"; return 1; }
+  return $rc
+}
+
+# count_board TARGET BOARD ELF DIR: one firmware run under the plugin; DIR/BOARD.{txt,log}.
+count_board() {
+  local t="$1" board="$2" e="$3" dir="$4" rc=0 nm addr qemu got run
+  rm -f "$dir/$board.txt"
+  if [ ! -f "$e" ]; then check "count $t on $board" 1 "no ELF"; return; fi
+  nm=$(command -v llvm-nm || true)
+  if [ -n "$nm" ]; then addr=$("$nm" "$e" | awk '$3 == "urs_insn_mark" {print $1; exit}')
+  else addr=$(in_tree "nm /src/${e#"$REPO"/}" | awk '$3 == "urs_insn_mark" {print $1; exit}'); fi
+  if [ -z "$addr" ]; then check "count $t on $board" 1 "no urs_insn_mark symbol in $e"; return; fi
+  case "$t" in
+    riscv32*) qemu="qemu-system-riscv32 -M $board -bios none" ;;
+    *) qemu="qemu-system-arm -M $board" ;;
+  esac
+  in_tree "cd /src && timeout $((TIMEOUT_QEMU * 3)) $qemu -display none -serial none -monitor none \
+    -semihosting-config enable=on,target=native \
+    -plugin target/xroot/insn-count/libinsn_count.so,mark=0x$addr,out=${dir#"$REPO"/}/$board.txt \
+    -kernel ${e#"$REPO"/}" >"$dir/$board.log" 2>&1 || rc=$?
+  got=$(grep -m1 '^digest ' "$dir/$board.log" | sed -E 's/^digest (disp=[0-9a-f]+ unc=[0-9a-f]+).*/\1/' || true)
+  run=$(awk '$1 == "insn" && $2 == "run" {print $3}' "$dir/$board.txt" 2>/dev/null || true)
+  check "count $t on $board" "$([ "$rc" = 0 ] && [ -n "$run" ] && [ -n "$got" ] && echo 0 || echo 1)" \
+    "exit $rc, ${got:-no digest}, ${run:-no} instructions in the run; $dir/$board.{txt,log}"
+}
+
+# insn_table DIR WIDTH HEIGHT BOARDS BLOCK: host-sim's executed MACs at the frame size, then
+# the table into docs/PERFORMANCE.md's BLOCK.
+insn_table() {
+  local rc=0
+  (cd "$REPO" && cargo run --release -q -p host-sim -- info --model models/default.int8.urs \
+     --width "$2" --height "$3" --json >"$1/info.json") \
+    && python3 "$REPO/scripts/qemu-insn-count/insn_table.py" --dir "$1" --info "$1/info.json" \
+         --boards "$4" --doc "$REPO/docs/PERFORMANCE.md" --block "$5" --command "scripts/cross-check.sh $6" || rc=1
+  check "write the $5 table into docs/PERFORMANCE.md" $rc ""
+}
+
+insn_count() {
+  local t0=$SECONDS t tb rc
+  setup
+  mkdir -p "$LOGS" "$INSN"
+  build_plugin || { echo "$PASS passed, $FAIL failed"; return 1; }
   for t in $TARGETS; do
     rc=0
     in_tree "$TREE_ENV; cd /src/firmware && timeout 1200 cargo build --release --target $t $BUILD_STD $(opt_flags "$t")" >"$LOGS/build-$t.log" 2>&1 || rc=1
     check "build firmware $t" $rc "$( [ $rc = 0 ] || echo "see $LOGS/build-$t.log")"
   done
-  nm=$(command -v llvm-nm || true)
-  for tb in $BOARDS; do
-    t=${tb%%:*}; board=${tb#*:}; rc=0
-    rm -f "$INSN/$board.txt"
-    if [ ! -f "$(elf "$t")" ]; then check "count $t on $board" 1 "no ELF"; continue; fi
-    if [ -n "$nm" ]; then addr=$("$nm" "$(elf "$t")" | awk '$3 == "urs_insn_mark" {print $1; exit}')
-    else addr=$(in_tree "nm /src/target/xroot/$t/release/urs-firmware" | awk '$3 == "urs_insn_mark" {print $1; exit}'); fi
-    if [ -z "$addr" ]; then check "count $t on $board" 1 "no urs_insn_mark symbol in $(elf "$t")"; continue; fi
-    case "$t" in
-      riscv32*) qemu="qemu-system-riscv32 -M $board -bios none" ;;
-      *) qemu="qemu-system-arm -M $board" ;;
-    esac
-    in_tree "cd /src && timeout $((TIMEOUT_QEMU * 3)) $qemu -display none -serial none -monitor none \
-      -semihosting-config enable=on,target=native \
-      -plugin target/xroot/insn-count/libinsn_count.so,mark=0x$addr,out=target/xroot/insn-count/$board.txt \
-      -kernel target/xroot/$t/release/urs-firmware" >"$INSN/$board.log" 2>&1 || rc=$?
-    local got run
-    got=$(grep -m1 '^digest ' "$INSN/$board.log" | sed -E 's/^digest (disp=[0-9a-f]+ unc=[0-9a-f]+).*/\1/' || true)
-    run=$(awk '$1 == "insn" && $2 == "run" {print $3}' "$INSN/$board.txt" 2>/dev/null || true)
-    check "count $t on $board" "$([ "$rc" = 0 ] && [ -n "$run" ] && [ -n "$got" ] && echo 0 || echo 1)" \
-      "exit $rc, ${got:-no digest}, ${run:-no} instructions in the run; $INSN/$board.{txt,log}"
-  done
-  rc=0
-  (cd "$REPO" && cargo run --release -q -p host-sim -- info --model models/default.int8.urs \
-     --width "$(sed -nE 's/^pub const WIDTH: usize = ([0-9]+);/\1/p' firmware/src/lib.rs)" \
-     --height "$(sed -nE 's/^pub const HEIGHT: usize = ([0-9]+);/\1/p' firmware/src/lib.rs)" --json >"$INSN/info.json") \
-    && python3 "$REPO/scripts/qemu-insn-count/insn_table.py" --dir "$INSN" --info "$INSN/info.json" \
-         --boards "$BOARDS" --doc "$REPO/docs/PERFORMANCE.md" || rc=1
-  check "write the table into docs/PERFORMANCE.md" $rc ""
+  for tb in $BOARDS; do count_board "${tb%%:*}" "${tb#*:}" "$(elf "${tb%%:*}")" "$INSN"; done
+  insn_table "$INSN" "$(sed -nE 's/^pub const WIDTH: usize = ([0-9]+);/\1/p' "$REPO/firmware/src/lib.rs")" \
+    "$(sed -nE 's/^pub const HEIGHT: usize = ([0-9]+);/\1/p' "$REPO/firmware/src/lib.rs")" "$BOARDS" insn-table insn-count
+  log "done in $((SECONDS - t0)) s"
+  echo "$PASS passed, $FAIL failed"
+  [ "$FAIL" = 0 ]
+}
+
+# insn_count_qvga: the same count for the QVGA firmware (320×240, --features qvga) on the
+# boards with the RAM for it, into the insn-table-qvga block: what the 96×64 frame's
+# per-call and per-row costs weigh at the product's frame size.
+insn_count_qvga() {
+  local t0=$SECONDS t tb
+  setup
+  mkdir -p "$LOGS" "$INSN/qvga"
+  build_plugin || { echo "$PASS passed, $FAIL failed"; return 1; }
+  for t in $QVGA_TARGETS; do build_qvga "$t"; done
+  for tb in $QVGA_BOARDS; do count_board "${tb%%:*}" "${tb#*:}" "$(qvga_elf "${tb%%:*}")" "$INSN/qvga"; done
+  insn_table "$INSN/qvga" 320 240 "$QVGA_BOARDS" insn-table-qvga insn-count-qvga
   log "done in $((SECONDS - t0)) s"
   echo "$PASS passed, $FAIL failed"
   [ "$FAIL" = 0 ]
@@ -389,6 +420,7 @@ insn_count() {
 case "${1:-all}" in
   all) all ;;
   insn-count) insn_count ;;
+  insn-count-qvga) insn_count_qvga ;;
   insn-profile) shift; insn_profile "$@" ;;
   sizes) sizes ;;
   qvga) qvga_only ;;

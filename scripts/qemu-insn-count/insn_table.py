@@ -52,7 +52,7 @@ def stage_names(log: str) -> list[str]:
     return names
 
 
-def table(dir_: str, info: dict, boards: list[str]) -> str:
+def table(dir_: str, info: dict, boards: list[str], command: str = "scripts/cross-check.sh insn-count") -> str:
     modules = info["modules"]
     exec_macs = {m["module"]: m["executed_macs"] for m in modules}
     model_macs = {m["module"]: m["macs"] for m in modules}
@@ -74,7 +74,7 @@ def table(dir_: str, info: dict, boards: list[str]) -> str:
     total_exec = info["executed_macs"]
     lines = [
         f"Firmware frame {w}×{h}, int8, `models/default.int8.urs`; instructions executed under "
-        "QEMU TCG (`scripts/cross-check.sh insn-count`). **QEMU is not cycle-accurate: these are "
+        f"QEMU TCG (`{command}`). **QEMU is not cycle-accurate: these are "
         "instructions, not time.**",
         "",
         "MACs are those the engine executes (recomputation included, "
@@ -114,19 +114,22 @@ def main():
     ap.add_argument("--info", required=True)
     ap.add_argument("--boards", required=True, help="space-separated TARGET:BOARD pairs")
     ap.add_argument("--doc", required=True)
+    ap.add_argument("--command", default="scripts/cross-check.sh insn-count", help="the command named in the table's caption")
+    ap.add_argument("--block", default="insn-table", help="the doc's <!-- BEGIN/END BLOCK --> markers")
     a = ap.parse_args()
+    begin, end = f"<!-- BEGIN {a.block} -->", f"<!-- END {a.block} -->"
     with open(a.info) as f:
         info = json.load(f)
     boards = [tb.split(":", 1)[1] for tb in a.boards.split()]
-    t = table(a.dir, info, boards)
+    t = table(a.dir, info, boards, a.command)
     with open(a.doc) as f:
         doc = f.read()
-    if BEGIN not in doc or END not in doc:
-        raise SystemExit(f"{a.doc} has no {BEGIN} … {END} block")
-    head, rest = doc.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
+    if begin not in doc or end not in doc:
+        raise SystemExit(f"{a.doc} has no {begin} … {end} block")
+    head, rest = doc.split(begin, 1)
+    _, tail = rest.split(end, 1)
     with open(a.doc, "w") as f:
-        f.write(head + BEGIN + "\n" + t + END + tail)
+        f.write(head + begin + "\n" + t + end + tail)
     sys.stdout.write(t)
 
 

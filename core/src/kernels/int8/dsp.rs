@@ -14,6 +14,11 @@
 //! portable `wrapping_add` (it only sets the sticky Q flag).
 
 use super::conv::{ChannelQuant, Conv2d};
+use crate::quant::QuantMultiplier;
+
+/// Output channels whose requantisation [`conv2d_im2col_dsp`] prepares at once (1.1 KiB of
+/// stack); a conv with more gathers its columns once per block.
+const CH_BLOCK: usize = 32;
 use super::conv2d_im2col::fill;
 
 #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
@@ -125,9 +130,10 @@ fn half(col: &[i8], k: usize) -> i32 {
 /// LLVM, given the same loop in Rust, spilled six values per quad to the stack (it needs 14
 /// registers: the 13 an operand may take, and `r7`, the Thumb frame pointer, which the block
 /// saves and restores around the loop).
-/// Not inlined: its registers are allocated apart from the driver's.
+/// Inlined: as a call, its prologue and slice checks cost 35 instructions per block, more
+/// than the driver's spills around the `asm!` block.
 #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
-#[inline(never)]
+#[inline(always)]
 fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX]; 2] {
     use core::arch::asm;
     let (wa, wb, c0, c1) = (&wa[..fan], &wb[..fan], &c0[..2 * fan], &c1[..2 * fan]);
@@ -227,31 +233,47 @@ pub(super) fn conv2d_im2col_dsp(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8],
     let cols = &mut cols[..2 * PIX * fan];
     let zp = q.input_zp as i16;
     let npix = plan.h_out * plan.w_out;
+    // The requantisation of up to CH_BLOCK channels, prepared once per call (not per pixel
+    // pair: for the small fan-ins of the 1/4 stage it cost as much as the dot product).
+    let mut prepared = [ChannelQuant::new(0, QuantMultiplier { multiplier: 0, shift: 0 }, q); CH_BLOCK];
     for g in 0..shape.groups {
-        let mut p0 = 0;
-        while p0 < npix {
-            let n = (npix - p0).min(PIX);
-            for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
-                let p = p0 + j;
-                fill(&mut col[fan..], c, g, p / plan.w_out, p % plan.w_out);
-                widen_column(col, fan, zp);
+        let (o_lo, o_hi) = (g * plan.cout_g, (g + 1) * plan.cout_g);
+        for ob in (o_lo..o_hi).step_by(CH_BLOCK) {
+            let oe = (ob + CH_BLOCK).min(o_hi);
+            for (o, cq) in (ob..oe).zip(prepared.iter_mut()) {
+                *cq = ChannelQuant::new(q.bias[o], q.multipliers.get(o), q);
             }
-            let (c0, c1) = cols.split_at(2 * fan);
-            let (o_lo, o_hi) = (g * plan.cout_g, (g + 1) * plan.cout_g);
-            let mut o = o_lo;
-            while o < o_hi {
-                // An odd last channel pairs with itself (its second result is dropped).
-                let ob = if o + 1 < o_hi { o + 1 } else { o };
-                let d = dot_2x2(&weights[o * fan..][..fan], &weights[ob * fan..][..fan], c0, c1, fan);
-                for (k, &oc) in [o, ob].iter().enumerate().take(if ob == o { 1 } else { 2 }) {
-                    let cq = ChannelQuant::new(q.bias[oc], q.multipliers.get(oc), q);
-                    for j in 0..n {
-                        output[oc * npix + p0 + j] = cq.apply(d[k][j]);
-                    }
+            let mut p0 = 0;
+            while p0 < npix {
+                let n = (npix - p0).min(PIX);
+                for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
+                    let p = p0 + j;
+                    fill(&mut col[fan..], c, g, p / plan.w_out, p % plan.w_out);
+                    widen_column(col, fan, zp);
                 }
-                o += 2;
+                let (c0, c1) = cols.split_at(2 * fan);
+                let mut o = ob;
+                while o < oe {
+                    // An odd last channel pairs with itself (its second result is dropped).
+                    let o2 = if o + 1 < oe { o + 1 } else { o };
+                    let d = dot_2x2(&weights[o * fan..][..fan], &weights[o2 * fan..][..fan], c0, c1, fan);
+                    let (qa, qb) = (&prepared[o - ob], &prepared[o2 - ob]);
+                    let (ya, yb) = (&mut output[o * npix + p0..][..n], o2 * npix + p0);
+                    ya[0] = qa.apply(d[0][0]);
+                    if n == PIX {
+                        ya[1] = qa.apply(d[0][1]);
+                    }
+                    if o2 != o {
+                        let yb = &mut output[yb..][..n];
+                        yb[0] = qb.apply(d[1][0]);
+                        if n == PIX {
+                            yb[1] = qb.apply(d[1][1]);
+                        }
+                    }
+                    o += 2;
+                }
+                p0 += n;
             }
-            p0 += n;
         }
     }
 }
