@@ -97,7 +97,11 @@ pub unsafe fn conv2d_on(
     let dot_friendly = matches!(simd, Simd::ArmDsp | Simd::Helium) || (simd == Simd::Portable && cfg!(target_arch = "riscv32"));
     let im2col_pointwise = dot_friendly && pointwise && cin_g >= POINTWISE_IM2COL_MIN_CHANNELS
         && scratch.len() >= conv2d_im2col_buffer_size(shape);
-    if depthwise || (pointwise && !im2col_pointwise) {
+    // A conv with one output channel per group gathers and widens each pixel's receptive
+    // field for a single dot product: on the dot-product targets the direct kernel's row
+    // taps are cheaper there (M4 firmware frame: the heads' 1-channel 3×3 outputs).
+    let single_output = dot_friendly && !pointwise && shape.c_out == shape.groups;
+    if depthwise || single_output || (pointwise && !im2col_pointwise) {
         // SAFETY: the caller's contract.
         return unsafe { conv2d_direct_on(simd, shape, q, input, weights, output) };
     }
