@@ -35,7 +35,37 @@ fn dot1(w: &[i8], x: &[i8]) -> i32 {
     w.iter().zip(x).fold(0i32, |acc, (&a, &b)| acc.wrapping_add(a as i32 * b as i32))
 }
 
+/// Four dot products of one weight row with four columns, four weights per iteration: on
+/// cores without SIMD (RV32IMAC) the loop counter, the five pointer increments and the
+/// branch are shared by 16 MACs instead of 4 (`lb` + `mul` + `add` per MAC remain).
+#[cfg(target_arch = "riscv32")]
+#[inline(always)]
+fn dot4(w: &[i8], c: [&[i8]; 4]) -> [i32; 4] {
+    let n = w.len();
+    let (c0, c1, c2, c3) = (&c[0][..n], &c[1][..n], &c[2][..n], &c[3][..n]);
+    let mut a = [0i32; 4];
+    let quads = w.chunks_exact(4).zip(c0.chunks_exact(4)).zip(c1.chunks_exact(4)).zip(c2.chunks_exact(4)).zip(c3.chunks_exact(4));
+    for ((((wq, x0), x1), x2), x3) in quads {
+        for k in 0..4 {
+            let wk = wq[k] as i32;
+            a[0] = a[0].wrapping_add(wk * x0[k] as i32);
+            a[1] = a[1].wrapping_add(wk * x1[k] as i32);
+            a[2] = a[2].wrapping_add(wk * x2[k] as i32);
+            a[3] = a[3].wrapping_add(wk * x3[k] as i32);
+        }
+    }
+    for i in n & !3..n {
+        let wi = w[i] as i32;
+        a[0] = a[0].wrapping_add(wi * c0[i] as i32);
+        a[1] = a[1].wrapping_add(wi * c1[i] as i32);
+        a[2] = a[2].wrapping_add(wi * c2[i] as i32);
+        a[3] = a[3].wrapping_add(wi * c3[i] as i32);
+    }
+    a
+}
+
 /// Four dot products of one weight row with four columns.
+#[cfg(not(target_arch = "riscv32"))]
 #[inline(always)]
 fn dot4(w: &[i8], c: [&[i8]; 4]) -> [i32; 4] {
     let n = w.len();
