@@ -239,6 +239,18 @@ impl ChannelQuant {
         ChannelQuant { bias, m, right, half, zp: q.output_zp, lo: q.act_min as i32, hi: q.act_max as i32, fast }
     }
 
+    /// The bias (with whatever the caller folded into it).
+    #[inline(always)]
+    pub fn bias(&self) -> i32 {
+        self.bias
+    }
+
+    /// The channel's multiplier.
+    #[inline(always)]
+    pub fn multiplier(&self) -> QuantMultiplier {
+        self.m
+    }
+
     /// `requantize(acc, bias, m, zp, lo, hi)`.
     #[inline(always)]
     pub fn apply(&self, acc: i32) -> i8 {

@@ -13,7 +13,7 @@
 //! dot product; Helium (`VMLADAVA.S8` on the raw columns) in `helium.rs`, which reuses this
 //! driver with its own four-column dot product.
 
-use super::conv::{requantize, validate_conv2d, ChannelQuant, Conv2d, Conv2dPlan, Conv2dShape, ConvQuant};
+use super::conv::{validate_conv2d, ChannelQuant, Conv2d, Conv2dPlan, Conv2dShape, ConvQuant};
 use crate::kernels::simd::{self, Simd};
 use crate::kernels::KernelError;
 use crate::quant::QuantMultiplier;
@@ -173,8 +173,7 @@ pub unsafe fn conv2d_im2col_on(
         // On Arm with DSP the real instructions, elsewhere their emulation (for tests).
         Simd::ArmDsp => super::dsp::conv2d_im2col_dsp(&c, weights, cols, output),
         Simd::Helium => super::helium::conv2d_im2col_helium(&c, weights, cols, output),
-        _ => im2col_with(&c, weights, cols, output, |w, cols, bias, m, out| {
-            let cq = ChannelQuant::new(bias, m, q);
+        _ => im2col_with(&c, weights, cols, output, |w, cols, cq, out| {
             for (y, a) in out.iter_mut().zip(dot4(w, cols)) {
                 *y = cq.apply(a);
             }
@@ -183,34 +182,36 @@ pub unsafe fn conv2d_im2col_on(
     Ok(())
 }
 
-/// Output channels whose folded biases [`im2col_with`] keeps at once (1 KiB of stack).
-const BIAS_BLOCK: usize = 256;
+/// Output channels whose folded biases and requantisation [`im2col_with`] prepares at once
+/// (1.1 KiB of stack); a conv with more gathers its columns once per block.
+const CH_BLOCK: usize = 32;
 
-/// The portable driver. `block(w, cols, bias, m, out)` writes the requantised dot products
-/// of one weight row with [`COLS`] raw columns into `out[..COLS]` (`bias` has the zero point
-/// folded in); a last block of fewer pixels is done here, scalar.
+/// The portable driver. `block(w, cols, cq, out)` writes the requantised dot products of one
+/// weight row with [`COLS`] raw columns into `out[..COLS]` (`cq` is the channel's prepared
+/// requantisation, its bias with the zero point folded in); a last block of fewer pixels is
+/// done here, scalar.
 #[inline(always)]
 pub(super) fn im2col_with(
     c: &Conv2d<'_>,
     weights: &[i8],
     cols: &mut [i8],
     output: &mut [i8],
-    block: impl Fn(&[i8], [&[i8]; COLS], i32, QuantMultiplier, &mut [i8]),
+    block: impl Fn(&[i8], [&[i8]; COLS], &ChannelQuant, &mut [i8]),
 ) {
     let (shape, plan, q) = (c.shape, c.plan, c.q);
     let fan = plan.fan_in;
     let zp = q.input_zp;
     let npix = plan.h_out * plan.w_out;
-    let mut folded = [0i32; BIAS_BLOCK];
+    let mut prepared = [ChannelQuant::new(0, QuantMultiplier { multiplier: 0, shift: 0 }, q); CH_BLOCK];
     for g in 0..shape.groups {
         // Σ w·(x − zp) = Σ w·x − zp·Σw (exact in wrapping i32): the dot products run on the
         // raw columns and the zero point is folded into each channel's bias, once per call.
         let (o_first, o_end) = (g * plan.cout_g, (g + 1) * plan.cout_g);
-        for ob in (o_first..o_end).step_by(BIAS_BLOCK) {
-            let oe = (ob + BIAS_BLOCK).min(o_end);
-            for (o, f) in (ob..oe).zip(folded.iter_mut()) {
+        for ob in (o_first..o_end).step_by(CH_BLOCK) {
+            let oe = (ob + CH_BLOCK).min(o_end);
+            for (o, cq) in (ob..oe).zip(prepared.iter_mut()) {
                 let w_sum = weights[o * fan..][..fan].iter().fold(0i32, |s, &v| s.wrapping_add(v as i32));
-                *f = q.bias[o].wrapping_sub(w_sum.wrapping_mul(zp));
+                *cq = ChannelQuant::new(q.bias[o].wrapping_sub(w_sum.wrapping_mul(zp)), q.multipliers.get(o), q);
             }
             let mut p0 = 0;
             while p0 < npix {
@@ -219,17 +220,15 @@ pub(super) fn im2col_with(
                     let p = p0 + j;
                     fill(col, c, g, p / plan.w_out, p % plan.w_out);
                 }
-                for (o, &bias) in (ob..oe).zip(folded.iter()) {
+                for (o, cq) in (ob..oe).zip(prepared.iter()) {
                     let w_o = &weights[o * fan..][..fan];
                     let out_o = &mut output[o * npix..][..npix];
-                    let m = q.multipliers.get(o);
-                    let r = |acc: i32| requantize(acc, bias, m, q.output_zp, q.act_min, q.act_max);
                     if n == COLS {
                         let blk = [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]];
-                        block(w_o, blk, bias, m, &mut out_o[p0..p0 + COLS]);
+                        block(w_o, blk, cq, &mut out_o[p0..p0 + COLS]);
                     } else {
                         for (j, col) in cols.chunks_exact(fan).take(n).enumerate() {
-                            out_o[p0 + j] = r(dot1(w_o, col));
+                            out_o[p0 + j] = cq.apply(dot1(w_o, col));
                         }
                     }
                 }

@@ -25,7 +25,7 @@ const LANES: usize = 16;
 /// portable driver: gather, folded biases, a last partial block).
 pub(super) fn conv2d_im2col_helium(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
     let q = c.q;
-    im2col_with(c, weights, cols, output, |w, cols, bias, m, out| requantize4(dot4(w, cols), bias, m, q, out))
+    im2col_with(c, weights, cols, output, |w, cols, cq, out| requantize4(dot4(w, cols), cq.bias(), cq.multiplier(), q, out))
 }
 
 /// A channel's per-call requantisation constants in the form the vector sequence takes:
