@@ -64,6 +64,28 @@ fn dot4(w: &[i8], c: [&[i8]; 4]) -> [i32; 4] {
     a
 }
 
+/// Two weight rows with four columns: `[[a·c0 … a·c3], [b·c0 … b·c3]]`.
+#[cfg(target_arch = "riscv32")]
+#[inline(always)]
+fn dot_2x4(wa: &[i8], wb: &[i8], c: [&[i8]; 4]) -> [[i32; 4]; 2] {
+    let n = wa.len();
+    let (wb, c0, c1, c2, c3) = (&wb[..n], &c[0][..n], &c[1][..n], &c[2][..n], &c[3][..n]);
+    let (mut a, mut b) = ([0i32; 4], [0i32; 4]);
+    for i in 0..n {
+        let (x0, x1, x2, x3) = (c0[i] as i32, c1[i] as i32, c2[i] as i32, c3[i] as i32);
+        let (wai, wbi) = (wa[i] as i32, wb[i] as i32);
+        a[0] = a[0].wrapping_add(wai * x0);
+        a[1] = a[1].wrapping_add(wai * x1);
+        a[2] = a[2].wrapping_add(wai * x2);
+        a[3] = a[3].wrapping_add(wai * x3);
+        b[0] = b[0].wrapping_add(wbi * x0);
+        b[1] = b[1].wrapping_add(wbi * x1);
+        b[2] = b[2].wrapping_add(wbi * x2);
+        b[3] = b[3].wrapping_add(wbi * x3);
+    }
+    [a, b]
+}
+
 /// Four dot products of one weight row with four columns.
 #[cfg(not(target_arch = "riscv32"))]
 #[inline(always)]
@@ -220,9 +242,28 @@ pub(super) fn im2col_with(
                     let p = p0 + j;
                     fill(col, c, g, p / plan.w_out, p % plan.w_out);
                 }
-                for (o, cq) in (ob..oe).zip(prepared.iter()) {
+                let mut o = ob;
+                while o < oe {
+                    let cq = &prepared[o - ob];
                     let w_o = &weights[o * fan..][..fan];
+                    // RV32: two channels per pass (six loads per eight MACs instead of five
+                    // per four; the core has the registers for eight accumulators).
+                    #[cfg(target_arch = "riscv32")]
+                    if n == COLS && o + 1 < oe {
+                        let blk = [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]];
+                        let [da, db] = dot_2x4(w_o, &weights[(o + 1) * fan..][..fan], blk);
+                        let cqb = &prepared[o + 1 - ob];
+                        for (y, a) in output[o * npix + p0..][..COLS].iter_mut().zip(da) {
+                            *y = cq.apply(a);
+                        }
+                        for (y, a) in output[(o + 1) * npix + p0..][..COLS].iter_mut().zip(db) {
+                            *y = cqb.apply(a);
+                        }
+                        o += 2;
+                        continue;
+                    }
                     let out_o = &mut output[o * npix..][..npix];
+                    o += 1;
                     if n == COLS {
                         let blk = [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]];
                         block(w_o, blk, cq, &mut out_o[p0..p0 + COLS]);
