@@ -215,7 +215,8 @@ pub(crate) fn requantize(acc: i32, bias: i32, m: QuantMultiplier, zp_out: i32, l
 /// - SRDHM is `(x·m + 2^30) >> 31` without the `MIN·MIN` check (it cannot occur);
 /// - `RoundingDivideByPOT(p, e)` (ties away from zero) is `(p + 2^(e−1) − [p < 0]) >> e`,
 ///   with the first add saturating: it only saturates for `p > MAX − 2^(e−1)`, where both
-///   forms give at least `2^(31−e) − 1 ≥ 255` and the output clamps to `hi` either way.
+///   forms give at least `2^(31−e) − 1 ≥ 255` and the output clamps to `hi` either way;
+/// - the zero point is added without saturation (`|r| ≤ 2^30`).
 ///
 /// Other channels take [`requantize`] itself.
 #[derive(Clone, Copy, Debug)]
@@ -260,7 +261,8 @@ impl ChannelQuant {
         let x = acc.wrapping_add(self.bias);
         let p = ((x as i64 * self.m.multiplier as i64 + (1 << 30)) >> 31) as i32;
         let r = p.saturating_add(self.half).wrapping_add(p >> 31) >> self.right;
-        r.saturating_add(self.zp).clamp(self.lo, self.hi) as i8
+        // |r| ≤ 2^30 after a right shift ≥ 1, so adding the zero point cannot overflow.
+        r.wrapping_add(self.zp).clamp(self.lo, self.hi) as i8
     }
 
     /// [`ChannelQuant::apply`] over a row (the branch on the path is taken once).
