@@ -149,6 +149,30 @@ pub fn correlation_local(
     check_len("out", out.len(), dims(&[groups, kn, h, w])?)?;
     let hw = h * w;
     let delta = window.delta.to_bits() as i64;
+    if delta == 1 << 16 && groups * (kn + 1) <= SHARED_DOTS {
+        local_unit_step(q, groups, cg, h, w, window.radius, left, right, center, out);
+    } else {
+        local_any_step(q, groups, cg, h, w, window, left, right, center, out);
+    }
+    Ok(())
+}
+
+/// [`correlation_local`] for any candidate step: two dot products per candidate.
+#[allow(clippy::too_many_arguments)]
+fn local_any_step(
+    q: &CorrQuant,
+    groups: usize,
+    cg: usize,
+    h: usize,
+    w: usize,
+    window: LocalWindow,
+    left: &[i8],
+    right: &[i8],
+    center: &[Disp],
+    out: &mut [i8],
+) {
+    let (kn, hw) = (2 * window.radius + 1, h * w);
+    let delta = window.delta.to_bits() as i64;
     for y in 0..h {
         for x in 0..w {
             let dc = center[y * w + x].to_bits() as i64;
@@ -165,5 +189,97 @@ pub fn correlation_local(
             }
         }
     }
-    Ok(())
+}
+
+/// Dot products [`local_unit_step`] keeps per pixel (`groups · (2r + 2)`; 1 KiB of stack).
+const SHARED_DOTS: usize = 256;
+
+/// [`correlation_local`] for a one-pixel candidate step (every scale of the default
+/// config): all candidates of a pixel share the fractional part of their positions, and
+/// the second tap of candidate `k` is the first tap of candidate `k − 1`, so the `2r + 2`
+/// distinct right columns are correlated once each (instead of `2·(2r + 1)` dot products)
+/// and reused; the same integers enter the same interpolation, so the output is identical.
+#[allow(clippy::too_many_arguments)]
+fn local_unit_step(
+    q: &CorrQuant,
+    groups: usize,
+    cg: usize,
+    h: usize,
+    w: usize,
+    radius: usize,
+    left: &[i8],
+    right: &[i8],
+    center: &[Disp],
+    out: &mut [i8],
+) {
+    let (kn, hw) = (2 * radius + 1, h * w);
+    let cols = kn + 1;
+    let mut dots = [0i32; SHARED_DOTS];
+    for y in 0..h {
+        for x in 0..w {
+            let dc = center[y * w + x].to_bits() as i64;
+            // Candidate k sits at x − dc − (k − r): its taps are columns c0 − k and c0 − k + 1
+            // with c0 = floor(x − dc) + r; column m of the cache is c0 + 1 − m.
+            let t = taps(((x as i64) << 16) - dc + ((radius as i64) << 16), w);
+            let first = (((x as i64) << 16) - dc + ((radius as i64) << 16)) >> 16;
+            for m in 0..cols {
+                let col = first + 1 - m as i64;
+                let valid = col >= 0 && (col as u64) < w as u64;
+                for g in 0..groups {
+                    dots[g * cols + m] = if valid { dot(q, left, right, g, cg, hw, y * w + x, y * w, col as usize) } else { 0 };
+                }
+            }
+            for k in 0..kn {
+                for g in 0..groups {
+                    let a0 = dots[g * cols + k + 1] as i64;
+                    let a1 = if t.w1 == 0 { 0 } else { dots[g * cols + k] as i64 };
+                    let acc = sat_i32(round_shr_i64((65536 - t.w1) * a0 + t.w1 * a1, 16));
+                    out[((g * kn + k) * h + y) * w + x] = q.out(acc);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::quant::QParams;
+    use std::{vec, vec::Vec};
+
+    /// The unit-step path equals the general one on fractional, integer, border and
+    /// out-of-image centres, for radii 1..=8 and 1..=4 groups.
+    #[test]
+    fn unit_step_equals_any_step() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for case in 0..60 {
+            let (groups, radius) = (1 + case % 4, 1 + case % 8);
+            let (cg, h, w) = (1 + (case / 4) % 5, 2 + case % 3, 5 + case % 23);
+            let c = groups * cg;
+            let q = CorrQuant::new(QParams::new(0.03, (case % 7) as i32 - 3), QParams::new(0.05, -(case as i32 % 5)), QParams::new(0.004, 3), cg).unwrap();
+            let left: Vec<i8> = (0..c * h * w).map(|_| next() as i8).collect();
+            let right: Vec<i8> = (0..c * h * w).map(|_| next() as i8).collect();
+            let center: Vec<Disp> = (0..h * w)
+                .map(|i| match i % 4 {
+                    0 => Disp::from_bits((next() % (70 << 16)) as i32 - (20 << 16)),
+                    1 => Disp::from_num((next() % 12) as i32),
+                    2 => Disp::from_bits((next() % (1 << 16)) as i32),
+                    _ => Disp::from_num(w as i32 + 3),
+                })
+                .collect();
+            let kn = 2 * radius + 1;
+            let window = LocalWindow { radius, delta: Disp::from_num(1) };
+            let (mut fast, mut any) = (vec![0i8; groups * kn * h * w], vec![1i8; groups * kn * h * w]);
+            local_unit_step(&q, groups, cg, h, w, radius, &left, &right, &center, &mut fast);
+            local_any_step(&q, groups, cg, h, w, window, &left, &right, &center, &mut any);
+            assert_eq!(fast, any, "case {case}: groups {groups} radius {radius} cg {cg} {h}x{w}");
+        }
+    }
 }
