@@ -117,7 +117,7 @@ TREE_ENV="export CARGO_TARGET_DIR=/src/target/xroot RUSTC_BOOTSTRAP=1 CARGO_TERM
 # the DSP extension, so the SMLAD kernels, and MVE for LLVM's vectoriser); the generic
 # thumbv8m.main baseline has neither. Firmware frame, same digests throughout: baseline at
 # opt-level "s" 530.9 M instructions; cortex-m55 at "s" 361.5 M (485 928 B of text);
-# cortex-m55 at the firmware's opt-level 2 258.0 M (520 456 B then; 519 384 B with the Helium kernels, 4 904 B of ITCM left, so
+# cortex-m55 at the firmware's opt-level 2 258.0 M (520 456 B then; 522 184 B after session 7, 2 104 B of ITCM left, so
 # URS_M55_OPT=s is the fallback when the code or the model grows). The mps2 boards (4 MiB)
 # and virt (16 MiB) use the firmware profile's opt-level 2 as it is.
 # URS_M55_RUSTFLAGS (a quoted, comma-separated TOML list) and URS_M55_OPT replace the
