@@ -147,9 +147,7 @@ pub fn correlation_local(
     let kn = 2 * window.radius + 1;
     check_len("center", center.len(), h * w)?;
     check_len("out", out.len(), dims(&[groups, kn, h, w])?)?;
-    let hw = h * w;
-    let delta = window.delta.to_bits() as i64;
-    if delta == 1 << 16 && groups * (kn + 1) <= SHARED_DOTS {
+    if window.delta.to_bits() == 1 << 16 && groups * (kn + 1) <= SHARED_DOTS {
         local_unit_step(q, groups, cg, h, w, window.radius, left, right, center, out);
     } else {
         local_any_step(q, groups, cg, h, w, window, left, right, center, out);

@@ -185,15 +185,7 @@ fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX
             );
         }
     }
-    for k in 4 * quads..fan {
-        let (wak, wbk) = (wa[k] as i32, wb[k] as i32);
-        let (x0, x1) = (half(c0, k), half(c1, k));
-        a0 = a0.wrapping_add(wak * x0);
-        a1 = a1.wrapping_add(wak * x1);
-        b0 = b0.wrapping_add(wbk * x0);
-        b1 = b1.wrapping_add(wbk * x1);
-    }
-    [[a0, a1], [b0, b1]]
+    tail_2x2(wa, wb, c0, c1, 4 * quads, [[a0, a1], [b0, b1]])
 }
 
 /// The same dot products on the emulated instructions (tests on the host).
@@ -212,7 +204,15 @@ fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX
         a1 = smlad(a13, x1h, smlad(a02, x1l, a1));
         b1 = smlad(b13, x1h, smlad(b02, x1l, b1));
     }
-    for k in fan & !3..fan {
+    tail_2x2(wa, wb, c0, c1, fan & !3, [[a0, a1], [b0, b1]])
+}
+
+/// The `fan mod 4` last weights of [`dot_2x2`], added to `acc` (the columns' halfwords
+/// past the quads are in natural order).
+#[inline(always)]
+fn tail_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], from: usize, acc: [[i32; PIX]; 2]) -> [[i32; PIX]; 2] {
+    let [[mut a0, mut a1], [mut b0, mut b1]] = acc;
+    for k in from..wa.len() {
         let (wak, wbk) = (wa[k] as i32, wb[k] as i32);
         let (x0, x1) = (half(c0, k), half(c1, k));
         a0 = a0.wrapping_add(wak * x0);
