@@ -258,17 +258,31 @@ impl ChannelQuant {
         if !self.fast {
             return requantize(acc, self.bias, self.m, self.zp, self.lo as i8, self.hi as i8);
         }
+        self.short_path(acc).clamp(self.lo, self.hi) as i8
+    }
+
+    /// The short path before the clamp (`fast` channels only).
+    #[inline(always)]
+    fn short_path(&self, acc: i32) -> i32 {
         let x = acc.wrapping_add(self.bias);
         let p = ((x as i64 * self.m.multiplier as i64 + (1 << 30)) >> 31) as i32;
         let r = p.saturating_add(self.half).wrapping_add(p >> 31) >> self.right;
         // |r| ≤ 2^30 after a right shift ≥ 1, so adding the zero point cannot overflow.
-        r.wrapping_add(self.zp).clamp(self.lo, self.hi) as i8
+        r.wrapping_add(self.zp)
     }
 
     /// [`ChannelQuant::apply`] over a row (the branch on the path is taken once).
     #[inline(always)]
     pub fn row(&self, acc: &[i32], out: &mut [i8]) {
-        if self.fast {
+        if self.fast && self.hi == 127 && !cfg!(target_arch = "riscv32") {
+            // The clamp as a saturation to int8 (one `SSAT` on Arm) and, for a ReLU, a max
+            // (RV32 has no saturating instruction: there the plain clamp is shorter).
+            let relu = self.lo > -128;
+            for (y, &a) in out.iter_mut().zip(acc) {
+                let v = self.short_path(a).clamp(-128, 127);
+                *y = if relu { v.max(self.lo) } else { v } as i8;
+            }
+        } else if self.fast {
             for (y, &a) in out.iter_mut().zip(acc) {
                 *y = self.apply(a);
             }
@@ -323,7 +337,7 @@ pub(crate) struct Conv2d<'a> {
 mod tests {
     use super::*;
 
-    /// [`ChannelQuant::apply`] equals [`requantize`] on every shift, the multiplier and
+    /// [`ChannelQuant::apply`] and [`ChannelQuant::row`] equal [`requantize`] on every shift, the multiplier and
     /// accumulator extremes and 200 000 random cases (both paths, and the edge of the
     /// saturating add: `p` near `i32::MAX` with right shifts up to 23).
     #[test]
@@ -346,7 +360,11 @@ mod tests {
                     let q = ConvQuant { input_zp: 0, output_zp: zp, bias: &[], multipliers: Multipliers::Pairs(&[]), act_min: lo, act_max: hi };
                     let m = QuantMultiplier { multiplier: mult, shift };
                     let want = requantize(acc, bias, m, zp, lo, hi);
-                    assert_eq!(ChannelQuant::new(bias, m, &q).apply(acc), want, "acc {acc} bias {bias} m {m:?} zp {zp} lo {lo}");
+                    let cq = ChannelQuant::new(bias, m, &q);
+                    assert_eq!(cq.apply(acc), want, "acc {acc} bias {bias} m {m:?} zp {zp} lo {lo}");
+                    let mut row = [0i8; 1];
+                    cq.row(&[acc], &mut row);
+                    assert_eq!(row[0], want, "row: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo}");
                 }
             }
         }
