@@ -218,8 +218,9 @@ fn local_unit_step(
             let dc = center[y * w + x].to_bits() as i64;
             // Candidate k sits at x − dc − (k − r): its taps are columns c0 − k and c0 − k + 1
             // with c0 = floor(x − dc) + r; column m of the cache is c0 + 1 − m.
-            let t = taps(((x as i64) << 16) - dc + ((radius as i64) << 16), w);
-            let first = (((x as i64) << 16) - dc + ((radius as i64) << 16)) >> 16;
+            let pos = ((x as i64) << 16) - dc + ((radius as i64) << 16);
+            // Every candidate's second-tap weight is this fraction (`taps` of each position).
+            let (first, w1) = (pos >> 16, pos & 0xffff);
             for m in 0..cols {
                 let col = first + 1 - m as i64;
                 let valid = col >= 0 && (col as u64) < w as u64;
@@ -230,8 +231,8 @@ fn local_unit_step(
             for k in 0..kn {
                 for g in 0..groups {
                     let a0 = dots[g * cols + k + 1] as i64;
-                    let a1 = if t.w1 == 0 { 0 } else { dots[g * cols + k] as i64 };
-                    let acc = sat_i32(round_shr_i64((65536 - t.w1) * a0 + t.w1 * a1, 16));
+                    let a1 = if w1 == 0 { 0 } else { dots[g * cols + k] as i64 };
+                    let acc = sat_i32(round_shr_i64((65536 - w1) * a0 + w1 * a1, 16));
                     out[((g * kn + k) * h + y) * w + x] = q.out(acc);
                 }
             }
