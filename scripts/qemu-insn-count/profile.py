@@ -24,7 +24,9 @@ def load_symbols(lines):
         if len(parts) < 3 or parts[1] not in ("t", "T", "W", "w"):
             continue
         name = parts[2]
-        if name.startswith("$"):  # mapping symbols
+        # Arm mapping symbols ($t/$a/$d) and the assembler's local labels (`.L0 ` on
+        # RISC-V, emitted for relaxation), which would swallow every following function.
+        if name.startswith("$") or name.startswith(".L"):
             continue
         syms.append((int(parts[0], 16) & ~1, name))
     syms.sort()

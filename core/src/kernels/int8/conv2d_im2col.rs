@@ -65,13 +65,64 @@ fn dot4(w: &[i8], c: [&[i8]; 4]) -> [i32; 4] {
 }
 
 /// Two weight rows with four columns: `[[a·c0 … a·c3], [b·c0 … b·c3]]`.
+///
+/// Four taps per loop pass in one `asm!` block: 24 `lb`, 32 `mul` + 32 `add`, six pointer
+/// increments and a branch per 32 MACs (2.97 instructions per MAC). The one-tap Rust loop
+/// ran 29 instructions per 8 MACs (3.6), and LLVM spilled the same loop unrolled in Rust
+/// (it hoisted every load of the pass). The tail taps stay in Rust.
 #[cfg(target_arch = "riscv32")]
 #[inline(always)]
 fn dot_2x4(wa: &[i8], wb: &[i8], c: [&[i8]; 4]) -> [[i32; 4]; 2] {
     let n = wa.len();
     let (wb, c0, c1, c2, c3) = (&wb[..n], &c[0][..n], &c[1][..n], &c[2][..n], &c[3][..n]);
     let (mut a, mut b) = ([0i32; 4], [0i32; 4]);
-    for i in 0..n {
+    let quads = n / 4;
+    if quads > 0 {
+        // SAFETY: every pointer reads `4 · quads ≤ n` bytes of a slice of `n` (checked above by
+        // the re-slicing); the block touches only the named registers and no stack.
+        unsafe {
+            core::arch::asm!(
+                "1:",
+                "lb {w0}, 0({pa})", "lb {w1}, 0({pb})",
+                "lb {x0}, 0({p0})", "lb {x1}, 0({p1})", "lb {x2}, 0({p2})", "lb {x3}, 0({p3})",
+                "mul {t}, {w0}, {x0}", "add {a0}, {a0}, {t}", "mul {t}, {w0}, {x1}", "add {a1}, {a1}, {t}",
+                "mul {t}, {w0}, {x2}", "add {a2}, {a2}, {t}", "mul {t}, {w0}, {x3}", "add {a3}, {a3}, {t}",
+                "mul {t}, {w1}, {x0}", "add {b0}, {b0}, {t}", "mul {t}, {w1}, {x1}", "add {b1}, {b1}, {t}",
+                "mul {t}, {w1}, {x2}", "add {b2}, {b2}, {t}", "mul {t}, {w1}, {x3}", "add {b3}, {b3}, {t}",
+                "lb {w0}, 1({pa})", "lb {w1}, 1({pb})",
+                "lb {x0}, 1({p0})", "lb {x1}, 1({p1})", "lb {x2}, 1({p2})", "lb {x3}, 1({p3})",
+                "mul {t}, {w0}, {x0}", "add {a0}, {a0}, {t}", "mul {t}, {w0}, {x1}", "add {a1}, {a1}, {t}",
+                "mul {t}, {w0}, {x2}", "add {a2}, {a2}, {t}", "mul {t}, {w0}, {x3}", "add {a3}, {a3}, {t}",
+                "mul {t}, {w1}, {x0}", "add {b0}, {b0}, {t}", "mul {t}, {w1}, {x1}", "add {b1}, {b1}, {t}",
+                "mul {t}, {w1}, {x2}", "add {b2}, {b2}, {t}", "mul {t}, {w1}, {x3}", "add {b3}, {b3}, {t}",
+                "lb {w0}, 2({pa})", "lb {w1}, 2({pb})",
+                "lb {x0}, 2({p0})", "lb {x1}, 2({p1})", "lb {x2}, 2({p2})", "lb {x3}, 2({p3})",
+                "mul {t}, {w0}, {x0}", "add {a0}, {a0}, {t}", "mul {t}, {w0}, {x1}", "add {a1}, {a1}, {t}",
+                "mul {t}, {w0}, {x2}", "add {a2}, {a2}, {t}", "mul {t}, {w0}, {x3}", "add {a3}, {a3}, {t}",
+                "mul {t}, {w1}, {x0}", "add {b0}, {b0}, {t}", "mul {t}, {w1}, {x1}", "add {b1}, {b1}, {t}",
+                "mul {t}, {w1}, {x2}", "add {b2}, {b2}, {t}", "mul {t}, {w1}, {x3}", "add {b3}, {b3}, {t}",
+                "lb {w0}, 3({pa})", "lb {w1}, 3({pb})",
+                "lb {x0}, 3({p0})", "lb {x1}, 3({p1})", "lb {x2}, 3({p2})", "lb {x3}, 3({p3})",
+                "mul {t}, {w0}, {x0}", "add {a0}, {a0}, {t}", "mul {t}, {w0}, {x1}", "add {a1}, {a1}, {t}",
+                "mul {t}, {w0}, {x2}", "add {a2}, {a2}, {t}", "mul {t}, {w0}, {x3}", "add {a3}, {a3}, {t}",
+                "mul {t}, {w1}, {x0}", "add {b0}, {b0}, {t}", "mul {t}, {w1}, {x1}", "add {b1}, {b1}, {t}",
+                "mul {t}, {w1}, {x2}", "add {b2}, {b2}, {t}", "mul {t}, {w1}, {x3}", "add {b3}, {b3}, {t}",
+                "addi {pa}, {pa}, 4", "addi {pb}, {pb}, 4", "addi {p0}, {p0}, 4",
+                "addi {p1}, {p1}, 4", "addi {p2}, {p2}, 4", "addi {p3}, {p3}, 4",
+                "bltu {pa}, {end}, 1b",
+                pa = inout(reg) wa.as_ptr() => _, pb = inout(reg) wb.as_ptr() => _,
+                p0 = inout(reg) c0.as_ptr() => _, p1 = inout(reg) c1.as_ptr() => _,
+                p2 = inout(reg) c2.as_ptr() => _, p3 = inout(reg) c3.as_ptr() => _,
+                end = in(reg) wa.as_ptr().add(4 * quads),
+                a0 = inout(reg) a[0], a1 = inout(reg) a[1], a2 = inout(reg) a[2], a3 = inout(reg) a[3],
+                b0 = inout(reg) b[0], b1 = inout(reg) b[1], b2 = inout(reg) b[2], b3 = inout(reg) b[3],
+                w0 = out(reg) _, w1 = out(reg) _, x0 = out(reg) _, x1 = out(reg) _,
+                x2 = out(reg) _, x3 = out(reg) _, t = out(reg) _,
+                options(nostack, readonly, preserves_flags),
+            );
+        }
+    }
+    for i in 4 * quads..n {
         let (x0, x1, x2, x3) = (c0[i] as i32, c1[i] as i32, c2[i] as i32, c3[i] as i32);
         let (wai, wbi) = (wa[i] as i32, wb[i] as i32);
         a[0] = a[0].wrapping_add(wai * x0);
