@@ -221,13 +221,17 @@ pub(crate) fn requantize(acc: i32, bias: i32, m: QuantMultiplier, zp_out: i32, l
 /// Other channels take [`requantize`] itself.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct ChannelQuant {
-    bias: i32,
-    m: QuantMultiplier,
-    right: u32,
+    pub(super) bias: i32,
+    pub(super) m: QuantMultiplier,
+    /// `multiply_by_quantized_multiplier`'s shifts, clamped as it clamps them (≤ 31).
+    pub(super) left: i32,
+    pub(super) right: u32,
+    /// `-1` when the right shift rounds (the vector form's ties-away fix-up), else `0`.
+    pub(super) fixup: i32,
     half: i32,
-    zp: i32,
-    lo: i32,
-    hi: i32,
+    pub(super) zp: i32,
+    pub(super) lo: i32,
+    pub(super) hi: i32,
     fast: bool,
 }
 
@@ -235,21 +239,11 @@ impl ChannelQuant {
     #[inline(always)]
     pub fn new(bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>) -> Self {
         let right = if m.shift < 0 { m.shift.unsigned_abs().min(31) } else { 0 };
+        let left = if m.shift > 0 { m.shift.min(31) } else { 0 };
         let fast = m.shift < 0 && right <= 23 && m.multiplier != i32::MIN;
         let half = if right > 0 { 1i32 << (right - 1) } else { 0 };
-        ChannelQuant { bias, m, right, half, zp: q.output_zp, lo: q.act_min as i32, hi: q.act_max as i32, fast }
-    }
-
-    /// The bias (with whatever the caller folded into it).
-    #[inline(always)]
-    pub fn bias(&self) -> i32 {
-        self.bias
-    }
-
-    /// The channel's multiplier.
-    #[inline(always)]
-    pub fn multiplier(&self) -> QuantMultiplier {
-        self.m
+        let fixup = if right > 0 { -1 } else { 0 };
+        ChannelQuant { bias, m, left, right, fixup, half, zp: q.output_zp, lo: q.act_min as i32, hi: q.act_max as i32, fast }
     }
 
     /// `requantize(acc, bias, m, zp, lo, hi)`.

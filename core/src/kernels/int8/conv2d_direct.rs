@@ -136,6 +136,8 @@ pub unsafe fn conv2d_direct_on(
         // SAFETY: the caller's contract (pointwise GEMM with `vpdpbusd`; AVX2 otherwise).
         #[cfg(target_arch = "x86_64")]
         Simd::Avx512Vnni => unsafe { super::x86::conv2d_direct_vnni(&c, weights, output) },
+        // Helium requantises the rows four lanes at a time (emulated off the M55).
+        Simd::Helium => direct::<super::helium::HeliumRows>(&c, weights, output),
         _ => direct::<PortableRows>(&c, weights, output),
     }
     Ok(())

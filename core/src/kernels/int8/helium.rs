@@ -14,7 +14,8 @@
 //! tail), so `core/tests/kernels_simd.rs` checks the blocking and the tails on the host
 //! (variant `helium`); the cross-check's QEMU digests on the an547 check the instructions.
 
-use super::conv::{Conv2d, ConvQuant};
+use super::conv::{ChannelQuant, Conv2d, ConvQuant};
+use super::conv2d_direct::RowRequant;
 use super::conv2d_im2col::{im2col_with, COLS};
 use crate::quant::QuantMultiplier;
 
@@ -24,42 +25,7 @@ const LANES: usize = 16;
 /// The im2col convolution with Helium dot products and four-lane requantisation (the
 /// portable driver: gather, folded biases, a last partial block).
 pub(super) fn conv2d_im2col_helium(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
-    let q = c.q;
-    im2col_with(c, weights, cols, output, |w, cols, cq, out| requantize4(dot4(w, cols), cq.bias(), cq.multiplier(), q, out))
-}
-
-/// A channel's per-call requantisation constants in the form the vector sequence takes:
-/// `MultiplyByQuantizedMultiplier`'s left shift, its right shift as a negative `VRSHL`
-/// amount, and whether the right shift rounds (the ties-away fix-up applies only then).
-#[derive(Clone, Copy)]
-struct Requant4 {
-    bias: i32,
-    multiplier: i32,
-    left: i32,
-    neg_right: i32,
-    fixup_mask: i32,
-    zp: i32,
-    lo: i32,
-    hi: i32,
-}
-
-impl Requant4 {
-    #[inline(always)]
-    fn new(bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>) -> Self {
-        // The clamps of `multiply_by_quantized_multiplier`: left ≤ 31, right ≤ 31.
-        let left = if m.shift > 0 { m.shift.min(31) } else { 0 };
-        let right = if m.shift > 0 { 0 } else { -m.shift.max(-31) };
-        Requant4 {
-            bias,
-            multiplier: m.multiplier,
-            left,
-            neg_right: -right,
-            fixup_mask: if right > 0 { -1 } else { 0 },
-            zp: q.output_zp,
-            lo: q.act_min as i32,
-            hi: q.act_max as i32,
-        }
-    }
+    im2col_with(c, weights, cols, output, |w, cols, cq, out| requantize4(dot4(w, cols), cq, out))
 }
 
 /// `out[j] = requantize(acc[j], bias, m, …)` for the four lanes at once, bit-exact with
@@ -68,16 +34,99 @@ impl Requant4 {
 /// → `VQRDMULH` (gemmlowp's SRDHM, saturating only at `MIN·MIN`) → ties-away fix-up
 /// (`x − 1` for negative `x`, saturating, when the right shift is > 0) → `VRSHL` by
 /// `−right` (round half up of the fixed-up value = `RoundingDivideByPOT`) → `VQADD` zero
-/// point → `VMAX`/`VMIN` clamp → `VSTRB.32` (the four low bytes).
+/// point → `VMAX`/`VMIN` clamp → `VSTRB.32` (the four low bytes). The constants come from
+/// the channel's [`ChannelQuant`], prepared once per call.
 #[inline(always)]
-fn requantize4(acc: [i32; COLS], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>, out: &mut [i8]) {
-    let r = Requant4::new(bias, m, q);
-    requantize4_mve(acc, &r, &mut out[..COLS]);
+fn requantize4(acc: [i32; COLS], cq: &ChannelQuant, out: &mut [i8]) {
+    requantize4_mve(acc, cq, &mut out[..COLS]);
+}
+
+/// The direct kernel's row requantisation on Helium: the same sequence over whole rows,
+/// four accumulators per `VLDRW`, the constants in registers for the whole row; the last
+/// `len mod 4` outputs through a zero-padded quad.
+pub(super) struct HeliumRows;
+
+impl RowRequant for HeliumRows {
+    #[inline(always)]
+    fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>) {
+        let cq = ChannelQuant::new(bias, m, q);
+        let n = acc.len().min(out.len());
+        let quads = n / COLS;
+        requantize_quads_mve(&acc[..quads * COLS], &cq, &mut out[..quads * COLS]);
+        let rest = n - quads * COLS;
+        if rest > 0 {
+            let mut a = [0i32; COLS];
+            a[..rest].copy_from_slice(&acc[quads * COLS..n]);
+            let mut o = [0i8; COLS];
+            requantize4_mve(a, &cq, &mut o);
+            out[quads * COLS..n].copy_from_slice(&o[..rest]);
+        }
+    }
 }
 
 #[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
 #[inline(always)]
-fn requantize4_mve(acc: [i32; COLS], r: &Requant4, out: &mut [i8]) {
+fn requantize_quads_mve(acc: &[i32], cq: &ChannelQuant, out: &mut [i8]) {
+    use core::arch::asm;
+    let quads = acc.len() / COLS;
+    if quads == 0 {
+        return;
+    }
+    // The lane constants, replicated for one `VLDRW` each (three fewer live registers).
+    let k = [[cq.fixup; 4], [cq.lo; 4], [cq.hi; 4]];
+    // SAFETY: `acc` holds `4·quads` i32 and `out` `4·quads` bytes (the caller slices both);
+    // the loop reads and writes exactly those, and `k` (48 bytes) is read once.
+    unsafe {
+        asm!(
+            "vldrw.u32 {t}, [{k}]",
+            "vldrw.u32 {lo}, [{k}, #16]",
+            "vldrw.u32 {hi}, [{k}, #32]",
+            "2:",
+            "vldrw.u32 {x}, [{pa}], #16",
+            "vadd.i32 {x}, {x}, {bias}",
+            "vqshl.s32 {x}, {left}",
+            "vqrdmulh.s32 {x}, {x}, {mult}",
+            "vshr.s32 {u}, {x}, #31",
+            "vand {u}, {u}, {t}",
+            "vqadd.s32 {x}, {x}, {u}",
+            "vrshl.s32 {x}, {nright}",
+            "vqadd.s32 {x}, {x}, {zp}",
+            "vmax.s32 {x}, {x}, {lo}",
+            "vmin.s32 {x}, {x}, {hi}",
+            "vstrb.32 {x}, [r1], #4",
+            "subs {n}, {n}, #1",
+            "bne 2b",
+            k = in(reg) k.as_ptr(),
+            pa = inout(reg) acc.as_ptr() => _,
+            n = inout(reg) quads => _,
+            bias = in(reg) cq.bias,
+            left = in(reg) cq.left,
+            mult = in(reg) cq.m.multiplier,
+            nright = in(reg) -(cq.right as i32),
+            zp = in(reg) cq.zp,
+            // The narrowing store takes a low register as its base.
+            inout("r1") out.as_mut_ptr() => _,
+            x = out(qreg) _,
+            u = out(qreg) _,
+            t = out(qreg) _,
+            lo = out(qreg) _,
+            hi = out(qreg) _,
+            options(nostack),
+        );
+    }
+}
+
+/// Off the M55: the quads one by one through the sequence's lane definition.
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp", urs_mve)))]
+fn requantize_quads_mve(acc: &[i32], cq: &ChannelQuant, out: &mut [i8]) {
+    for (a, o) in acc.chunks_exact(COLS).zip(out.chunks_exact_mut(COLS)) {
+        requantize4_mve([a[0], a[1], a[2], a[3]], cq, o);
+    }
+}
+
+#[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+#[inline(always)]
+fn requantize4_mve(acc: [i32; COLS], cq: &ChannelQuant, out: &mut [i8]) {
     use core::arch::asm;
     // SAFETY: `out` has four bytes (the caller's slice), which `VSTRB.32` writes; registers
     // only otherwise.
@@ -108,14 +157,14 @@ fn requantize4_mve(acc: [i32; COLS], r: &Requant4, out: &mut [i8]) {
             a1 = in(reg) acc[1],
             a2 = in(reg) acc[2],
             a3 = in(reg) acc[3],
-            bias = in(reg) r.bias,
-            left = in(reg) r.left,
-            mult = in(reg) r.multiplier,
-            mask = in(reg) r.fixup_mask,
-            nright = in(reg) r.neg_right,
-            zp = in(reg) r.zp,
-            lo = in(reg) r.lo,
-            hi = in(reg) r.hi,
+            bias = in(reg) cq.bias,
+            left = in(reg) cq.left,
+            mult = in(reg) cq.m.multiplier,
+            mask = in(reg) cq.fixup,
+            nright = in(reg) -(cq.right as i32),
+            zp = in(reg) cq.zp,
+            lo = in(reg) cq.lo,
+            hi = in(reg) cq.hi,
             // The narrowing store takes a low register as its base.
             in("r1") out.as_mut_ptr(),
             x = out(qreg) _,
@@ -128,18 +177,18 @@ fn requantize4_mve(acc: [i32; COLS], r: &Requant4, out: &mut [i8]) {
 
 /// The vector sequence's definition lane by lane (tests on the host).
 #[cfg(not(all(target_arch = "arm", target_feature = "dsp", urs_mve)))]
-fn requantize4_mve(acc: [i32; COLS], r: &Requant4, out: &mut [i8]) {
+fn requantize4_mve(acc: [i32; COLS], cq: &ChannelQuant, out: &mut [i8]) {
     for (y, a) in out.iter_mut().zip(acc) {
-        let x = a.wrapping_add(r.bias);
+        let x = a.wrapping_add(cq.bias);
         // VQSHL by a non-negative amount ≤ 31: saturating left shift.
-        let x = (x as i64).checked_shl(r.left as u32).map_or(if x < 0 { i32::MIN } else { i32::MAX }, |v| v.clamp(i32::MIN as i64, i32::MAX as i64) as i32);
+        let x = (x as i64).checked_shl(cq.left as u32).map_or(if x < 0 { i32::MIN } else { i32::MAX }, |v| v.clamp(i32::MIN as i64, i32::MAX as i64) as i32);
         // VQRDMULH: sat((2·x·m + 2^31) >> 32).
-        let p = ((2 * x as i128 * r.multiplier as i128 + (1 << 31)) >> 32).clamp(i32::MIN as i128, i32::MAX as i128) as i32;
-        let p = p.saturating_add((p >> 31) & r.fixup_mask);
+        let p = ((2 * x as i128 * cq.m.multiplier as i128 + (1 << 31)) >> 32).clamp(i32::MIN as i128, i32::MAX as i128) as i32;
+        let p = p.saturating_add((p >> 31) & cq.fixup);
         // VRSHL by −e: (p + 2^(e−1)) >> e, exact in 64 bits; e = 0 leaves p.
-        let e = -r.neg_right;
+        let e = cq.right as i32;
         let v = if e == 0 { p } else { ((p as i64 + (1i64 << (e - 1))) >> e) as i32 };
-        *y = v.saturating_add(r.zp).clamp(r.lo, r.hi) as i8;
+        *y = v.saturating_add(cq.zp).clamp(cq.lo, cq.hi) as i8;
     }
 }
 
