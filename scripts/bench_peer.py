@@ -7,7 +7,8 @@ ONNX export of the same float model, one thread each, interleaved in one run.
 
 The venv: `python3 -m venv scripts/.venv-peer && scripts/.venv-peer/bin/pip install -r
 scripts/requirements-peer.txt`. The ONNX export needs torch (the trainer's venv,
-`train/.venv`, or `--torch-python`); it is made once into `--work` and reused.
+`train/.venv`, or `--torch-python`); it is made once per model into `--work` and reused
+(the file names carry the model file's sha256, so a newly shipped model is exported again).
 
 1. Export `models/default.safetensors` (scripts/export_peer_onnx.py).
 2. Equality: a procedural pair (train/data.py, seed --seed) through `host-sim run --precision
@@ -24,6 +25,7 @@ Writes --out.txt and --out.json (default docs/results/bench_peer).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import platform
@@ -138,8 +140,11 @@ def main():
 
     W, H = a.width, a.height
     os.makedirs(a.work, exist_ok=True)
-    fp32 = os.path.join(a.work, f"model_{W}x{H}.onnx")
-    int8 = os.path.join(a.work, f"model_{W}x{H}.qdq.onnx")
+    # Keyed on the model file's contents: an export of an earlier model must never be reused.
+    with open(a.safetensors, "rb") as f:
+        tag = hashlib.sha256(f.read()).hexdigest()[:12]
+    fp32 = os.path.join(a.work, f"model_{tag}_{W}x{H}.onnx")
+    int8 = os.path.join(a.work, f"model_{tag}_{W}x{H}.qdq.onnx")
     if not os.path.exists(fp32):
         subprocess.run([a.torch_python, os.path.join(ROOT, "scripts", "export_peer_onnx.py"), a.safetensors, fp32,
                         "--width", str(W), "--height", str(H)], check=True)
