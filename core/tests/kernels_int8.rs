@@ -282,6 +282,44 @@ fn conv3d_identity() {
 
 // ---------------------------------------------------------------- element-wise
 
+/// The prepared element-wise ops (what the engine runs) equal the plain ones on every
+/// input pair, for parameters from real scales and for hand-built raw multipliers the
+/// prepared fast path must leave to the general one (left shifts, `MIN` and negative
+/// mantissas, shifts beyond −31).
+#[test]
+fn prepared_add_mul_equal_plain_on_every_pair() {
+    let scales = [(QParams::new(0.1, 0), QParams::new(0.2, -10), QParams::new(0.1, 5)), (QParams::new(1.0 / 256.0, -128), QParams::new(0.03, 7), QParams::new(0.02, -3)), (QParams::new(0.5, 3), QParams::new(0.001, -100), QParams::new(4.0, 0))];
+    let mut adds = vec![];
+    let mut muls = vec![];
+    for &(a, b, o) in &scales {
+        adds.push(AddParams::new(a, b, o, -128, 127).unwrap());
+        adds.push(AddParams::new_sub(a, b, o, -20, 90).unwrap());
+        muls.push(MulParams::new(a, b, o, -128, 127).unwrap());
+    }
+    let raw = [QuantMultiplier { multiplier: i32::MIN, shift: -3 }, QuantMultiplier { multiplier: 1 << 30, shift: 4 }, QuantMultiplier { multiplier: -(1 << 30), shift: -5 }, QuantMultiplier { multiplier: i32::MAX, shift: -40 }, QuantMultiplier { multiplier: 0, shift: 0 }];
+    for m in raw {
+        adds.push(AddParams { m_a: m, m_out: m, ..adds[0] });
+        adds.push(AddParams { m_b: m, ..adds[2] });
+        muls.push(MulParams { m, ..muls[0] });
+    }
+    for p in &adds {
+        let q = p.prepare();
+        for a in -128..=127i8 {
+            for b in -128..=127i8 {
+                assert_eq!(q.apply(a, b), p.apply(a, b), "{p:?} ({a}, {b})");
+            }
+        }
+    }
+    for p in &muls {
+        let q = p.prepare();
+        for a in -128..=127i8 {
+            for b in -128..=127i8 {
+                assert_eq!(q.apply(a, b), p.apply(a, b), "{p:?} ({a}, {b})");
+            }
+        }
+    }
+}
+
 #[test]
 fn add_sub_mul_known_and_against_float() {
     let (a, b, o) = (QParams::new(0.1, 0), QParams::new(0.2, -10), QParams::new(0.1, 5));

@@ -121,6 +121,19 @@ proptest! {
         prop_assert_eq!(multiply_by_quantized_multiplier(acc, m), model(acc, m));
     }
 
+    /// The prepared form equals the general function for every multiplier a blob could
+    /// carry, including the ones outside `quantize_multiplier`'s range (negative or `MIN`
+    /// mantissas, shifts beyond ±31), on random and on extreme accumulators.
+    #[test]
+    fn prepared_multiplier_equals_mbqm(acc in any::<i32>(), mant in any::<i32>(), shift in -40i32..=40, pick in 0usize..8) {
+        let mant = [mant, i32::MIN, i32::MAX, 1 << 30, 0, -1, mant, mant][pick];
+        let m = qm(mant, shift);
+        let p = PreparedMultiplier::new(m);
+        for a in [acc, i32::MIN, i32::MAX, 0, -1, 1, acc / 3, -(acc / 7)] {
+            prop_assert_eq!(p.apply(a), multiply_by_quantized_multiplier(a, m), "acc {} m {:?}", a, m);
+        }
+    }
+
     #[test]
     fn mbqm_is_within_one_of_exact(acc in -(1i32 << 24)..(1i32 << 24), real in 1e-6f64..4.0) {
         let m = quantize_multiplier(real).unwrap();

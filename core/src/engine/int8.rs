@@ -24,7 +24,7 @@ use crate::kernels::int8 as k;
 use crate::kernels::{Conv2dShape, Conv3dShape, Disp};
 use crate::network::{for_each_layer, LayerId, LayerSpec};
 use crate::quant::exact::{ceil_scaled, ratio_multiplier, round_ne_bits, Exact};
-use crate::quant::{check_accumulator_headroom, multiply_by_quantized_multiplier as mbqm, sat_i8, QParams, QuantMultiplier};
+use crate::quant::{check_accumulator_headroom, sat_i8, PreparedMultiplier, QParams, QuantMultiplier};
 
 fn i8s(r: &mut [u8]) -> &mut [i8] {
     bytemuck::cast_slice_mut(r)
@@ -48,18 +48,18 @@ fn ex(q: QParams, op: &'static str) -> Result<Exact, EngineError> {
 struct Requant {
     zp_in: i32,
     zp_out: i32,
-    m: QuantMultiplier,
+    m: PreparedMultiplier,
 }
 
 impl Requant {
     fn new(from: QParams, to: QParams, op: &'static str) -> Result<Requant, EngineError> {
         // `from.scale as f64 / to.scale as f64`, exactly.
         let m = ratio_multiplier(ex(from, op)?, ex(to, op)?).map_err(perr(op))?;
-        Ok(Requant { zp_in: from.zero_point, zp_out: to.zero_point, m })
+        Ok(Requant { zp_in: from.zero_point, zp_out: to.zero_point, m: PreparedMultiplier::new(m) })
     }
     #[inline]
     fn apply(&self, q: i8) -> i8 {
-        sat_i8(mbqm(q as i32 - self.zp_in, self.m).saturating_add(self.zp_out))
+        sat_i8(self.m.apply(q as i32 - self.zp_in).saturating_add(self.zp_out))
     }
     fn copy(&self, src: &[i8], dst: &mut [i8]) {
         for (d, &s) in dst.iter_mut().zip(src) {
@@ -72,7 +72,7 @@ impl Requant {
 #[derive(Clone, Copy)]
 struct DispQuant {
     zp: i32,
-    m: QuantMultiplier,
+    m: PreparedMultiplier,
 }
 
 impl DispQuant {
@@ -82,11 +82,11 @@ impl DispQuant {
         let norm = Exact::int(cfg.dmax as u64).ok_or(EngineError::Param { op })?;
         let norm = Exact { mant: norm.mant, exp: norm.exp + 16 - s.factor().trailing_zeros() as i32 };
         let d = norm.mul(ex(to, op)?).ok_or(EngineError::Param { op })?;
-        Ok(DispQuant { zp: to.zero_point, m: ratio_multiplier(Exact::pow2(0), d).map_err(perr(op))? })
+        Ok(DispQuant { zp: to.zero_point, m: PreparedMultiplier::new(ratio_multiplier(Exact::pow2(0), d).map_err(perr(op))?) })
     }
     fn fill(&self, d: &[Disp], dst: &mut [i8]) {
         for (o, v) in dst.iter_mut().zip(d) {
-            *o = sat_i8(mbqm(v.to_bits(), self.m).saturating_add(self.zp));
+            *o = sat_i8(self.m.apply(v.to_bits()).saturating_add(self.zp));
         }
     }
 }
@@ -95,17 +95,17 @@ impl DispQuant {
 #[derive(Clone, Copy)]
 struct DispDequant {
     zp: i32,
-    m: QuantMultiplier,
+    m: PreparedMultiplier,
 }
 
 impl DispDequant {
     fn new(p: QParams, op: &'static str) -> Result<DispDequant, EngineError> {
         let v = ex(p, op)?.mul(Exact::pow2(16)).ok_or(EngineError::Param { op })?;
-        Ok(DispDequant { zp: p.zero_point, m: ratio_multiplier(v, Exact::pow2(0)).map_err(perr(op))? })
+        Ok(DispDequant { zp: p.zero_point, m: PreparedMultiplier::new(ratio_multiplier(v, Exact::pow2(0)).map_err(perr(op))?) })
     }
     #[inline]
     fn apply(&self, q: i8) -> Disp {
-        Disp::from_bits(mbqm(q as i32 - self.zp, self.m))
+        Disp::from_bits(self.m.apply(q as i32 - self.zp))
     }
 }
 
@@ -143,13 +143,13 @@ struct GruParams<'m> {
     lut_h0: &'m [i8; 256],
     dn_hx: DispQuant,
     dn_geo: DispQuant,
-    add_z: k::AddParams,
-    add_r: k::AddParams,
-    add_q: k::AddParams,
-    mul_rh: k::MulParams,
-    mul_a: k::MulParams,
-    mul_b: k::MulParams,
-    add_h: k::AddParams,
+    add_z: k::PreparedAdd,
+    add_r: k::PreparedAdd,
+    add_q: k::PreparedAdd,
+    mul_rh: k::PreparedMul,
+    mul_a: k::PreparedMul,
+    mul_b: k::PreparedMul,
+    add_h: k::PreparedAdd,
     lut_z: &'m [i8; 256],
     lut_zinv: &'m [i8; 256],
     lut_r: &'m [i8; 256],
@@ -184,7 +184,7 @@ struct Prepared<'m> {
     mono_out: QParams,
     u_threshold: i8,
     fit: k::FitParams,
-    mut_sub: k::AddParams,
+    mut_sub: k::PreparedAdd,
     mut_dn: DispQuant,
     mut_stereo: DispDequant,
     mut_mono: DispDequant,
@@ -298,13 +298,13 @@ fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineErro
             lut_h0: lut(blob, l.h0)?,
             dn_hx: DispQuant::new(cfg, s, hx_q, "GRU disparity to hx")?,
             dn_geo: DispQuant::new(cfg, s, geo_q, "GRU disparity to geo")?,
-            add_z: k::AddParams::new(q(p.convz)?, ctx_q, zpre_q, -128, 127).map_err(&gate)?,
-            add_r: k::AddParams::new(q(p.convr)?, ctx_q, rpre_q, -128, 127).map_err(&gate)?,
-            add_q: k::AddParams::new(q(p.convq)?, ctx_q, qpre_q, -128, 127).map_err(&gate)?,
-            mul_rh: k::MulParams::new(SIGMOID, hx_q, hx_q, -128, 127).map_err(&gate)?,
-            mul_a: k::MulParams::new(SIGMOID, hx_q, a_q, -128, 127).map_err(&gate)?,
-            mul_b: k::MulParams::new(SIGMOID, TANH, b_q, -128, 127).map_err(&gate)?,
-            add_h: k::AddParams::new(a_q, b_q, hx_q, -128, 127).map_err(&gate)?,
+            add_z: k::AddParams::new(q(p.convz)?, ctx_q, zpre_q, -128, 127).map_err(&gate)?.prepare(),
+            add_r: k::AddParams::new(q(p.convr)?, ctx_q, rpre_q, -128, 127).map_err(&gate)?.prepare(),
+            add_q: k::AddParams::new(q(p.convq)?, ctx_q, qpre_q, -128, 127).map_err(&gate)?.prepare(),
+            mul_rh: k::MulParams::new(SIGMOID, hx_q, hx_q, -128, 127).map_err(&gate)?.prepare(),
+            mul_a: k::MulParams::new(SIGMOID, hx_q, a_q, -128, 127).map_err(&gate)?.prepare(),
+            mul_b: k::MulParams::new(SIGMOID, TANH, b_q, -128, 127).map_err(&gate)?.prepare(),
+            add_h: k::AddParams::new(a_q, b_q, hx_q, -128, 127).map_err(&gate)?.prepare(),
             lut_z: lut(blob, l.z)?,
             lut_zinv: lut(blob, l.zinv)?,
             lut_r: lut(blob, l.r)?,
@@ -350,7 +350,7 @@ fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineErro
         mono_out,
         u_threshold,
         fit,
-        mut_sub: k::AddParams::new_sub(f4q, f4q, mut_in, -128, 127).map_err(perr("mutual feature difference"))?,
+        mut_sub: k::AddParams::new_sub(f4q, f4q, mut_in, -128, 127).map_err(perr("mutual feature difference"))?.prepare(),
         mut_dn: DispQuant::new(cfg, Scale::S4, mut_in, "mutual disparity input")?,
         mut_stereo: DispDequant::new(q(SiteId::MutualStereo1)?, "mutual stereo update")?,
         mut_mono: DispDequant::new(q(SiteId::MutualMono1)?, "mutual mono update")?,
@@ -600,7 +600,7 @@ impl<'m> Numeric for Ops<'m> {
 
     fn dem_output(&self, obs: &mut dyn Observer, slant: &[i8], sd: &mut [Disp], ds: &[Disp], u4: &[i8], disparity: &mut [Disp], uncertainty: &mut [u8]) -> Result<(), EngineError> {
         let (w, h) = self.shape.at(4);
-        k::dequantize_to_disp(self.p.slant.zp, self.p.slant.m, slant, sd)?;
+        k::dequantize_to_disp(self.p.slant.zp, self.p.slant.m.multiplier(), slant, sd)?;
         obs.tensor("dem.slant", Probe::Disp(sd));
         let (sx, sy) = sd.split_at(w * h);
         k::dem_expand(h, w, ds, sx, sy, disparity)?;

@@ -120,6 +120,49 @@ pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
     (x >> e) + (remainder > threshold) as i32
 }
 
+/// [`multiply_by_quantized_multiplier`] with the multiplier's shifts decoded once, for
+/// loops over many values with one multiplier (TFLite-Micro's Prepare/Eval split): the
+/// same value for every input. A multiplier without a left shift and with a mantissa other
+/// than `i32::MIN` (every multiplier `quantize_multiplier` gives for a real below 1/2) takes
+/// the high multiply without the `MIN·MIN` check and `RoundingDivideByPOT` with its mask
+/// and threshold precomputed; any other multiplier takes the general function.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct PreparedMultiplier {
+    m: QuantMultiplier,
+    simple: bool,
+    right: u32,
+    mask: i32,
+    half: i32,
+}
+
+impl PreparedMultiplier {
+    pub const fn new(m: QuantMultiplier) -> PreparedMultiplier {
+        let simple = m.shift <= 0 && m.multiplier != i32::MIN;
+        // `rounding_divide_by_pot`'s clamp of the exponent to [0, 31].
+        let right = if m.shift > 0 { 0 } else if m.shift < -31 { 31 } else { (-m.shift) as u32 };
+        let mask = (1u32 << right).wrapping_sub(1) as i32;
+        PreparedMultiplier { m, simple, right, mask, half: mask >> 1 }
+    }
+
+    /// The multiplier it was prepared from.
+    pub const fn multiplier(&self) -> QuantMultiplier {
+        self.m
+    }
+
+    /// `multiply_by_quantized_multiplier(x, m)`.
+    #[inline(always)]
+    pub fn apply(&self, x: i32) -> i32 {
+        if !self.simple {
+            return multiply_by_quantized_multiplier(x, self.m);
+        }
+        // SRDHM: `MIN·MIN`, its only saturating case, cannot occur with this mantissa.
+        let p = ((x as i64 * self.m.multiplier as i64 + (1 << 30)) >> 31) as i32;
+        let threshold = self.half + (p < 0) as i32;
+        (p >> self.right) + ((p & self.mask) > threshold) as i32
+    }
+}
+
 /// TFLite-Micro's default `MultiplyByQuantizedMultiplier` (double rounding):
 /// `RoundingDivideByPOT(SaturatingRoundingDoublingHighMul(acc · 2^left, m), right)` with
 /// `left = max(shift, 0)`, `right = max(−shift, 0)`.

@@ -17,7 +17,7 @@
 use super::sample::taps;
 use crate::kernels::{check_len, check_zp, dims, Disp, KernelError};
 use crate::quant::exact::{ratio_multiplier, Exact};
-use crate::quant::{multiply_by_quantized_multiplier as mbqm, round_shr_i64, sat_i32, QParams, QuantError, QuantMultiplier};
+use crate::quant::{round_shr_i64, sat_i32, PreparedMultiplier, QParams, QuantError, QuantMultiplier};
 
 /// Quantisation of a correlation volume.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -51,9 +51,10 @@ impl CorrQuant {
         check_zp("zp_r", self.zp_r)?;
         check_zp("zp_out", self.zp_out)
     }
+    /// The output of one accumulator; `m` is [`CorrQuant::m`] prepared once per call.
     #[inline(always)]
-    fn out(&self, acc: i32) -> i8 {
-        mbqm(acc, self.m).saturating_add(self.zp_out).clamp(-128, 127) as i8
+    fn out(&self, m: &PreparedMultiplier, acc: i32) -> i8 {
+        m.apply(acc).saturating_add(self.zp_out).clamp(-128, 127) as i8
     }
 }
 
@@ -102,12 +103,13 @@ pub fn correlation_full(
     let cg = validate_features(groups, c, h, w, left, right)?;
     check_len("out", out.len(), dims(&[groups, dmax, h, w])?)?;
     let hw = h * w;
+    let pm = PreparedMultiplier::new(q.m);
     for g in 0..groups {
         for d in 0..dmax {
             for y in 0..h {
                 let o = &mut out[((g * dmax + d) * h + y) * w..][..w];
                 for (x, v) in o.iter_mut().enumerate() {
-                    *v = if x < d { q.zp_out as i8 } else { q.out(dot(q, left, right, g, cg, hw, y * w + x, y * w, x - d)) };
+                    *v = if x < d { q.zp_out as i8 } else { q.out(&pm, dot(q, left, right, g, cg, hw, y * w + x, y * w, x - d)) };
                 }
             }
         }
@@ -171,6 +173,7 @@ fn local_any_step(
 ) {
     let (kn, hw) = (2 * window.radius + 1, h * w);
     let delta = window.delta.to_bits() as i64;
+    let pm = PreparedMultiplier::new(q.m);
     for y in 0..h {
         for x in 0..w {
             let dc = center[y * w + x].to_bits() as i64;
@@ -182,7 +185,7 @@ fn local_any_step(
                     // An integer position has weight 0 on the second tap: skip its dot product.
                     let a1 = if t.w1 == 0 { 0 } else { t.i1.map_or(0, |xr| dot(q, left, right, g, cg, hw, y * w + x, y * w, xr)) as i64 };
                     let acc = sat_i32(round_shr_i64((65536 - t.w1) * a0 + t.w1 * a1, 16));
-                    out[((g * kn + k) * h + y) * w + x] = q.out(acc);
+                    out[((g * kn + k) * h + y) * w + x] = q.out(&pm, acc);
                 }
             }
         }
@@ -213,6 +216,7 @@ fn local_unit_step(
     let (kn, hw) = (2 * radius + 1, h * w);
     let cols = kn + 1;
     let mut dots = [0i32; SHARED_DOTS];
+    let pm = PreparedMultiplier::new(q.m);
     for y in 0..h {
         for x in 0..w {
             let dc = center[y * w + x].to_bits() as i64;
@@ -233,7 +237,7 @@ fn local_unit_step(
                     let a0 = dots[g * cols + k + 1] as i64;
                     let a1 = if w1 == 0 { 0 } else { dots[g * cols + k] as i64 };
                     let acc = sat_i32(round_shr_i64((65536 - w1) * a0 + w1 * a1, 16));
-                    out[((g * kn + k) * h + y) * w + x] = q.out(acc);
+                    out[((g * kn + k) * h + y) * w + x] = q.out(&pm, acc);
                 }
             }
         }

@@ -5,7 +5,7 @@
 //! final halving (ties away from zero), saturating to `I16F16`. `i` runs along x.
 
 use crate::kernels::{check_len, check_zp, dims, Disp, KernelError};
-use crate::quant::{multiply_by_quantized_multiplier as mbqm, round_div_i64, sat_i32, QuantMultiplier};
+use crate::quant::{round_div_i64, sat_i32, PreparedMultiplier, QuantMultiplier};
 
 /// `disp`, `sx`, `sy` `[h, w]` (1/4 scale, pixels of that scale) → `out` `[4h, 4w]`.
 pub fn dem_expand(h: usize, w: usize, disp: &[Disp], sx: &[Disp], sy: &[Disp], out: &mut [Disp]) -> Result<(), KernelError> {
@@ -36,8 +36,9 @@ pub fn dem_expand(h: usize, w: usize, disp: &[Disp], sx: &[Disp], sy: &[Disp], o
 pub fn dequantize_to_disp(zp: i32, m: QuantMultiplier, src: &[i8], dst: &mut [Disp]) -> Result<(), KernelError> {
     check_zp("zp", zp)?;
     check_len("dst", dst.len(), src.len())?;
+    let m = PreparedMultiplier::new(m);
     for (d, &q) in dst.iter_mut().zip(src) {
-        *d = Disp::from_bits(mbqm(q as i32 - zp, m));
+        *d = Disp::from_bits(m.apply(q as i32 - zp));
     }
     Ok(())
 }

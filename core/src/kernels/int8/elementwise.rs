@@ -6,7 +6,7 @@
 
 use crate::kernels::{check_len, KernelError};
 use crate::quant::exact::{ratio_multiplier, Exact};
-use crate::quant::{multiply_by_quantized_multiplier as mbqm, QParams, QuantError, QuantMultiplier};
+use crate::quant::{multiply_by_quantized_multiplier as mbqm, PreparedMultiplier, QParams, QuantError, QuantMultiplier};
 
 /// A validated scale as an exact value.
 fn ex(q: QParams) -> Result<Exact, QuantError> {
@@ -134,11 +134,68 @@ impl MulParams {
     }
 }
 
+/// [`AddParams`] prepared for loops: the three multipliers decoded once
+/// ([`PreparedMultiplier`]); [`PreparedAdd::apply`] equals [`AddParams::apply`] everywhere.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PreparedAdd {
+    p: AddParams,
+    m_a: PreparedMultiplier,
+    m_b: PreparedMultiplier,
+    m_out: PreparedMultiplier,
+}
+
+impl AddParams {
+    /// The prepared form (once per engine, not per element).
+    pub const fn prepare(&self) -> PreparedAdd {
+        PreparedAdd { p: *self, m_a: PreparedMultiplier::new(self.m_a), m_b: PreparedMultiplier::new(self.m_b), m_out: PreparedMultiplier::new(self.m_out) }
+    }
+}
+
+impl PreparedAdd {
+    /// One element, as [`AddParams::apply`].
+    #[inline(always)]
+    pub fn apply(&self, a: i8, b: i8) -> i8 {
+        let p = &self.p;
+        let sh = p.left_shift as u32;
+        let sa = self.m_a.apply((a as i32).wrapping_sub(p.zp_a).wrapping_shl(sh));
+        let sb = self.m_b.apply((b as i32).wrapping_sub(p.zp_b).wrapping_shl(sh));
+        let sum = if p.subtract { sa.saturating_sub(sb) } else { sa.saturating_add(sb) };
+        let v = self.m_out.apply(sum).saturating_add(p.zp_out);
+        v.clamp(p.act_min as i32, p.act_max as i32) as i8
+    }
+}
+
+/// [`MulParams`] prepared for loops; [`PreparedMul::apply`] equals [`MulParams::apply`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PreparedMul {
+    p: MulParams,
+    m: PreparedMultiplier,
+}
+
+impl MulParams {
+    /// The prepared form (once per engine, not per element).
+    pub const fn prepare(&self) -> PreparedMul {
+        PreparedMul { p: *self, m: PreparedMultiplier::new(self.m) }
+    }
+}
+
+impl PreparedMul {
+    /// One element, as [`MulParams::apply`].
+    #[inline(always)]
+    pub fn apply(&self, a: i8, b: i8) -> i8 {
+        let p = &self.p;
+        let prod = (a as i32).wrapping_sub(p.zp_a).wrapping_mul((b as i32).wrapping_sub(p.zp_b));
+        let v = self.m.apply(prod).saturating_add(p.zp_out);
+        v.clamp(p.act_min as i32, p.act_max as i32) as i8
+    }
+}
+
 /// `out[i] = a[i] ± b[i]` requantised; all three slices of equal length.
 pub fn add(p: &AddParams, a: &[i8], b: &[i8], out: &mut [i8]) -> Result<(), KernelError> {
     p.validate()?;
     check_len("b", b.len(), a.len())?;
     check_len("out", out.len(), a.len())?;
+    let p = p.prepare();
     for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
         *o = p.apply(x, y);
     }
@@ -150,6 +207,7 @@ pub fn mul(p: &MulParams, a: &[i8], b: &[i8], out: &mut [i8]) -> Result<(), Kern
     p.validate()?;
     check_len("b", b.len(), a.len())?;
     check_len("out", out.len(), a.len())?;
+    let p = p.prepare();
     for ((o, &x), &y) in out.iter_mut().zip(a).zip(b) {
         *o = p.apply(x, y);
     }
