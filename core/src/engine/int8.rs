@@ -264,6 +264,9 @@ fn disp_of(v: f32) -> Result<Disp, EngineError> {
     Ok(Disp::from_bits(round_ne_bits(e.mant, e.exp, 16).min(i32::MAX as i64) as i32))
 }
 
+// Never inlined: creation is the one place the int8 path moves the blob's f32 site scales
+// through FPU registers, and the cross-check's integer-only rule recognises it by this name.
+#[inline(never)]
 fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineError> {
     let q = |s: SiteId| site_params(blob, s);
     let e = blob.i32(EXP_KEY).map_err(|_| model_err(EXP_KEY))?;
