@@ -15,7 +15,8 @@
 #                                   on the host)
 #   scripts/cross-check.sh insn-count   build the firmware and the QEMU instruction-count
 #                                   plugin (scripts/qemu-insn-count), run all four boards
-#                                   with it and write the table into docs/PERFORMANCE.md
+#                                   with it and write the table into docs/PERFORMANCE.md;
+#                                   the no-floating-point check runs on the same ELFs
 #   scripts/cross-check.sh insn-profile [TARGET BOARD]   per-function executed instructions
 #                                   of the frame on one board (default the M4, an386),
 #                                   from the plugin's per-block counts (after insn-count);
@@ -394,6 +395,9 @@ insn_count() {
     check "build firmware $t" $rc "$( [ $rc = 0 ] || echo "see $LOGS/build-$t.log")"
   done
   for tb in $BOARDS; do count_board "${tb%%:*}" "${tb#*:}" "$(elf "${tb%%:*}")" "$INSN"; done
+  # The integer-only rule on the same ELFs (seconds): a kernel change can move FP register
+  # traffic into run code by inlining, which only the full cross-check would otherwise see.
+  for t in $TARGETS; do fp_check "$(elf "$t")" "$t"; done
   insn_table "$INSN" "$(sed -nE 's/^pub const WIDTH: usize = ([0-9]+);/\1/p' "$REPO/firmware/src/lib.rs")" \
     "$(sed -nE 's/^pub const HEIGHT: usize = ([0-9]+);/\1/p' "$REPO/firmware/src/lib.rs")" "$BOARDS" insn-table insn-count
   log "done in $((SECONDS - t0)) s"
@@ -411,6 +415,7 @@ insn_count_qvga() {
   build_plugin || { echo "$PASS passed, $FAIL failed"; return 1; }
   for t in $QVGA_TARGETS; do build_qvga "$t"; done
   for tb in $QVGA_BOARDS; do count_board "${tb%%:*}" "${tb#*:}" "$(qvga_elf "${tb%%:*}")" "$INSN/qvga"; done
+  for t in $QVGA_TARGETS; do fp_check "$(qvga_elf "$t")" "$t qvga"; done
   insn_table "$INSN/qvga" 320 240 "$QVGA_BOARDS" insn-table-qvga insn-count-qvga
   log "done in $((SECONDS - t0)) s"
   echo "$PASS passed, $FAIL failed"
