@@ -176,7 +176,12 @@ impl ModelSet {
 pub fn run_prepared(models: &ModelSet, p: &Prepared, precision: Precision, forward_opt: ForwardOptions) -> Result<(reference::Outputs, f64), HostError> {
     let t0 = Instant::now();
     let out = match precision {
-        Precision::F32 => reference::forward(models.float()?, &normalise(&p.left), &normalise(&p.right), forward_opt),
+        Precision::F32 => {
+            let m = models.float()?;
+            // A model trained with U ≡ 0 runs as it was trained.
+            let opt = ForwardOptions { zero_uncertainty: forward_opt.zero_uncertainty || m.trained_with_zero_uncertainty() };
+            reference::forward(m, &normalise(&p.left), &normalise(&p.right), opt)
+        }
         _ => {
             let blob = models.blob(precision)?;
             let f = crate::engine::host::run_blob(blob, &p.left, &p.right)?;
@@ -195,4 +200,37 @@ pub fn predict(models: &ModelSet, left: &Image, right: &Image, opt: &PredictOpti
     let (out, ms) = run_prepared(models, &p, opt.precision, opt.forward)?;
     let (disparity, uncertainty) = finish(&p, &out.disparity, &out.uncertainty);
     Ok(Prediction { disparity, uncertainty, ms })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Model, ZERO_UNCERTAINTY_MARK};
+
+    fn pair(w: usize, h: usize) -> (Image, Image) {
+        let img = |shift: usize| Image { width: w, height: h, channels: 1, data: (0..w * h).map(|i| ((i % w + shift) * 37 % 251 + i / w * 3) as u8).collect() };
+        (img(3), img(0))
+    }
+
+    /// A model whose origin says it was trained with U ≡ 0 runs the f32 path with U ≡ 0 (its
+    /// untrained uncertainty heads must not move the centres); the same weights without the
+    /// mark run the heads; the int8/fp16 quantiser refuses it.
+    #[test]
+    fn zero_uncertainty_models_run_as_trained() {
+        let plain = Model::seeded(urs_core::Config::DEFAULT, 11);
+        let ablation = Model { origin: format!("{}, {ZERO_UNCERTAINTY_MARK}", plain.origin), ..plain.clone() };
+        let set = |m: &Model| ModelSet { config: m.config, label: "t".into(), float: Some(m.clone()), int8: None, fp16: None };
+        let (l, r) = pair(64, 48);
+        let p = prepare(1, &l, &r, None).unwrap();
+        let (a, _) = run_prepared(&set(&ablation), &p, Precision::F32, ForwardOptions::default()).unwrap();
+        let (b, _) = run_prepared(&set(&plain), &p, Precision::F32, ForwardOptions::default()).unwrap();
+        let (c, _) = run_prepared(&set(&plain), &p, Precision::F32, ForwardOptions { zero_uncertainty: true }).unwrap();
+        assert_eq!(a.disparity.data, c.disparity.data);
+        assert!(a.uncertainty.data.iter().all(|&u| u == 0.0));
+        assert_ne!(a.uncertainty.data, b.uncertainty.data);
+        let calib = crate::quant::CalibSource::Procedural(1);
+        for prec in [Precision::Int8, Precision::Fp16] {
+            assert!(matches!(crate::quant::quantize_model_report(&ablation, prec, &calib, false), Err(HostError::Unsupported(_))));
+        }
+    }
 }

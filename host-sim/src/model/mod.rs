@@ -95,7 +95,17 @@ fn is_residual_output(l: &LayerSpec) -> bool {
         .any(|s| l.name.ends_with(s))
 }
 
+/// What `train/export.py` appends to the origin of a model trained with `U ≡ 0`.
+pub const ZERO_UNCERTAINTY_MARK: &str = "U forced to 0";
+
 impl Model {
+    /// Whether the model was trained with the uncertainty forced to 0 (the UGRSM ablation,
+    /// `train.py --zero-unc`): its uncertainty heads never learned, so it must run with
+    /// `U ≡ 0` (plain coarse-to-fine), as it was trained.
+    pub fn trained_with_zero_uncertainty(&self) -> bool {
+        self.origin.contains(ZERO_UNCERTAINTY_MARK)
+    }
+
     /// Deterministic seeded initialisation (docs/MODEL-FILES.md): layers in table order, each
     /// weight `U(−a, a)` from one SplitMix64 stream, `a = sqrt(6 / fan_in)` before a ReLU,
     /// `sqrt(3 / fan_in)` for linear outputs, ×0.1 for residual heads; biases 0.

@@ -527,6 +527,13 @@ pub fn quantize_model(model: &Model, precision: Precision, calib: &CalibSource) 
 /// cross-layer equalisation of the feature extractor first (`crate::quant::equalize`).
 pub fn quantize_model_report(model: &Model, precision: Precision, calib: &CalibSource, equalize: bool) -> Result<QuantizeOutput, HostError> {
     check_layers(model)?;
+    if model.trained_with_zero_uncertainty() && precision != Precision::F32 {
+        // Its uncertainty heads never learned; the firmware engines always run them.
+        return Err(HostError::Unsupported(format!(
+            "{}: trained with U forced to 0 (the UGRSM ablation); the int8/fp16 engines have no U ≡ 0 switch, so it runs in f32 only (--precision f32)",
+            model.name
+        )));
+    }
     match precision {
         Precision::Fp16 => fp16_blob(model),
         Precision::Int8 => {
