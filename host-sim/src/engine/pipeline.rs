@@ -214,7 +214,7 @@ mod tests {
 
     /// A model whose origin says it was trained with U ≡ 0 runs the f32 path with U ≡ 0 (its
     /// untrained uncertainty heads must not move the centres); the same weights without the
-    /// mark run the heads; the int8/fp16 quantiser refuses it.
+    /// mark run the heads. (The quantiser's refusal is tested in `quant`.)
     #[test]
     fn zero_uncertainty_models_run_as_trained() {
         let plain = Model::seeded(urs_core::Config::DEFAULT, 11);
@@ -228,9 +228,5 @@ mod tests {
         assert_eq!(a.disparity.data, c.disparity.data);
         assert!(a.uncertainty.data.iter().all(|&u| u == 0.0));
         assert_ne!(a.uncertainty.data, b.uncertainty.data);
-        let calib = crate::quant::CalibSource::Procedural(1);
-        for prec in [Precision::Int8, Precision::Fp16] {
-            assert!(matches!(crate::quant::quantize_model_report(&ablation, prec, &calib, false), Err(HostError::Unsupported(_))));
-        }
     }
 }

@@ -758,3 +758,20 @@ pub fn summary(out: &QuantizeOutput, model_label: &str, path: &Path) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod zero_uncertainty_tests {
+    use super::*;
+    use crate::model::ZERO_UNCERTAINTY_MARK;
+
+    /// A model trained with U ≡ 0 gets no int8/fp16 blob: the engines have no U ≡ 0 switch
+    /// and would run its untrained uncertainty heads.
+    #[test]
+    fn zero_uncertainty_models_are_not_quantised() {
+        let plain = Model::seeded(urs_core::Config::DEFAULT, 11);
+        let ablation = Model { origin: format!("{}, {ZERO_UNCERTAINTY_MARK}", plain.origin), ..plain };
+        for prec in [Precision::Int8, Precision::Fp16] {
+            assert!(matches!(quantize_model_report(&ablation, prec, &CalibSource::Procedural(1), false), Err(HostError::Unsupported(_))), "{prec:?}");
+        }
+    }
+}
