@@ -7,6 +7,7 @@ fn main() {
     let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("OUT_DIR"));
     println!("cargo:rerun-if-changed=build.rs");
     println!("cargo:rerun-if-changed=link");
+    println!("cargo::rustc-check-cfg=cfg(urs_model_qspi)");
     println!("cargo:rustc-env=URS_FIRMWARE_TARGET={target}");
     let qvga = std::env::var_os("CARGO_FEATURE_QVGA").is_some();
     let memory = if target.starts_with("thumbv7em") {
@@ -17,6 +18,8 @@ fn main() {
         // cannot hold the code, the model and the 150 KiB pair.
         panic!("--features qvga: no memory map for {target} (link/mps2-memory.x is for the mps2 boards, thumbv7em)");
     } else if target.starts_with("thumb") {
+        // The model goes to the an547's QSPI flash (`.urs_model`): the ITCM holds the code.
+        println!("cargo:rustc-cfg=urs_model_qspi");
         "link/arm-memory.x"
     } else if target.starts_with("riscv32") {
         // (QVGA too: its 16 MiB hold the QVGA frame as well.)

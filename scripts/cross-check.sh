@@ -20,7 +20,8 @@
 #   scripts/cross-check.sh insn-profile [TARGET BOARD]   per-function executed instructions
 #                                   of the frame on one board (default the M4, an386),
 #                                   from the plugin's per-block counts (after insn-count);
-#                                   STAGE=gru4 (a firmware stage name) profiles one stage
+#                                   STAGE=gru4 (a firmware stage name) profiles one stage;
+#                                   LINES=1 per inlined function and source line
 #   scripts/cross-check.sh insn-count-qvga   the instruction count of the QVGA firmware
 #                                   (320x240) on the boards with its RAM (M4, M7, RV32)
 #
@@ -336,7 +337,7 @@ insn_profile() {
     -kernel target/xroot/$t/release/urs-firmware" >"$INSN/$board.profile.log" 2>&1 || { echo "QEMU failed: $INSN/$board.profile.log"; return 1; }
   "$nm" -n -C --defined-only "$(elf "$t")" > "$INSN/$t.nm"
   python3 "$REPO/scripts/qemu-insn-count/profile.py" "$INSN/$board.blocks" "$INSN/$t.nm" --top "${TOP:-30}" \
-    ${STAGE:+--stage "$STAGE" --log "$INSN/$board.log"}
+    ${STAGE:+--stage "$STAGE" --log "$INSN/$board.log"} ${LINES:+--lines "$(elf "$t")"}
 }
 
 # build_plugin: the instruction-count plugin, against the tree's own QEMU headers.

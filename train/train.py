@@ -59,6 +59,7 @@ class ScenePool:
     def __init__(self, rng, size, W, H, dmax, fresh_per_step):
         self.rng, self.W, self.H, self.dmax = rng, W, H, dmax
         self.size, self.fresh = size, fresh_per_step
+        self.credit = 0.0  # fractional rates: one new scene every 1/fresh steps
         self.items = []
         self.next = 0
 
@@ -70,7 +71,9 @@ class ScenePool:
             self.items.append(self._new())
 
     def refresh(self):
-        for _ in range(self.fresh):
+        self.credit += self.fresh
+        while self.credit >= 1.0:
+            self.credit -= 1.0
             if len(self.items) < self.size:
                 self.items.append(self._new())
             else:
@@ -413,7 +416,9 @@ def main():
                     help="recipe v2: matching loss on the local volumes and the gate-saturation penalty")
     ap.add_argument("--cache", help="shard directory of make_cache.py (default: render on the fly)")
     ap.add_argument("--pool", type=int, default=256, help="rendered scenes kept in memory (no --cache)")
-    ap.add_argument("--fresh", type=int, default=1, help="new scenes rendered per step (no --cache)")
+    ap.add_argument("--fresh", type=float, default=1.0,
+                    help="new scenes rendered per step, may be fractional (no --cache); with --pool P "
+                         "each scene is drawn about P/fresh * batch/P = batch/fresh times")
     ap.add_argument("--ckpt-every", type=int, default=100)
     ap.add_argument("--val-every", type=int, default=250)
     ap.add_argument("--val-pairs", type=int, default=16)

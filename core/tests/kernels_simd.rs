@@ -97,6 +97,23 @@ fn direct_case() -> impl Strategy<Value = Case> {
     })
 }
 
+/// One input channel per group, 3×3, stride 1 (the direct kernel's nine-tap path): heights
+/// and widths from 1 (all border) past a 64-column tile.
+fn depthwise3x3_case() -> impl Strategy<Value = Case> {
+    (case(1), 1usize..5, 1usize..6, 1usize..140).prop_flat_map(|(c, groups, h, w)| {
+        let mult = c.shape.c_out / c.shape.groups;
+        let shape = Conv2dShape { c_in: groups, h, w, c_out: groups * mult, kernel: 3, stride: 1, groups };
+        (
+            Just(Case { shape, ..c }),
+            proptest::collection::vec(any::<i8>(), shape.input_len()),
+            proptest::collection::vec(any::<i8>(), shape.weight_len()),
+            proptest::collection::vec(bias(), shape.c_out),
+            proptest::collection::vec(multiplier(), shape.c_out),
+        )
+    })
+    .prop_map(|(c, input, weights, bias, mult)| Case { input, weights, bias, mult, ..c })
+}
+
 fn reference(c: &Case) -> Vec<i8> {
     let mut out = vec![0i8; c.shape.output_len()];
     conv2d_reference(&c.shape, &c.quant(), &c.input, &c.weights, &mut out).unwrap();
@@ -123,7 +140,8 @@ impl Case3 {
 }
 
 fn case3() -> impl Strategy<Value = Case3> {
-    (1usize..4, 1usize..4, 1usize..5, 1usize..5, 1usize..75, prop_oneof![Just(1usize), Just(3)])
+    // c_in up to 20 and k = 5: fan-ins past the Arm im2col's stack columns (432) too.
+    (prop_oneof![3 => 1usize..4, 1 => 4usize..21], 1usize..6, 1usize..5, 1usize..5, 1usize..75, prop_oneof![Just(1usize), Just(3), Just(5)])
         .prop_flat_map(|(c_in, c_out, d, h, w, k)| {
             let shape = Conv3dShape { c_in, d, h, w, c_out, kernel: k };
             (
@@ -225,6 +243,14 @@ macro_rules! variant_tests {
                 fn direct_is_bit_exact(c in case(6)) {
                     if !skip() {
                         prop_assert_eq!(direct(&c), reference(&c), "{:?}", c.shape);
+                    }
+                }
+
+                #[test]
+                fn depthwise3x3_is_bit_exact(c in depthwise3x3_case()) {
+                    if !skip() {
+                        prop_assert_eq!(direct(&c), reference(&c), "{:?}", c.shape);
+                        prop_assert_eq!(dispatch(&c), reference(&c), "{:?}", c.shape);
                     }
                 }
 

@@ -34,7 +34,10 @@ mod firmware {
 
     use crate::semihosting::{self, Console};
 
+    #[cfg(not(urs_model_qspi))]
     static MODEL: &[u8] = urs_core::include_blob!("../../models/default.int8.urs");
+    #[cfg(urs_model_qspi)]
+    static MODEL: &[u8] = urs_core::include_blob!("../../models/default.int8.urs", link_section = ".urs_model");
     #[cfg(not(feature = "qvga"))]
     static LEFT: &[u8; PIXELS] = include_bytes!("../data/left.raw");
     #[cfg(not(feature = "qvga"))]

@@ -157,10 +157,13 @@ pub fn valid_name(name: &str) -> bool {
 pub struct Aligned16<T: ?Sized>(pub T);
 
 /// Embeds a file as a 16-byte aligned `&'static [u8]` (in flash on a microcontroller).
-/// The path is resolved like `include_bytes!`'s, relative to the invoking file.
+/// The path is resolved like `include_bytes!`'s, relative to the invoking file. With
+/// `link_section = "…"` the bytes go to that output section (a model in external XIP
+/// flash, say, while the internal flash keeps the code; the linker script places it).
 ///
 /// ```ignore
 /// static MODEL: &[u8] = urs_core::include_blob!("../models/urs-tiny.ursb");
+/// static IN_QSPI: &[u8] = urs_core::include_blob!("../models/urs-tiny.ursb", link_section = ".urs_model");
 /// let blob = urs_core::blob::Blob::parse(MODEL)?;
 /// ```
 #[macro_export]
@@ -168,6 +171,12 @@ macro_rules! include_blob {
     ($path:expr) => {{
         static ALIGNED: &$crate::blob::Aligned16<[u8]> = &$crate::blob::Aligned16(*include_bytes!($path));
         &ALIGNED.0
+    }};
+    ($path:expr, link_section = $section:literal) => {{
+        // The bytes themselves in the section (not a reference to a promoted constant).
+        #[unsafe(link_section = $section)]
+        static ALIGNED: $crate::blob::Aligned16<[u8; include_bytes!($path).len()]> = $crate::blob::Aligned16(*include_bytes!($path));
+        &ALIGNED.0 as &[u8]
     }};
 }
 

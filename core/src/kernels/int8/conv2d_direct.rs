@@ -89,6 +89,9 @@ fn axpy_strided(acc: &mut [i32], x: &[i8], s: usize, w: i16, zp: i16) {
 /// How a finished row tile of accumulators becomes int8 outputs (the portable loop, or a
 /// vector variant instantiated inside a `#[target_feature]` function).
 pub(crate) trait RowRequant {
+    /// Whether depthwise 3×3 stride-1 convs take the one-pass nine-tap kernel
+    /// ([`depthwise3x3`]); the x86 variants keep the three row passes, which vectorise.
+    const NINE_TAP_DEPTHWISE: bool = true;
     fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>);
 }
 
@@ -148,7 +151,13 @@ pub unsafe fn conv2d_direct_on(
 pub(crate) fn direct<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
     let (shape, p, q, input) = (c.shape, &c.plan, c.q, c.input);
     let (h, w, k, s, pad) = (shape.h, shape.w, shape.kernel, shape.stride, p.pad);
+    if R::NINE_TAP_DEPTHWISE && p.cin_g == 1 && k == 3 && s == 1 && pad == 1 {
+        return depthwise3x3::<R>(c, weights, output);
+    }
     let zp = q.input_zp as i16;
+    // One tile for the call, cleared per row tile as far as it is used (a narrow map's rows
+    // would otherwise pay a whole-tile memset each).
+    let mut tile = [0i32; TILE];
     for o in 0..shape.c_out {
         let g = o / p.cout_g;
         let w_o = &weights[o * p.fan_in..][..p.fan_in];
@@ -158,7 +167,8 @@ pub(crate) fn direct<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut
             for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {
                 let ox0 = t * TILE;
                 let n = out_tile.len();
-                let mut acc = [0i32; TILE];
+                let acc = &mut tile[..n];
+                acc.fill(0);
                 for i in 0..p.cin_g {
                     let ic = g * p.cin_g + i;
                     for ky in 0..k {
@@ -169,7 +179,7 @@ pub(crate) fn direct<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut
                         let row = &input[(ic * h + iy - pad) * w..][..w];
                         let w_row = &w_o[(i * k + ky) * k..][..k];
                         if k == 3 && s == 1 {
-                            taps3(&mut acc, row, [w_row[0] as i16, w_row[1] as i16, w_row[2] as i16], zp, ox0, n, pad, w, p.w_out);
+                            taps3(acc, row, [w_row[0] as i16, w_row[1] as i16, w_row[2] as i16], zp, ox0, n, pad, w, p.w_out);
                             continue;
                         }
                         for (kx, &wt) in w_row.iter().enumerate() {
@@ -188,8 +198,88 @@ pub(crate) fn direct<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut
                         }
                     }
                 }
-                R::row(&acc[..n], out_tile, bias, m, q);
+                R::row(acc, out_tile, bias, m, q);
             }
         }
+    }
+}
+
+/// One input channel per output channel, 3×3, stride 1, padding 1 (the separable blocks'
+/// depthwise convs): each output row is one pass over its three input rows, nine taps per
+/// pixel with the zero point folded into one constant, `Σ w·x − zp·Σ w`, instead of three
+/// row passes that subtract it per tap and load and store the accumulators each time. A
+/// row outside the image reads a row of `zp` (its terms cancel against the constant); the
+/// first and last columns, whose left or right taps fall outside, are summed tap by tap.
+/// Integer sums in another order: bit-exact with the general loop.
+#[inline(always)]
+fn depthwise3x3<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
+    let (shape, p, q, input) = (c.shape, &c.plan, c.q, c.input);
+    let (h, w) = (shape.h, shape.w);
+    let zp = q.input_zp as i32;
+    let zp_row = [q.input_zp as i8; TILE + 2];
+    let mut acc = [0i32; TILE];
+    for o in 0..shape.c_out {
+        let plane = &input[(o / p.cout_g) * h * w..][..h * w];
+        let wk: [i32; 9] = core::array::from_fn(|i| weights[o * 9 + i] as i32);
+        let zc = zp.wrapping_mul(wk.iter().sum::<i32>());
+        let (bias, m) = (q.bias[o], q.multipliers.get(o));
+        for oy in 0..h {
+            let row = |ky: usize| (oy + ky >= 1 && oy + ky - 1 < h).then(|| &plane[(oy + ky - 1) * w..][..w]);
+            let rows = [row(0), row(1), row(2)];
+            let out_row = &mut output[(o * h + oy) * w..][..w];
+            for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {
+                let x0 = t * TILE;
+                let n = out_tile.len();
+                let acc = &mut acc[..n];
+                // Interior columns [lo, hi): all three taps inside the row.
+                let (lo, hi) = (x0.max(1), (x0 + n).min(w.saturating_sub(1)));
+                if lo < hi {
+                    let m = hi - lo;
+                    fn win<'a>(r: Option<&'a [i8]>, zp_row: &'a [i8], lo: usize, m: usize) -> &'a [i8] {
+                        match r {
+                            Some(r) => &r[lo - 1..lo + m + 1],
+                            None => &zp_row[..m + 2],
+                        }
+                    }
+                    let (a, b, cc) = (win(rows[0], &zp_row, lo, m), win(rows[1], &zp_row, lo, m), win(rows[2], &zp_row, lo, m));
+                    nine_taps([a, b, cc], &wk, zc, &mut acc[lo - x0..hi - x0]);
+                }
+                // Border columns (x = 0, x = w − 1) tap by tap.
+                for x in (x0..x0 + n).filter(|&x| x == 0 || x + 1 == w) {
+                    let mut t = 0i32;
+                    for (ky, r) in rows.iter().enumerate() {
+                        let Some(r) = r else { continue };
+                        for kx in 0..3 {
+                            if x + kx >= 1 && x + kx - 1 < w {
+                                t = t.wrapping_add(wk[ky * 3 + kx] * (r[x + kx - 1] as i32 - zp));
+                            }
+                        }
+                    }
+                    acc[x - x0] = t;
+                }
+                R::row(acc, out_tile, bias, m, q);
+            }
+        }
+    }
+}
+
+/// `dst[i] = Σ_ky Σ_kx w[3·ky + kx] · rows[ky][i + kx] − zc` for every `i` (the rows hold
+/// `dst.len() + 2` bytes). With the DSP extension, pixel pairs run in one `asm!` block
+/// ([`super::dsp::nine_taps_pairs`]) and an odd last pixel here.
+#[inline(always)]
+fn nine_taps(rows: [&[i8]; 3], wk: &[i32; 9], zc: i32, dst: &mut [i32]) {
+    let m = dst.len();
+    let [a, b, c] = rows.map(|r| &r[..m + 2]);
+    // (Not on the M55: there LLVM's MVE code for the loop below is as short.)
+    #[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+    let done = super::dsp::nine_taps_pairs([a, b, c], wk, zc, dst);
+    #[cfg(not(all(target_arch = "arm", target_feature = "dsp", not(urs_mve))))]
+    let done = 0;
+    let taps = a[done..].windows(3).zip(b[done..].windows(3)).zip(c[done..].windows(3));
+    for (d, ((a, b), c)) in dst[done..].iter_mut().zip(taps) {
+        let t = wk[0] * a[0] as i32 + wk[1] * a[1] as i32 + wk[2] * a[2] as i32
+            + wk[3] * b[0] as i32 + wk[4] * b[1] as i32 + wk[5] * b[2] as i32
+            + wk[6] * c[0] as i32 + wk[7] * c[1] as i32 + wk[8] * c[2] as i32;
+        *d = t.wrapping_sub(zc);
     }
 }

@@ -85,6 +85,12 @@ pub unsafe fn conv3d_direct_on(
         // SAFETY: the caller's contract.
         #[cfg(target_arch = "x86_64")]
         Simd::Avx2 | Simd::Avx512Vnni => unsafe { super::x86::conv3d_direct_avx2(shape, q, input, weights, output) },
+        // The Arm variants (emulated off Arm): im2col + the DSP dot product where the fan-in fits.
+        Simd::ArmDsp | Simd::Helium => {
+            if !super::dsp::conv3d_im2col_dsp(shape, q, input, weights, output) {
+                direct::<PortableRows>(shape, q, input, weights, output)
+            }
+        }
         _ => direct::<PortableRows>(shape, q, input, weights, output),
     }
     Ok(())
@@ -98,6 +104,7 @@ pub(crate) fn direct<R: RowRequant>(shape: &Conv3dShape, q: &ConvQuant<'_>, inpu
     let pad = k / 2;
     let k3 = k * k * k;
     let zp = q.input_zp as i16;
+    let mut tile = [0i32; TILE];
     for o in 0..shape.c_out {
         let w_o = &weights[o * shape.c_in * k3..][..shape.c_in * k3];
         let (bias, m) = (q.bias[o], q.multipliers.get(o));
@@ -107,7 +114,9 @@ pub(crate) fn direct<R: RowRequant>(shape: &Conv3dShape, q: &ConvQuant<'_>, inpu
                 for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {
                     let x0 = t * TILE;
                     let n = out_tile.len();
-                    let mut acc = [0i32; TILE];
+                    // Cleared as far as used: the 1/16 volume's rows are a few pixels wide.
+                    let acc = &mut tile[..n];
+                    acc.fill(0);
                     for i in 0..shape.c_in {
                         for kd in 0..k {
                             let iz = z + kd;
@@ -122,7 +131,7 @@ pub(crate) fn direct<R: RowRequant>(shape: &Conv3dShape, q: &ConvQuant<'_>, inpu
                                 let row = &input[((i * d + iz - pad) * h + iy - pad) * w..][..w];
                                 let w_row = &w_o[((i * k + kd) * k + ky) * k..][..k];
                                 if k == 3 {
-                                    taps3(&mut acc, row, [w_row[0] as i16, w_row[1] as i16, w_row[2] as i16], zp, x0, n, pad, w, w);
+                                    taps3(acc, row, [w_row[0] as i16, w_row[1] as i16, w_row[2] as i16], zp, x0, n, pad, w, w);
                                     continue;
                                 }
                                 for (kx, &wt) in w_row.iter().enumerate() {
@@ -137,7 +146,7 @@ pub(crate) fn direct<R: RowRequant>(shape: &Conv3dShape, q: &ConvQuant<'_>, inpu
                             }
                         }
                     }
-                    R::row(&acc[..n], out_tile, bias, m, q);
+                    R::row(acc, out_tile, bias, m, q);
                 }
             }
         }

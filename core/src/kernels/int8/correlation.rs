@@ -225,11 +225,19 @@ fn local_unit_step(
             let pos = ((x as i64) << 16) - dc + ((radius as i64) << 16);
             // Every candidate's second-tap weight is this fraction (`taps` of each position).
             let (first, w1) = (pos >> 16, pos & 0xffff);
-            for m in 0..cols {
-                let col = first + 1 - m as i64;
-                let valid = col >= 0 && (col as u64) < w as u64;
-                for g in 0..groups {
-                    dots[g * cols + m] = if valid { dot(q, left, right, g, cg, hw, y * w + x, y * w, col as usize) } else { 0 };
+            let at = PixelColumns { hw, yx: y * w + x, yr: y * w, first: first + 1, w };
+            for g in 0..groups {
+                let d = &mut dots[g * cols..][..cols];
+                match cg {
+                    4 => group_dots::<4>(q, left, right, g, at, d),
+                    8 => group_dots::<8>(q, left, right, g, at, d),
+                    _ => {
+                        for (m, v) in d.iter_mut().enumerate() {
+                            let col = at.first - m as i64;
+                            let valid = col >= 0 && (col as u64) < w as u64;
+                            *v = if valid { dot(q, left, right, g, cg, hw, y * w + x, y * w, col as usize) } else { 0 };
+                        }
+                    }
                 }
             }
             for k in 0..kn {
@@ -244,6 +252,41 @@ fn local_unit_step(
     }
 }
 
+/// Where one pixel's candidate columns are: plane size, the pixel's offset, its row's offset,
+/// the column of cache slot 0 (slot `m` is column `first − m`) and the row width.
+#[derive(Clone, Copy)]
+struct PixelColumns {
+    hw: usize,
+    yx: usize,
+    yr: usize,
+    first: i64,
+    w: usize,
+}
+
+/// The dot products of one pixel's group (`CG` channels) with the right columns of
+/// `dots.len()` cache slots (0 outside the row): the pixel's `l − zp_L` are loaded once for
+/// all columns and the right zero point is folded out, `Σ (l − zp_L)(r − zp_R) =
+/// Σ (l − zp_L)·r − zp_R·Σ (l − zp_L)` — the same integer ([`dot`]), wrapping i32 arithmetic
+/// whose exact value fits (`cg · 255² < 2³¹`, checked by the caller).
+#[inline(always)]
+fn group_dots<const CG: usize>(q: &CorrQuant, left: &[i8], right: &[i8], g: usize, at: PixelColumns, dots: &mut [i32]) {
+    let l: [i32; CG] = core::array::from_fn(|i| left[(g * CG + i) * at.hw + at.yx] as i32 - q.zp_l);
+    let zr_sl = q.zp_r.wrapping_mul(l.iter().fold(0i32, |a, &v| a.wrapping_add(v)));
+    for (m, v) in dots.iter_mut().enumerate() {
+        let col = at.first - m as i64;
+        *v = if col >= 0 && (col as u64) < at.w as u64 {
+            let r = &right[at.yr + col as usize..];
+            let mut a = 0i32;
+            for (i, &li) in l.iter().enumerate() {
+                a = a.wrapping_add(li.wrapping_mul(r[(g * CG + i) * at.hw] as i32));
+            }
+            a.wrapping_sub(zr_sl)
+        } else {
+            0
+        };
+    }
+}
+
 #[cfg(test)]
 mod tests {
     extern crate std;
@@ -251,7 +294,7 @@ mod tests {
     use crate::quant::QParams;
     use std::{vec, vec::Vec};
 
-    /// The unit-step path equals the general one on fractional, integer, border and
+    /// The unit-step path (its 4- and 8-channel group kernels too) equals the general one on fractional, integer, border and
     /// out-of-image centres, for radii 1..=8 and 1..=4 groups.
     #[test]
     fn unit_step_equals_any_step() {
@@ -262,9 +305,9 @@ mod tests {
             state ^= state << 17;
             state
         };
-        for case in 0..60 {
+        for case in 0..120 {
             let (groups, radius) = (1 + case % 4, 1 + case % 8);
-            let (cg, h, w) = (1 + (case / 4) % 5, 2 + case % 3, 5 + case % 23);
+            let (cg, h, w) = ([1, 2, 3, 4, 5, 8][(case / 4) % 6], 2 + case % 3, 5 + case % 23);
             let c = groups * cg;
             let q = CorrQuant::new(QParams::new(0.03, (case % 7) as i32 - 3), QParams::new(0.05, -(case as i32 % 5)), QParams::new(0.004, 3), cg).unwrap();
             let left: Vec<i8> = (0..c * h * w).map(|_| next() as i8).collect();

@@ -13,7 +13,7 @@
 //! `|x − zp| ≤ 255`); two `SMLAD`s then add the four products. `SMLAD` wraps like the
 //! portable `wrapping_add` (it only sets the sticky Q flag).
 
-use super::conv::{ChannelQuant, Conv2d};
+use super::conv::{ChannelQuant, Conv2d, Conv3dShape, ConvQuant};
 use crate::quant::QuantMultiplier;
 
 /// Output channels whose requantisation [`conv2d_im2col_dsp`] prepares at once (1.1 KiB of
@@ -188,6 +188,84 @@ fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX
     tail_2x2(wa, wb, c0, c1, 4 * quads, [[a0, a1], [b0, b1]])
 }
 
+/// The depthwise 3×3 kernel's interior pixels two at a time ([`super::conv2d_direct`]'s
+/// `nine_taps`): returns how many of `dst` it wrote (the even part). Per pixel pair and
+/// input row, one unaligned `LDR` of the four bytes `r[x−1] … r[x+2]`, `SXTB16` into
+/// `(r[x−1], r[x+1])` and `SXTB16 …, ROR #8` into `(r[x], r[x+2])`, then `SMLAD` with the
+/// packed outer taps `(w0, w2)` and one `SMLA<x><y>` with the middle tap for each pixel:
+/// 7 instructions per 6 MACs; with the constant, the store and the loop 26 per 18 MACs
+/// (the Rust loop LLVM made of the same sums spilled its nine weights: 49). Registers: the
+/// 13 an operand may take and `r7` (pushed); the constant `−zc` lives on the stack.
+#[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+#[inline(always)]
+pub(super) fn nine_taps_pairs(rows: [&[i8]; 3], wk: &[i32; 9], zc: i32, dst: &mut [i32]) -> usize {
+    use core::arch::asm;
+    let pairs = dst.len() / 2;
+    if pairs == 0 {
+        return 0;
+    }
+    let [a, b, c] = rows;
+    // Each pair reads 4 bytes at 2·pair, the last at 2·pairs + 1 < dst.len() + 2.
+    let (a, b, c) = (&a[..2 * pairs + 2], &b[..2 * pairs + 2], &c[..2 * pairs + 2]);
+    let pack = |lo: i32, hi: i32| (lo as u16 as u32) | ((hi as u16 as u32) << 16);
+    let (w02a, w02b, w02c) = (pack(wk[0], wk[2]), pack(wk[3], wk[5]), pack(wk[6], wk[8]));
+    let (w1ab, w1c) = (pack(wk[1], wk[4]), pack(wk[7], 0));
+    let dst = &mut dst[..2 * pairs];
+    // SAFETY: reads 4 bytes at offsets 0, 2, …, 2·(pairs − 1) of each row (inside the
+    // re-sliced rows, unaligned word loads are allowed on v7-M), writes `2·pairs` words of
+    // `dst` (word aligned, as STRD needs on v7-M); r7 and the constant are pushed and popped.
+    unsafe {
+        asm!(
+            "push {{{acc0}}}",
+            "push {{r7}}",
+            "2:",
+            "ldr {e}, [{pa}], #2",
+            "ldr {acc0}, [sp, #4]",
+            "sxtb16 r7, {e}, ror #8",
+            "sxtb16 {e}, {e}",
+            "mov {acc1}, {acc0}",
+            "smlad {acc0}, {w02a}, {e}, {acc0}",
+            "smlabb {acc0}, {w1ab}, r7, {acc0}",
+            "smlad {acc1}, {w02a}, r7, {acc1}",
+            "smlabt {acc1}, {w1ab}, {e}, {acc1}",
+            "ldr {e}, [{pb}], #2",
+            "sxtb16 r7, {e}, ror #8",
+            "sxtb16 {e}, {e}",
+            "smlad {acc0}, {w02b}, {e}, {acc0}",
+            "smlatb {acc0}, {w1ab}, r7, {acc0}",
+            "smlad {acc1}, {w02b}, r7, {acc1}",
+            "smlatt {acc1}, {w1ab}, {e}, {acc1}",
+            "ldr {e}, [{pc}], #2",
+            "sxtb16 r7, {e}, ror #8",
+            "sxtb16 {e}, {e}",
+            "smlad {acc0}, {w02c}, {e}, {acc0}",
+            "smlabb {acc0}, {w1c}, r7, {acc0}",
+            "smlad {acc1}, {w02c}, r7, {acc1}",
+            "smlabt {acc1}, {w1c}, {e}, {acc1}",
+            "strd {acc0}, {acc1}, [{dst}], #8",
+            "cmp {dst}, {end}",
+            "bne 2b",
+            "pop {{r7}}",
+            "add sp, sp, #4",
+            pa = inout(reg) a.as_ptr() => _,
+            pb = inout(reg) b.as_ptr() => _,
+            pc = inout(reg) c.as_ptr() => _,
+            dst = inout(reg) dst.as_mut_ptr() => _,
+            end = in(reg) dst.as_mut_ptr().add(2 * pairs),
+            w02a = in(reg) w02a,
+            w02b = in(reg) w02b,
+            w02c = in(reg) w02c,
+            w1ab = in(reg) w1ab,
+            w1c = in(reg) w1c,
+            e = out(reg) _,
+            // −zc comes in through acc0's register and is pushed before the first use.
+            acc0 = inout(reg) zc.wrapping_neg() => _,
+            acc1 = out(reg) _,
+        );
+    }
+    2 * pairs
+}
+
 /// The same dot products on the emulated instructions (tests on the host).
 #[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
 fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX]; 2] {
@@ -273,6 +351,106 @@ pub(super) fn conv2d_im2col_dsp(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8],
                     o += 2;
                 }
                 p0 += n;
+            }
+        }
+    }
+}
+
+// --------------------------------------------------------------- 3D im2col (1/16 volume)
+
+/// Largest fan-in (`c_in · k³`) [`conv3d_im2col_dsp`] gathers: its two widened columns
+/// (`4 · fan` bytes) live on the stack (1.7 KiB); a larger 3D conv takes the row kernel.
+pub(super) const CONV3D_MAX_FAN: usize = 432;
+
+/// The 3D conv as im2col + the 2×2 `SMLAD` dot product: the 1/16 volume is a few voxels
+/// wide (6 at 96×64, 20 at 320×240), so the row kernel's per-row setup costs more than its
+/// taps (12.7 instructions per MAC on the M4); a voxel's `c_in · 27` receptive field is
+/// gathered and widened once and shared by all output channels. Returns `false` (nothing
+/// written) when the fan-in exceeds [`CONV3D_MAX_FAN`]. Bit-exact: i32 wrapping sums.
+pub(super) fn conv3d_im2col_dsp(shape: &Conv3dShape, q: &ConvQuant<'_>, input: &[i8], weights: &[i8], output: &mut [i8]) -> bool {
+    let k = shape.kernel;
+    let fan = shape.c_in * k * k * k;
+    if fan > CONV3D_MAX_FAN || fan == 0 {
+        return false;
+    }
+    let mut buf = [0i8; 4 * CONV3D_MAX_FAN];
+    let cols = &mut buf[..2 * PIX * fan];
+    let zp = q.input_zp as i16;
+    let npix = shape.d * shape.h * shape.w;
+    let mut prepared = [ChannelQuant::new(0, QuantMultiplier { multiplier: 0, shift: 0 }, q); CH_BLOCK];
+    for ob in (0..shape.c_out).step_by(CH_BLOCK) {
+        let oe = (ob + CH_BLOCK).min(shape.c_out);
+        for (o, cq) in (ob..oe).zip(prepared.iter_mut()) {
+            *cq = ChannelQuant::new(q.bias[o], q.multipliers.get(o), q);
+        }
+        let mut p0 = 0;
+        while p0 < npix {
+            let n = (npix - p0).min(PIX);
+            for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
+                match k {
+                    3 => fill3d::<3>(&mut col[fan..], shape, input, q.input_zp as i8, p0 + j),
+                    _ => fill3d::<0>(&mut col[fan..], shape, input, q.input_zp as i8, p0 + j),
+                }
+                widen_column(col, fan, zp);
+            }
+            // With one voxel left, the second column holds an earlier voxel (or zeros): its
+            // products are computed and dropped.
+            let (c0, c1) = cols.split_at(2 * fan);
+            let mut o = ob;
+            while o < oe {
+                let o2 = if o + 1 < oe { o + 1 } else { o };
+                let d = dot_2x2(&weights[o * fan..][..fan], &weights[o2 * fan..][..fan], c0, c1, fan);
+                let (qa, qb) = (&prepared[o - ob], &prepared[o2 - ob]);
+                let ya = &mut output[o * npix + p0..][..n];
+                ya[0] = qa.apply(d[0][0]);
+                if n == PIX {
+                    ya[1] = qa.apply(d[0][1]);
+                }
+                if o2 != o {
+                    let yb = &mut output[o2 * npix + p0..][..n];
+                    yb[0] = qb.apply(d[1][0]);
+                    if n == PIX {
+                        yb[1] = qb.apply(d[1][1]);
+                    }
+                }
+                o += 2;
+            }
+            p0 += n;
+        }
+    }
+    true
+}
+
+/// The receptive field of voxel `p` (`(z·h + y)·w + x`) in the weights' order
+/// `(i, kd, ky, kx)`; taps outside the volume are `zp` (they contribute 0). `K`: the
+/// kernel size when known at compile time (`0`: the shape's).
+#[inline(always)]
+fn fill3d<const K: usize>(col: &mut [i8], s: &Conv3dShape, input: &[i8], zp8: i8, p: usize) {
+    let k = if K == 0 { s.kernel } else { K };
+    let (d, h, w, pad) = (s.d, s.h, s.w, s.kernel / 2);
+    let (z, y, x) = (p / (h * w), (p / w) % h, p % w);
+    // The kx with x + kx − pad inside the row: [kx_lo, kx_hi).
+    let kx_lo = pad.saturating_sub(x);
+    let kx_hi = k.min(w + pad - x);
+    let full = kx_lo == 0 && kx_hi == k;
+    for (i, col_i) in col.chunks_exact_mut(k * k * k).enumerate() {
+        for (kd, col_d) in col_i.chunks_exact_mut(k * k).enumerate() {
+            let iz = z + kd;
+            let z_in = iz >= pad && iz - pad < d;
+            for (ky, dst) in col_d.chunks_exact_mut(k).enumerate() {
+                let iy = y + ky;
+                if !z_in || iy < pad || iy - pad >= h {
+                    dst.fill(zp8);
+                    continue;
+                }
+                let row = &input[((i * d + iz - pad) * h + iy - pad) * w..][..w];
+                if full {
+                    dst.copy_from_slice(&row[x - pad..][..k]);
+                } else {
+                    for (kx, v) in dst.iter_mut().enumerate() {
+                        *v = if kx >= kx_lo && kx < kx_hi { row[x + kx - pad] } else { zp8 };
+                    }
+                }
             }
         }
     }

@@ -361,6 +361,9 @@ pub(super) unsafe fn conv2d_im2col_vnni(c: &Conv2d<'_>, weights: &[i8], cols: &m
 pub(super) struct Avx2Rows;
 
 impl super::conv2d_direct::RowRequant for Avx2Rows {
+    // The row passes' axpy loops are 256-bit vector code here (the nine-tap loop is for
+    // the scalar and DSP cores).
+    const NINE_TAP_DEPTHWISE: bool = false;
     #[inline(always)]
     fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>) {
         // SAFETY: `Avx2Rows` is only instantiated inside the `#[target_feature(enable =
