@@ -103,6 +103,38 @@ fn widen(raw: u32, nzp: u32) -> [u32; 2] {
 fn widen_column(col: &mut [i8], fan: usize, zp: i16) {
     let nzp = (zp.wrapping_neg() as u16 as u32) * 0x0001_0001;
     let quads = fan / 4;
+    // (Not on the M55, where LLVM's MVE code for the Rust loop is shorter.)
+    #[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+    if quads > 0 {
+        let col = &mut col[..2 * fan];
+        let base = col.as_mut_ptr();
+        // One `LDR`, two `SXTAB16`, two `STR` and the loop per quad (LLVM's loop of the
+        // same steps kept its bounds checks and spilled the base: 23).
+        // SAFETY: reads the words at fan + 4q and writes the 8 bytes at 8q (q < quads), all
+        // inside `col` (`8·quads ≤ 2·fan`); the write of quad q never reaches a word not yet
+        // read (8q + 8 ≤ fan + 4q + 4 for q < quads ≤ fan/4); unaligned LDR/STR are allowed.
+        unsafe {
+            core::arch::asm!(
+                "2:",
+                "ldr {t}, [{src}], #4",
+                "sxtab16 {lo}, {nzp}, {t}",
+                "sxtab16 {hi}, {nzp}, {t}, ror #8",
+                "str {lo}, [{dst}], #4",
+                "str {hi}, [{dst}], #4",
+                "subs {n}, {n}, #1",
+                "bne 2b",
+                src = inout(reg) base.add(fan) => _,
+                dst = inout(reg) base => _,
+                n = inout(reg) quads => _,
+                nzp = in(reg) nzp,
+                t = out(reg) _,
+                lo = out(reg) _,
+                hi = out(reg) _,
+                options(nostack),
+            );
+        }
+    }
+    #[cfg(not(all(target_arch = "arm", target_feature = "dsp", not(urs_mve))))]
     for q in 0..quads {
         let raw = word(&col[fan + 4 * q..][..4]);
         let [lo, hi] = widen(raw, nzp);
