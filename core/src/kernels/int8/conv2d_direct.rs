@@ -89,9 +89,6 @@ fn axpy_strided(acc: &mut [i32], x: &[i8], s: usize, w: i16, zp: i16) {
 /// How a finished row tile of accumulators becomes int8 outputs (the portable loop, or a
 /// vector variant instantiated inside a `#[target_feature]` function).
 pub(crate) trait RowRequant {
-    /// Whether depthwise 3×3 stride-1 convs take the one-pass nine-tap kernel
-    /// ([`depthwise3x3`]); the x86 variants keep the three row passes, which vectorise.
-    const NINE_TAP_DEPTHWISE: bool = true;
     fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>);
 }
 
@@ -146,14 +143,23 @@ pub unsafe fn conv2d_direct_on(
     Ok(())
 }
 
-/// The kernel body on a validated call.
+/// The kernel body on a validated call: depthwise 3×3 stride-1 convs take the one-pass
+/// nine-tap kernel ([`depthwise3x3`]), every other shape the row passes ([`direct_rows`]).
 #[inline(always)]
 pub(crate) fn direct<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
-    let (shape, p, q, input) = (c.shape, &c.plan, c.q, c.input);
-    let (h, w, k, s, pad) = (shape.h, shape.w, shape.kernel, shape.stride, p.pad);
-    if R::NINE_TAP_DEPTHWISE && p.cin_g == 1 && k == 3 && s == 1 && pad == 1 {
+    let p = &c.plan;
+    if p.cin_g == 1 && c.shape.kernel == 3 && c.shape.stride == 1 && p.pad == 1 {
         return depthwise3x3::<R>(c, weights, output);
     }
+    direct_rows::<R>(c, weights, output)
+}
+
+/// The row passes for every shape (the x86 variants call it for all: their axpy loops
+/// are 256-bit vector code, the nine-tap loop is for the scalar and DSP cores).
+#[inline(always)]
+pub(crate) fn direct_rows<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
+    let (shape, p, q, input) = (c.shape, &c.plan, c.q, c.input);
+    let (h, w, k, s, pad) = (shape.h, shape.w, shape.kernel, shape.stride, p.pad);
     let zp = q.input_zp as i16;
     // One tile for the call, cleared per row tile as far as it is used (a narrow map's rows
     // would otherwise pay a whole-tile memset each).

@@ -99,12 +99,35 @@ fn widen(raw: u32, nzp: u32) -> [u32; 2] {
 /// of `col` (`2·fan` bytes), in place and front to back: quad `q` (4 bytes read from
 /// `fan + 4q`) becomes 8 bytes at `8q`, which never reaches an unread quad
 /// (`8q + 8 ≤ fan + 4q + 4` for every full quad); the tail the same, 1 → 2 bytes.
+/// [`widen_column`] in Rust: the host (tests), RV32 and the M55 (where LLVM's MVE code for
+/// it is shorter than the scalar `asm!` loop).
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp", not(urs_mve))))]
 #[inline(always)]
 fn widen_column(col: &mut [i8], fan: usize, zp: i16) {
     let nzp = (zp.wrapping_neg() as u16 as u32) * 0x0001_0001;
     let quads = fan / 4;
-    // (Not on the M55, where LLVM's MVE code for the Rust loop is shorter.)
-    #[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+    for q in 0..quads {
+        let raw = word(&col[fan + 4 * q..][..4]);
+        let [lo, hi] = widen(raw, nzp);
+        let (lo, hi) = (lo.to_le_bytes(), hi.to_le_bytes());
+        for (d, s) in col[8 * q..8 * q + 8].iter_mut().zip(lo.iter().chain(&hi)) {
+            *d = *s as i8;
+        }
+    }
+    for t in 4 * quads..fan {
+        let v = (col[fan + t] as i16 - zp).to_le_bytes();
+        col[2 * t] = v[0] as i8;
+        col[2 * t + 1] = v[1] as i8;
+    }
+}
+
+/// [`widen_column`] on the M4/M7: one `LDR`, two `SXTAB16`, two `STR` and the loop per quad
+/// (LLVM's loop of the same steps kept its bounds checks and spilled the base: 23).
+#[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+#[inline(always)]
+fn widen_column(col: &mut [i8], fan: usize, zp: i16) {
+    let nzp = (zp.wrapping_neg() as u16 as u32) * 0x0001_0001;
+    let quads = fan / 4;
     if quads > 0 {
         let col = &mut col[..2 * fan];
         let base = col.as_mut_ptr();
@@ -132,15 +155,6 @@ fn widen_column(col: &mut [i8], fan: usize, zp: i16) {
                 hi = out(reg) _,
                 options(nostack),
             );
-        }
-    }
-    #[cfg(not(all(target_arch = "arm", target_feature = "dsp", not(urs_mve))))]
-    for q in 0..quads {
-        let raw = word(&col[fan + 4 * q..][..4]);
-        let [lo, hi] = widen(raw, nzp);
-        let (lo, hi) = (lo.to_le_bytes(), hi.to_le_bytes());
-        for (d, s) in col[8 * q..8 * q + 8].iter_mut().zip(lo.iter().chain(&hi)) {
-            *d = *s as i8;
         }
     }
     for t in 4 * quads..fan {

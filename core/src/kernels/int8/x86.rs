@@ -361,9 +361,6 @@ pub(super) unsafe fn conv2d_im2col_vnni(c: &Conv2d<'_>, weights: &[i8], cols: &m
 pub(super) struct Avx2Rows;
 
 impl super::conv2d_direct::RowRequant for Avx2Rows {
-    // The row passes' axpy loops are 256-bit vector code here (the nine-tap loop is for
-    // the scalar and DSP cores).
-    const NINE_TAP_DEPTHWISE: bool = false;
     #[inline(always)]
     fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>) {
         // SAFETY: `Avx2Rows` is only instantiated inside the `#[target_feature(enable =
@@ -379,7 +376,8 @@ impl super::conv2d_direct::RowRequant for Avx2Rows {
 /// The CPU supports AVX2.
 #[target_feature(enable = "avx2")]
 pub(super) unsafe fn conv2d_direct_avx2(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
-    super::conv2d_direct::direct::<Avx2Rows>(c, weights, output)
+    // The row passes for depthwise 3×3 too: they vectorise here.
+    super::conv2d_direct::direct_rows::<Avx2Rows>(c, weights, output)
 }
 
 /// # Safety
