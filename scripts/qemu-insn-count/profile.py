@@ -36,11 +36,9 @@ def load_symbols(lines):
     return syms
 
 
-def profile(block_lines, syms, stage=None):
-    """Instructions per function: of the whole run, or (`stage` = index) of one stage."""
-    addrs = [a for a, _ in syms]
-    per_fn = collections.Counter()
-    total = 0
+def blocks_of(block_lines, stage=None):
+    """`(start address, instructions, executions)` of each block: of the whole run, or
+    (`stage` = index) of one stage."""
     for line in block_lines:
         f = line.split()
         if stage is None:
@@ -50,7 +48,15 @@ def profile(block_lines, syms, stage=None):
             if len(f) != 5 or f[0] != "stage_block" or int(f[1]) != stage:
                 continue
             f = f[1:]
-        va, n, execs = int(f[1], 16) & ~1, int(f[2]), int(f[3])
+        yield int(f[1], 16) & ~1, int(f[2]), int(f[3])
+
+
+def profile(block_lines, syms, stage=None):
+    """Instructions per function: of the whole run, or (`stage` = index) of one stage."""
+    addrs = [a for a, _ in syms]
+    per_fn = collections.Counter()
+    total = 0
+    for va, n, execs in blocks_of(block_lines, stage):
         i = bisect.bisect_right(addrs, va) - 1
         name = syms[i][1] if i >= 0 else "?"
         per_fn[name] += n * execs
@@ -81,17 +87,7 @@ def innermost_lines(elf, addrs):
 
 def by_line(block_lines, elf, stage=None):
     """Instructions per innermost (function, line) of each block's start."""
-    blocks = []
-    for line in block_lines:
-        f = line.split()
-        if stage is None:
-            if len(f) != 4 or f[0] != "block":
-                continue
-        else:
-            if len(f) != 5 or f[0] != "stage_block" or int(f[1]) != stage:
-                continue
-            f = f[1:]
-        blocks.append((int(f[1], 16) & ~1, int(f[2]) * int(f[3])))
+    blocks = [(va, n * execs) for va, n, execs in blocks_of(block_lines, stage)]
     where = innermost_lines(elf, {a for a, _ in blocks})
     per = collections.Counter()
     for a, n in blocks:

@@ -352,16 +352,39 @@ fn tail_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], from: usize, acc: [[i32;
 /// channels at a time take their dot products with both (each weight and column word
 /// loaded once per 2×2 block). Bit-exact with the portable kernel: i32 wrapping sums.
 pub(super) fn conv2d_im2col_dsp(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
-    let (shape, plan, q) = (c.shape, c.plan, c.q);
-    let fan = plan.fan_in;
+    let (shape, plan) = (c.shape, c.plan);
+    let npix = plan.h_out * plan.w_out;
+    im2col_2x2(shape.groups, plan.cout_g, plan.fan_in, npix, c.q, weights, cols, output, |col, g, p| {
+        fill(col, c, g, p / plan.w_out, p % plan.w_out)
+    });
+}
+
+/// The driver of both im2col kernels: per group, two output pixels' columns gathered by
+/// `fill_raw(raw_column, group, pixel)` into the upper half of their `2·fan`-byte slots and
+/// widened to `x − zp` halfwords once, then two output channels at a time take their dot
+/// products with both (each weight and column word loaded once per 2×2 block). `cols` holds
+/// at least `2·PIX·fan` bytes. With one pixel left, the second slot holds an earlier pixel
+/// (or zeros): its products are computed and dropped; an odd last channel pairs with itself.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn im2col_2x2(
+    groups: usize,
+    cout_g: usize,
+    fan: usize,
+    npix: usize,
+    q: &ConvQuant<'_>,
+    weights: &[i8],
+    cols: &mut [i8],
+    output: &mut [i8],
+    mut fill_raw: impl FnMut(&mut [i8], usize, usize),
+) {
     let cols = &mut cols[..2 * PIX * fan];
     let zp = q.input_zp as i16;
-    let npix = plan.h_out * plan.w_out;
     // The requantisation of up to CH_BLOCK channels, prepared once per call (not per pixel
     // pair: for the small fan-ins of the 1/4 stage it cost as much as the dot product).
     let mut prepared = [ChannelQuant::new(0, QuantMultiplier { multiplier: 0, shift: 0 }, q); CH_BLOCK];
-    for g in 0..shape.groups {
-        let (o_lo, o_hi) = (g * plan.cout_g, (g + 1) * plan.cout_g);
+    for g in 0..groups {
+        let (o_lo, o_hi) = (g * cout_g, (g + 1) * cout_g);
         for ob in (o_lo..o_hi).step_by(CH_BLOCK) {
             let oe = (ob + CH_BLOCK).min(o_hi);
             for (o, cq) in (ob..oe).zip(prepared.iter_mut()) {
@@ -371,14 +394,12 @@ pub(super) fn conv2d_im2col_dsp(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8],
             while p0 < npix {
                 let n = (npix - p0).min(PIX);
                 for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
-                    let p = p0 + j;
-                    fill(&mut col[fan..], c, g, p / plan.w_out, p % plan.w_out);
+                    fill_raw(&mut col[fan..], g, p0 + j);
                     widen_column(col, fan, zp);
                 }
                 let (c0, c1) = cols.split_at(2 * fan);
                 let mut o = ob;
                 while o < oe {
-                    // An odd last channel pairs with itself (its second result is dropped).
                     let o2 = if o + 1 < oe { o + 1 } else { o };
                     let d = dot_2x2(&weights[o * fan..][..fan], &weights[o2 * fan..][..fan], c0, c1, fan);
                     let (qa, qb) = (&prepared[o - ob], &prepared[o2 - ob]);
@@ -420,50 +441,12 @@ pub(super) fn conv3d_im2col_dsp(shape: &Conv3dShape, q: &ConvQuant<'_>, input: &
         return false;
     }
     let mut buf = [0i8; 4 * CONV3D_MAX_FAN];
-    let cols = &mut buf[..2 * PIX * fan];
-    let zp = q.input_zp as i16;
     let npix = shape.d * shape.h * shape.w;
-    let mut prepared = [ChannelQuant::new(0, QuantMultiplier { multiplier: 0, shift: 0 }, q); CH_BLOCK];
-    for ob in (0..shape.c_out).step_by(CH_BLOCK) {
-        let oe = (ob + CH_BLOCK).min(shape.c_out);
-        for (o, cq) in (ob..oe).zip(prepared.iter_mut()) {
-            *cq = ChannelQuant::new(q.bias[o], q.multipliers.get(o), q);
-        }
-        let mut p0 = 0;
-        while p0 < npix {
-            let n = (npix - p0).min(PIX);
-            for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
-                match k {
-                    3 => fill3d::<3>(&mut col[fan..], shape, input, q.input_zp as i8, p0 + j),
-                    _ => fill3d::<0>(&mut col[fan..], shape, input, q.input_zp as i8, p0 + j),
-                }
-                widen_column(col, fan, zp);
-            }
-            // With one voxel left, the second column holds an earlier voxel (or zeros): its
-            // products are computed and dropped.
-            let (c0, c1) = cols.split_at(2 * fan);
-            let mut o = ob;
-            while o < oe {
-                let o2 = if o + 1 < oe { o + 1 } else { o };
-                let d = dot_2x2(&weights[o * fan..][..fan], &weights[o2 * fan..][..fan], c0, c1, fan);
-                let (qa, qb) = (&prepared[o - ob], &prepared[o2 - ob]);
-                let ya = &mut output[o * npix + p0..][..n];
-                ya[0] = qa.apply(d[0][0]);
-                if n == PIX {
-                    ya[1] = qa.apply(d[0][1]);
-                }
-                if o2 != o {
-                    let yb = &mut output[o2 * npix + p0..][..n];
-                    yb[0] = qb.apply(d[1][0]);
-                    if n == PIX {
-                        yb[1] = qb.apply(d[1][1]);
-                    }
-                }
-                o += 2;
-            }
-            p0 += n;
-        }
-    }
+    let zp8 = q.input_zp as i8;
+    im2col_2x2(1, shape.c_out, fan, npix, q, weights, &mut buf, output, |col, _, p| match k {
+        3 => fill3d::<3>(col, shape, input, zp8, p),
+        _ => fill3d::<0>(col, shape, input, zp8, p),
+    });
     true
 }
 
