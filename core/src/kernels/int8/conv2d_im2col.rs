@@ -178,6 +178,12 @@ fn fill_k<const K: usize>(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, o
     let interior = oy * st >= pad && oy * st + k - pad <= h && ox * st >= pad && ox * st + k - pad <= w;
     if interior {
         let (iy0, ix0) = (oy * st - pad, ox * st - pad);
+        #[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+        if K == 3 {
+            let start = ((g * p.cin_g) * h + iy0) * w + ix0;
+            super::dsp::gather3x3(col, c.input, start, h * w, w, p.cin_g);
+            return;
+        }
         for (i, col_c) in col.chunks_exact_mut(k * k).enumerate() {
             let ic = g * p.cin_g + i;
             for (ky, dst) in col_c.chunks_exact_mut(k).enumerate() {

@@ -312,6 +312,64 @@ pub(super) fn nine_taps_pairs(rows: [&[i8]; 3], wk: &[i32; 9], zc: i32, dst: &mu
     2 * pairs
 }
 
+/// An interior pixel's 3×3 receptive field over `channels` input channels into `col`
+/// (`9·channels` bytes; rows of 3 bytes at `start + i·plane + ky·w`): each kernel row as one
+/// unaligned 4-byte `LDR`/`STR` whose fourth byte the next row overwrites, the column's last
+/// row as exactly 3 bytes; 9 instructions per channel (LLVM's loop of 3-byte copies, with its
+/// bounds checks, about 3 per byte).
+#[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+#[inline(always)]
+pub(super) fn gather3x3(col: &mut [i8], input: &[i8], start: usize, plane: usize, w: usize, channels: usize) {
+    use core::arch::asm;
+    if channels == 0 {
+        return;
+    }
+    let col = &mut col[..9 * channels];
+    // The last row read, exactly 3 bytes; every earlier row's 4-byte read ends before it
+    // (a later row starts at least w ≥ 3 bytes on, an interior 3×3 pixel has w ≥ 3).
+    let last = start + (channels - 1) * plane + 2 * w;
+    let _ = &input[start..last + 3];
+    debug_assert!(w >= 3 && plane >= 3 * w);
+    // SAFETY: reads the 4 bytes at each row but the last (inside `input`, see above) and 3
+    // bytes at the last; writes `9·channels` bytes of `col` and, for every row but the last,
+    // one byte the next row's store overwrites, all inside `col`; unaligned LDR/STR/LDRH/STRH
+    // are allowed on v7-M.
+    unsafe {
+        asm!(
+            "cbz {n}, 3f",
+            "2:",
+            "ldr {t}, [{src}]",
+            "str {t}, [{dst}], #3",
+            "ldr {t}, [{src}, {w}]",
+            "str {t}, [{dst}], #3",
+            "ldr {t}, [{src}, {w2}]",
+            "str {t}, [{dst}], #3",
+            "add {src}, {src}, {plane}",
+            "subs {n}, {n}, #1",
+            "bne 2b",
+            "3:",
+            "ldr {t}, [{src}]",
+            "str {t}, [{dst}], #3",
+            "ldr {t}, [{src}, {w}]",
+            "str {t}, [{dst}], #3",
+            "add {src}, {src}, {w2}",
+            "ldrh {t}, [{src}]",
+            "ldrb {u}, [{src}, #2]",
+            "strh {t}, [{dst}]",
+            "strb {u}, [{dst}, #2]",
+            src = inout(reg) input.as_ptr().add(start) => _,
+            dst = inout(reg) col.as_mut_ptr() => _,
+            n = inout(reg) channels - 1 => _,
+            w = in(reg) w,
+            w2 = in(reg) 2 * w,
+            plane = in(reg) plane,
+            t = out(reg) _,
+            u = out(reg) _,
+            options(nostack),
+        );
+    }
+}
+
 /// The same dot products on the emulated instructions (tests on the host).
 #[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
 fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX]; 2] {
