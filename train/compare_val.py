@@ -24,7 +24,22 @@ from train import evaluate, stage_outputs, val_set  # noqa: E402
 from urs_model import URSStereo, plain_model  # noqa: E402
 
 
-def load(path: str) -> tuple[str, URSStereo]:
+def load(spec: str) -> tuple[str, URSStereo]:
+    """`PATH` or `PATH#d4=3,d8=1,mutual=2`: the model with its iteration counts changed at
+    inference (the GRUs share their weights across iterations, so any count runs)."""
+    path, _, over = spec.partition("#")
+    name, m = _load(path)
+    for item in filter(None, over.split(",")):
+        key, _, val = item.partition("=")
+        n = int(val)
+        if key == "mutual":
+            m.cfg["mutual_iters"] = n
+        else:
+            m.cfg["stages"][{"d16": 0, "d8": 1, "d4": 2}[key]]["iters"] = n
+    return (f"{name}#{over}" if over else name), m
+
+
+def _load(path: str) -> tuple[str, URSStereo]:
     if path.endswith(".safetensors"):
         from safetensors import safe_open
         from safetensors.torch import load_file
