@@ -259,3 +259,59 @@ proptest! {
         prop_assert_eq!(saturating_rounding_doubling_high_mul(a, b), srdhm_gemmlowp(a, b));
     }
 }
+
+/// `(a·b + 2^31) >> 32` in 128-bit arithmetic: what `rounded_high_mul` (`SMMULR`) must give.
+fn rounded_high_mul_model(a: i32, b: i32) -> i32 {
+    ((a as i128 * b as i128 + (1i128 << 31)) >> 32) as i32
+}
+
+/// The narrow forms at the ends of their range, at every rounding tie of each shift and
+/// around zero: `rounded_high_mul` for every operand pair of the list, `apply_narrow`
+/// against the general function for every shift a blob could carry.
+#[test]
+fn narrow_forms_at_ties_and_extremes() {
+    let n = NARROW_MAX;
+    let ops = [i32::MIN, i32::MIN + 1, -n - 1, -n, -n + 1, -(1 << 29), -3, -2, -1, 0, 1, 2, 3, 1 << 29, n - 1, n, n + 1, i32::MAX - 1, i32::MAX];
+    for &a in &ops {
+        for &b in &ops {
+            assert_eq!(rounded_high_mul(a, b), rounded_high_mul_model(a, b), "{a} {b}");
+        }
+    }
+    let mants = [1 << 30, (1 << 30) + 1, 1_518_500_250, i32::MAX - 1, i32::MAX, 0, i32::MIN, -(1 << 30)];
+    for shift in -40..=40 {
+        for &mant in &mants {
+            let m = qm(mant, shift);
+            let p = PreparedMultiplier::new(m);
+            let right = (-shift).clamp(0, 31) as u32;
+            let mut xs = vec![-n, -n + 1, -1, 0, 1, n - 1, n];
+            // Inputs whose doubling high product lands on a rounding tie of the right shift.
+            for k in -3i64..=3 {
+                let tie = ((2 * k + 1) << right.saturating_sub(1)) as i64;
+                xs.extend([tie - 1, tie, tie + 1].iter().filter(|v| v.unsigned_abs() <= n as u64).map(|&v| v as i32));
+            }
+            for x in xs {
+                assert_eq!(p.apply_narrow(x), multiply_by_quantized_multiplier(x, m), "x {x} m {m:?}");
+            }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 20_000, failure_persistence: None, ..ProptestConfig::default() })]
+    #[test]
+    fn rounded_high_mul_equals_model(a in any::<i32>(), b in any::<i32>()) {
+        prop_assert_eq!(rounded_high_mul(a, b), rounded_high_mul_model(a, b));
+    }
+
+    /// `apply_narrow` equals the general function on its whole range, for every multiplier
+    /// a blob could carry (the ones without the short path fall back to it).
+    #[test]
+    fn apply_narrow_equals_mbqm(x in -NARROW_MAX..=NARROW_MAX, mant in any::<i32>(), shift in -40i32..=40, pick in 0usize..6) {
+        let mant = [mant, (1 << 30) | (mant & 0x3fff_ffff), i32::MAX, 1 << 30, 0, i32::MIN][pick];
+        let m = qm(mant, shift);
+        let p = PreparedMultiplier::new(m);
+        for v in [x, x / 3, -(x / 7), x >> 12] {
+            prop_assert_eq!(p.apply_narrow(v), multiply_by_quantized_multiplier(v, m), "x {} m {:?}", v, m);
+        }
+    }
+}

@@ -739,9 +739,15 @@ impl<'m> Steps for Ops<'m> {
     fn band_rh(&self, _obs: &mut dyn Observer, s: Scale, len: usize, _keep: (usize, usize), rc: &mut [i8], cr: &[i8], h: &[i8], h_plane: usize, h_at: usize) {
         let gp = &self.p.gru[s.index()];
         let (add_r, mul_rh, lut_r) = (gp.add_r, gp.mul_rh, gp.lut_r);
-        for (j, (r, &c)) in rc.iter_mut().zip(cr).enumerate() {
-            let hv = h[j / len * h_plane + h_at + j % len];
-            *r = mul_rh.apply(k::lookup(lut_r, add_r.apply(*r, c)), hv);
+        if len == 0 {
+            return;
+        }
+        // One channel row at a time: no per-element division to find h's channel.
+        for (c, (rrow, crow)) in rc.chunks_exact_mut(len).zip(cr.chunks_exact(len)).enumerate() {
+            let hrow = &h[c * h_plane + h_at..][..len];
+            for ((r, &cv), &hv) in rrow.iter_mut().zip(crow).zip(hrow) {
+                *r = mul_rh.apply(k::lookup(lut_r, add_r.apply(*r, cv)), hv);
+            }
         }
     }
 
@@ -749,10 +755,16 @@ impl<'m> Steps for Ops<'m> {
     fn band_update(&self, _obs: &mut dyn Observer, s: Scale, qc: &[i8], cq: &[i8], z: &[i8], h: &[i8], h_plane: usize, h_at: usize, out: &mut [i8]) {
         let gp = &self.p.gru[s.index()];
         let len = out.len() / (self.cfg.stage(s).hidden as usize).max(1);
-        for (j, o) in out.iter_mut().enumerate() {
-            let q = k::lookup(gp.lut_q, gp.add_q.apply(qc[j], cq[j]));
-            let (pre, hv) = (z[j], h[j / len * h_plane + h_at + j % len]);
-            *o = gp.add_h.apply(gp.mul_a.apply(k::lookup(gp.lut_zinv, pre), hv), gp.mul_b.apply(k::lookup(gp.lut_z, pre), q));
+        if len == 0 {
+            return;
+        }
+        let rows = out.chunks_exact_mut(len).zip(qc.chunks_exact(len)).zip(cq.chunks_exact(len)).zip(z.chunks_exact(len));
+        for (c, (((orow, qrow), crow), zrow)) in rows.enumerate() {
+            let hrow = &h[c * h_plane + h_at..][..len];
+            for ((((o, &qv), &cv), &pre), &hv) in orow.iter_mut().zip(qrow).zip(crow).zip(zrow).zip(hrow) {
+                let q = k::lookup(gp.lut_q, gp.add_q.apply(qv, cv));
+                *o = gp.add_h.apply(gp.mul_a.apply(k::lookup(gp.lut_zinv, pre), hv), gp.mul_b.apply(k::lookup(gp.lut_z, pre), q));
+            }
         }
     }
 
@@ -793,11 +805,16 @@ impl<'m> Steps for Ops<'m> {
                 self.block_bands(obs, p.convq, h, w, &[&*i8s(rh), &*x_part], band, scr, |obs, scr, y0, rows, qv| {
                     let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, scr, y0, rows)?;
                     let len = rows * w;
-                    for (j, (&qc, &c)) in qv.iter().zip(cq).enumerate() {
-                        let i = j / len * px + y0 * w + j % len;
-                        let q = k::lookup(lut_q, add_q.apply(qc, c));
-                        let pre = zp[i];
-                        h_part[i] = add_h.apply(mul_a.apply(k::lookup(lut_zinv, pre), h_part[i]), mul_b.apply(k::lookup(lut_z, pre), q));
+                    if len == 0 {
+                        return Ok(());
+                    }
+                    for (c, (qrow, crow)) in qv.chunks_exact(len).zip(cq.chunks_exact(len)).enumerate() {
+                        let at = c * px + y0 * w;
+                        let (hrow, zrow) = (&mut h_part[at..][..len], &zp[at..][..len]);
+                        for (((hv, &pre), &qc), &cv) in hrow.iter_mut().zip(zrow).zip(qrow).zip(crow) {
+                            let q = k::lookup(lut_q, add_q.apply(qc, cv));
+                            *hv = add_h.apply(mul_a.apply(k::lookup(lut_zinv, pre), *hv), mul_b.apply(k::lookup(lut_z, pre), q));
+                        }
                     }
                     Ok(())
                 })?;

@@ -120,6 +120,34 @@ pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
     (x >> e) + (remainder > threshold) as i32
 }
 
+/// The largest `|x|` the narrow forms ([`PreparedMultiplier::apply_narrow`]) accept: `2x`
+/// still fits in an `i32`. Element-wise inputs (`|a − zp| ≤ 255`, shifted by ≤ 20 bits),
+/// products of two such values, correlations and conv accumulators with a small fan-in stay
+/// far below it.
+pub const NARROW_MAX: i32 = (1 << 30) - 1;
+
+/// `round(a·b / 2^32)` with ties towards +∞, i.e. `(a·b + 2^31) >> 32`, for every input (Arm's
+/// `SMMULR`; one instruction with the DSP extension). For `|x| ≤ NARROW_MAX`,
+/// `rounded_high_mul(2x, m)` equals `saturating_rounding_doubling_high_mul(x, m)`:
+/// `(2x·m + 2^31) >> 32 = (x·m + 2^30) >> 31`, and `MIN·MIN` cannot occur.
+#[inline(always)]
+pub fn rounded_high_mul(a: i32, b: i32) -> i32 {
+    #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+    {
+        let r: i32;
+        // SAFETY: a register-only instruction of the DSP extension this cfg requires.
+        unsafe { core::arch::asm!("smmulr {r}, {a}, {b}", r = lateout(reg) r, a = in(reg) a, b = in(reg) b, options(pure, nomem, nostack, preserves_flags)) };
+        r
+    }
+    #[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
+    {
+        // High word plus the carry of adding 2^31 to the low word (its top bit):
+        // |a·b| ≤ 2^62, so the high word is at most 2^30 and the sum cannot wrap.
+        let p = a as i64 * b as i64;
+        ((p >> 32) as i32).wrapping_add((p as u32 >> 31) as i32)
+    }
+}
+
 /// [`multiply_by_quantized_multiplier`] with the multiplier's shifts decoded once, for
 /// loops over many values with one multiplier (TFLite-Micro's Prepare/Eval split): the
 /// same value for every input. A multiplier without a left shift and with a mantissa other
@@ -134,6 +162,10 @@ pub struct PreparedMultiplier {
     right: u32,
     mask: i32,
     half: i32,
+    /// [`Self::apply_narrow`]'s rounding: `2^(right − 1)` and a sign mask, both 0 when
+    /// `right = 0` (no rounding then).
+    round: i32,
+    neg: i32,
 }
 
 impl PreparedMultiplier {
@@ -142,7 +174,8 @@ impl PreparedMultiplier {
         // `rounding_divide_by_pot`'s clamp of the exponent to [0, 31].
         let right = if m.shift > 0 { 0 } else if m.shift < -31 { 31 } else { (-m.shift) as u32 };
         let mask = (1u32 << right).wrapping_sub(1) as i32;
-        PreparedMultiplier { m, simple, right, mask, half: mask >> 1 }
+        let (round, neg) = if right > 0 { (1i32 << (right - 1), -1) } else { (0, 0) };
+        PreparedMultiplier { m, simple, right, mask, half: mask >> 1, round, neg }
     }
 
     /// The multiplier it was prepared from.
@@ -160,6 +193,20 @@ impl PreparedMultiplier {
         let p = ((x as i64 * self.m.multiplier as i64 + (1 << 30)) >> 31) as i32;
         let threshold = self.half + (p < 0) as i32;
         (p >> self.right) + ((p & self.mask) > threshold) as i32
+    }
+
+    /// [`Self::apply`] for `|x| ≤ NARROW_MAX` (the caller's bound; every element-wise
+    /// input is): the high multiply as [`rounded_high_mul`] of `2x`, and the rounding
+    /// division as one add, `(p + 2^(e−1) − [p < 0]) >> e` — `RoundingDivideByPOT`'s ties
+    /// away from zero, without overflow because `|p| ≤ |x| < 2^30`. Same value as `apply`.
+    #[inline(always)]
+    pub fn apply_narrow(&self, x: i32) -> i32 {
+        debug_assert!(x.unsigned_abs() <= NARROW_MAX as u32, "apply_narrow outside its range: {x}");
+        if !self.simple {
+            return multiply_by_quantized_multiplier(x, self.m);
+        }
+        let p = rounded_high_mul(x.wrapping_shl(1), self.m.multiplier);
+        p.wrapping_add(self.round).wrapping_add((p >> 31) & self.neg) >> self.right
     }
 }
 

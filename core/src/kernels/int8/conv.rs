@@ -3,7 +3,7 @@
 
 use crate::kernels::{check_len, check_zp, conv_out, dims, KernelError};
 use crate::network::Act;
-use crate::quant::{multiply_by_quantized_multiplier, QuantMultiplier};
+use crate::quant::{multiply_by_quantized_multiplier, rounded_high_mul, QuantMultiplier, NARROW_MAX};
 
 /// A 2D convolution on a CHW tensor (batch 1), zero padding `kernel/2`, weights OIHW
 /// `[c_out, c_in/groups, kernel, kernel]`.
@@ -222,6 +222,11 @@ pub(crate) fn requantize(acc: i32, bias: i32, m: QuantMultiplier, zp_out: i32, l
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct ChannelQuant {
     pub(super) bias: i32,
+    /// `2·bias` (wrapping) for the narrow path.
+    bias2: i32,
+    /// `|acc + bias| ≤ NARROW_MAX` for every accumulator of this channel (the caller's
+    /// bound, [`acc_bound`]): the high multiply is then one rounded high multiply of `2x`.
+    narrow: bool,
     pub(super) m: QuantMultiplier,
     /// `multiply_by_quantized_multiplier`'s shifts, clamped as it clamps them (≤ 31).
     pub(super) left: i32,
@@ -243,7 +248,17 @@ impl ChannelQuant {
         let fast = m.shift < 0 && right <= 23 && m.multiplier != i32::MIN;
         let half = if right > 0 { 1i32 << (right - 1) } else { 0 };
         let fixup = if right > 0 { -1 } else { 0 };
-        ChannelQuant { bias, m, left, right, fixup, half, zp: q.output_zp, lo: q.act_min as i32, hi: q.act_max as i32, fast }
+        ChannelQuant { bias, bias2: bias.wrapping_shl(1), narrow: false, m, left, right, fixup, half, zp: q.output_zp, lo: q.act_min as i32, hi: q.act_max as i32, fast }
+    }
+
+    /// [`Self::new`] for a channel whose `|acc + bias|` never exceeds `bound` (see
+    /// [`acc_bound`]): below [`NARROW_MAX`] the short path multiplies `2x` with one rounded
+    /// high multiply (`SMMULR` on Arm) instead of a 64-bit multiply-accumulate and shift.
+    #[inline(always)]
+    pub fn bounded(bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>, bound: u64) -> Self {
+        let mut c = Self::new(bias, m, q);
+        c.narrow = c.fast && bound <= NARROW_MAX as u64;
+        c
     }
 
     /// `requantize(acc, bias, m, zp, lo, hi)`.
@@ -258,8 +273,23 @@ impl ChannelQuant {
     /// The short path before the clamp (`fast` channels only).
     #[inline(always)]
     fn short_path(&self, acc: i32) -> i32 {
-        let x = acc.wrapping_add(self.bias);
-        let p = ((x as i64 * self.m.multiplier as i64 + (1 << 30)) >> 31) as i32;
+        if self.narrow {
+            self.short::<true>(acc)
+        } else {
+            self.short::<false>(acc)
+        }
+    }
+
+    /// The short path with the narrow high multiply or the general one: the same `p`
+    /// (`(2x·m + 2^31) >> 32 = (x·m + 2^30) >> 31` when `2x` fits).
+    #[inline(always)]
+    fn short<const NARROW: bool>(&self, acc: i32) -> i32 {
+        let p = if NARROW {
+            rounded_high_mul(acc.wrapping_shl(1).wrapping_add(self.bias2), self.m.multiplier)
+        } else {
+            let x = acc.wrapping_add(self.bias);
+            ((x as i64 * self.m.multiplier as i64 + (1 << 30)) >> 31) as i32
+        };
         let r = p.saturating_add(self.half).wrapping_add(p >> 31) >> self.right;
         // |r| ≤ 2^30 after a right shift ≥ 1, so adding the zero point cannot overflow.
         r.wrapping_add(self.zp)
@@ -269,12 +299,14 @@ impl ChannelQuant {
     #[inline(always)]
     pub fn row(&self, acc: &[i32], out: &mut [i8]) {
         if self.fast && self.hi == 127 && !cfg!(target_arch = "riscv32") {
-            // The clamp as a saturation to int8 (one `SSAT` on Arm) and, for a ReLU, a max
-            // (RV32 has no saturating instruction: there the plain clamp is shorter).
-            let relu = self.lo > -128;
+            if self.narrow {
+                self.row_sat::<true>(acc, out)
+            } else {
+                self.row_sat::<false>(acc, out)
+            }
+        } else if self.fast && self.narrow {
             for (y, &a) in out.iter_mut().zip(acc) {
-                let v = self.short_path(a).clamp(-128, 127);
-                *y = if relu { v.max(self.lo) } else { v } as i8;
+                *y = self.short::<true>(a).clamp(self.lo, self.hi) as i8;
             }
         } else if self.fast {
             for (y, &a) in out.iter_mut().zip(acc) {
@@ -286,6 +318,25 @@ impl ChannelQuant {
             }
         }
     }
+
+    /// The clamp as a saturation to int8 (one `SSAT` on Arm) and, for a ReLU, a max (RV32
+    /// has no saturating instruction: there the plain clamp is shorter).
+    #[inline(always)]
+    fn row_sat<const NARROW: bool>(&self, acc: &[i32], out: &mut [i8]) {
+        let relu = self.lo > -128;
+        for (y, &a) in out.iter_mut().zip(acc) {
+            let v = self.short::<NARROW>(a).clamp(-128, 127);
+            *y = if relu { v.max(self.lo) } else { v } as i8;
+        }
+    }
+}
+
+/// A bound on `|acc + bias|` for a channel with `fan_in` taps: `|bias| + fan_in·128·255`
+/// (int8 weights, inputs minus a zero point within `[−255, 255]`), however the kernel
+/// splits the sum (a zero point folded into the bias leaves the total unchanged).
+#[inline(always)]
+pub(crate) fn acc_bound(bias: i32, fan_in: usize) -> u64 {
+    (bias.unsigned_abs() as u64).saturating_add((fan_in as u64).saturating_mul(128 * 255))
 }
 
 /// Validates the slices of a 2D conv call; returns the plan.
@@ -361,6 +412,30 @@ mod tests {
                     assert_eq!(row[0], want, "row: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo}");
                 }
             }
+        }
+        // The narrow path: every accumulator with |acc + bias| ≤ NARROW_MAX, at the ends of
+        // that range, through `apply` and `row`.
+        let n = NARROW_MAX;
+        for k in 0..200_000u32 {
+            let shift = -((next() as u32 % 25) as i32);
+            let m = QuantMultiplier { multiplier: (1 << 30) | (next() & 0x3fff_ffff), shift };
+            let x = match k % 5 {
+                0 => [n, -n, n - 1, -n + 1, 0][(k / 5 % 5) as usize],
+                1 => next() >> 20,
+                _ => next() >> 2,
+            };
+            let x = x.clamp(-n, n);
+            let bias = next() >> (2 + next() as u32 % 28);
+            let acc = x.wrapping_sub(bias);
+            let zp = (next() % 128).clamp(-128, 127);
+            let (lo, hi) = if k % 3 == 0 { (-128i8, 127i8) } else { (zp as i8, if k % 4 == 0 { (zp as i8).max(100) } else { 127 }) };
+            let q = ConvQuant { input_zp: 0, output_zp: zp, bias: &[], multipliers: Multipliers::Pairs(&[]), act_min: lo, act_max: hi };
+            let cq = ChannelQuant::bounded(bias, m, &q, x.unsigned_abs() as u64);
+            let want = requantize(acc, bias, m, zp, lo, hi);
+            assert_eq!(cq.apply(acc), want, "narrow: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo} hi {hi}");
+            let mut row = [0i8; 1];
+            cq.row(&[acc], &mut row);
+            assert_eq!(row[0], want, "narrow row: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo} hi {hi}");
         }
         for _ in 0..200_000 {
             let shift = -((next() as u32 % 32) as i32);

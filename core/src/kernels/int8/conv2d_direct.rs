@@ -89,7 +89,8 @@ fn axpy_strided(acc: &mut [i32], x: &[i8], s: usize, w: i16, zp: i16) {
 /// How a finished row tile of accumulators becomes int8 outputs (the portable loop, or a
 /// vector variant instantiated inside a `#[target_feature]` function).
 pub(crate) trait RowRequant {
-    fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>);
+    /// `bound`: a bound on `|acc + bias|` ([`super::conv::acc_bound`]).
+    fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>, bound: u64);
 }
 
 /// Scalar [`requantize`] per element.
@@ -97,8 +98,8 @@ pub(crate) struct PortableRows;
 
 impl RowRequant for PortableRows {
     #[inline(always)]
-    fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>) {
-        ChannelQuant::new(bias, m, q).row(acc, out);
+    fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>, bound: u64) {
+        ChannelQuant::bounded(bias, m, q, bound).row(acc, out);
     }
 }
 
@@ -168,6 +169,7 @@ pub(crate) fn direct_rows<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output:
         let g = o / p.cout_g;
         let w_o = &weights[o * p.fan_in..][..p.fan_in];
         let (bias, m) = (q.bias[o], q.multipliers.get(o));
+        let bound = super::conv::acc_bound(bias, p.fan_in);
         for oy in 0..p.h_out {
             let out_row = &mut output[(o * p.h_out + oy) * p.w_out..][..p.w_out];
             for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {
@@ -204,7 +206,7 @@ pub(crate) fn direct_rows<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output:
                         }
                     }
                 }
-                R::row(acc, out_tile, bias, m, q);
+                R::row(acc, out_tile, bias, m, q, bound);
             }
         }
     }
@@ -229,6 +231,7 @@ fn depthwise3x3<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]
         let wk: [i32; 9] = core::array::from_fn(|i| weights[o * 9 + i] as i32);
         let zc = zp.wrapping_mul(wk.iter().sum::<i32>());
         let (bias, m) = (q.bias[o], q.multipliers.get(o));
+        let bound = super::conv::acc_bound(bias, 9);
         for oy in 0..h {
             let row = |ky: usize| (oy + ky >= 1 && oy + ky - 1 < h).then(|| &plane[(oy + ky - 1) * w..][..w]);
             let rows = [row(0), row(1), row(2)];
@@ -263,7 +266,7 @@ fn depthwise3x3<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]
                     }
                     acc[x - x0] = t;
                 }
-                R::row(acc, out_tile, bias, m, q);
+                R::row(acc, out_tile, bias, m, q, bound);
             }
         }
     }

@@ -290,7 +290,9 @@ pub(super) fn im2col_with(
             let oe = (ob + CH_BLOCK).min(o_end);
             for (o, cq) in (ob..oe).zip(prepared.iter_mut()) {
                 let w_sum = weights[o * fan..][..fan].iter().fold(0i32, |s, &v| s.wrapping_add(v as i32));
-                *cq = ChannelQuant::new(q.bias[o].wrapping_sub(w_sum.wrapping_mul(zp)), q.multipliers.get(o), q);
+                // The bound is of the true sum, which the fold leaves unchanged.
+                let bound = super::conv::acc_bound(q.bias[o], fan);
+                *cq = ChannelQuant::bounded(q.bias[o].wrapping_sub(w_sum.wrapping_mul(zp)), q.multipliers.get(o), q, bound);
             }
             let mut p0 = 0;
             while p0 < npix {

@@ -108,6 +108,7 @@ pub(crate) fn direct<R: RowRequant>(shape: &Conv3dShape, q: &ConvQuant<'_>, inpu
     for o in 0..shape.c_out {
         let w_o = &weights[o * shape.c_in * k3..][..shape.c_in * k3];
         let (bias, m) = (q.bias[o], q.multipliers.get(o));
+        let bound = super::conv::acc_bound(bias, shape.c_in * k3);
         for z in 0..d {
             for y in 0..h {
                 let out_row = &mut output[((o * d + z) * h + y) * w..][..w];
@@ -146,7 +147,7 @@ pub(crate) fn direct<R: RowRequant>(shape: &Conv3dShape, q: &ConvQuant<'_>, inpu
                             }
                         }
                     }
-                    R::row(acc, out_tile, bias, m, q);
+                    R::row(acc, out_tile, bias, m, q, bound);
                 }
             }
         }

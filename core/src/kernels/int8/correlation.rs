@@ -51,11 +51,20 @@ impl CorrQuant {
         check_zp("zp_r", self.zp_r)?;
         check_zp("zp_out", self.zp_out)
     }
-    /// The output of one accumulator; `m` is [`CorrQuant::m`] prepared once per call.
+    /// The output of one accumulator; `m` is [`CorrQuant::m`] prepared once per call,
+    /// `narrow` ([`narrow_dots`]) says `|acc| ≤ NARROW_MAX` for every accumulator.
     #[inline(always)]
-    fn out(&self, m: &PreparedMultiplier, acc: i32) -> i8 {
-        m.apply(acc).saturating_add(self.zp_out).clamp(-128, 127) as i8
+    fn out(&self, m: &PreparedMultiplier, acc: i32, narrow: bool) -> i8 {
+        let v = if narrow { m.apply_narrow(acc) } else { m.apply(acc) };
+        v.saturating_add(self.zp_out).clamp(-128, 127) as i8
     }
+}
+
+/// Whether every correlation accumulator of `cg`-channel groups is within the narrow
+/// multiply's range: a dot product is at most `cg·255²` in magnitude, and the linear
+/// interpolation of two of them no more.
+fn narrow_dots(cg: usize) -> bool {
+    (cg as u64).saturating_mul(255 * 255) <= crate::quant::NARROW_MAX as u64
 }
 
 /// Shared validation: `c % groups == 0`, `cg · 255² < 2^31`, feature lengths `c·h·w`.
@@ -104,12 +113,13 @@ pub fn correlation_full(
     check_len("out", out.len(), dims(&[groups, dmax, h, w])?)?;
     let hw = h * w;
     let pm = PreparedMultiplier::new(q.m);
+    let narrow = narrow_dots(cg);
     for g in 0..groups {
         for d in 0..dmax {
             for y in 0..h {
                 let o = &mut out[((g * dmax + d) * h + y) * w..][..w];
                 for (x, v) in o.iter_mut().enumerate() {
-                    *v = if x < d { q.zp_out as i8 } else { q.out(&pm, dot(q, left, right, g, cg, hw, y * w + x, y * w, x - d)) };
+                    *v = if x < d { q.zp_out as i8 } else { q.out(&pm, dot(q, left, right, g, cg, hw, y * w + x, y * w, x - d), narrow) };
                 }
             }
         }
@@ -174,6 +184,7 @@ fn local_any_step(
     let (kn, hw) = (2 * window.radius + 1, h * w);
     let delta = window.delta.to_bits() as i64;
     let pm = PreparedMultiplier::new(q.m);
+    let narrow = narrow_dots(cg);
     for y in 0..h {
         for x in 0..w {
             let dc = center[y * w + x].to_bits() as i64;
@@ -185,7 +196,7 @@ fn local_any_step(
                     // An integer position has weight 0 on the second tap: skip its dot product.
                     let a1 = if t.w1 == 0 { 0 } else { t.i1.map_or(0, |xr| dot(q, left, right, g, cg, hw, y * w + x, y * w, xr)) as i64 };
                     let acc = sat_i32(round_shr_i64((65536 - t.w1) * a0 + t.w1 * a1, 16));
-                    out[((g * kn + k) * h + y) * w + x] = q.out(&pm, acc);
+                    out[((g * kn + k) * h + y) * w + x] = q.out(&pm, acc, narrow);
                 }
             }
         }
@@ -217,6 +228,7 @@ fn local_unit_step(
     let cols = kn + 1;
     let mut dots = [0i32; SHARED_DOTS];
     let pm = PreparedMultiplier::new(q.m);
+    let narrow = narrow_dots(cg);
     for y in 0..h {
         for x in 0..w {
             let dc = center[y * w + x].to_bits() as i64;
@@ -245,7 +257,7 @@ fn local_unit_step(
                     let a0 = dots[g * cols + k + 1] as i64;
                     let a1 = if w1 == 0 { 0 } else { dots[g * cols + k] as i64 };
                     let acc = sat_i32(round_shr_i64((65536 - w1) * a0 + w1 * a1, 16));
-                    out[((g * kn + k) * h + y) * w + x] = q.out(&pm, acc);
+                    out[((g * kn + k) * h + y) * w + x] = q.out(&pm, acc, narrow);
                 }
             }
         }

@@ -446,7 +446,7 @@ fn im2col_2x2(
         for ob in (o_lo..o_hi).step_by(CH_BLOCK) {
             let oe = (ob + CH_BLOCK).min(o_hi);
             for (o, cq) in (ob..oe).zip(prepared.iter_mut()) {
-                *cq = ChannelQuant::new(q.bias[o], q.multipliers.get(o), q);
+                *cq = ChannelQuant::bounded(q.bias[o], q.multipliers.get(o), q, super::conv::acc_bound(q.bias[o], fan));
             }
             let mut p0 = 0;
             while p0 < npix {

@@ -142,12 +142,23 @@ pub struct PreparedAdd {
     m_a: PreparedMultiplier,
     m_b: PreparedMultiplier,
     m_out: PreparedMultiplier,
+    /// Zero points of int8 range, a left shift ≤ 20 and input multipliers ≤ 1 (no left
+    /// shift; every `AddParams::new` gives that): each rescaled input is at most `255·2^20`
+    /// and their sum `255·2^21 < NARROW_MAX`, so all three multiplies take
+    /// [`PreparedMultiplier::apply_narrow`].
+    narrow: bool,
+}
+
+/// A zero point of int8 range (what [`crate::kernels::check_zp`] accepts).
+const fn zp_ok(z: i32) -> bool {
+    z >= -128 && z <= 127
 }
 
 impl AddParams {
     /// The prepared form (once per engine, not per element).
     pub const fn prepare(&self) -> PreparedAdd {
-        PreparedAdd { p: *self, m_a: PreparedMultiplier::new(self.m_a), m_b: PreparedMultiplier::new(self.m_b), m_out: PreparedMultiplier::new(self.m_out) }
+        let narrow = zp_ok(self.zp_a) && zp_ok(self.zp_b) && self.left_shift >= 0 && self.left_shift <= 20 && self.m_a.shift <= 0 && self.m_b.shift <= 0;
+        PreparedAdd { p: *self, m_a: PreparedMultiplier::new(self.m_a), m_b: PreparedMultiplier::new(self.m_b), m_out: PreparedMultiplier::new(self.m_out), narrow }
     }
 }
 
@@ -157,11 +168,15 @@ impl PreparedAdd {
     pub fn apply(&self, a: i8, b: i8) -> i8 {
         let p = &self.p;
         let sh = p.left_shift as u32;
-        let sa = self.m_a.apply((a as i32).wrapping_sub(p.zp_a).wrapping_shl(sh));
-        let sb = self.m_b.apply((b as i32).wrapping_sub(p.zp_b).wrapping_shl(sh));
-        let sum = if p.subtract { sa.saturating_sub(sb) } else { sa.saturating_add(sb) };
-        let v = self.m_out.apply(sum).saturating_add(p.zp_out);
-        v.clamp(p.act_min as i32, p.act_max as i32) as i8
+        let (xa, xb) = ((a as i32).wrapping_sub(p.zp_a).wrapping_shl(sh), (b as i32).wrapping_sub(p.zp_b).wrapping_shl(sh));
+        let v = if self.narrow {
+            let (sa, sb) = (self.m_a.apply_narrow(xa), self.m_b.apply_narrow(xb));
+            self.m_out.apply_narrow(if p.subtract { sa.saturating_sub(sb) } else { sa.saturating_add(sb) })
+        } else {
+            let (sa, sb) = (self.m_a.apply(xa), self.m_b.apply(xb));
+            self.m_out.apply(if p.subtract { sa.saturating_sub(sb) } else { sa.saturating_add(sb) })
+        };
+        v.saturating_add(p.zp_out).clamp(p.act_min as i32, p.act_max as i32) as i8
     }
 }
 
@@ -170,12 +185,14 @@ impl PreparedAdd {
 pub struct PreparedMul {
     p: MulParams,
     m: PreparedMultiplier,
+    /// Zero points of int8 range: the product is at most `255²` in magnitude.
+    narrow: bool,
 }
 
 impl MulParams {
     /// The prepared form (once per engine, not per element).
     pub const fn prepare(&self) -> PreparedMul {
-        PreparedMul { p: *self, m: PreparedMultiplier::new(self.m) }
+        PreparedMul { p: *self, m: PreparedMultiplier::new(self.m), narrow: zp_ok(self.zp_a) && zp_ok(self.zp_b) }
     }
 }
 
@@ -185,8 +202,8 @@ impl PreparedMul {
     pub fn apply(&self, a: i8, b: i8) -> i8 {
         let p = &self.p;
         let prod = (a as i32).wrapping_sub(p.zp_a).wrapping_mul((b as i32).wrapping_sub(p.zp_b));
-        let v = self.m.apply(prod).saturating_add(p.zp_out);
-        v.clamp(p.act_min as i32, p.act_max as i32) as i8
+        let v = if self.narrow { self.m.apply_narrow(prod) } else { self.m.apply(prod) };
+        v.saturating_add(p.zp_out).clamp(p.act_min as i32, p.act_max as i32) as i8
     }
 }
 

@@ -48,7 +48,7 @@ pub(super) struct HeliumRows;
 
 impl RowRequant for HeliumRows {
     #[inline(always)]
-    fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>) {
+    fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>, _bound: u64) {
         let cq = ChannelQuant::new(bias, m, q);
         let n = acc.len().min(out.len());
         let quads = n / COLS;

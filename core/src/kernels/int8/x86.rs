@@ -362,7 +362,7 @@ pub(super) struct Avx2Rows;
 
 impl super::conv2d_direct::RowRequant for Avx2Rows {
     #[inline(always)]
-    fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>) {
+    fn row(acc: &[i32], out: &mut [i8], bias: i32, m: QuantMultiplier, q: &ConvQuant<'_>, _bound: u64) {
         // SAFETY: `Avx2Rows` is only instantiated inside the `#[target_feature(enable =
         // "avx2")]` functions below, whose contract is that the CPU supports AVX2.
         unsafe {
