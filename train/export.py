@@ -98,9 +98,11 @@ def export_onnx(model: URSStereo, path: str, W=320, H=240):
 
 
 def data_description(ck) -> str:
-    """What the run trained on: recipe-v2 runs (`--cache`) saw the photographic texture bank."""
+    """What the run trained on: cache runs (`--cache`) and in-loop runs whose checkpoint records
+    the texture bank (`photo_textures`) saw the photographs; older in-loop checkpoints say
+    nothing, so they are described as procedural."""
     a = ck.get("args", {})
-    if a.get("cache"):
+    if a.get("cache") or ck.get("photo_textures"):
         return "procedural geometry with procedural and photographic textures (train/data.py, train/DATA-SOURCES.md)"
     return "procedural data (train/data.py)"
 

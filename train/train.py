@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from tqdm import tqdm
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from data import make_pair  # noqa: E402
+from data import make_pair, texture_bank  # noqa: E402
 from urs_model import URSStereo, default_config, SCALES  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -535,8 +535,13 @@ def main():
     tic = time.time()
     rate = None
 
+    # Recorded so an export can say what the run trained on: the in-loop renderer textures
+    # surfaces with photographs only when fetch_textures.py's bank exists (a cache run always).
+    photo_textures = bool(args.cache) or texture_bank() is not None
+
     def checkpoint():
         save(ckpt_path, {"model": model.state_dict(), "opt": opt.state_dict(), "step": step,
+                         "photo_textures": photo_textures,
                          "elapsed": elapsed, "config": cfg, "zero_unc": model.zero_unc,
                          "name": args.name, "args": vars(args), "tau": float(tau.detach()),
                          "samples": samples})
