@@ -68,6 +68,11 @@ enum Cmd {
         /// Also score every stage output of the f32 reference (up-sampled to full resolution).
         #[arg(long)]
         stages: bool,
+        /// Also score other uncertainty signals made from the output disparity and the
+        /// images (depth edges, photometric residual, rank means with the shipped one), with
+        /// the same sparsification protocol.
+        #[arg(long)]
+        unc_signals: bool,
         /// Scenes evaluated at once (default: the available cores; `ms` is then per scene
         /// with the CPU shared).
         #[arg(long)]
@@ -223,8 +228,8 @@ fn main() -> ExitCode {
         Cmd::Run { left, right, model, precision, out, png, uncertainty, max_width } => {
             commands::run(&RunArgs { left, right, model, precision, out, png, uncertainty, max_width })
         }
-        Cmd::Eval { data, model, precision, max_width, json, pictures, filter, stages, jobs } => {
-            commands::eval(&EvalArgs { data, model, precision, max_width, json, pictures, filter, stages, jobs })
+        Cmd::Eval { data, model, precision, max_width, json, pictures, filter, stages, unc_signals, jobs } => {
+            commands::eval(&EvalArgs { data, model, precision, max_width, json, pictures, filter, stages, unc_signals, jobs })
         }
         Cmd::Info { model, width, height, tensors, buffers, json } => {
             commands::info(&InfoArgs { model, width, height, tensors, buffers, json })

@@ -247,6 +247,36 @@ fn eval_stages_scores_every_stage_and_ends_with_the_mean_table() {
 }
 
 #[test]
+fn eval_unc_signals_scores_every_candidate_like_the_shipped_uncertainty() {
+    let Some(data) = host_sim::data::scenes::default_data_dir() else {
+        eprintln!("skipping: no shared stereo data found");
+        return;
+    };
+    let d = tmp("eval-unc-signals");
+    let json = d.join("u.json");
+    let out = bin()
+        .args(["eval", "--unc-signals", "--filter", "2001", "--max-width", "128", "--data"])
+        .arg(&data)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let mean = v["unc_signals_mean"].as_object().unwrap();
+    for k in ["unc", "edge", "photometric", "rank_mean(unc+edge)", "rank_mean(photometric+edge)", "rank_mean(unc+photometric+edge)"] {
+        let x = mean[k].as_f64().unwrap_or(f64::NAN);
+        assert!(x.is_finite() && (0.0..2.0).contains(&x), "{k}: {x}");
+    }
+    // The shipped column is the report's own AUSE; depth edges rank errors better than chance.
+    assert!((mean["unc"].as_f64().unwrap() - v["mean"]["ause_rel"].as_f64().unwrap()).abs() < 1e-9);
+    assert!(mean["edge"].as_f64().unwrap() < 1.0);
+    for s in v["scenes"].as_array().unwrap() {
+        assert_eq!(s["unc_signals"].as_array().unwrap().len(), 5);
+    }
+}
+
+#[test]
 fn eval_in_parallel_gives_the_same_report_in_the_same_order() {
     let Some(data) = host_sim::data::scenes::default_data_dir() else {
         eprintln!("skipping: no shared stereo data found");

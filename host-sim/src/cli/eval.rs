@@ -14,6 +14,8 @@ pub struct EvalArgs {
     pub filter: Option<String>,
     /// Also score every disparity stage output of the f32 reference (`crate::eval::stages`).
     pub stages: bool,
+    /// Also score other uncertainty signals (`crate::eval::unc_signals`) like the shipped one.
+    pub unc_signals: bool,
     /// Scenes evaluated at once (default: the available cores).
     pub jobs: Option<usize>,
 }
@@ -45,6 +47,9 @@ pub struct SceneResult {
     pub sparsification: serde_json::Value,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stages: Option<Vec<StageResult>>,
+    /// `(signal, AUSE/random)` of the `--unc-signals` candidates.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unc_signals: Option<Vec<(String, f64)>>,
 }
 
 fn metrics_json(m: &Metrics) -> serde_json::Value {
@@ -177,7 +182,45 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
         report["stages_mean"] = serde_json::to_value(&mean_stages).unwrap_or_default();
         report["stages_protocol"] = json!("each stage output bilinearly up-sampled to the padded full resolution and multiplied by its scale factor, cropped and resized to the input size like the final output, scored on every valid GT pixel at GT resolution; bad2 in percent");
     }
+    if a.unc_signals {
+        let mean_signals = print_unc_signals(&mut out, &results);
+        report["unc_signals_mean"] = json!(mean_signals.into_iter().collect::<serde_json::Map<_, _>>());
+        report["unc_signals_protocol"] = json!("AUSE/random of each candidate ranking (host-sim/src/eval/unc_signals.rs), same pixels and protocol as ause_rel; mean over scenes with a finite figure");
+    }
     Ok(report)
+}
+
+/// The `--unc-signals` table: AUSE/random of the shipped uncertainty and of each candidate,
+/// per scene and in the mean; returns the means.
+fn print_unc_signals(out: &mut impl Write, results: &[SceneResult]) -> Vec<(String, serde_json::Value)> {
+    let names: Vec<String> = results.iter().find_map(|r| r.unc_signals.as_ref()).map_or(Vec::new(), |v| v.iter().map(|(n, _)| n.clone()).collect());
+    let _ = writeln!(out, "\nuncertainty signals, AUSE / random (lower is better; `unc` is the shipped output)");
+    let _ = write!(out, "{:<28} {:>8}", "scene", "unc");
+    for n in &names {
+        let _ = write!(out, " {n:>31}");
+    }
+    let _ = writeln!(out);
+    let value = |r: &SceneResult, n: &str| r.unc_signals.as_ref().and_then(|v| v.iter().find(|(k, _)| k == n)).map_or(f64::NAN, |x| x.1);
+    for r in results {
+        let _ = write!(out, "{:<28} {:>8.3}", r.scene, r.ause_rel);
+        for n in &names {
+            let _ = write!(out, " {:>31.3}", value(r, n));
+        }
+        let _ = writeln!(out);
+    }
+    let mean = |f: &dyn Fn(&SceneResult) -> f64| {
+        let v: Vec<f64> = results.iter().map(f).filter(|x| x.is_finite()).collect();
+        if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+    };
+    let mut means = vec![("unc".to_string(), json!(mean(&|r| r.ause_rel)))];
+    let _ = write!(out, "{:<28} {:>8.3}", format!("mean ({})", results.len()), mean(&|r| r.ause_rel));
+    for n in &names {
+        let m = mean(&|r| value(r, n));
+        let _ = write!(out, " {m:>31.3}");
+        means.push((n.clone(), json!(m)));
+    }
+    let _ = writeln!(out);
+    means
 }
 
 /// One scene: its row of the report and its metrics; `None` (with a warning) when its
@@ -199,6 +242,16 @@ fn eval_scene(a: &EvalArgs, models: &ModelSet, precision: Precision, s: &scenes:
         for (name, d) in crate::eval::stages::stage_maps(&prep, &out) {
             let sm = metrics::evaluate(&d, &data.gt)?;
             v.push(StageResult { stage: name, epe: sm.epe, bad2: sm.bad2 });
+        }
+        Some(v)
+    } else {
+        None
+    };
+    let unc_signals = if a.unc_signals {
+        let mut v = Vec::new();
+        for (name, map) in crate::eval::unc_signals::candidates(&p.disparity, &p.uncertainty, &data.left, &data.right) {
+            let s = crate::eval::sparsification::sparsification(&p.disparity, &map, &data.gt)?;
+            v.push((name.to_string(), s.map_or(f64::NAN, |x| x.ause_rel)));
         }
         Some(v)
     } else {
@@ -229,6 +282,7 @@ fn eval_scene(a: &EvalArgs, models: &ModelSet, precision: Precision, s: &scenes:
             json!({"fractions": x.fractions, "curve": x.curve, "oracle": x.oracle, "ause": x.ause, "ause_random": x.ause_random, "mean_epe": m.epe})
         }),
         stages,
+        unc_signals,
     };
     Ok(Some((r, m)))
 }
