@@ -271,8 +271,12 @@ fn eval_unc_signals_scores_every_candidate_like_the_shipped_uncertainty() {
     // The shipped column is the report's own AUSE; depth edges rank errors better than chance.
     assert!((mean["unc"].as_f64().unwrap() - v["mean"]["ause_rel"].as_f64().unwrap()).abs() < 1e-9);
     assert!(mean["edge"].as_f64().unwrap() < 1.0);
+    // The core's integer post-pass ranks like the float definition (its log code merges
+    // near-equal gradients into ties, so not identically).
+    let core = mean["edge_confidence(core, u8)"].as_f64().unwrap();
+    assert!((core - mean["edge"].as_f64().unwrap()).abs() < 0.05, "{core}");
     for s in v["scenes"].as_array().unwrap() {
-        assert_eq!(s["unc_signals"].as_array().unwrap().len(), 5);
+        assert_eq!(s["unc_signals"].as_array().unwrap().len(), 6);
     }
 }
 

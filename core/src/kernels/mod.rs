@@ -52,9 +52,12 @@
 //! - `core/tests/kernels_timing.rs` (ignored test) times reference / direct / im2col per
 //!   variant on the URS-Tiny layer shapes; [`int8::conv2d`] dispatches accordingly.
 
+pub mod edge_confidence;
 pub mod fp16;
 pub mod int8;
 pub mod simd;
+
+pub use edge_confidence::edge_confidence;
 
 pub use int8::{Conv2dShape, Conv3dShape};
 

@@ -8,7 +8,9 @@
 //! - `photometric`: `|L(x) − R(x − d)|` of the grey inputs (R interpolated linearly), box-
 //!   filtered over 5×5: how badly the answer matches;
 //! - `rank_mean(…)`: the mean of the candidates' ranks over the frame's pixels (ties share
-//!   their mean rank), a combination without parameters to fit.
+//!   their mean rank), a combination without parameters to fit;
+//! - `edge_confidence(core, u8)`: `edge` as the firmware computes it
+//!   (`urs_core::kernels::edge_confidence`: fixed point, a `u8` log code).
 //!
 //! Chosen on procedural validation pairs (`train/probe_unc_signals.py`), only scored here.
 
@@ -122,8 +124,22 @@ pub fn rank_mean(maps: &[&DispMap]) -> DispMap {
     DispMap { width: w, height: h, data: acc }
 }
 
+/// The core's integer post-pass (`urs_core::kernels::edge_confidence`, the `edge` signal as
+/// a `u8` log code from the fixed-point disparity) over `d`, as a map of codes.
+pub fn edge_confidence_core(d: &DispMap) -> Option<DispMap> {
+    let fixed: Vec<urs_core::kernels::Disp> = d
+        .data
+        .iter()
+        .map(|&v| urs_core::kernels::Disp::from_bits(if v.is_finite() { (v as f64 * 65536.0).round().clamp(i32::MIN as f64, i32::MAX as f64) as i32 } else { 0 }))
+        .collect();
+    let mut codes = vec![0u8; fixed.len()];
+    urs_core::kernels::edge_confidence(&fixed, d.width, d.height, &mut codes).ok()?;
+    Some(DispMap { width: d.width, height: d.height, data: codes.iter().map(|&c| c as f32).collect() })
+}
+
 /// The candidates of one frame, named: `edge`, `photometric` (when the images match the
-/// disparity's size), and their rank means with the network's uncertainty `unc`.
+/// disparity's size), their rank means with the network's uncertainty `unc`, and the core's
+/// integer `edge_confidence`.
 pub fn candidates(d: &DispMap, unc: &DispMap, left: &Image, right: &Image) -> Vec<(&'static str, DispMap)> {
     let e = edge(d);
     let mut out = Vec::new();
@@ -134,6 +150,9 @@ pub fn candidates(d: &DispMap, unc: &DispMap, left: &Image, right: &Image) -> Ve
     }
     out.push(("rank_mean(unc+edge)", rank_mean(&[unc, &e])));
     out.push(("edge", e));
+    if let Some(c) = edge_confidence_core(d) {
+        out.push(("edge_confidence(core, u8)", c));
+    }
     out
 }
 
