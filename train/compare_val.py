@@ -47,6 +47,9 @@ def _load(path: str) -> tuple[str, URSStereo]:
             meta = f.metadata()
         cfg = json.loads(meta["urs_config"])
         m = plain_model(cfg, load_file(path))
+        # A `--zero-unc` run's export says so in its origin (as host-sim reads it): run it with
+        # U ≡ 0 as it was trained, not with its untrained uncertainty head.
+        m.zero_unc = "U forced to 0" in meta.get("urs_origin", "")
         return meta.get("urs_name", os.path.basename(path)), m
     ck = torch.load(path, map_location="cpu", weights_only=False)
     m = URSStereo(ck["config"], zero_unc=ck.get("zero_unc", False))
