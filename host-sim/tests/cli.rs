@@ -210,26 +210,24 @@ fn eval_json_has_the_documented_fields() {
     }
 }
 
+/// `host-sim eval` on the middlebury2001 scenes with `extra` flags: its stdout and JSON report.
+fn eval_with(data: &std::path::Path, dir: &str, extra: &[&str]) -> (String, serde_json::Value) {
+    let json = tmp(dir).join("report.json");
+    let out = bin().arg("eval").args(extra).args(["--filter", "2001", "--data"]).arg(data).arg("--json").arg(&json).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    (String::from_utf8_lossy(&out.stdout).into_owned(), v)
+}
+
 #[test]
 fn eval_stages_scores_every_stage_and_ends_with_the_mean_table() {
     let Some(data) = host_sim::data::scenes::default_data_dir() else {
         eprintln!("skipping: no shared stereo data found");
         return;
     };
-    let d = tmp("eval-stages");
-    let json = d.join("s.json");
-    let out = bin()
-        .args(["eval", "--stages", "--filter", "2001", "--max-width", "160", "--data"])
-        .arg(&data)
-        .arg("--json")
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let (stdout, v) = eval_with(&data, "eval-stages", &["--stages", "--max-width", "160"]);
     let last = stdout.lines().last().unwrap();
     assert!(last.starts_with("disp.full"), "the mean table ends the output: {last}");
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     let mean = v["stages_mean"].as_array().unwrap();
     let names: Vec<&str> = mean.iter().map(|s| s["stage"].as_str().unwrap()).collect();
     for n in ["d16.init", "d8.pred", "d8.center", "d4.iter1", "mono.aligned", "mutual.stereo1", "mutual.mono1", "disp.full"] {
@@ -252,17 +250,7 @@ fn eval_unc_signals_scores_every_candidate_like_the_shipped_uncertainty() {
         eprintln!("skipping: no shared stereo data found");
         return;
     };
-    let d = tmp("eval-unc-signals");
-    let json = d.join("u.json");
-    let out = bin()
-        .args(["eval", "--unc-signals", "--filter", "2001", "--max-width", "128", "--data"])
-        .arg(&data)
-        .arg("--json")
-        .arg(&json)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let (_, v) = eval_with(&data, "eval-unc-signals", &["--unc-signals", "--max-width", "128"]);
     let mean = v["unc_signals_mean"].as_object().unwrap();
     for k in ["unc", "edge", "photometric", "rank_mean(unc+edge)", "rank_mean(photometric+edge)", "rank_mean(unc+photometric+edge)"] {
         let x = mean[k].as_f64().unwrap_or(f64::NAN);
