@@ -130,11 +130,7 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
         return Err(HostError::Input(format!("no scene in {} has a valid ground-truth pixel: nothing to evaluate", a.data.display())));
     }
     let mean = metrics::mean(&all);
-    let finite_mean = |f: fn(&SceneResult) -> f64| {
-        let v: Vec<f64> = results.iter().map(f).filter(|x| x.is_finite()).collect();
-        if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
-    };
-    let (mean_ause, mean_top) = (finite_mean(|r| r.ause_rel), finite_mean(|r| r.bad2_top10_unc));
+    let (mean_ause, mean_top) = (finite_mean(&results, |r| r.ause_rel), finite_mean(&results, |r| r.bad2_top10_unc));
     let mut out = std::io::stdout().lock();
     let _ = writeln!(out, "model {label}, precision {}", precision.name());
     let _ = writeln!(
@@ -190,6 +186,12 @@ pub fn eval_report(a: &EvalArgs) -> Result<serde_json::Value, HostError> {
     Ok(report)
 }
 
+/// Mean of `f` over the scenes where it is finite (NaN when none is).
+fn finite_mean(results: &[SceneResult], f: impl Fn(&SceneResult) -> f64) -> f64 {
+    let v: Vec<f64> = results.iter().map(f).filter(|x| x.is_finite()).collect();
+    if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+}
+
 /// The `--unc-signals` table: AUSE/random of the shipped uncertainty and of each candidate,
 /// per scene and in the mean; returns the means.
 fn print_unc_signals(out: &mut impl Write, results: &[SceneResult]) -> Vec<(String, serde_json::Value)> {
@@ -208,14 +210,11 @@ fn print_unc_signals(out: &mut impl Write, results: &[SceneResult]) -> Vec<(Stri
         }
         let _ = writeln!(out);
     }
-    let mean = |f: &dyn Fn(&SceneResult) -> f64| {
-        let v: Vec<f64> = results.iter().map(f).filter(|x| x.is_finite()).collect();
-        if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
-    };
-    let mut means = vec![("unc".to_string(), json!(mean(&|r| r.ause_rel)))];
-    let _ = write!(out, "{:<28} {:>8.3}", format!("mean ({})", results.len()), mean(&|r| r.ause_rel));
+    let unc = finite_mean(results, |r| r.ause_rel);
+    let mut means = vec![("unc".to_string(), json!(unc))];
+    let _ = write!(out, "{:<28} {:>8.3}", format!("mean ({})", results.len()), unc);
     for n in &names {
-        let m = mean(&|r| value(r, n));
+        let m = finite_mean(results, |r| value(r, n));
         let _ = write!(out, " {m:>31.3}");
         means.push((n.clone(), json!(m)));
     }
