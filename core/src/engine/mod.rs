@@ -279,11 +279,15 @@ pub(crate) fn run_frame(
     end_stage!(Stage::Volume16);
     for s in Scale::ALL {
         if s == Scale::S4 {
-            // The 1/4 features and context, computed again from the images (the stage
-            // reports keep their count: the context once per scale, the mono stage twice).
-            obs.stage_begin(Stage::Context);
+            // The 1/4 features and context, computed again from the images. Each part is
+            // timed under the stage whose MACs it executes (features, context), so the
+            // per-stage instructions per MAC are true; observers add up repeated stages.
+            obs.stage_begin(Stage::Features);
             arena.enter(STEP_F4_L, STEP_F4_L);
             steps.features4_pass(arena, left, true, obs)?;
+            end_stage!(Stage::Features);
+            obs.stage_begin(Stage::Context);
+            steps.context_stage(arena, Scale::S4, obs)?;
             end_stage!(Stage::Context);
             // The mono head needs only features: run it while the 1/4 stage's buffers are
             // not yet live (the mono stage is reported twice, head and fit).
@@ -294,11 +298,13 @@ pub(crate) fn run_frame(
         }
         if s != Scale::S16 {
             let st = if s == Scale::S8 { Stage::Ugrsm8 } else { Stage::Ugrsm4 };
-            obs.stage_begin(st);
             if s == Scale::S4 {
+                obs.stage_begin(Stage::Features);
                 arena.enter(STEP_F4_R, STEP_F4_R);
                 steps.features4_pass(arena, right, false, obs)?;
+                end_stage!(Stage::Features);
             }
+            obs.stage_begin(st);
             arena.enter(step_ugrsm(s), step_ugrsm(s) + 4);
             steps.ugrsm_stage(arena, s, obs)?;
             end_stage!(st);

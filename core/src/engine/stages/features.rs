@@ -93,8 +93,8 @@ pub(crate) trait FeaturesStage: Blocks {
 
     /// The 1/4 features of one image, computed again from the image just before the 1/4
     /// stage (so no 1/4 map lives through the 1/16 and 1/8 stages): the 1/4 trunk (its sites
-    /// were reported by [`Self::features_pass`]), head4 → F4, and for the left image the 1/4
-    /// context (§2) from the same trunk.
+    /// were reported by [`Self::features_pass`]) and head4 → F4; the left trunk stays for the
+    /// 1/4 context (§2, [`Self::context_stage`], run next at the same step).
     fn features4_pass(&self, arena: &mut Arena<'_>, image: &[u8], left: bool, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let band = arena.plan().feat_band;
         let (w, h) = self.shape().at(4);
@@ -104,17 +104,12 @@ pub(crate) trait FeaturesStage: Blocks {
             self.trunk4(obs, image, elems(chain)?, elems(t4)?, band, false, scr)?;
         }
         let ([t, out], scr) = arena.regions_s([t4_id, f4])?;
-        let t = elems(t)?;
-        self.conv(obs, LayerId::FnetHead4, h, w, t, elems(out)?, scr)?;
-        if left {
-            self.context_of(arena, Scale::S4, TRUNK4L, obs)?;
-        }
-        Ok(())
+        self.conv(obs, LayerId::FnetHead4, h, w, elems(t)?, elems(out)?, scr)
     }
 
     /// §2: the context of one scale from its left trunk: a full conv stores
     /// `[h0 | cz | cr | cq]`; a separable block only its depthwise output (see
-    /// [`Self::ctx_part`]). The 1/4 context is computed by [`Self::features4_pass`].
+    /// [`Self::ctx_part`]). The 1/4 context reads the trunk [`Self::features4_pass`] left.
     fn context_stage(&self, arena: &mut Arena<'_>, s: Scale, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let trunk = [TRUNK16L, TRUNK8L, TRUNK4L][s.index()];
         self.context_of(arena, s, trunk, obs)
