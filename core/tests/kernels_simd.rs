@@ -100,9 +100,15 @@ fn direct_case() -> impl Strategy<Value = Case> {
 /// One input channel per group, 3×3, stride 1 (the direct kernel's nine-tap path): heights
 /// and widths from 1 (all border) past a 64-column tile.
 fn depthwise3x3_case() -> impl Strategy<Value = Case> {
-    (case(1), 1usize..5, 1usize..6, 1usize..140).prop_flat_map(|(c, groups, h, w)| {
+    depthwise3x3_case_at(1)
+}
+
+/// [`depthwise3x3_case`] at another stride (2: the down blocks' depthwise convs; odd and even
+/// sizes, past two 64-column output tiles).
+fn depthwise3x3_case_at(stride: usize) -> impl Strategy<Value = Case> {
+    (case(1), 1usize..5, 1usize..7, 1usize..140 * stride).prop_flat_map(move |(c, groups, h, w)| {
         let mult = c.shape.c_out / c.shape.groups;
-        let shape = Conv2dShape { c_in: groups, h, w, c_out: groups * mult, kernel: 3, stride: 1, groups };
+        let shape = Conv2dShape { c_in: groups, h, w, c_out: groups * mult, kernel: 3, stride, groups };
         (
             Just(Case { shape, ..c }),
             proptest::collection::vec(any::<i8>(), shape.input_len()),
@@ -248,6 +254,14 @@ macro_rules! variant_tests {
 
                 #[test]
                 fn depthwise3x3_is_bit_exact(c in depthwise3x3_case()) {
+                    if !skip() {
+                        prop_assert_eq!(direct(&c), reference(&c), "{:?}", c.shape);
+                        prop_assert_eq!(dispatch(&c), reference(&c), "{:?}", c.shape);
+                    }
+                }
+
+                #[test]
+                fn depthwise3x3_stride2_is_bit_exact(c in depthwise3x3_case_at(2)) {
                     if !skip() {
                         prop_assert_eq!(direct(&c), reference(&c), "{:?}", c.shape);
                         prop_assert_eq!(dispatch(&c), reference(&c), "{:?}", c.shape);

@@ -152,6 +152,9 @@ pub(crate) fn direct<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut
     if p.cin_g == 1 && c.shape.kernel == 3 && c.shape.stride == 1 && p.pad == 1 {
         return depthwise3x3::<R>(c, weights, output);
     }
+    if p.cin_g == 1 && c.shape.kernel == 3 && c.shape.stride == 2 && p.pad == 1 {
+        return depthwise3x3_s2::<R>(c, weights, output);
+    }
     direct_rows::<R>(c, weights, output)
 }
 
@@ -269,6 +272,88 @@ fn depthwise3x3<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]
                 R::row(acc, out_tile, bias, m, q, bound);
             }
         }
+    }
+}
+
+/// [`depthwise3x3`] at stride 2 (the down blocks' depthwise convs): output pixel `(oy, ox)`
+/// reads input rows `2·oy − 1 … 2·oy + 1` and columns `2·ox − 1 … 2·ox + 1`, nine taps in one
+/// pass with the zero point folded into one constant. The general row passes take one
+/// strided axpy per tap there (about 14 instructions per MAC on the Cortex-M4, most of it
+/// the accumulator traffic and the strided iterator). Integer sums in another order:
+/// bit-exact with the general loop.
+#[inline(always)]
+pub(crate) fn depthwise3x3_s2<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
+    let (shape, p, q, input) = (c.shape, &c.plan, c.q, c.input);
+    let (h, w, h_out, w_out) = (shape.h, shape.w, p.h_out, p.w_out);
+    let zp = q.input_zp as i32;
+    let zp_row = [q.input_zp as i8; 2 * TILE + 1];
+    let mut acc = [0i32; TILE];
+    // Output columns [1, interior_end) have all three taps inside the row (2·ox + 1 ≤ w − 1).
+    let interior_end = (w / 2).min(w_out);
+    for o in 0..shape.c_out {
+        let plane = &input[(o / p.cout_g) * h * w..][..h * w];
+        let wk: [i32; 9] = core::array::from_fn(|i| weights[o * 9 + i] as i32);
+        let zc = zp.wrapping_mul(wk.iter().sum::<i32>());
+        let (bias, m) = (q.bias[o], q.multipliers.get(o));
+        let bound = super::conv::acc_bound(bias, 9);
+        for oy in 0..h_out {
+            let row = |ky: usize| (2 * oy + ky >= 1 && 2 * oy + ky - 1 < h).then(|| &plane[(2 * oy + ky - 1) * w..][..w]);
+            let rows = [row(0), row(1), row(2)];
+            let out_row = &mut output[(o * h_out + oy) * w_out..][..w_out];
+            for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {
+                let x0 = t * TILE;
+                let n = out_tile.len();
+                let acc = &mut acc[..n];
+                let (lo, hi) = (x0.max(1), (x0 + n).min(interior_end));
+                if lo < hi {
+                    let m = hi - lo;
+                    // Input columns 2·lo − 1 … 2·hi − 1: 2m + 1 bytes.
+                    fn win<'a>(r: Option<&'a [i8]>, zp_row: &'a [i8], lo: usize, m: usize) -> &'a [i8] {
+                        match r {
+                            Some(r) => &r[2 * lo - 1..2 * (lo + m)],
+                            None => &zp_row[..2 * m + 1],
+                        }
+                    }
+                    let taps = rows.map(|r| win(r, &zp_row, lo, m));
+                    nine_taps_s2(taps, &wk, zc, &mut acc[lo - x0..hi - x0]);
+                }
+                // Border columns (x = 0 and those whose right tap leaves the row) tap by tap.
+                for x in (x0..x0 + n).filter(|&x| x == 0 || x >= interior_end) {
+                    let mut t = 0i32;
+                    for (ky, r) in rows.iter().enumerate() {
+                        let Some(r) = r else { continue };
+                        for kx in 0..3 {
+                            if 2 * x + kx >= 1 && 2 * x + kx - 1 < w {
+                                t = t.wrapping_add(wk[ky * 3 + kx] * (r[2 * x + kx - 1] as i32 - zp));
+                            }
+                        }
+                    }
+                    acc[x - x0] = t;
+                }
+                R::row(acc, out_tile, bias, m, q, bound);
+            }
+        }
+    }
+}
+
+/// `dst[i] = Σ_ky Σ_kx w[3·ky + kx] · rows[ky][2·i + kx] − zc` for every `i` (the rows hold
+/// `2·dst.len() + 1` bytes): each pixel's first two taps are one 2-byte chunk, its third the
+/// first byte of the next chunk.
+#[inline(always)]
+fn nine_taps_s2(rows: [&[i8]; 3], wk: &[i32; 9], zc: i32, dst: &mut [i32]) {
+    let m = dst.len();
+    if m == 0 {
+        return;
+    }
+    let [a, b, c] = rows.map(|r| &r[..2 * m + 1]);
+    fn taps(r: &[i8], m: usize) -> impl Iterator<Item = (&[i8], i8)> {
+        r[..2 * m].chunks_exact(2).zip(r[2..].chunks(2).map(|t| t[0]))
+    }
+    for (d, ((a, b), c)) in dst.iter_mut().zip(taps(a, m).zip(taps(b, m)).zip(taps(c, m))) {
+        let t = wk[0] * a.0[0] as i32 + wk[1] * a.0[1] as i32 + wk[2] * a.1 as i32
+            + wk[3] * b.0[0] as i32 + wk[4] * b.0[1] as i32 + wk[5] * b.1 as i32
+            + wk[6] * c.0[0] as i32 + wk[7] * c.0[1] as i32 + wk[8] * c.1 as i32;
+        *d = t.wrapping_sub(zc);
     }
 }
 
