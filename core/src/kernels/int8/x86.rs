@@ -376,7 +376,12 @@ impl super::conv2d_direct::RowRequant for Avx2Rows {
 /// The CPU supports AVX2.
 #[target_feature(enable = "avx2")]
 pub(super) unsafe fn conv2d_direct_avx2(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
-    // The row passes for depthwise 3×3 too: they vectorise here.
+    // The row passes for depthwise 3×3 stride 1 too: they vectorise here. At stride 2 the
+    // row passes' axpy is strided and scalar; the nine-tap pass is shorter.
+    let (shape, p) = (c.shape, &c.plan);
+    if p.cin_g == 1 && shape.kernel == 3 && shape.stride == 2 && p.pad == 1 {
+        return super::conv2d_direct::depthwise3x3_s2::<Avx2Rows>(c, weights, output);
+    }
     super::conv2d_direct::direct_rows::<Avx2Rows>(c, weights, output)
 }
 
