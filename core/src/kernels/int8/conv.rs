@@ -270,6 +270,20 @@ impl ChannelQuant {
         self.short_path(acc).clamp(self.lo, self.hi) as i8
     }
 
+    /// Whether [`Self::apply_sat`] gives [`Self::apply`]'s value: the short narrow path and
+    /// an int8 ceiling of 127 (every ReLU or linear layer of the model).
+    #[inline(always)]
+    pub fn sat_ok(&self) -> bool {
+        self.fast && self.narrow && self.hi == 127
+    }
+
+    /// [`Self::apply`] without a branch, for channels with [`Self::sat_ok`]: the clamp as a
+    /// saturation to int8 (`SSAT`) and a max with the floor (a no-op at −128).
+    #[inline(always)]
+    pub fn apply_sat(&self, acc: i32) -> i8 {
+        self.short::<true>(acc).clamp(-128, 127).max(self.lo) as i8
+    }
+
     /// The short path before the clamp (`fast` channels only).
     #[inline(always)]
     fn short_path(&self, acc: i32) -> i32 {

@@ -448,35 +448,63 @@ fn im2col_2x2(
             for (o, cq) in (ob..oe).zip(prepared.iter_mut()) {
                 *cq = ChannelQuant::bounded(q.bias[o], q.multipliers.get(o), q, super::conv::acc_bound(q.bias[o], fan));
             }
-            let mut p0 = 0;
-            while p0 < npix {
-                let n = (npix - p0).min(PIX);
-                for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
-                    fill_raw(&mut col[fan..], g, p0 + j);
-                    widen_column(col, fan, zp);
-                }
-                let (c0, c1) = cols.split_at(2 * fan);
-                let mut o = ob;
-                while o < oe {
-                    let o2 = if o + 1 < oe { o + 1 } else { o };
-                    let d = dot_2x2(&weights[o * fan..][..fan], &weights[o2 * fan..][..fan], c0, c1, fan);
-                    let (qa, qb) = (&prepared[o - ob], &prepared[o2 - ob]);
-                    let (ya, yb) = (&mut output[o * npix + p0..][..n], o2 * npix + p0);
-                    ya[0] = qa.apply(d[0][0]);
-                    if n == PIX {
-                        ya[1] = qa.apply(d[0][1]);
-                    }
-                    if o2 != o {
-                        let yb = &mut output[yb..][..n];
-                        yb[0] = qb.apply(d[1][0]);
-                        if n == PIX {
-                            yb[1] = qb.apply(d[1][1]);
-                        }
-                    }
-                    o += 2;
-                }
-                p0 += n;
+            let block = Block { g, ob, oe, fan, npix, zp, prepared: &prepared[..oe - ob] };
+            // One branch per channel block instead of two per output: where every channel
+            // takes the short narrow path with a ceiling of 127, the branch-free form.
+            if block.prepared.iter().all(ChannelQuant::sat_ok) {
+                block.run(weights, cols, output, &mut fill_raw, ChannelQuant::apply_sat);
+            } else {
+                block.run(weights, cols, output, &mut fill_raw, ChannelQuant::apply);
             }
+        }
+    }
+}
+
+/// One group's block of up to `CH_BLOCK` output channels `[ob, oe)` of [`im2col_2x2`].
+struct Block<'a> {
+    g: usize,
+    ob: usize,
+    oe: usize,
+    fan: usize,
+    npix: usize,
+    zp: i16,
+    prepared: &'a [ChannelQuant],
+}
+
+impl Block<'_> {
+    /// Every pixel pair of the block: gather and widen, then the 2×2 dot products,
+    /// requantised by `req`.
+    #[inline(always)]
+    fn run(&self, weights: &[i8], cols: &mut [i8], output: &mut [i8], fill_raw: &mut impl FnMut(&mut [i8], usize, usize), req: impl Fn(&ChannelQuant, i32) -> i8) {
+        let Block { g, ob, oe, fan, npix, zp, prepared } = *self;
+        let mut p0 = 0;
+        while p0 < npix {
+            let n = (npix - p0).min(PIX);
+            for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
+                fill_raw(&mut col[fan..], g, p0 + j);
+                widen_column(col, fan, zp);
+            }
+            let (c0, c1) = cols.split_at(2 * fan);
+            let mut o = ob;
+            while o < oe {
+                let o2 = if o + 1 < oe { o + 1 } else { o };
+                let d = dot_2x2(&weights[o * fan..][..fan], &weights[o2 * fan..][..fan], c0, c1, fan);
+                let (qa, qb) = (&prepared[o - ob], &prepared[o2 - ob]);
+                let (ya, yb) = (&mut output[o * npix + p0..][..n], o2 * npix + p0);
+                ya[0] = req(qa, d[0][0]);
+                if n == PIX {
+                    ya[1] = req(qa, d[0][1]);
+                }
+                if o2 != o {
+                    let yb = &mut output[yb..][..n];
+                    yb[0] = req(qb, d[1][0]);
+                    if n == PIX {
+                        yb[1] = req(qb, d[1][1]);
+                    }
+                }
+                o += 2;
+            }
+            p0 += n;
         }
     }
 }
