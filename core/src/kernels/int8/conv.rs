@@ -284,6 +284,21 @@ impl ChannelQuant {
         self.short::<true>(acc).clamp(-128, 127).max(self.lo) as i8
     }
 
+    /// Whether [`Self::apply_narrow`] gives [`Self::apply`]'s value (the short narrow path).
+    /// (Used by the RV32 im2col driver.)
+    #[cfg_attr(not(target_arch = "riscv32"), allow(dead_code))]
+    #[inline(always)]
+    pub fn narrow_ok(&self) -> bool {
+        self.fast && self.narrow
+    }
+
+    /// [`Self::apply`] for channels with [`Self::narrow_ok`], without its two path branches.
+    #[cfg_attr(not(target_arch = "riscv32"), allow(dead_code))]
+    #[inline(always)]
+    pub fn apply_narrow(&self, acc: i32) -> i8 {
+        self.short::<true>(acc).clamp(self.lo, self.hi) as i8
+    }
+
     /// The short path before the clamp (`fast` channels only).
     #[inline(always)]
     fn short_path(&self, acc: i32) -> i32 {

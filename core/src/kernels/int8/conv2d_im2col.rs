@@ -294,6 +294,8 @@ pub(super) fn im2col_with(
                 let bound = super::conv::acc_bound(q.bias[o], fan);
                 *cq = ChannelQuant::bounded(q.bias[o].wrapping_sub(w_sum.wrapping_mul(zp)), q.multipliers.get(o), q, bound);
             }
+            #[cfg(target_arch = "riscv32")]
+            let narrow = prepared[..oe - ob].iter().all(ChannelQuant::narrow_ok);
             let mut p0 = 0;
             while p0 < npix {
                 let n = (npix - p0).min(COLS);
@@ -312,11 +314,22 @@ pub(super) fn im2col_with(
                         let blk = [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]];
                         let [da, db] = dot_2x4(w_o, &weights[(o + 1) * fan..][..fan], blk);
                         let cqb = &prepared[o + 1 - ob];
-                        for (y, a) in output[o * npix + p0..][..COLS].iter_mut().zip(da) {
-                            *y = cq.apply(a);
-                        }
-                        for (y, a) in output[(o + 1) * npix + p0..][..COLS].iter_mut().zip(db) {
-                            *y = cqb.apply(a);
+                        let (ya, yb) = output[o * npix + p0..].split_at_mut(npix);
+                        // One branch per block of eight outputs, not two per output.
+                        if narrow {
+                            for (y, a) in ya[..COLS].iter_mut().zip(da) {
+                                *y = cq.apply_narrow(a);
+                            }
+                            for (y, a) in yb[..COLS].iter_mut().zip(db) {
+                                *y = cqb.apply_narrow(a);
+                            }
+                        } else {
+                            for (y, a) in ya[..COLS].iter_mut().zip(da) {
+                                *y = cq.apply(a);
+                            }
+                            for (y, a) in yb[..COLS].iter_mut().zip(db) {
+                                *y = cqb.apply(a);
+                            }
                         }
                         o += 2;
                         continue;
