@@ -412,9 +412,66 @@ fn tail_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], from: usize, acc: [[i32;
 pub(super) fn conv2d_im2col_dsp(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
     let (shape, plan) = (c.shape, c.plan);
     let npix = plan.h_out * plan.w_out;
-    im2col_2x2(shape.groups, plan.cout_g, plan.fan_in, npix, c.q, weights, cols, output, |col, g, p| {
-        fill(col, c, g, p / plan.w_out, p % plan.w_out)
-    });
+    let fan = plan.fan_in;
+    let pointwise = shape.kernel == 1 && shape.stride == 1;
+    let zp = c.q.input_zp as i16;
+    im2col_2x2(
+        shape.groups,
+        plan.cout_g,
+        fan,
+        npix,
+        c.q,
+        weights,
+        cols,
+        output,
+        |col, g, p| fill(col, c, g, p / plan.w_out, p % plan.w_out),
+        |c0, c1, g, p| pointwise && widen_pair_pointwise(c.input, g * fan * npix, npix, p, fan, zp, c0, c1),
+    );
+}
+
+/// Pointwise convs (1×1, stride 1): the widened columns of the adjacent pixels `p`, `p + 1`
+/// written straight from the CHW input (channels from `base`, planes of `px`), without the
+/// raw gather and the in-place widening. Per quad of channels the two pixels' bytes of
+/// channels `c` and `c + 2` (then `c + 1`, `c + 3`) are one halfword load each, packed into
+/// a word whose `SXTAB16` is pixel p's halfword pair `(x_c − zp, x_{c+2} − zp)` and whose
+/// `SXTAB16 … ROR #8` is pixel p + 1's: the layout [`widen_column`] gives. Returns `false`
+/// (nothing written) when the input is shorter than the call's shape says (never for a
+/// validated call), so the caller's general path runs.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn widen_pair_pointwise(input: &[i8], base: usize, px: usize, p: usize, fan: usize, zp: i16, c0: &mut [i8], c1: &mut [i8]) -> bool {
+    // The last byte read: channel fan − 1, pixel p + 1.
+    let Some(last) = fan.checked_sub(1).and_then(|f| f.checked_mul(px)).and_then(|o| o.checked_add(base + p + 1)) else {
+        return false;
+    };
+    if last >= input.len() || c0.len() < 2 * fan || c1.len() < 2 * fan {
+        return false;
+    }
+    let nzp = (zp.wrapping_neg() as u16 as u32) * 0x0001_0001;
+    let src = input[base + p..].as_ptr();
+    // SAFETY: channel c < fan reads the bytes at base + p + c·px and the one after, both at
+    // most `last` < input.len() (checked above).
+    let pair = |c: usize| unsafe { u16::from_le_bytes([*src.add(c * px) as u8, *src.add(c * px + 1) as u8]) as u32 };
+    let quads = fan / 4;
+    let (q0, t0) = c0[..2 * fan].split_at_mut(8 * quads);
+    let (q1, t1) = c1[..2 * fan].split_at_mut(8 * quads);
+    for (q, (d0, d1)) in q0.chunks_exact_mut(8).zip(q1.chunks_exact_mut(8)).enumerate() {
+        let c = 4 * q;
+        let (t02, t13) = (pair(c) | pair(c + 2) << 16, pair(c + 1) | pair(c + 3) << 16);
+        let put = |d: &mut [i8], lo: u32, hi: u32| {
+            for (b, v) in d.iter_mut().zip(lo.to_le_bytes().into_iter().chain(hi.to_le_bytes())) {
+                *b = v as i8;
+            }
+        };
+        put(d0, sxtab16(nzp, t02), sxtab16(nzp, t13));
+        put(d1, sxtab16_ror8(nzp, t02), sxtab16_ror8(nzp, t13));
+    }
+    for (k, (d0, d1)) in t0.chunks_exact_mut(2).zip(t1.chunks_exact_mut(2)).enumerate() {
+        let v = pair(4 * quads + k);
+        d0.copy_from_slice(&((v as u8 as i8) as i16 - zp).to_le_bytes().map(|b| b as i8));
+        d1.copy_from_slice(&(((v >> 8) as u8 as i8) as i16 - zp).to_le_bytes().map(|b| b as i8));
+    }
+    true
 }
 
 /// The driver of both im2col kernels: per group, two output pixels' columns gathered by
@@ -435,6 +492,7 @@ fn im2col_2x2(
     cols: &mut [i8],
     output: &mut [i8],
     mut fill_raw: impl FnMut(&mut [i8], usize, usize),
+    mut fill_pair: impl FnMut(&mut [i8], &mut [i8], usize, usize) -> bool,
 ) {
     let cols = &mut cols[..2 * PIX * fan];
     let zp = q.input_zp as i16;
@@ -452,9 +510,9 @@ fn im2col_2x2(
             // One branch per channel block instead of two per output: where every channel
             // takes the short narrow path with a ceiling of 127, the branch-free form.
             if block.prepared.iter().all(ChannelQuant::sat_ok) {
-                block.run(weights, cols, output, &mut fill_raw, ChannelQuant::apply_sat);
+                block.run(weights, cols, output, &mut fill_raw, &mut fill_pair, ChannelQuant::apply_sat);
             } else {
-                block.run(weights, cols, output, &mut fill_raw, ChannelQuant::apply);
+                block.run(weights, cols, output, &mut fill_raw, &mut fill_pair, ChannelQuant::apply);
             }
         }
     }
@@ -475,14 +533,26 @@ impl Block<'_> {
     /// Every pixel pair of the block: gather and widen, then the 2×2 dot products,
     /// requantised by `req`.
     #[inline(always)]
-    fn run(&self, weights: &[i8], cols: &mut [i8], output: &mut [i8], fill_raw: &mut impl FnMut(&mut [i8], usize, usize), req: impl Fn(&ChannelQuant, i32) -> i8) {
+    #[allow(clippy::too_many_arguments)]
+    fn run(
+        &self,
+        weights: &[i8],
+        cols: &mut [i8],
+        output: &mut [i8],
+        fill_raw: &mut impl FnMut(&mut [i8], usize, usize),
+        fill_pair: &mut impl FnMut(&mut [i8], &mut [i8], usize, usize) -> bool,
+        req: impl Fn(&ChannelQuant, i32) -> i8,
+    ) {
         let Block { g, ob, oe, fan, npix, zp, prepared } = *self;
         let mut p0 = 0;
         while p0 < npix {
             let n = (npix - p0).min(PIX);
-            for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
-                fill_raw(&mut col[fan..], g, p0 + j);
-                widen_column(col, fan, zp);
+            let (c0, c1) = cols.split_at_mut(2 * fan);
+            if n < PIX || !fill_pair(c0, c1, g, p0) {
+                for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
+                    fill_raw(&mut col[fan..], g, p0 + j);
+                    widen_column(col, fan, zp);
+                }
             }
             let (c0, c1) = cols.split_at(2 * fan);
             let mut o = ob;
@@ -529,10 +599,21 @@ pub(super) fn conv3d_im2col_dsp(shape: &Conv3dShape, q: &ConvQuant<'_>, input: &
     let mut buf = [0i8; 4 * CONV3D_MAX_FAN];
     let npix = shape.d * shape.h * shape.w;
     let zp8 = q.input_zp as i8;
-    im2col_2x2(1, shape.c_out, fan, npix, q, weights, &mut buf, output, |col, _, p| match k {
-        3 => fill3d::<3>(col, shape, input, zp8, p),
-        _ => fill3d::<0>(col, shape, input, zp8, p),
-    });
+    im2col_2x2(
+        1,
+        shape.c_out,
+        fan,
+        npix,
+        q,
+        weights,
+        &mut buf,
+        output,
+        |col, _, p| match k {
+            3 => fill3d::<3>(col, shape, input, zp8, p),
+            _ => fill3d::<0>(col, shape, input, zp8, p),
+        },
+        |_, _, _, _| false,
+    );
     true
 }
 
