@@ -150,10 +150,10 @@ pub unsafe fn conv2d_direct_on(
 pub(crate) fn direct<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
     let p = &c.plan;
     if p.cin_g == 1 && c.shape.kernel == 3 && c.shape.stride == 1 && p.pad == 1 {
-        return depthwise3x3::<R>(c, weights, output);
+        return depthwise3x3::<R, 1>(c, weights, output);
     }
     if p.cin_g == 1 && c.shape.kernel == 3 && c.shape.stride == 2 && p.pad == 1 {
-        return depthwise3x3_s2::<R>(c, weights, output);
+        return depthwise3x3::<R, 2>(c, weights, output);
     }
     direct_rows::<R>(c, weights, output)
 }
@@ -215,81 +215,24 @@ pub(crate) fn direct_rows<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output:
     }
 }
 
-/// One input channel per output channel, 3×3, stride 1, padding 1 (the separable blocks'
-/// depthwise convs): each output row is one pass over its three input rows, nine taps per
-/// pixel with the zero point folded into one constant, `Σ w·x − zp·Σ w`, instead of three
-/// row passes that subtract it per tap and load and store the accumulators each time. A
-/// row outside the image reads a row of `zp` (its terms cancel against the constant); the
-/// first and last columns, whose left or right taps fall outside, are summed tap by tap.
-/// Integer sums in another order: bit-exact with the general loop.
+/// One input channel per output channel, 3×3, padding 1, stride `S` = 1 (the separable
+/// blocks' depthwise convs) or 2 (the down blocks'): each output row is one pass over its
+/// three input rows `S·oy − 1 … S·oy + 1`, nine taps per pixel with the zero point folded
+/// into one constant, `Σ w·x − zp·Σ w`, instead of one row pass per tap that loads and
+/// stores the accumulators and subtracts the zero point each time (at stride 2 the general
+/// passes' axpy is strided too: ≈ 14 instructions per MAC on the Cortex-M4). A row outside
+/// the image reads a row of `zp` (its terms cancel against the constant); the border columns,
+/// whose left or right taps fall outside, are summed tap by tap. Integer sums in another
+/// order: bit-exact with the general loop.
 #[inline(always)]
-fn depthwise3x3<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
-    let (shape, p, q, input) = (c.shape, &c.plan, c.q, c.input);
-    let (h, w) = (shape.h, shape.w);
-    let zp = q.input_zp as i32;
-    let zp_row = [q.input_zp as i8; TILE + 2];
-    let mut acc = [0i32; TILE];
-    for o in 0..shape.c_out {
-        let plane = &input[(o / p.cout_g) * h * w..][..h * w];
-        let wk: [i32; 9] = core::array::from_fn(|i| weights[o * 9 + i] as i32);
-        let zc = zp.wrapping_mul(wk.iter().sum::<i32>());
-        let (bias, m) = (q.bias[o], q.multipliers.get(o));
-        let bound = super::conv::acc_bound(bias, 9);
-        for oy in 0..h {
-            let row = |ky: usize| (oy + ky >= 1 && oy + ky - 1 < h).then(|| &plane[(oy + ky - 1) * w..][..w]);
-            let rows = [row(0), row(1), row(2)];
-            let out_row = &mut output[(o * h + oy) * w..][..w];
-            for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {
-                let x0 = t * TILE;
-                let n = out_tile.len();
-                let acc = &mut acc[..n];
-                // Interior columns [lo, hi): all three taps inside the row.
-                let (lo, hi) = (x0.max(1), (x0 + n).min(w.saturating_sub(1)));
-                if lo < hi {
-                    let m = hi - lo;
-                    fn win<'a>(r: Option<&'a [i8]>, zp_row: &'a [i8], lo: usize, m: usize) -> &'a [i8] {
-                        match r {
-                            Some(r) => &r[lo - 1..lo + m + 1],
-                            None => &zp_row[..m + 2],
-                        }
-                    }
-                    let (a, b, cc) = (win(rows[0], &zp_row, lo, m), win(rows[1], &zp_row, lo, m), win(rows[2], &zp_row, lo, m));
-                    nine_taps([a, b, cc], &wk, zc, &mut acc[lo - x0..hi - x0]);
-                }
-                // Border columns (x = 0, x = w − 1) tap by tap.
-                for x in (x0..x0 + n).filter(|&x| x == 0 || x + 1 == w) {
-                    let mut t = 0i32;
-                    for (ky, r) in rows.iter().enumerate() {
-                        let Some(r) = r else { continue };
-                        for kx in 0..3 {
-                            if x + kx >= 1 && x + kx - 1 < w {
-                                t = t.wrapping_add(wk[ky * 3 + kx] * (r[x + kx - 1] as i32 - zp));
-                            }
-                        }
-                    }
-                    acc[x - x0] = t;
-                }
-                R::row(acc, out_tile, bias, m, q, bound);
-            }
-        }
-    }
-}
-
-/// [`depthwise3x3`] at stride 2 (the down blocks' depthwise convs): output pixel `(oy, ox)`
-/// reads input rows `2·oy − 1 … 2·oy + 1` and columns `2·ox − 1 … 2·ox + 1`, nine taps in one
-/// pass with the zero point folded into one constant. The general row passes take one
-/// strided axpy per tap there (about 14 instructions per MAC on the Cortex-M4, most of it
-/// the accumulator traffic and the strided iterator). Integer sums in another order:
-/// bit-exact with the general loop.
-#[inline(always)]
-pub(crate) fn depthwise3x3_s2<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
+pub(crate) fn depthwise3x3<R: RowRequant, const S: usize>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
     let (shape, p, q, input) = (c.shape, &c.plan, c.q, c.input);
     let (h, w, h_out, w_out) = (shape.h, shape.w, p.h_out, p.w_out);
     let zp = q.input_zp as i32;
     let zp_row = [q.input_zp as i8; 2 * TILE + 1];
     let mut acc = [0i32; TILE];
-    // Output columns [1, interior_end) have all three taps inside the row (2·ox + 1 ≤ w − 1).
-    let interior_end = (w / 2).min(w_out);
+    // Output columns [1, interior_end) have all three taps inside the row (S·ox + 1 ≤ w − 1).
+    let interior_end = if w >= 2 { ((w - 2) / S + 1).min(w_out) } else { 0 };
     for o in 0..shape.c_out {
         let plane = &input[(o / p.cout_g) * h * w..][..h * w];
         let wk: [i32; 9] = core::array::from_fn(|i| weights[o * 9 + i] as i32);
@@ -297,7 +240,7 @@ pub(crate) fn depthwise3x3_s2<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], out
         let (bias, m) = (q.bias[o], q.multipliers.get(o));
         let bound = super::conv::acc_bound(bias, 9);
         for oy in 0..h_out {
-            let row = |ky: usize| (2 * oy + ky >= 1 && 2 * oy + ky - 1 < h).then(|| &plane[(2 * oy + ky - 1) * w..][..w]);
+            let row = |ky: usize| (S * oy + ky >= 1 && S * oy + ky - 1 < h).then(|| &plane[(S * oy + ky - 1) * w..][..w]);
             let rows = [row(0), row(1), row(2)];
             let out_row = &mut output[(o * h_out + oy) * w_out..][..w_out];
             for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {
@@ -307,15 +250,20 @@ pub(crate) fn depthwise3x3_s2<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], out
                 let (lo, hi) = (x0.max(1), (x0 + n).min(interior_end));
                 if lo < hi {
                     let m = hi - lo;
-                    // Input columns 2·lo − 1 … 2·hi − 1: 2m + 1 bytes.
-                    fn win<'a>(r: Option<&'a [i8]>, zp_row: &'a [i8], lo: usize, m: usize) -> &'a [i8] {
+                    // Input columns S·lo − 1 … S·(hi − 1) + 1: S·(m − 1) + 3 bytes.
+                    fn win<'a, const S: usize>(r: Option<&'a [i8]>, zp_row: &'a [i8], lo: usize, m: usize) -> &'a [i8] {
                         match r {
-                            Some(r) => &r[2 * lo - 1..2 * (lo + m)],
-                            None => &zp_row[..2 * m + 1],
+                            Some(r) => &r[S * lo - 1..S * (lo + m - 1) + 2],
+                            None => &zp_row[..S * (m - 1) + 3],
                         }
                     }
-                    let taps = rows.map(|r| win(r, &zp_row, lo, m));
-                    nine_taps_s2(taps, &wk, zc, &mut acc[lo - x0..hi - x0]);
+                    let taps = rows.map(|r| win::<S>(r, &zp_row, lo, m));
+                    let dst = &mut acc[lo - x0..hi - x0];
+                    if S == 1 {
+                        nine_taps(taps, &wk, zc, dst);
+                    } else {
+                        nine_taps_s2(taps, &wk, zc, dst);
+                    }
                 }
                 // Border columns (x = 0 and those whose right tap leaves the row) tap by tap.
                 for x in (x0..x0 + n).filter(|&x| x == 0 || x >= interior_end) {
@@ -323,8 +271,8 @@ pub(crate) fn depthwise3x3_s2<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], out
                     for (ky, r) in rows.iter().enumerate() {
                         let Some(r) = r else { continue };
                         for kx in 0..3 {
-                            if 2 * x + kx >= 1 && 2 * x + kx - 1 < w {
-                                t = t.wrapping_add(wk[ky * 3 + kx] * (r[2 * x + kx - 1] as i32 - zp));
+                            if S * x + kx >= 1 && S * x + kx - 1 < w {
+                                t = t.wrapping_add(wk[ky * 3 + kx] * (r[S * x + kx - 1] as i32 - zp));
                             }
                         }
                     }

@@ -380,7 +380,7 @@ pub(super) unsafe fn conv2d_direct_avx2(c: &Conv2d<'_>, weights: &[i8], output: 
     // row passes' axpy is strided and scalar; the nine-tap pass is shorter.
     let (shape, p) = (c.shape, &c.plan);
     if p.cin_g == 1 && shape.kernel == 3 && shape.stride == 2 && p.pad == 1 {
-        return super::conv2d_direct::depthwise3x3_s2::<Avx2Rows>(c, weights, output);
+        return super::conv2d_direct::depthwise3x3::<Avx2Rows, 2>(c, weights, output);
     }
     super::conv2d_direct::direct_rows::<Avx2Rows>(c, weights, output)
 }
