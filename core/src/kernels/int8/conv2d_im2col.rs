@@ -192,6 +192,26 @@ fn fill_k<const K: usize>(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, o
         }
         return;
     }
+    if K == 3 && st == 1 && pad == 1 {
+        // A border pixel of the common 3×3 conv: which of its rows and outer columns fall
+        // outside is known once for the pixel, not tested per tap and channel.
+        let (top, bottom) = (oy == 0, oy + 1 >= h);
+        let (left, right) = (ox == 0, ox + 1 >= w);
+        for (i, col_c) in col.chunks_exact_mut(9).enumerate() {
+            let plane = &c.input[(g * p.cin_g + i) * h * w..][..h * w];
+            for (ky, dst) in col_c.chunks_exact_mut(3).enumerate() {
+                if (ky == 0 && top) || (ky == 2 && bottom) {
+                    dst.fill(zp8);
+                    continue;
+                }
+                let r = &plane[(oy + ky - 1) * w..][..w];
+                dst[0] = if left { zp8 } else { r[ox - 1] };
+                dst[1] = r[ox];
+                dst[2] = if right { zp8 } else { r[ox + 1] };
+            }
+        }
+        return;
+    }
     for (i, col_c) in col.chunks_exact_mut(k * k).enumerate() {
         let ic = g * p.cin_g + i;
         for (ky, dst) in col_c.chunks_exact_mut(k).enumerate() {
