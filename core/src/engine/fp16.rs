@@ -457,9 +457,14 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         let at = |j: usize| j / n * len + from + j % n;
         let c = rc.len() / len.max(1);
         report_with(obs, p.rpre, c * n, |j| rc[at(j)].to_f32() + cr[at(j)].to_f32());
-        for (j, (r, cr)) in rc.iter_mut().zip(cr).enumerate() {
-            let hv = h[j / len * h_plane + h_at + j % len];
-            *r = f16::from_f32(sigmoid(r.to_f32() + cr.to_f32()) * hv.to_f32());
+        if len > 0 {
+            // One channel row at a time: no per-element division to find h's channel.
+            for (ch, (rrow, crow)) in rc.chunks_exact_mut(len).zip(cr.chunks_exact(len)).enumerate() {
+                let hrow = &h[ch * h_plane + h_at..][..len];
+                for ((r, cr), hv) in rrow.iter_mut().zip(crow).zip(hrow) {
+                    *r = f16::from_f32(sigmoid(r.to_f32() + cr.to_f32()) * hv.to_f32());
+                }
+            }
         }
         report_with(obs, p.hx, c * n, |j| rc[at(j)].to_f32());
     }
@@ -473,9 +478,17 @@ impl<'m, W: Fp16Weights> Steps for Ops<'m, W> {
         report_with(obs, p.qpre, n, |j| qc[j].to_f32() + cq[j].to_f32());
         report_with(obs, p.upd_a, n, |j| (1.0 - z[j].to_f32()) * hv(j));
         report_with(obs, p.upd_b, n, |j| z[j].to_f32() * q(j));
-        for (j, o) in out.iter_mut().enumerate() {
-            let (zf, hf) = (z[j].to_f32(), hv(j));
-            *o = f16::from_f32(hf + zf * (q(j) - hf));
+        if len > 0 {
+            // One channel row at a time (no per-element division), the same arithmetic as `q`.
+            let rows = out.chunks_exact_mut(len).zip(qc.chunks_exact(len)).zip(cq.chunks_exact(len)).zip(z.chunks_exact(len));
+            for (ch, (((orow, qrow), crow), zrow)) in rows.enumerate() {
+                let hrow = &h[ch * h_plane + h_at..][..len];
+                for ((((o, qv), cv), zv), hv) in orow.iter_mut().zip(qrow).zip(crow).zip(zrow).zip(hrow) {
+                    let qf = f16::from_f32(k::tanh_f32(qv.to_f32() + cv.to_f32())).to_f32();
+                    let (zf, hf) = (zv.to_f32(), hv.to_f32());
+                    *o = f16::from_f32(hf + zf * (qf - hf));
+                }
+            }
         }
         report(obs, p.hx, out);
     }
