@@ -510,9 +510,9 @@ fn im2col_2x2(
             // One branch per channel block instead of two per output: where every channel
             // takes the short narrow path with a ceiling of 127, the branch-free form.
             if block.prepared.iter().all(ChannelQuant::sat_ok) {
-                block.run(weights, cols, output, &mut fill_raw, &mut fill_pair, ChannelQuant::apply_sat);
+                block.run(weights, cols, output, &mut fill_raw, &mut fill_pair, |c, a| c.apply_sat(a));
             } else {
-                block.run(weights, cols, output, &mut fill_raw, &mut fill_pair, ChannelQuant::apply);
+                block.run(weights, cols, output, &mut fill_raw, &mut fill_pair, |c, a| c.apply(a));
             }
         }
     }
