@@ -28,10 +28,12 @@ fn frame_runs_from_static_arena_with_probe() {
     let mut unc = vec![0u8; PIXELS];
     let mut probe = StageProbe::new(Ticks(0), CountingPin::default());
     let d = run_frame(MODEL, LEFT, RIGHT, &mut arena.0, &mut disp, &mut unc, &mut probe).expect("frame");
-    // Every stage once, except the context (once per scale, just before that scale's GRU)
-    // and the mono stage (its head before the 1/4 stage, its fit after).
+    // Every stage once, except the features (both images, then each image's 1/4 features
+    // again before the 1/4 stage), the context (once per scale, just before that scale's
+    // GRU) and the mono stage (its head before the 1/4 stage, its fit after).
     use urs_core::engine::Stage;
     let times = |s: Stage| match s {
+        Stage::Features => 3,
         Stage::Context => urs_core::Scale::ALL.len() as u32,
         Stage::Mono => 2,
         _ => 1,
