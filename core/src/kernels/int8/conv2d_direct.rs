@@ -144,18 +144,24 @@ pub unsafe fn conv2d_direct_on(
     Ok(())
 }
 
-/// The kernel body on a validated call: depthwise 3×3 stride-1 convs take the one-pass
-/// nine-tap kernel ([`depthwise3x3`]), every other shape the row passes ([`direct_rows`]).
+/// The stride of a call [`depthwise3x3`] takes (one input channel per output channel, 3×3,
+/// padding 1, stride 1 or 2), or `None`.
+#[inline(always)]
+pub(crate) fn depthwise3x3_stride(c: &Conv2d<'_>) -> Option<usize> {
+    let ok = c.plan.cin_g == 1 && c.shape.kernel == 3 && c.plan.pad == 1 && matches!(c.shape.stride, 1 | 2);
+    ok.then_some(c.shape.stride)
+}
+
+/// The kernel body on a validated call: depthwise 3×3 convs of stride 1 or 2 take the
+/// one-pass nine-tap kernel ([`depthwise3x3`]), every other shape the row passes
+/// ([`direct_rows`]).
 #[inline(always)]
 pub(crate) fn direct<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
-    let p = &c.plan;
-    if p.cin_g == 1 && c.shape.kernel == 3 && c.shape.stride == 1 && p.pad == 1 {
-        return depthwise3x3::<R, 1>(c, weights, output);
+    match depthwise3x3_stride(c) {
+        Some(1) => depthwise3x3::<R, 1>(c, weights, output),
+        Some(_) => depthwise3x3::<R, 2>(c, weights, output),
+        None => direct_rows::<R>(c, weights, output),
     }
-    if p.cin_g == 1 && c.shape.kernel == 3 && c.shape.stride == 2 && p.pad == 1 {
-        return depthwise3x3::<R, 2>(c, weights, output);
-    }
-    direct_rows::<R>(c, weights, output)
 }
 
 /// The row passes for every shape (the x86 variants call it for all: their axpy loops

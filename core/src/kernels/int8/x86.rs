@@ -378,8 +378,7 @@ impl super::conv2d_direct::RowRequant for Avx2Rows {
 pub(super) unsafe fn conv2d_direct_avx2(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
     // The row passes for depthwise 3×3 stride 1 too: they vectorise here. At stride 2 the
     // row passes' axpy is strided and scalar; the nine-tap pass is shorter.
-    let (shape, p) = (c.shape, &c.plan);
-    if p.cin_g == 1 && shape.kernel == 3 && shape.stride == 2 && p.pad == 1 {
+    if super::conv2d_direct::depthwise3x3_stride(c) == Some(2) {
         return super::conv2d_direct::depthwise3x3::<Avx2Rows, 2>(c, weights, output);
     }
     super::conv2d_direct::direct_rows::<Avx2Rows>(c, weights, output)
