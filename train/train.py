@@ -387,12 +387,35 @@ def occlude(rng, r):
     return r
 
 
+def module_of(name):
+    """`net.layers.gru4__convz__dw.weight` -> `gru4`: the network part a parameter belongs to."""
+    return name.split(".")[2].split("__")[0]
+
+
+def freeze_except(model, only):
+    """Heads-only training: parameters outside the `only` modules stop requiring grad (autograd
+    then records nothing of the frozen forward), and their BatchNorm keeps its statistics."""
+    if not only:
+        return
+    for name, p in model.named_parameters():
+        p.requires_grad_(module_of(name) in only)
+
+
+def train_mode(model, only):
+    model.train()
+    if only:
+        for name, m in model.named_modules():
+            if name.count(".") == 2 and module_of(name + ".x") not in only:
+                m.eval()
+
+
 def param_groups(model, lr, gru_mult):
     """The ConvGRUs and the disparity/offset heads (no normalisation, run several times a
     frame) learn at `gru_mult` × the rate of the BatchNorm'd parts."""
     slow, fast = [], []
     for name, p in model.named_parameters():
-        (slow if name.split(".")[2].startswith(("gru", "ugrsm", "mutual", "dem")) else fast).append(p)
+        if p.requires_grad:
+            (slow if module_of(name).startswith(("gru", "ugrsm", "mutual", "dem")) else fast).append(p)
     return [{"params": fast, "lr_mult": 1.0}, {"params": slow, "lr_mult": gru_mult}]
 
 
@@ -424,6 +447,9 @@ def main():
     ap.add_argument("--val-pairs", type=int, default=16)
     ap.add_argument("--zero-unc", action="store_true", help="ablation: force U = 0")
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--train-only", default="",
+                    help="comma list of modules to train (e.g. mutual,dem); the rest is frozen, "
+                         "its BatchNorm in eval mode")
     ap.add_argument("--init", help="start from this checkpoint's weights (new optimiser and step count)")
     ap.add_argument("--device", default="auto")
     ap.add_argument("--threads", type=int, default=1)
@@ -467,6 +493,9 @@ def main():
     model = URSStereo(cfg, zero_unc=ck.get("zero_unc", args.zero_unc) if ck else args.zero_unc).to(device)
     model.track_gates = True
     tau = torch.nn.Parameter(torch.tensor(1.5, device=device))  # log-temperature of the matching loss
+    only = set(filter(None, (ck["args"].get("train_only", "") if ck else args.train_only).split(",")))
+    args.train_only = ",".join(sorted(only))
+    freeze_except(model, only)
     groups = param_groups(model, args.lr, args.gru_lr_mult) + [{"params": [tau], "lr_mult": 1.0, "weight_decay": 0.0}]
     opt = torch.optim.AdamW(groups, lr=args.lr, weight_decay=args.wd)
     if ck is not None:
@@ -530,7 +559,7 @@ def main():
     bar = tqdm(total=end_samples // args.batch if args.total_steps else None,
                initial=samples // args.batch, unit="step", mininterval=10,
                desc=args.name, dynamic_ncols=True)
-    model.train()
+    train_mode(model, only)
     avg = None
     tic = time.time()
     rate = None
@@ -570,6 +599,7 @@ def main():
         row.update(step=step, samples=samples, elapsed_s=round(elapsed, 1), lr=lr, samples_per_s=round(rate, 3))
         if step % args.val_every == 0:
             row.update(evaluate(model, val, device))
+            train_mode(model, only)
             tic = time.time()  # validation time does not count against the budget
             bar.write(f"step {step}: val EPE {row['val_epe']:.3f} px, D1 {row['val_d1'] * 100:.1f}%, "
                       f"corr(U, err) {row['val_unc_corr']:.2f}")

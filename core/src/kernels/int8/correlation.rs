@@ -252,16 +252,43 @@ fn local_unit_step(
                     }
                 }
             }
-            for k in 0..kn {
-                for g in 0..groups {
-                    let a0 = dots[g * cols + k + 1] as i64;
-                    let a1 = if w1 == 0 { 0 } else { dots[g * cols + k] as i64 };
-                    let acc = sat_i32(round_shr_i64((65536 - w1) * a0 + w1 * a1, 16));
-                    out[((g * kn + k) * h + y) * w + x] = q.out(&pm, acc, narrow);
-                }
+            let yx = y * w + x;
+            if narrow {
+                blend_out::<true>(q, &pm, &dots, groups, kn, hw, yx, w1 as i32, out);
+            } else {
+                blend_out::<false>(q, &pm, &dots, groups, kn, hw, yx, w1 as i32, out);
             }
         }
     }
+}
+
+/// The `kn` candidates of each group of one pixel from its `kn + 1` shared column dots: the
+/// Q16 blend of neighbouring columns, then the requantisation; `NARROW` is [`narrow_dots`]
+/// (hoisted out of the pixel loop: it selects the high multiply and the blend's width).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn blend_out<const NARROW: bool>(q: &CorrQuant, pm: &PreparedMultiplier, dots: &[i32], groups: usize, kn: usize, hw: usize, yx: usize, w1: i32, out: &mut [i8]) {
+    let cols = kn + 1;
+    for g in 0..groups {
+        let d = &dots[g * cols..][..cols];
+        let o = &mut out[g * kn * hw + yx..];
+        for k in 0..kn {
+            let acc = blend_q16::<NARROW>(d[k + 1], d[k], w1);
+            o[k * hw] = q.out(pm, acc, NARROW);
+        }
+    }
+}
+
+/// `sat_i32(round_shr_i64((2^16 − w)·a0 + w·a1, 16))` (ties away from zero) without the
+/// branches: the blend is `v = a0·2^16 + w·(a1 − a0)`, and rounding half away from zero is
+/// the floor shift of `v + 2^15 − [v < 0]` (`v >> 63` is −1 or 0). A rounded convex
+/// combination of two i32s lies between them, so the saturation never acts. `NARROW`
+/// (`|a0|, |a1| ≤ NARROW_MAX`) lets the difference stay an i32: one `SMULL` on Arm.
+#[inline(always)]
+fn blend_q16<const NARROW: bool>(a0: i32, a1: i32, w: i32) -> i32 {
+    let t = if NARROW { w as i64 * a1.wrapping_sub(a0) as i64 } else { w as i64 * (a1 as i64 - a0 as i64) };
+    let v = ((a0 as i64) << 16) + t;
+    ((v + (1 << 15) + (v >> 63)) >> 16) as i32
 }
 
 /// Where one pixel's candidate columns are: plane size, the pixel's offset, its row's offset,
@@ -303,8 +330,42 @@ fn group_dots<const CG: usize>(q: &CorrQuant, left: &[i8], right: &[i8], g: usiz
 mod tests {
     extern crate std;
     use super::*;
-    use crate::quant::QParams;
+    use crate::quant::{QParams, NARROW_MAX};
     use std::{vec, vec::Vec};
+
+    /// The branch-free blend equals the i64 blend, its rounding and saturation, at the
+    /// extremes of both widths and on random accumulators and weights.
+    #[test]
+    fn blend_q16_equals_rounded_i64_blend() {
+        let reference = |a0: i32, a1: i32, w: i32| sat_i32(round_shr_i64((65536 - w as i64) * a0 as i64 + w as i64 * a1 as i64, 16));
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let edges = [0, 1, -1, 2, -2, 32767, -32768, 65535, -65536, NARROW_MAX, -NARROW_MAX, i32::MAX, i32::MIN];
+        let weights = [0, 1, 2, 32767, 32768, 32769, 65534, 65535];
+        for &a0 in &edges {
+            for &a1 in &edges {
+                for &w in &weights {
+                    assert_eq!(blend_q16::<false>(a0, a1, w), reference(a0, a1, w), "{a0} {a1} {w}");
+                    if a0.unsigned_abs() <= NARROW_MAX as u32 && a1.unsigned_abs() <= NARROW_MAX as u32 {
+                        assert_eq!(blend_q16::<true>(a0, a1, w), reference(a0, a1, w), "narrow {a0} {a1} {w}");
+                    }
+                }
+            }
+        }
+        for _ in 0..200_000 {
+            let (r0, r1) = (next(), next());
+            let w = (next() & 0xffff) as i32;
+            let (a0, a1) = (r0 as i32, r1 as i32);
+            assert_eq!(blend_q16::<false>(a0, a1, w), reference(a0, a1, w), "{a0} {a1} {w}");
+            let (n0, n1) = (a0 >> 2, a1 >> 2); // within NARROW_MAX
+            assert_eq!(blend_q16::<true>(n0, n1, w), reference(n0, n1, w), "narrow {n0} {n1} {w}");
+        }
+    }
 
     /// The unit-step path (its 4- and 8-channel group kernels too) equals the general one on fractional, integer, border and
     /// out-of-image centres, for radii 1..=8 and 1..=4 groups.
