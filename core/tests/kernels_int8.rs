@@ -302,22 +302,37 @@ fn prepared_add_mul_equal_plain_on_every_pair() {
         adds.push(AddParams { m_b: m, ..adds[2] });
         muls.push(MulParams { m, ..muls[0] });
     }
+    let (mut fast_adds, mut fast_muls) = (0, 0);
     for p in &adds {
         let q = p.prepare();
+        let fast = q.fast();
+        fast_adds += fast.is_some() as usize;
         for a in -128..=127i8 {
             for b in -128..=127i8 {
                 assert_eq!(q.apply(a, b), p.apply(a, b), "{p:?} ({a}, {b})");
+                if let Some(f) = &fast {
+                    assert_eq!(BinaryOp::apply(f, a, b), p.apply(a, b), "fast {p:?} ({a}, {b})");
+                }
             }
         }
     }
     for p in &muls {
         let q = p.prepare();
+        let fast = q.fast();
+        fast_muls += fast.is_some() as usize;
         for a in -128..=127i8 {
             for b in -128..=127i8 {
                 assert_eq!(q.apply(a, b), p.apply(a, b), "{p:?} ({a}, {b})");
+                if let Some(f) = &fast {
+                    assert_eq!(BinaryOp::apply(f, a, b), p.apply(a, b), "fast {p:?} ({a}, {b})");
+                }
             }
         }
     }
+    // Every op built from real scales has a fast form; the raw multipliers with a left
+    // shift, a `MIN` mantissa or a shift past −31 must not get one.
+    assert!(fast_adds >= 6 && fast_adds < adds.len(), "{fast_adds} of {}", adds.len());
+    assert!(fast_muls >= 3 && fast_muls < muls.len(), "{fast_muls} of {}", muls.len());
 }
 
 #[test]

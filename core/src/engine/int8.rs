@@ -24,6 +24,7 @@ use crate::kernels::int8 as k;
 use crate::kernels::{Conv2dShape, Conv3dShape, Disp};
 use crate::network::{for_each_layer, LayerId, LayerSpec};
 use crate::quant::exact::{ceil_scaled, ratio_multiplier, round_ne_bits, Exact};
+use crate::kernels::int8::BinaryOp as _;
 use crate::quant::{check_accumulator_headroom, sat_i8, PreparedMultiplier, QParams, QuantMultiplier};
 
 fn i8s(r: &mut [u8]) -> &mut [i8] {
@@ -143,18 +144,56 @@ struct GruParams<'m> {
     lut_h0: &'m [i8; 256],
     dn_hx: DispQuant,
     dn_geo: DispQuant,
-    add_z: k::PreparedAdd,
-    add_r: k::PreparedAdd,
-    add_q: k::PreparedAdd,
-    mul_rh: k::PreparedMul,
-    mul_a: k::PreparedMul,
-    mul_b: k::PreparedMul,
-    add_h: k::PreparedAdd,
+    /// The gates' element-wise ops, and their branch-free forms where every one has one
+    /// (decided here, once: the loops then run one or the other).
+    ops: GateOps<k::PreparedAdd, k::PreparedMul>,
+    fast: Option<GateOps<k::FastAdd, k::FastMul>>,
     lut_z: &'m [i8; 256],
     lut_zinv: &'m [i8; 256],
     lut_r: &'m [i8; 256],
     lut_q: &'m [i8; 256],
     dd: DispDequant,
+}
+
+/// The element-wise ops of a ConvGRU's gates and update: `z = convz + cz`, `r = convr +
+/// cr`, `q = convq + cq`, `r ⊙ h`, `a = (1 − z) ⊙ h`, `b = z ⊙ q̃`, `h = a + b`.
+#[derive(Clone, Copy)]
+struct GateOps<A: k::BinaryOp, M: k::BinaryOp> {
+    add_z: A,
+    add_r: A,
+    add_q: A,
+    add_h: A,
+    mul_rh: M,
+    mul_a: M,
+    mul_b: M,
+}
+
+impl GateOps<k::PreparedAdd, k::PreparedMul> {
+    fn fast(&self) -> Option<GateOps<k::FastAdd, k::FastMul>> {
+        Some(GateOps {
+            add_z: self.add_z.fast()?,
+            add_r: self.add_r.fast()?,
+            add_q: self.add_q.fast()?,
+            add_h: self.add_h.fast()?,
+            mul_rh: self.mul_rh.fast()?,
+            mul_a: self.mul_a.fast()?,
+            mul_b: self.mul_b.fast()?,
+        })
+    }
+}
+
+/// Runs `$body` with `$ops` bound to the scale's fast gate ops where they exist, else to
+/// the prepared ones (one monomorphised copy of the loop each).
+macro_rules! with_gate_ops {
+    ($gp:expr, |$ops:ident| $body:expr) => {
+        match $gp.fast {
+            Some($ops) => $body,
+            None => {
+                let $ops = $gp.ops;
+                $body
+            }
+        }
+    };
 }
 
 /// Parameters of one UGRSM scale (1/8, 1/4).
@@ -295,19 +334,23 @@ fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineErro
         let (zpre_q, rpre_q, qpre_q) = (q(p.zpre)?, q(p.rpre)?, q(p.qpre)?);
         let (a_q, b_q) = (q(p.upd_a)?, q(p.upd_b)?);
         let gate = perr("GRU gate parameters");
+        let ops = GateOps {
+            add_z: k::AddParams::new(q(p.convz)?, ctx_q, zpre_q, -128, 127).map_err(&gate)?.prepare(),
+            add_r: k::AddParams::new(q(p.convr)?, ctx_q, rpre_q, -128, 127).map_err(&gate)?.prepare(),
+            add_q: k::AddParams::new(q(p.convq)?, ctx_q, qpre_q, -128, 127).map_err(&gate)?.prepare(),
+            add_h: k::AddParams::new(a_q, b_q, hx_q, -128, 127).map_err(&gate)?.prepare(),
+            mul_rh: k::MulParams::new(SIGMOID, hx_q, hx_q, -128, 127).map_err(&gate)?.prepare(),
+            mul_a: k::MulParams::new(SIGMOID, hx_q, a_q, -128, 127).map_err(&gate)?.prepare(),
+            mul_b: k::MulParams::new(SIGMOID, TANH, b_q, -128, 127).map_err(&gate)?.prepare(),
+        };
         Ok(GruParams {
             geo_zp: geo_q.zero_point,
             h0_rq: Requant::new(TANH, hx_q, "GRU h0 requantisation")?,
             lut_h0: lut(blob, l.h0)?,
             dn_hx: DispQuant::new(cfg, s, hx_q, "GRU disparity to hx")?,
             dn_geo: DispQuant::new(cfg, s, geo_q, "GRU disparity to geo")?,
-            add_z: k::AddParams::new(q(p.convz)?, ctx_q, zpre_q, -128, 127).map_err(&gate)?.prepare(),
-            add_r: k::AddParams::new(q(p.convr)?, ctx_q, rpre_q, -128, 127).map_err(&gate)?.prepare(),
-            add_q: k::AddParams::new(q(p.convq)?, ctx_q, qpre_q, -128, 127).map_err(&gate)?.prepare(),
-            mul_rh: k::MulParams::new(SIGMOID, hx_q, hx_q, -128, 127).map_err(&gate)?.prepare(),
-            mul_a: k::MulParams::new(SIGMOID, hx_q, a_q, -128, 127).map_err(&gate)?.prepare(),
-            mul_b: k::MulParams::new(SIGMOID, TANH, b_q, -128, 127).map_err(&gate)?.prepare(),
-            add_h: k::AddParams::new(a_q, b_q, hx_q, -128, 127).map_err(&gate)?.prepare(),
+            ops,
+            fast: ops.fast(),
             lut_z: lut(blob, l.z)?,
             lut_zinv: lut(blob, l.zinv)?,
             lut_r: lut(blob, l.r)?,
@@ -466,6 +509,104 @@ fn site_params(blob: &Blob<'_>, site: SiteId) -> Result<QParams, EngineError> {
 }
 
 impl<'m> Ops<'m> {
+    /// [`Steps::gru_gates`] with the scale's gate ops (fast or prepared) chosen.
+    fn gru_gates_with<A: k::BinaryOp, M: k::BinaryOp>(&self, ops: GateOps<A, M>, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let GruScale { s, st, w, h, px, hd, m, layers: p, ctx_id, dw_id } = *g;
+        let gp = &self.p.gru[s.index()];
+        let GateOps { add_z, add_r, add_q, add_h, mul_rh, mul_a, mul_b } = ops;
+        let (lut_z, lut_zinv, lut_r, lut_q) = (gp.lut_z, gp.lut_zinv, gp.lut_r, gp.lut_q);
+        if st.separable {
+            // Row-band path: z keeps its pre-activation (both LUTs of the update read it),
+            // r ⊙ h has its own map (hx keeps h), and convq's bands go straight into the
+            // update, so neither q nor (1 − z) ⊙ h exists for the whole frame.
+            {
+                let ([hx, zp, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
+                let (zp, ctx, band) = (i8s(zp), i8s(ctx), i8s(band));
+                self.block(obs, p.convz, true, h, w, i8s(hx), band, zp, scr)?;
+                self.ctx_part(obs, s, 1, it == 1, ctx, band, scr, |_, y0, rows, v| for_band(hd, y0, rows, w, px, v, |i, cz| zp[i] = add_z.apply(zp[i], cz)))?;
+            }
+            {
+                let ([hx, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                let (hx, rh, ctx, band) = (i8s(hx), i8s(rh), i8s(ctx), i8s(band));
+                self.block(obs, p.convr, true, h, w, hx, band, rh, scr)?;
+                self.ctx_part(obs, s, 2, it == 1, ctx, band, scr, |_, y0, rows, v| {
+                    for_band(hd, y0, rows, w, px, v, |i, cr| {
+                        let r = k::lookup(lut_r, add_r.apply(rh[i], cr));
+                        rh[i] = mul_rh.apply(r, hx[i]);
+                    })
+                })?;
+            }
+            {
+                let ([hx, zp, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
+                let (hx, zp, ctx, band) = (i8s(hx), i8s(zp), i8s(ctx), i8s(band));
+                let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
+                // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
+                let (h_part, x_part) = hx.split_at_mut(hd * px);
+                self.block_bands(obs, p.convq, h, w, &[&*i8s(rh), &*x_part], band, scr, |obs, scr, y0, rows, qv| {
+                    let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, scr, y0, rows)?;
+                    let len = rows * w;
+                    if len == 0 {
+                        return Ok(());
+                    }
+                    for (c, (qrow, crow)) in qv.chunks_exact(len).zip(cq.chunks_exact(len)).enumerate() {
+                        let at = c * px + y0 * w;
+                        let (hrow, zrow) = (&mut h_part[at..][..len], &zp[at..][..len]);
+                        for (((hv, &pre), &qc), &cv) in hrow.iter_mut().zip(zrow).zip(qrow).zip(crow) {
+                            let q = k::lookup(lut_q, add_q.apply(qc, cv));
+                            *hv = add_h.apply(mul_a.apply(k::lookup(lut_zinv, pre), *hv), mul_b.apply(k::lookup(lut_z, pre), q));
+                        }
+                    }
+                    Ok(())
+                })?;
+            }
+        } else {
+            // +2 z, and a = (1 − z) ⊙ h while h is still intact (the update needs nothing
+            // else of the old h, so r ⊙ h can then overwrite it in place).
+            {
+                let ([hx, z, za, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
+                let (hx, z, za, ctx, dw) = (i8s(hx), i8s(z), i8s(za), i8s(ctx), i8s(dw));
+                self.block(obs, p.convz, st.separable, h, w, hx, dw, z, scr)?;
+                self.ctx_part(obs, s, 1, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                    for_band(hd, y0, rows, w, px, v, |i, cz| {
+                        let pre = add_z.apply(z[i], cz);
+                        za[i] = mul_a.apply(k::lookup(lut_zinv, pre), hx[i]);
+                        z[i] = k::lookup(lut_z, pre);
+                    })
+                })?;
+            }
+            // +3 r (conv output in the q buffer, free until +4); hx becomes [r ⊙ h | m | Dn].
+            {
+                let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                let (hx, q, ctx, dw) = (i8s(hx), i8s(q), i8s(ctx), i8s(dw));
+                self.block(obs, p.convr, st.separable, h, w, hx, dw, q, scr)?;
+                self.ctx_part(obs, s, 2, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                    for_band(hd, y0, rows, w, px, v, |i, cr| {
+                        let r = k::lookup(lut_r, add_r.apply(q[i], cr));
+                        hx[i] = mul_rh.apply(r, hx[i]);
+                    })
+                })?;
+            }
+            // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
+            {
+                let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+                let (q, ctx, dw) = (i8s(q), i8s(ctx), i8s(dw));
+                self.block(obs, p.convq, st.separable, h, w, i8s(hx), dw, q, scr)?;
+                self.ctx_part(obs, s, 3, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                    for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = k::lookup(lut_q, add_q.apply(q[i], cq)))
+                })?;
+            }
+            // +5 h = a + z ⊙ q.
+            {
+                let [z, za, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
+                let (z, za, q, hx) = (i8s(z), i8s(za), i8s(q), i8s(hx));
+                for i in 0..hd * px {
+                    hx[i] = add_h.apply(za[i], mul_b.apply(z[i], q[i]));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// The prepared conv of a layer of the table.
     fn pconv(&self, layer: LayerId) -> Result<&PConv<'m>, EngineError> {
         self.convs.get(layer.index()).and_then(Option::as_ref).ok_or(EngineError::UnknownLayer)
@@ -729,26 +870,30 @@ impl<'m> Steps for Ops<'m> {
 
     fn band_z(&self, _obs: &mut dyn Observer, s: Scale, zc: &mut [i8], cz: &[i8]) {
         // z keeps its pre-activation: both LUTs of the update read it.
-        let add_z = self.p.gru[s.index()].add_z;
-        for (z, &c) in zc.iter_mut().zip(cz) {
-            *z = add_z.apply(*z, c);
-        }
+        let gp = &self.p.gru[s.index()];
+        with_gate_ops!(gp, |ops| {
+            for (z, &c) in zc.iter_mut().zip(cz) {
+                *z = ops.add_z.apply(*z, c);
+            }
+        })
     }
 
     #[allow(clippy::too_many_arguments)]
     fn band_rh(&self, _obs: &mut dyn Observer, s: Scale, len: usize, _keep: (usize, usize), rc: &mut [i8], cr: &[i8], h: &[i8], h_plane: usize, h_at: usize) {
         let gp = &self.p.gru[s.index()];
-        let (add_r, mul_rh, lut_r) = (gp.add_r, gp.mul_rh, gp.lut_r);
+        let lut_r = gp.lut_r;
         if len == 0 {
             return;
         }
-        // One channel row at a time: no per-element division to find h's channel.
-        for (c, (rrow, crow)) in rc.chunks_exact_mut(len).zip(cr.chunks_exact(len)).enumerate() {
-            let hrow = &h[c * h_plane + h_at..][..len];
-            for ((r, &cv), &hv) in rrow.iter_mut().zip(crow).zip(hrow) {
-                *r = mul_rh.apply(k::lookup(lut_r, add_r.apply(*r, cv)), hv);
+        with_gate_ops!(gp, |ops| {
+            // One channel row at a time: no per-element division to find h's channel.
+            for (c, (rrow, crow)) in rc.chunks_exact_mut(len).zip(cr.chunks_exact(len)).enumerate() {
+                let hrow = &h[c * h_plane + h_at..][..len];
+                for ((r, &cv), &hv) in rrow.iter_mut().zip(crow).zip(hrow) {
+                    *r = ops.mul_rh.apply(k::lookup(lut_r, ops.add_r.apply(*r, cv)), hv);
+                }
             }
-        }
+        })
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -758,113 +903,23 @@ impl<'m> Steps for Ops<'m> {
         if len == 0 {
             return;
         }
-        let rows = out.chunks_exact_mut(len).zip(qc.chunks_exact(len)).zip(cq.chunks_exact(len)).zip(z.chunks_exact(len));
-        for (c, (((orow, qrow), crow), zrow)) in rows.enumerate() {
-            let hrow = &h[c * h_plane + h_at..][..len];
-            for ((((o, &qv), &cv), &pre), &hv) in orow.iter_mut().zip(qrow).zip(crow).zip(zrow).zip(hrow) {
-                let q = k::lookup(gp.lut_q, gp.add_q.apply(qv, cv));
-                *o = gp.add_h.apply(gp.mul_a.apply(k::lookup(gp.lut_zinv, pre), hv), gp.mul_b.apply(k::lookup(gp.lut_z, pre), q));
+        let (lut_q, lut_z, lut_zinv) = (gp.lut_q, gp.lut_z, gp.lut_zinv);
+        with_gate_ops!(gp, |ops| {
+            let rows = out.chunks_exact_mut(len).zip(qc.chunks_exact(len)).zip(cq.chunks_exact(len)).zip(z.chunks_exact(len));
+            for (c, (((orow, qrow), crow), zrow)) in rows.enumerate() {
+                let hrow = &h[c * h_plane + h_at..][..len];
+                for ((((o, &qv), &cv), &pre), &hv) in orow.iter_mut().zip(qrow).zip(crow).zip(zrow).zip(hrow) {
+                    let q = k::lookup(lut_q, ops.add_q.apply(qv, cv));
+                    *o = ops.add_h.apply(ops.mul_a.apply(k::lookup(lut_zinv, pre), hv), ops.mul_b.apply(k::lookup(lut_z, pre), q));
+                }
             }
-        }
+        })
     }
 
     /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).
     fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
-        let GruScale { s, st, w, h, px, hd, m, layers: p, ctx_id, dw_id } = *g;
-        let gp = &self.p.gru[s.index()];
-        let (add_z, add_r, add_q, add_h) = (gp.add_z, gp.add_r, gp.add_q, gp.add_h);
-        let (mul_rh, mul_a, mul_b) = (gp.mul_rh, gp.mul_a, gp.mul_b);
-        let (lut_z, lut_zinv, lut_r, lut_q) = (gp.lut_z, gp.lut_zinv, gp.lut_r, gp.lut_q);
-        if st.separable {
-            // Row-band path: z keeps its pre-activation (both LUTs of the update read it),
-            // r ⊙ h has its own map (hx keeps h), and convq's bands go straight into the
-            // update, so neither q nor (1 − z) ⊙ h exists for the whole frame.
-            {
-                let ([hx, zp, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), ctx_id, dw_id])?;
-                let (zp, ctx, band) = (i8s(zp), i8s(ctx), i8s(band));
-                self.block(obs, p.convz, true, h, w, i8s(hx), band, zp, scr)?;
-                self.ctx_part(obs, s, 1, it == 1, ctx, band, scr, |_, y0, rows, v| for_band(hd, y0, rows, w, px, v, |i, cz| zp[i] = add_z.apply(zp[i], cz)))?;
-            }
-            {
-                let ([hx, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_RH), ctx_id, dw_id])?;
-                let (hx, rh, ctx, band) = (i8s(hx), i8s(rh), i8s(ctx), i8s(band));
-                self.block(obs, p.convr, true, h, w, hx, band, rh, scr)?;
-                self.ctx_part(obs, s, 2, it == 1, ctx, band, scr, |_, y0, rows, v| {
-                    for_band(hd, y0, rows, w, px, v, |i, cr| {
-                        let r = k::lookup(lut_r, add_r.apply(rh[i], cr));
-                        rh[i] = mul_rh.apply(r, hx[i]);
-                    })
-                })?;
-            }
-            {
-                let ([hx, zp, rh, ctx, band], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_RH), ctx_id, dw_id])?;
-                let (hx, zp, ctx, band) = (i8s(hx), i8s(zp), i8s(ctx), i8s(band));
-                let (band, cband) = band.split_at_mut(band_len(hd + m + 1, hd, 3, w));
-                // convq reads [r ⊙ h | m | Dn] while the update writes h: disjoint channels.
-                let (h_part, x_part) = hx.split_at_mut(hd * px);
-                self.block_bands(obs, p.convq, h, w, &[&*i8s(rh), &*x_part], band, scr, |obs, scr, y0, rows, qv| {
-                    let cq = self.ctx_rows(obs, s, 3, it == 1, ctx, cband, scr, y0, rows)?;
-                    let len = rows * w;
-                    if len == 0 {
-                        return Ok(());
-                    }
-                    for (c, (qrow, crow)) in qv.chunks_exact(len).zip(cq.chunks_exact(len)).enumerate() {
-                        let at = c * px + y0 * w;
-                        let (hrow, zrow) = (&mut h_part[at..][..len], &zp[at..][..len]);
-                        for (((hv, &pre), &qc), &cv) in hrow.iter_mut().zip(zrow).zip(qrow).zip(crow) {
-                            let q = k::lookup(lut_q, add_q.apply(qc, cv));
-                            *hv = add_h.apply(mul_a.apply(k::lookup(lut_zinv, pre), *hv), mul_b.apply(k::lookup(lut_z, pre), q));
-                        }
-                    }
-                    Ok(())
-                })?;
-            }
-        } else {
-            // +2 z, and a = (1 − z) ⊙ h while h is still intact (the update needs nothing
-            // else of the old h, so r ⊙ h can then overwrite it in place).
-            {
-                let ([hx, z, za, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
-                let (hx, z, za, ctx, dw) = (i8s(hx), i8s(z), i8s(za), i8s(ctx), i8s(dw));
-                self.block(obs, p.convz, st.separable, h, w, hx, dw, z, scr)?;
-                self.ctx_part(obs, s, 1, it == 1, ctx, dw, scr, |_, y0, rows, v| {
-                    for_band(hd, y0, rows, w, px, v, |i, cz| {
-                        let pre = add_z.apply(z[i], cz);
-                        za[i] = mul_a.apply(k::lookup(lut_zinv, pre), hx[i]);
-                        z[i] = k::lookup(lut_z, pre);
-                    })
-                })?;
-            }
-            // +3 r (conv output in the q buffer, free until +4); hx becomes [r ⊙ h | m | Dn].
-            {
-                let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                let (hx, q, ctx, dw) = (i8s(hx), i8s(q), i8s(ctx), i8s(dw));
-                self.block(obs, p.convr, st.separable, h, w, hx, dw, q, scr)?;
-                self.ctx_part(obs, s, 2, it == 1, ctx, dw, scr, |_, y0, rows, v| {
-                    for_band(hd, y0, rows, w, px, v, |i, cr| {
-                        let r = k::lookup(lut_r, add_r.apply(q[i], cr));
-                        hx[i] = mul_rh.apply(r, hx[i]);
-                    })
-                })?;
-            }
-            // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
-            {
-                let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
-                let (q, ctx, dw) = (i8s(q), i8s(ctx), i8s(dw));
-                self.block(obs, p.convq, st.separable, h, w, i8s(hx), dw, q, scr)?;
-                self.ctx_part(obs, s, 3, it == 1, ctx, dw, scr, |_, y0, rows, v| {
-                    for_band(hd, y0, rows, w, px, v, |i, cq| q[i] = k::lookup(lut_q, add_q.apply(q[i], cq)))
-                })?;
-            }
-            // +5 h = a + z ⊙ q.
-            {
-                let [z, za, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
-                let (z, za, q, hx) = (i8s(z), i8s(za), i8s(q), i8s(hx));
-                for i in 0..hd * px {
-                    hx[i] = add_h.apply(za[i], mul_b.apply(z[i], q[i]));
-                }
-            }
-        }
-        Ok(())
+        let gp = &self.p.gru[g.s.index()];
+        with_gate_ops!(gp, |ops| self.gru_gates_with(ops, arena, g, it, obs))
     }
 
     fn head_update(&self, s: Scale, dd: &[i8], disp: &mut [Disp]) {

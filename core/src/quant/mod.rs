@@ -27,7 +27,7 @@ pub use affine::QParams;
 pub use headroom::{accumulator_bound, accumulator_headroom_ok, check_accumulator_headroom};
 pub use multiplier::{
     multiply_by_quantized_multiplier, quantize_multiplier, rounding_divide_by_pot,
-    rounded_high_mul, saturating_rounding_doubling_high_mul, PreparedMultiplier, QuantMultiplier, NARROW_MAX,
+    rounded_high_mul, saturating_rounding_doubling_high_mul, NarrowMultiplier, PreparedMultiplier, QuantMultiplier, NARROW_MAX,
 };
 pub use round::{round_div_i128, round_div_i64, round_f64, round_shr_i64, sat_i32, sat_i8};
 

@@ -183,6 +183,16 @@ impl PreparedMultiplier {
         self.m
     }
 
+    /// The form of [`Self::apply_narrow`] without its per-call check, for a multiplier
+    /// that takes the simple path (decided once, by whoever prepares a loop).
+    pub const fn narrow_form(&self) -> Option<NarrowMultiplier> {
+        if self.simple {
+            Some(NarrowMultiplier { multiplier: self.m.multiplier, round: self.round, neg: self.neg, right: self.right })
+        } else {
+            None
+        }
+    }
+
     /// `multiply_by_quantized_multiplier(x, m)`.
     #[inline(always)]
     pub fn apply(&self, x: i32) -> i32 {
@@ -206,6 +216,26 @@ impl PreparedMultiplier {
             return multiply_by_quantized_multiplier(x, self.m);
         }
         let p = rounded_high_mul(x.wrapping_shl(1), self.m.multiplier);
+        p.wrapping_add(self.round).wrapping_add((p >> 31) & self.neg) >> self.right
+    }
+}
+
+/// [`PreparedMultiplier::apply_narrow`] of a simple multiplier with nothing left to decide
+/// per value ([`PreparedMultiplier::narrow_form`]): the high multiply of `2x` and the
+/// rounding shift, branch-free. Same value as `apply_narrow` for `|x| ≤ NARROW_MAX`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct NarrowMultiplier {
+    multiplier: i32,
+    round: i32,
+    neg: i32,
+    right: u32,
+}
+
+impl NarrowMultiplier {
+    #[inline(always)]
+    pub fn apply(&self, x: i32) -> i32 {
+        let p = rounded_high_mul(x.wrapping_shl(1), self.multiplier);
         p.wrapping_add(self.round).wrapping_add((p >> 31) & self.neg) >> self.right
     }
 }

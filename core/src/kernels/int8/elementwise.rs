@@ -6,7 +6,7 @@
 
 use crate::kernels::{check_len, KernelError};
 use crate::quant::exact::{ratio_multiplier, Exact};
-use crate::quant::{multiply_by_quantized_multiplier as mbqm, PreparedMultiplier, QParams, QuantError, QuantMultiplier};
+use crate::quant::{multiply_by_quantized_multiplier as mbqm, NarrowMultiplier, PreparedMultiplier, QParams, QuantError, QuantMultiplier};
 
 /// A validated scale as an exact value.
 fn ex(q: QParams) -> Result<Exact, QuantError> {
@@ -204,6 +204,115 @@ impl PreparedMul {
         let prod = (a as i32).wrapping_sub(p.zp_a).wrapping_mul((b as i32).wrapping_sub(p.zp_b));
         let v = if self.narrow { self.m.apply_narrow(prod) } else { self.m.apply(prod) };
         v.saturating_add(p.zp_out).clamp(p.act_min as i32, p.act_max as i32) as i8
+    }
+}
+
+/// A requantised element-wise op of two int8 values, so a loop can be written once for the
+/// prepared forms ([`PreparedAdd`], [`PreparedMul`]) and their branch-free fast forms
+/// ([`FastAdd`], [`FastMul`]), which give the same value wherever they exist.
+pub trait BinaryOp: Copy {
+    fn apply(&self, a: i8, b: i8) -> i8;
+}
+
+impl BinaryOp for PreparedAdd {
+    #[inline(always)]
+    fn apply(&self, a: i8, b: i8) -> i8 {
+        PreparedAdd::apply(self, a, b)
+    }
+}
+
+impl BinaryOp for PreparedMul {
+    #[inline(always)]
+    fn apply(&self, a: i8, b: i8) -> i8 {
+        PreparedMul::apply(self, a, b)
+    }
+}
+
+/// [`PreparedAdd`] where all three multipliers take the simple narrow path: no branch per
+/// element (the path, the sign of `b` and the saturations are decided in [`PreparedAdd::fast`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FastAdd {
+    zp_a: i32,
+    zp_b: i32,
+    shift: u32,
+    m_a: NarrowMultiplier,
+    m_b: NarrowMultiplier,
+    m_out: NarrowMultiplier,
+    /// −1 for `a − b` (`x ^ −1 − (−1) = −x`), 0 for `a + b`.
+    sub: i32,
+    zp_out: i32,
+    lo: i32,
+    hi: i32,
+}
+
+impl PreparedAdd {
+    /// The branch-free form, where it exists (`narrow` and simple multipliers; every
+    /// `AddParams::new` with a usual output scale gives one). In that range the rescaled
+    /// inputs are at most `255·2^20`, so their sum, its rescaling and the output zero point
+    /// never saturate: plain adds give what the saturating ones give.
+    pub const fn fast(&self) -> Option<FastAdd> {
+        if !self.narrow {
+            return None;
+        }
+        match (self.m_a.narrow_form(), self.m_b.narrow_form(), self.m_out.narrow_form()) {
+            (Some(m_a), Some(m_b), Some(m_out)) => Some(FastAdd {
+                zp_a: self.p.zp_a,
+                zp_b: self.p.zp_b,
+                shift: self.p.left_shift as u32,
+                m_a,
+                m_b,
+                m_out,
+                sub: if self.p.subtract { -1 } else { 0 },
+                zp_out: self.p.zp_out,
+                lo: self.p.act_min as i32,
+                hi: self.p.act_max as i32,
+            }),
+            _ => None,
+        }
+    }
+}
+
+impl BinaryOp for FastAdd {
+    #[inline(always)]
+    fn apply(&self, a: i8, b: i8) -> i8 {
+        let sa = self.m_a.apply(((a as i32) - self.zp_a) << self.shift);
+        let sb = self.m_b.apply(((b as i32) - self.zp_b) << self.shift);
+        let sum = sa + ((sb ^ self.sub) - self.sub);
+        (self.m_out.apply(sum) + self.zp_out).clamp(self.lo, self.hi) as i8
+    }
+}
+
+/// [`PreparedMul`] with the simple narrow multiplier: no branch per element.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FastMul {
+    zp_a: i32,
+    zp_b: i32,
+    m: NarrowMultiplier,
+    zp_out: i32,
+    lo: i32,
+    hi: i32,
+}
+
+impl PreparedMul {
+    /// The branch-free form, where it exists (int8 zero points and a simple multiplier):
+    /// the product is at most `255²`, its rescaling no more, so the zero point's add never
+    /// saturates.
+    pub const fn fast(&self) -> Option<FastMul> {
+        if !self.narrow {
+            return None;
+        }
+        match self.m.narrow_form() {
+            Some(m) => Some(FastMul { zp_a: self.p.zp_a, zp_b: self.p.zp_b, m, zp_out: self.p.zp_out, lo: self.p.act_min as i32, hi: self.p.act_max as i32 }),
+            None => None,
+        }
+    }
+}
+
+impl BinaryOp for FastMul {
+    #[inline(always)]
+    fn apply(&self, a: i8, b: i8) -> i8 {
+        let prod = ((a as i32) - self.zp_a) * ((b as i32) - self.zp_b);
+        (self.m.apply(prod) + self.zp_out).clamp(self.lo, self.hi) as i8
     }
 }
 
