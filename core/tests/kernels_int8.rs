@@ -329,9 +329,9 @@ fn prepared_add_mul_equal_plain_on_every_pair() {
             }
         }
     }
-    // Every op built from real scales has a fast form; the raw multipliers with a left
-    // shift, a `MIN` mantissa or a shift past −31 must not get one.
-    assert!(fast_adds >= 6 && fast_adds < adds.len(), "{fast_adds} of {}", adds.len());
+    // Every op built from real scales with the full int8 range has a fast form; a clamped
+    // range and the raw multipliers with a left shift or a `MIN` mantissa must not get one.
+    assert!(fast_adds >= 3 && fast_adds < adds.len(), "{fast_adds} of {}", adds.len());
     assert!(fast_muls >= 3 && fast_muls < muls.len(), "{fast_muls} of {}", muls.len());
 }
 

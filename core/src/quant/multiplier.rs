@@ -235,7 +235,13 @@ pub struct NarrowMultiplier {
 impl NarrowMultiplier {
     #[inline(always)]
     pub fn apply(&self, x: i32) -> i32 {
-        let p = rounded_high_mul(x.wrapping_shl(1), self.multiplier);
+        self.apply_doubled(x.wrapping_shl(1))
+    }
+
+    /// [`Self::apply`] of `x2 / 2`, for a caller that folds the doubling into a shift of its own.
+    #[inline(always)]
+    pub fn apply_doubled(&self, x2: i32) -> i32 {
+        let p = rounded_high_mul(x2, self.multiplier);
         p.wrapping_add(self.round).wrapping_add((p >> 31) & self.neg) >> self.right
     }
 }

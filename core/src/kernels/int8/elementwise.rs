@@ -228,44 +228,43 @@ impl BinaryOp for PreparedMul {
     }
 }
 
-/// [`PreparedAdd`] where all three multipliers take the simple narrow path: no branch per
-/// element (the path, the sign of `b` and the saturations are decided in [`PreparedAdd::fast`]).
+/// [`PreparedAdd`] where all three multipliers take the simple narrow path and the output
+/// range is all of int8: no branch per element (the path, the sign of `b` and the
+/// saturations are decided in [`PreparedAdd::fast`]), the clamp one `SSAT` on Arm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FastAdd {
     zp_a: i32,
     zp_b: i32,
-    shift: u32,
+    /// The left shift and the high multiply's doubling in one.
+    shift1: u32,
     m_a: NarrowMultiplier,
     m_b: NarrowMultiplier,
     m_out: NarrowMultiplier,
     /// −1 for `a − b` (`x ^ −1 − (−1) = −x`), 0 for `a + b`.
     sub: i32,
     zp_out: i32,
-    lo: i32,
-    hi: i32,
 }
 
 impl PreparedAdd {
-    /// The branch-free form, where it exists (`narrow` and simple multipliers; every
-    /// `AddParams::new` with a usual output scale gives one). In that range the rescaled
+    /// The branch-free form, where it exists (`narrow`, simple multipliers and the full
+    /// int8 output range; every `AddParams::new(…, -128, 127)` with a usual output scale
+    /// gives one). In that range the rescaled
     /// inputs are at most `255·2^20`, so their sum, its rescaling and the output zero point
     /// never saturate: plain adds give what the saturating ones give.
     pub const fn fast(&self) -> Option<FastAdd> {
-        if !self.narrow {
+        if !self.narrow || self.p.act_min != -128 || self.p.act_max != 127 {
             return None;
         }
         match (self.m_a.narrow_form(), self.m_b.narrow_form(), self.m_out.narrow_form()) {
             (Some(m_a), Some(m_b), Some(m_out)) => Some(FastAdd {
                 zp_a: self.p.zp_a,
                 zp_b: self.p.zp_b,
-                shift: self.p.left_shift as u32,
+                shift1: self.p.left_shift as u32 + 1,
                 m_a,
                 m_b,
                 m_out,
                 sub: if self.p.subtract { -1 } else { 0 },
                 zp_out: self.p.zp_out,
-                lo: self.p.act_min as i32,
-                hi: self.p.act_max as i32,
             }),
             _ => None,
         }
@@ -275,22 +274,21 @@ impl PreparedAdd {
 impl BinaryOp for FastAdd {
     #[inline(always)]
     fn apply(&self, a: i8, b: i8) -> i8 {
-        let sa = self.m_a.apply(((a as i32) - self.zp_a) << self.shift);
-        let sb = self.m_b.apply(((b as i32) - self.zp_b) << self.shift);
+        let sa = self.m_a.apply_doubled(((a as i32) - self.zp_a) << self.shift1);
+        let sb = self.m_b.apply_doubled(((b as i32) - self.zp_b) << self.shift1);
         let sum = sa + ((sb ^ self.sub) - self.sub);
-        (self.m_out.apply(sum) + self.zp_out).clamp(self.lo, self.hi) as i8
+        (self.m_out.apply(sum) + self.zp_out).clamp(-128, 127) as i8
     }
 }
 
-/// [`PreparedMul`] with the simple narrow multiplier: no branch per element.
+/// [`PreparedMul`] with the simple narrow multiplier and the full int8 output range: no
+/// branch per element.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FastMul {
     zp_a: i32,
     zp_b: i32,
     m: NarrowMultiplier,
     zp_out: i32,
-    lo: i32,
-    hi: i32,
 }
 
 impl PreparedMul {
@@ -298,11 +296,11 @@ impl PreparedMul {
     /// the product is at most `255²`, its rescaling no more, so the zero point's add never
     /// saturates.
     pub const fn fast(&self) -> Option<FastMul> {
-        if !self.narrow {
+        if !self.narrow || self.p.act_min != -128 || self.p.act_max != 127 {
             return None;
         }
         match self.m.narrow_form() {
-            Some(m) => Some(FastMul { zp_a: self.p.zp_a, zp_b: self.p.zp_b, m, zp_out: self.p.zp_out, lo: self.p.act_min as i32, hi: self.p.act_max as i32 }),
+            Some(m) => Some(FastMul { zp_a: self.p.zp_a, zp_b: self.p.zp_b, m, zp_out: self.p.zp_out }),
             None => None,
         }
     }
@@ -312,7 +310,7 @@ impl BinaryOp for FastMul {
     #[inline(always)]
     fn apply(&self, a: i8, b: i8) -> i8 {
         let prod = ((a as i32) - self.zp_a) * ((b as i32) - self.zp_b);
-        (self.m.apply(prod) + self.zp_out).clamp(self.lo, self.hi) as i8
+        (self.m.apply(prod) + self.zp_out).clamp(-128, 127) as i8
     }
 }
 
