@@ -113,6 +113,13 @@ def masked_l1(pred, gt, valid):
     return ((pred - gt).abs() * valid).sum() / valid.sum().clamp(min=1.0)
 
 
+def masked_trunc_l1(pred, gt, valid, t):
+    return ((pred - gt).abs().clamp(max=t) * valid).sum() / valid.sum().clamp(min=1.0)
+
+
+ROBUST_REFINE = 0.0  # px; set by --robust-refine (0: plain L1 for every stage)
+
+
 def sequence(cfg):
     """(name, scale) of every supervised disparity, in pipeline order; disp.full last."""
     seq = [("d16.init", 16)] + [(f"d16.iter{i + 1}", 16) for i in range(cfg["stages"][0]["iters"])]
@@ -158,8 +165,13 @@ def compute_loss(out, gt, cfg, zero_unc=False, match_tau=None):
     ls = 0.0
     for i, (k, s) in enumerate(seq, start=1):
         li = masked_l1(full_res(out[k], s), gt, valid)
-        ls = ls + GAMMA ** (N - i) * li
         terms[f"l1.{k}"] = li.detach()
+        if ROBUST_REFINE > 0 and k.startswith(("mutual.stereo", "disp.full")):
+            # The refinement stages get the L1 truncated at ROBUST_REFINE px: they exist to
+            # correct small errors and edges, and a gross mismatch they cannot fix would
+            # otherwise dominate their gradient (bad-2 counts pixels, not pixel errors).
+            li = masked_trunc_l1(full_res(out[k], s), gt, valid, ROBUST_REFINE)
+        ls = ls + GAMMA ** (N - i) * li
     terms["stereo"] = ls.detach()
     total = ls
     lo = 0.0
@@ -450,6 +462,8 @@ def main():
     ap.add_argument("--train-only", default="",
                     help="comma list of modules to train (e.g. mutual,dem); the rest is frozen, "
                          "its BatchNorm in eval mode")
+    ap.add_argument("--robust-refine", type=float, default=0.0,
+                    help="truncate the L1 of the mutual and DEM outputs at this many px (0: off)")
     ap.add_argument("--init", help="start from this checkpoint's weights (new optimiser and step count)")
     ap.add_argument("--device", default="auto")
     ap.add_argument("--threads", type=int, default=1)
@@ -493,6 +507,9 @@ def main():
     model = URSStereo(cfg, zero_unc=ck.get("zero_unc", args.zero_unc) if ck else args.zero_unc).to(device)
     model.track_gates = True
     tau = torch.nn.Parameter(torch.tensor(1.5, device=device))  # log-temperature of the matching loss
+    global ROBUST_REFINE
+    ROBUST_REFINE = float(ck["args"].get("robust_refine", 0.0) if ck else args.robust_refine)
+    args.robust_refine = ROBUST_REFINE
     only = set(filter(None, (ck["args"].get("train_only", "") if ck else args.train_only).split(",")))
     args.train_only = ",".join(sorted(only))
     freeze_except(model, only)

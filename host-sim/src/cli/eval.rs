@@ -26,6 +26,10 @@ pub struct StageResult {
     pub stage: String,
     pub epe: f64,
     pub bad2: f64,
+    /// For the centres of the 1/8 and 1/4 local volumes (`*.pred`, `*.center`): % of the
+    /// valid GT pixels inside the volume's window ([`crate::eval::stages::window_half_width`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub in_window: Option<f64>,
 }
 
 /// One scene's result as it appears in the JSON report.
@@ -238,9 +242,13 @@ fn eval_scene(a: &EvalArgs, models: &ModelSet, precision: Precision, s: &scenes:
     let sp = crate::eval::sparsification::sparsification(&p.disparity, &p.uncertainty, &data.gt)?;
     let stages = if a.stages {
         let mut v = Vec::new();
+        // The window in pixels of the input: the stage maps come back at input size, their
+        // disparities scaled by input/run width as the final output's are.
+        let to_input = prep.width as f64 / prep.run_width.max(1) as f64;
         for (name, d) in crate::eval::stages::stage_maps(&prep, &out) {
             let sm = metrics::evaluate(&d, &data.gt)?;
-            v.push(StageResult { stage: name, epe: sm.epe, bad2: sm.bad2 });
+            let in_window = crate::eval::stages::window_half_width(&models.config, &name).map(|r| crate::eval::stages::within(&d, &data.gt, r * to_input));
+            v.push(StageResult { stage: name, epe: sm.epe, bad2: sm.bad2, in_window });
         }
         Some(v)
     } else {
@@ -296,19 +304,25 @@ pub fn stage_means(results: &[SceneResult]) -> Vec<StageResult> {
             let i = match order.iter().position(|o| o.stage == st.stage) {
                 Some(i) => i,
                 None => {
-                    order.push(StageResult { stage: st.stage.clone(), epe: 0.0, bad2: 0.0 });
+                    order.push(StageResult { stage: st.stage.clone(), epe: 0.0, bad2: 0.0, in_window: st.in_window.map(|_| 0.0) });
                     counts.push(0);
                     order.len() - 1
                 }
             };
             order[i].epe += st.epe;
             order[i].bad2 += st.bad2;
+            if let (Some(sum), Some(v)) = (order[i].in_window.as_mut(), st.in_window) {
+                *sum += v;
+            }
             counts[i] += 1;
         }
     }
     for (o, &n) in order.iter_mut().zip(&counts) {
         o.epe /= n.max(1) as f64;
         o.bad2 /= n.max(1) as f64;
+        if let Some(w) = o.in_window.as_mut() {
+            *w /= n.max(1) as f64;
+        }
     }
     order
 }
@@ -339,9 +353,17 @@ fn print_stage_tables(out: &mut impl Write, results: &[SceneResult], mean: &[Sta
     }
     let _ = writeln!(out);
     let _ = writeln!(out, "stage outputs, mean over {} scenes (up-sampled to full resolution, all valid GT pixels)", results.len());
-    let _ = writeln!(out, "{:<16} {:>8} {:>8}", "stage", "EPE px", "bad2%");
+    let _ = writeln!(out, "{:<16} {:>8} {:>8} {:>10}", "stage", "EPE px", "bad2%", "in-window%");
     for m in mean {
-        let _ = writeln!(out, "{:<16} {:>8.3} {:>8.2}", m.stage, m.epe, m.bad2);
+        match m.in_window {
+            Some(w) => {
+                let _ = writeln!(out, "{:<16} {:>8.3} {:>8.2} {:>10.2}", m.stage, m.epe, m.bad2, w);
+            }
+            None => {
+                let _ = writeln!(out, "{:<16} {:>8.3} {:>8.2}", m.stage, m.epe, m.bad2);
+            }
+        }
     }
+    let _ = writeln!(out, "in-window%: valid GT pixels within the local volume centred on this map (±r·δ pixels of its scale), what the UGRSM centre shift is for");
 }
 

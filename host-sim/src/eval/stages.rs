@@ -37,6 +37,38 @@ pub fn stage_maps(p: &Prepared, out: &Outputs) -> Vec<(String, DispMap)> {
         .collect()
 }
 
+/// The half-width, in pixels of the padded full frame, of the local cost volume a centre
+/// stage output is the middle of (`d8.pred`/`d8.center`: the 1/8 volume, `d4.*`: the 1/4
+/// one): `r·δ` pixels of the scale times its factor. A GRU iteration can only find the
+/// disparity inside that window, so what the UGRSM centre exists for is to put the ground
+/// truth within it where the prediction is wrong; `None` for every other stage.
+pub fn window_half_width(cfg: &urs_core::Config, stage: &str) -> Option<f64> {
+    let s = match stage {
+        "d8.pred" | "d8.center" => urs_core::config::Scale::S8,
+        "d4.pred" | "d4.center" => urs_core::config::Scale::S4,
+        _ => return None,
+    };
+    let st = cfg.stage(s);
+    Some(st.radius as f64 * st.delta as f64 * s.factor() as f64)
+}
+
+/// Share (%) of the valid GT pixels within `tol` pixels of `pred` (both at GT size).
+pub fn within(pred: &DispMap, gt: &DispMap, tol: f64) -> f64 {
+    let (mut n, mut k) = (0usize, 0usize);
+    for (&p, &g) in pred.data.iter().zip(&gt.data) {
+        if !(g.is_finite() && g > 0.0) {
+            continue;
+        }
+        n += 1;
+        k += (p.is_finite() && (p as f64 - g as f64).abs() <= tol) as usize;
+    }
+    if n == 0 {
+        0.0
+    } else {
+        100.0 * k as f64 / n as f64
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -75,4 +107,17 @@ mod tests {
     }
 
     use crate::engine::pipeline::finish;
+
+    #[test]
+    fn window_is_radius_times_step_times_factor_and_within_counts_valid_pixels() {
+        let cfg = urs_core::Config::DEFAULT;
+        let (s8, s4) = (cfg.stage(urs_core::config::Scale::S8), cfg.stage(urs_core::config::Scale::S4));
+        assert_eq!(window_half_width(&cfg, "d8.center"), Some(s8.radius as f64 * s8.delta as f64 * 8.0));
+        assert_eq!(window_half_width(&cfg, "d4.pred"), Some(s4.radius as f64 * s4.delta as f64 * 4.0));
+        assert_eq!(window_half_width(&cfg, "d4.iter1"), None);
+        let gt = DispMap { width: 4, height: 1, data: vec![10.0, 10.0, 0.0, f32::NAN] };
+        let pred = DispMap { width: 4, height: 1, data: vec![12.0, 13.5, 50.0, 50.0] };
+        assert_eq!(within(&pred, &gt, 2.0), 50.0);
+        assert_eq!(within(&pred, &gt, 4.0), 100.0);
+    }
 }
