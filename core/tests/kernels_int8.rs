@@ -766,3 +766,36 @@ fn volume_lookup_integer_and_fractional() {
     assert!(volume_lookup(zp, g, k, h, w, r, &vol, &pos[..2], &mut out).is_err());
     assert!(volume_lookup(zp, g, k, h, w, 65, &vol, &pos, &mut out).is_err());
 }
+
+/// The i32 lookup equals the i64 reference on every zero point's extremes, fractional,
+/// integer, half and out-of-range positions, and on random volumes.
+#[test]
+fn volume_lookup_equals_reference() {
+    let mut state = 0x853c_49e6_748f_ea9bu64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for case in 0..300usize {
+        let (g, k, r) = (1 + case % 4, 2 + case % 9, case % 4);
+        let (h, w) = (1 + case % 3, 1 + case % 7);
+        let zp = [-128, 127, 0, -3, 5][case % 5];
+        let vol: Vec<i8> = (0..g * k * h * w).map(|i| if case % 7 == 0 { [-128i8, 127][i % 2] } else { next() as i8 }).collect();
+        let pos: Vec<Disp> = (0..h * w)
+            .map(|i| match (i + case) % 5 {
+                0 => Disp::from_bits((next() % ((k as u64 + 6) << 16)) as i32 - (3 << 16)),
+                1 => Disp::from_num((next() % k as u64) as i32),
+                2 => Disp::from_bits(((next() % k as u64) as i32) << 16 | 0x8000),
+                3 => Disp::from_bits(-((next() % (1 << 20)) as i32)),
+                _ => Disp::from_bits((next() % (1 << 16)) as i32),
+            })
+            .collect();
+        let n = g * (2 * r + 1) * h * w;
+        let (mut fast, mut reference) = (vec![0i8; n], vec![1i8; n]);
+        volume_lookup(zp, g, k, h, w, r, &vol, &pos, &mut fast).unwrap();
+        volume_lookup_reference(zp, g, k, h, w, r, &vol, &pos, &mut reference).unwrap();
+        assert_eq!(fast, reference, "case {case}: g {g} k {k} r {r} {h}x{w} zp {zp}");
+    }
+}

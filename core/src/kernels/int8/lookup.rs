@@ -9,16 +9,35 @@ use crate::kernels::{check_len, check_zp, dims, Disp, KernelError};
 use crate::quant::round_shr_i64;
 
 /// `vol` `[groups, k, h, w]`, `pos` `[h, w]` → `out` `[groups·(2·radius+1), h, w]`.
+///
+/// The blend in i32: `|vol − zp| ≤ 255`, so `(2^16 − w)·v0 + w·v1 = v0·2^16 + w·(v1 − v0)`
+/// stays below `2^25`, and rounding half away from zero is the floor shift of
+/// `v + 2^15 − [v < 0]` — the same value as [`volume_lookup_reference`]'s i64 form.
 #[allow(clippy::too_many_arguments)]
 pub fn volume_lookup(zp: i32, groups: usize, k: usize, h: usize, w: usize, radius: usize, vol: &[i8], pos: &[Disp], out: &mut [i8]) -> Result<(), KernelError> {
-    check_zp("zp", zp)?;
-    if radius > 64 {
-        return Err(KernelError::Param("radius"));
+    let taps_n = validate(zp, groups, k, h, w, radius, vol, pos, out)?;
+    let hw = h * w;
+    for (p, &q) in pos.iter().enumerate() {
+        for j in 0..taps_n {
+            let t = taps(q.to_bits() as i64 + ((j as i64 - radius as i64) << 16), k);
+            let w1 = t.w1 as i32;
+            for g in 0..groups {
+                let at = |i: usize| vol[(g * k + i) * hw + p] as i32 - zp;
+                let (v0, v1) = (t.i0.map_or(0, at), t.i1.map_or(0, at));
+                let v = (v0 << 16) + w1 * (v1 - v0);
+                let r = (v + (1 << 15) + (v >> 31)) >> 16;
+                out[(g * taps_n + j) * hw + p] = (r + zp).clamp(-128, 127) as i8;
+            }
+        }
     }
-    let taps_n = 2 * radius + 1;
-    check_len("vol", vol.len(), dims(&[groups, k, h, w])?)?;
-    check_len("pos", pos.len(), h * w)?;
-    check_len("out", out.len(), dims(&[groups, taps_n, h, w])?)?;
+    Ok(())
+}
+
+/// The readable reference of [`volume_lookup`] (the blend in i64, one rounding by
+/// [`round_shr_i64`]); every variant is tested against it.
+#[allow(clippy::too_many_arguments)]
+pub fn volume_lookup_reference(zp: i32, groups: usize, k: usize, h: usize, w: usize, radius: usize, vol: &[i8], pos: &[Disp], out: &mut [i8]) -> Result<(), KernelError> {
+    let taps_n = validate(zp, groups, k, h, w, radius, vol, pos, out)?;
     let hw = h * w;
     let zp64 = zp as i64;
     for (p, &q) in pos.iter().enumerate() {
@@ -34,4 +53,18 @@ pub fn volume_lookup(zp: i32, groups: usize, k: usize, h: usize, w: usize, radiu
         }
     }
     Ok(())
+}
+
+/// Shared validation; returns the taps per group `2·radius + 1`.
+#[allow(clippy::too_many_arguments)]
+fn validate(zp: i32, groups: usize, k: usize, h: usize, w: usize, radius: usize, vol: &[i8], pos: &[Disp], out: &[i8]) -> Result<usize, KernelError> {
+    check_zp("zp", zp)?;
+    if radius > 64 {
+        return Err(KernelError::Param("radius"));
+    }
+    let taps_n = 2 * radius + 1;
+    check_len("vol", vol.len(), dims(&[groups, k, h, w])?)?;
+    check_len("pos", pos.len(), h * w)?;
+    check_len("out", out.len(), dims(&[groups, taps_n, h, w])?)?;
+    Ok(taps_n)
 }
