@@ -550,6 +550,38 @@ fn up_float(src: &[f32], h: usize, w: usize, f: usize) -> Vec<f32> {
     out
 }
 
+/// The i32 / shift forms equal the readable i64 references for every factor, extreme and
+/// random maps, zero points and gains (a disparity map near the I16F16 limits saturates
+/// the same way).
+#[test]
+fn upsample_equals_reference() {
+    let mut state = 0x6a09_e667_f3bc_c909u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for case in 0..160usize {
+        let f = 1 + case % 8;
+        let (c, h, w) = (1 + case % 3, 1 + case % 4, 1 + (case / 3) % 5);
+        let zp = [-128, 127, 0, 9][case % 4];
+        let src: Vec<i8> = (0..c * h * w).map(|i| if case % 5 == 0 { [-128i8, 127][(i + case) % 2] } else { next() as i8 }).collect();
+        let n = c * h * w * f * f;
+        let (mut fast, mut reference) = (vec![0i8; n], vec![1i8; n]);
+        upsample_bilinear(zp, c, h, w, f, &src, &mut fast).unwrap();
+        upsample_bilinear_reference(zp, c, h, w, f, &src, &mut reference).unwrap();
+        assert_eq!(fast, reference, "int8 case {case}: f {f} {c}x{h}x{w} zp {zp}");
+        let gain = [2, 1, -3, 256, -256][case % 5];
+        let disp: Vec<Disp> = (0..h * w).map(|i| Disp::from_bits(if case % 4 == 0 { [i32::MAX, i32::MIN][(i + case) % 2] } else { next() as i32 >> (case % 12) })).collect();
+        let m = h * w * f * f;
+        let (mut fd, mut rd) = (vec![Disp::from_bits(0); m], vec![Disp::from_bits(1); m]);
+        upsample_bilinear_disp(h, w, f, gain, &disp, &mut fd).unwrap();
+        upsample_bilinear_disp_reference(h, w, f, gain, &disp, &mut rd).unwrap();
+        assert_eq!(fd, rd, "disp case {case}: f {f} {h}x{w} gain {gain}");
+    }
+}
+
 #[test]
 fn upsample_constant_and_against_float() {
     for f in [1usize, 2, 4] {

@@ -42,9 +42,79 @@ fn run<T: Copy, U>(c: usize, h: usize, w: usize, f: usize, src: &[T], dst: &mut 
     }
 }
 
+/// `round(n / d)`, ties away from zero, for `d = 2^sh` or any `d > 0` (`pow2` says which):
+/// the magnitude rounded up at the half, the sign put back — [`round_div_i64`]'s value,
+/// without its 128-bit division.
+#[inline(always)]
+fn round_div_u64(n: i64, d: u64, sh: u32, pow2: bool) -> i64 {
+    let mag = n.unsigned_abs() + d / 2;
+    let q = (if pow2 { mag >> sh } else { mag / d }) as i64;
+    if n < 0 {
+        -q
+    } else {
+        q
+    }
+}
+
+/// The same in 32 bits (`|n| + d/2 < 2^32`).
+#[inline(always)]
+fn round_div_u32(n: i32, d: u32, sh: u32, pow2: bool) -> i32 {
+    let mag = n.unsigned_abs() + d / 2;
+    let q = (if pow2 { mag >> sh } else { mag / d }) as i32;
+    if n < 0 {
+        -q
+    } else {
+        q
+    }
+}
+
 /// int8 map `[c, h, w]` → `[c, f·h, f·w]`, same quantisation in and out.
+///
+/// In i32: `|v − zp| ≤ 255` and the weights sum to `(2f)² ≤ 256`, so the blend is below
+/// `2^16`; the division by `(2f)²` is a shift for the power-of-two factors.
 #[allow(clippy::too_many_arguments)]
 pub fn upsample_bilinear(zp: i32, c: usize, h: usize, w: usize, factor: usize, src: &[i8], dst: &mut [i8]) -> Result<(), KernelError> {
+    check_zp("zp", zp)?;
+    validate(c, h, w, factor, src.len(), dst.len())?;
+    let f2 = 2 * factor as i32;
+    let d = (f2 * f2) as u32;
+    let (sh, pow2) = (d.trailing_zeros(), d.is_power_of_two());
+    run(c, h, w, factor, src, dst, |v, wy, wx| {
+        let (wy, wx) = (wy as i32, wx as i32);
+        let [a, b, cc, dd] = v.map(|x| x as i32 - zp);
+        let top = a * (f2 - wx) + b * wx;
+        let bot = cc * (f2 - wx) + dd * wx;
+        let s = top * (f2 - wy) + bot * wy;
+        (round_div_u32(s, d, sh, pow2) + zp).clamp(-128, 127) as i8
+    });
+    Ok(())
+}
+
+/// Fixed-point disparity map `[h, w]` → `[f·h, f·w]`, multiplied by `gain` before the
+/// single rounding (`D_pred = 2·up2(D)` is `gain = 2`; `|gain| ≤ 256`), saturating.
+/// The blend is below `2^31·256·256` in magnitude: i64, the division a shift where `(2f)²`
+/// is a power of two.
+pub fn upsample_bilinear_disp(h: usize, w: usize, factor: usize, gain: i32, src: &[Disp], dst: &mut [Disp]) -> Result<(), KernelError> {
+    if !(-256..=256).contains(&gain) {
+        return Err(KernelError::Param("gain"));
+    }
+    validate(1, h, w, factor, src.len(), dst.len())?;
+    let f2 = 2 * factor as i64;
+    let d = (f2 * f2) as u64;
+    let (sh, pow2) = (d.trailing_zeros(), d.is_power_of_two());
+    run(1, h, w, factor, src, dst, |v, wy, wx| {
+        let [a, b, cc, dd] = v.map(|x| x.to_bits() as i64);
+        let top = a * (f2 - wx) + b * wx;
+        let bot = cc * (f2 - wx) + dd * wx;
+        let s = (top * (f2 - wy) + bot * wy) * gain as i64;
+        Disp::from_bits(sat_i32(round_div_u64(s, d, sh, pow2)))
+    });
+    Ok(())
+}
+
+/// The readable reference of [`upsample_bilinear`] (i64 blend, one exact rounded division).
+#[allow(clippy::too_many_arguments)]
+pub fn upsample_bilinear_reference(zp: i32, c: usize, h: usize, w: usize, factor: usize, src: &[i8], dst: &mut [i8]) -> Result<(), KernelError> {
     check_zp("zp", zp)?;
     validate(c, h, w, factor, src.len(), dst.len())?;
     let f2 = 2 * factor as i64;
@@ -58,9 +128,8 @@ pub fn upsample_bilinear(zp: i32, c: usize, h: usize, w: usize, factor: usize, s
     Ok(())
 }
 
-/// Fixed-point disparity map `[h, w]` → `[f·h, f·w]`, multiplied by `gain` before the
-/// single rounding (`D_pred = 2·up2(D)` is `gain = 2`; `|gain| ≤ 256`), saturating.
-pub fn upsample_bilinear_disp(h: usize, w: usize, factor: usize, gain: i32, src: &[Disp], dst: &mut [Disp]) -> Result<(), KernelError> {
+/// The readable reference of [`upsample_bilinear_disp`].
+pub fn upsample_bilinear_disp_reference(h: usize, w: usize, factor: usize, gain: i32, src: &[Disp], dst: &mut [Disp]) -> Result<(), KernelError> {
     if !(-256..=256).contains(&gain) {
         return Err(KernelError::Param("gain"));
     }
