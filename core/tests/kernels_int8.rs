@@ -799,6 +799,36 @@ fn volume_lookup_integer_and_fractional() {
     assert!(volume_lookup(zp, g, k, h, w, 65, &vol, &pos, &mut out).is_err());
 }
 
+/// The i32 warp equals the i64 reference on extreme and random rows, any zero point,
+/// fractional, integer, half and out-of-row shifts.
+#[test]
+fn warp_horizontal_equals_reference() {
+    let mut state = 0xbb67_ae85_84ca_a73bu64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for case in 0..200usize {
+        let (c, h, w) = (1 + case % 3, 1 + case % 4, 1 + case % 11);
+        let zp = [-128, 127, 0, -7][case % 4];
+        let src: Vec<i8> = (0..c * h * w).map(|i| if case % 6 == 0 { [-128i8, 127][(i + case) % 2] } else { next() as i8 }).collect();
+        let disp: Vec<Disp> = (0..h * w)
+            .map(|i| match (i + case) % 4 {
+                0 => Disp::from_bits((next() % ((w as u64 + 4) << 17)) as i32 - ((w as i32 + 4) << 16)),
+                1 => Disp::from_num((next() % (w as u64 + 2)) as i32),
+                2 => Disp::from_bits(((next() % 8) as i32) << 16 | 0x8000),
+                _ => Disp::from_bits(next() as i32),
+            })
+            .collect();
+        let (mut fast, mut reference) = (vec![0i8; c * h * w], vec![1i8; c * h * w]);
+        warp_horizontal(zp, c, h, w, &src, &disp, &mut fast).unwrap();
+        warp_horizontal_reference(zp, c, h, w, &src, &disp, &mut reference).unwrap();
+        assert_eq!(fast, reference, "case {case}: {c}x{h}x{w} zp {zp}");
+    }
+}
+
 /// The i32 lookup equals the i64 reference on every zero point's extremes, fractional,
 /// integer, half and out-of-range positions, and on random volumes.
 #[test]

@@ -5,7 +5,18 @@
 //! final halving (ties away from zero), saturating to `I16F16`. `i` runs along x.
 
 use crate::kernels::{check_len, check_zp, dims, Disp, KernelError};
-use crate::quant::{round_div_i64, sat_i32, PreparedMultiplier, QuantMultiplier};
+use crate::quant::{sat_i32, PreparedMultiplier, QuantMultiplier};
+
+/// `round(v / 2)`, ties away from zero (`round_div_i64(v, 2)` without its 128-bit division).
+#[inline(always)]
+fn half_away(v: i64) -> i64 {
+    let q = ((v.unsigned_abs() + 1) >> 1) as i64;
+    if v < 0 {
+        -q
+    } else {
+        q
+    }
+}
 
 /// `disp`, `sx`, `sy` `[h, w]` (1/4 scale, pixels of that scale) → `out` `[4h, 4w]`.
 pub fn dem_expand(h: usize, w: usize, disp: &[Disp], sx: &[Disp], sy: &[Disp], out: &mut [Disp]) -> Result<(), KernelError> {
@@ -23,7 +34,7 @@ pub fn dem_expand(h: usize, w: usize, disp: &[Disp], sx: &[Disp], sy: &[Disp], o
                 let row = &mut out[(4 * y + j as usize) * wo + 4 * x..][..4];
                 for (i, o) in row.iter_mut().enumerate() {
                     let v = 8 * d + (2 * i as i64 - 3) * a + (2 * j - 3) * b;
-                    *o = Disp::from_bits(sat_i32(round_div_i64(v, 2)));
+                    *o = Disp::from_bits(sat_i32(half_away(v)));
                 }
             }
         }
@@ -41,4 +52,16 @@ pub fn dequantize_to_disp(zp: i32, m: QuantMultiplier, src: &[i8], dst: &mut [Di
         *d = Disp::from_bits(m.apply(q as i32 - zp));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn half_away_is_the_rounded_division_by_two() {
+        for v in (-4099i64..=4099).chain([i64::MAX / 3, -(i64::MAX / 3), (1 << 40) + 1, -(1 << 40) - 1]) {
+            assert_eq!(half_away(v), crate::quant::round_div_i64(v, 2), "{v}");
+        }
+    }
 }

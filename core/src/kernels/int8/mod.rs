@@ -43,7 +43,7 @@ pub use lookup::{volume_lookup, volume_lookup_reference};
 pub use lut::{apply_lut, apply_lut_in_place, build_lut, lookup};
 pub use softmax::{build_exp_lut, softmax_regression, ExpLut};
 pub use upsample::{upsample_bilinear, upsample_bilinear_disp, upsample_bilinear_disp_reference, upsample_bilinear_reference};
-pub use warp::warp_horizontal;
+pub use warp::{warp_horizontal, warp_horizontal_reference};
 
 use super::simd::{self, Simd};
 use super::KernelError;
