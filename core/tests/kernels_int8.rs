@@ -564,7 +564,7 @@ fn upsample_equals_reference() {
     };
     for case in 0..160usize {
         let f = 1 + case % 8;
-        let (c, h, w) = (1 + case % 3, 1 + case % 4, 1 + (case / 3) % 5);
+        let (c, h, w) = (1 + case % 3, 1 + case % 4, 1 + (case / 3) % 13);
         let zp = [-128, 127, 0, 9][case % 4];
         let src: Vec<i8> = (0..c * h * w).map(|i| if case % 5 == 0 { [-128i8, 127][(i + case) % 2] } else { next() as i8 }).collect();
         let n = c * h * w * f * f;

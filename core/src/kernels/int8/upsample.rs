@@ -33,10 +33,29 @@ fn run<T: Copy, U>(c: usize, h: usize, w: usize, f: usize, src: &[T], dst: &mut 
         let plane = &src[ch * h * w..][..h * w];
         for oy in 0..ho {
             let (y0, y1, wy) = axis(oy, f, h);
+            let (r0, r1) = (&plane[y0 * w..][..w], &plane[y1 * w..][..w]);
             let out = &mut dst[(ch * ho + oy) * wo..][..wo];
+            // `axis` along the row without a division per pixel: `num = 2·ox + 1 − f`
+            // (clamped at 0) grows by 2 per output, so `(i0, num mod 2f)` steps by carry.
+            let (mut i0, mut rem) = { let (i0, _, r) = axis(0, f, w); (i0, r as usize) };
             for (ox, o) in out.iter_mut().enumerate() {
-                let (x0, x1, wx) = axis(ox, f, w);
-                *o = blend([plane[y0 * w + x0], plane[y0 * w + x1], plane[y1 * w + x0], plane[y1 * w + x1]], wy, wx);
+                let (x0, x1) = (i0.min(w - 1), (i0 + 1).min(w - 1));
+                *o = blend([r0[x0], r0[x1], r1[x0], r1[x1]], wy, rem as i64);
+                if 2 * (ox + 1) + 1 > f {
+                    // From the first unclamped output on, num rises by 2 (by 1 + f … for the
+                    // first: the clamped value 0 goes to 2·(ox+1) + 1 − f).
+                    let num = 2 * (ox + 1) + 1 - f;
+                    if num <= 2 {
+                        i0 = num / (2 * f);
+                        rem = num % (2 * f);
+                    } else {
+                        rem += 2;
+                        if rem >= 2 * f {
+                            rem -= 2 * f;
+                            i0 += 1;
+                        }
+                    }
+                }
             }
         }
     }
@@ -65,6 +84,23 @@ fn round_div_u32(n: i32, d: u32, sh: u32, pow2: bool) -> i32 {
         -q
     } else {
         q
+    }
+}
+
+/// [`run`] with `axis` evaluated per output pixel: the references' loop.
+#[inline(always)]
+fn run_reference<T: Copy, U>(c: usize, h: usize, w: usize, f: usize, src: &[T], dst: &mut [U], mut blend: impl FnMut([T; 4], i64, i64) -> U) {
+    let (ho, wo) = (h * f, w * f);
+    for ch in 0..c {
+        let plane = &src[ch * h * w..][..h * w];
+        for oy in 0..ho {
+            let (y0, y1, wy) = axis(oy, f, h);
+            let out = &mut dst[(ch * ho + oy) * wo..][..wo];
+            for (ox, o) in out.iter_mut().enumerate() {
+                let (x0, x1, wx) = axis(ox, f, w);
+                *o = blend([plane[y0 * w + x0], plane[y0 * w + x1], plane[y1 * w + x0], plane[y1 * w + x1]], wy, wx);
+            }
+        }
     }
 }
 
@@ -118,7 +154,7 @@ pub fn upsample_bilinear_reference(zp: i32, c: usize, h: usize, w: usize, factor
     check_zp("zp", zp)?;
     validate(c, h, w, factor, src.len(), dst.len())?;
     let f2 = 2 * factor as i64;
-    run(c, h, w, factor, src, dst, |v, wy, wx| {
+    run_reference(c, h, w, factor, src, dst, |v, wy, wx| {
         let [a, b, cc, d] = v.map(|x| x as i64 - zp as i64);
         let top = a * (f2 - wx) + b * wx;
         let bot = cc * (f2 - wx) + d * wx;
@@ -135,7 +171,7 @@ pub fn upsample_bilinear_disp_reference(h: usize, w: usize, factor: usize, gain:
     }
     validate(1, h, w, factor, src.len(), dst.len())?;
     let f2 = 2 * factor as i64;
-    run(1, h, w, factor, src, dst, |v, wy, wx| {
+    run_reference(1, h, w, factor, src, dst, |v, wy, wx| {
         let [a, b, cc, d] = v.map(|x| x.to_bits() as i64);
         let top = a * (f2 - wx) + b * wx;
         let bot = cc * (f2 - wx) + d * wx;
