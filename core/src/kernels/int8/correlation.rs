@@ -229,6 +229,9 @@ fn local_unit_step(
     let mut dots = [0i32; SHARED_DOTS];
     let pm = PreparedMultiplier::new(q.m);
     let narrow = narrow_dots(cg);
+    // `|acc| ≤ NARROW_MAX` and a multiplier below one: the output zero point's add never
+    // saturates, so the plain add of the fast form gives `CorrQuant::out`'s value.
+    let fast = if narrow { pm.narrow_form() } else { None };
     for y in 0..h {
         for x in 0..w {
             let dc = center[y * w + x].to_bits() as i64;
@@ -253,28 +256,29 @@ fn local_unit_step(
                 }
             }
             let yx = y * w + x;
-            if narrow {
-                blend_out::<true>(q, &pm, &dots, groups, kn, hw, yx, w1 as i32, out);
-            } else {
-                blend_out::<false>(q, &pm, &dots, groups, kn, hw, yx, w1 as i32, out);
+            match fast {
+                // Narrow sums and a simple multiplier: the requantisation without a check.
+                Some(nm) => blend_out::<true>(&dots, groups, kn, hw, yx, w1 as i32, out, |acc| (nm.apply(acc) + q.zp_out).clamp(-128, 127) as i8),
+                None if narrow => blend_out::<true>(&dots, groups, kn, hw, yx, w1 as i32, out, |acc| q.out(&pm, acc, true)),
+                None => blend_out::<false>(&dots, groups, kn, hw, yx, w1 as i32, out, |acc| q.out(&pm, acc, false)),
             }
         }
     }
 }
 
 /// The `kn` candidates of each group of one pixel from its `kn + 1` shared column dots: the
-/// Q16 blend of neighbouring columns, then the requantisation; `NARROW` is [`narrow_dots`]
-/// (hoisted out of the pixel loop: it selects the high multiply and the blend's width).
+/// Q16 blend of neighbouring columns, then `requant`; `NARROW` is [`narrow_dots`] (hoisted
+/// out of the pixel loop: it selects the blend's width).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn blend_out<const NARROW: bool>(q: &CorrQuant, pm: &PreparedMultiplier, dots: &[i32], groups: usize, kn: usize, hw: usize, yx: usize, w1: i32, out: &mut [i8]) {
+fn blend_out<const NARROW: bool>(dots: &[i32], groups: usize, kn: usize, hw: usize, yx: usize, w1: i32, out: &mut [i8], requant: impl Fn(i32) -> i8) {
     let cols = kn + 1;
     for g in 0..groups {
         let d = &dots[g * cols..][..cols];
         let o = &mut out[g * kn * hw + yx..];
         for k in 0..kn {
             let acc = blend_q16::<NARROW>(d[k + 1], d[k], w1);
-            o[k * hw] = q.out(pm, acc, NARROW);
+            o[k * hw] = requant(acc);
         }
     }
 }
