@@ -280,6 +280,16 @@ fn conv3d_identity() {
     }
 }
 
+/// A seeded xorshift64 stream for the randomised kernel-equality tests.
+fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    }
+}
+
 // ---------------------------------------------------------------- element-wise
 
 /// The prepared element-wise ops (what the engine runs) equal the plain ones on every
@@ -555,13 +565,7 @@ fn up_float(src: &[f32], h: usize, w: usize, f: usize) -> Vec<f32> {
 /// the same way).
 #[test]
 fn upsample_equals_reference() {
-    let mut state = 0x6a09_e667_f3bc_c909u64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut next = xorshift(0x6a09_e667_f3bc_c909u64);
     for case in 0..160usize {
         let f = 1 + case % 8;
         let (c, h, w) = (1 + case % 3, 1 + case % 4, 1 + (case / 3) % 13);
@@ -803,13 +807,7 @@ fn volume_lookup_integer_and_fractional() {
 /// fractional, integer, half and out-of-row shifts.
 #[test]
 fn warp_horizontal_equals_reference() {
-    let mut state = 0xbb67_ae85_84ca_a73bu64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut next = xorshift(0xbb67_ae85_84ca_a73bu64);
     for case in 0..200usize {
         let (c, h, w) = (1 + case % 3, 1 + case % 4, 1 + case % 11);
         let zp = [-128, 127, 0, -7][case % 4];
@@ -833,13 +831,7 @@ fn warp_horizontal_equals_reference() {
 /// integer, half and out-of-range positions, and on random volumes.
 #[test]
 fn volume_lookup_equals_reference() {
-    let mut state = 0x853c_49e6_748f_ea9bu64;
-    let mut next = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        state
-    };
+    let mut next = xorshift(0x853c_49e6_748f_ea9bu64);
     for case in 0..300usize {
         let (g, k, r) = (1 + case % 4, 2 + case % 9, case % 4);
         let (h, w) = (1 + case % 3, 1 + case % 7);

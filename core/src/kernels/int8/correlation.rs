@@ -337,18 +337,22 @@ mod tests {
     use crate::quant::{QParams, NARROW_MAX};
     use std::{vec, vec::Vec};
 
+    /// A seeded xorshift64 stream.
+    fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
+        move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        }
+    }
+
     /// The branch-free blend equals the i64 blend, its rounding and saturation, at the
     /// extremes of both widths and on random accumulators and weights.
     #[test]
     fn blend_q16_equals_rounded_i64_blend() {
         let reference = |a0: i32, a1: i32, w: i32| sat_i32(round_shr_i64((65536 - w as i64) * a0 as i64 + w as i64 * a1 as i64, 16));
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut next = xorshift(0x2545_f491_4f6c_dd1du64);
         let edges = [0, 1, -1, 2, -2, 32767, -32768, 65535, -65536, NARROW_MAX, -NARROW_MAX, i32::MAX, i32::MIN];
         let weights = [0, 1, 2, 32767, 32768, 32769, 65534, 65535];
         for &a0 in &edges {
@@ -375,13 +379,7 @@ mod tests {
     /// out-of-image centres, for radii 1..=8 and 1..=4 groups.
     #[test]
     fn unit_step_equals_any_step() {
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state
-        };
+        let mut next = xorshift(0x9e37_79b9_7f4a_7c15u64);
         for case in 0..120 {
             let (groups, radius) = (1 + case % 4, 1 + case % 8);
             let (cg, h, w) = ([1, 2, 3, 4, 5, 8][(case / 4) % 6], 2 + case % 3, 5 + case % 23);
