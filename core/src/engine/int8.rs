@@ -908,9 +908,17 @@ impl<'m> Steps for Ops<'m> {
             let rows = out.chunks_exact_mut(len).zip(qc.chunks_exact(len)).zip(cq.chunks_exact(len)).zip(z.chunks_exact(len));
             for (c, (((orow, qrow), crow), zrow)) in rows.enumerate() {
                 let hrow = &h[c * h_plane + h_at..][..len];
-                for ((((o, &qv), &cv), &pre), &hv) in orow.iter_mut().zip(qrow).zip(crow).zip(zrow).zip(hrow) {
-                    let q = k::lookup(lut_q, ops.add_q.apply(qv, cv));
-                    *o = ops.add_h.apply(ops.mul_a.apply(k::lookup(lut_zinv, pre), hv), ops.mul_b.apply(k::lookup(lut_z, pre), q));
+                // Three passes over the row, so each loop's op parameters fit in registers
+                // (seven ops at once spilled ~40 of them per element on the M4): q̃, then
+                // b = z ⊙ q̃, then h' = (1 − z) ⊙ h + b, all in `orow`.
+                for ((o, &qv), &cv) in orow.iter_mut().zip(qrow).zip(crow) {
+                    *o = k::lookup(lut_q, ops.add_q.apply(qv, cv));
+                }
+                for (o, &pre) in orow.iter_mut().zip(zrow) {
+                    *o = ops.mul_b.apply(k::lookup(lut_z, pre), *o);
+                }
+                for ((o, &pre), &hv) in orow.iter_mut().zip(zrow).zip(hrow) {
+                    *o = ops.add_h.apply(ops.mul_a.apply(k::lookup(lut_zinv, pre), hv), *o);
                 }
             }
         })
