@@ -107,6 +107,20 @@ def data_description(ck) -> str:
     return "procedural data (train/data.py)"
 
 
+def fine_tune_description(ck) -> str:
+    """For a run started from another checkpoint (`--init`): where from, and what it trained
+    (`--train-only`, `--robust-refine`); empty for a run from scratch."""
+    a = ck.get("args", {})
+    if not a.get("init"):
+        return ""
+    parts = [f"from {os.path.basename(a['init'])}"]
+    if a.get("train_only"):
+        parts.append(f"training only {a['train_only']}")
+    if a.get("robust_refine"):
+        parts.append(f"refinement L1 truncated at {a['robust_refine']:g} px")
+    return " (fine-tune " + ", ".join(parts) + ")"
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("ckpt")
@@ -130,7 +144,7 @@ def main():
     run = ck.get("name", os.path.basename(os.path.dirname(os.path.abspath(args.ckpt))))
     meta = {
         "urs_config": config_json(cfg),
-        "urs_origin": f"trained: run {run}, {ck['step']} steps, {data_description(ck)}"
+        "urs_origin": f"trained: run {run}, {ck['step']} steps{fine_tune_description(ck)}, {data_description(ck)}"
                       + (", U forced to 0" if ck.get("zero_unc") else ""),
         "urs_name": args.name or f"urs-tiny-{run}",
     }
