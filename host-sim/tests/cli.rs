@@ -234,6 +234,14 @@ fn eval_stages_scores_every_stage_and_ends_with_the_mean_table() {
         assert!(names.contains(&n), "{n} in {names:?}");
     }
     assert!(!names.contains(&"mono.raw") && !names.contains(&"u4"));
+    // The volume centres carry their window coverage (a share), the other stages none.
+    for s in mean {
+        let w = s["in_window"].as_f64();
+        match s["stage"].as_str().unwrap() {
+            "d8.pred" | "d8.center" | "d4.pred" | "d4.center" => assert!(w.is_some_and(|w| (0.0..=100.0).contains(&w)), "{s}"),
+            _ => assert!(w.is_none(), "{s}"),
+        }
+    }
     // The last stage is the output the normal eval scores.
     let full = mean.last().unwrap();
     assert!((full["bad2"].as_f64().unwrap() - v["mean"]["bad2"].as_f64().unwrap()).abs() < 1e-9);

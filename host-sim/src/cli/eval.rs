@@ -353,6 +353,7 @@ fn print_stage_tables(out: &mut impl Write, results: &[SceneResult], mean: &[Sta
     }
     let _ = writeln!(out);
     let _ = writeln!(out, "stage outputs, mean over {} scenes (up-sampled to full resolution, all valid GT pixels)", results.len());
+    let _ = writeln!(out, "in-window%: valid GT pixels within the local volume centred on this map (±r·δ pixels of its scale), what the UGRSM centre shift is for");
     let _ = writeln!(out, "{:<16} {:>8} {:>8} {:>10}", "stage", "EPE px", "bad2%", "in-window%");
     for m in mean {
         match m.in_window {
@@ -364,6 +365,5 @@ fn print_stage_tables(out: &mut impl Write, results: &[SceneResult], mean: &[Sta
             }
         }
     }
-    let _ = writeln!(out, "in-window%: valid GT pixels within the local volume centred on this map (±r·δ pixels of its scale), what the UGRSM centre shift is for");
 }
 
