@@ -35,27 +35,18 @@ fn run<T: Copy, U>(c: usize, h: usize, w: usize, f: usize, src: &[T], dst: &mut 
             let (y0, y1, wy) = axis(oy, f, h);
             let (r0, r1) = (&plane[y0 * w..][..w], &plane[y1 * w..][..w]);
             let out = &mut dst[(ch * ho + oy) * wo..][..wo];
-            // `axis` along the row without a division per pixel: `num = 2·ox + 1 − f`
-            // (clamped at 0) grows by 2 per output, so `(i0, num mod 2f)` steps by carry.
-            let (mut i0, mut rem) = { let (i0, _, r) = axis(0, f, w); (i0, r as usize) };
+            // `axis` along the row without a division per pixel: `num = (2·ox + 1) − f`,
+            // clamped at 0, rises by 2 per output once positive (from 1 or 2 at the first),
+            // so `(i0, rem) = (num / 2f, num mod 2f)` follow it by carry.
+            let (mut i0, mut rem) = (0usize, 0usize);
             for (ox, o) in out.iter_mut().enumerate() {
+                rem += (2 * ox + 1).saturating_sub(f).min(2);
+                if rem >= 2 * f {
+                    rem -= 2 * f;
+                    i0 += 1;
+                }
                 let (x0, x1) = (i0.min(w - 1), (i0 + 1).min(w - 1));
                 *o = blend([r0[x0], r0[x1], r1[x0], r1[x1]], wy, rem as i64);
-                if 2 * (ox + 1) + 1 > f {
-                    // From the first unclamped output on, num rises by 2 (by 1 + f … for the
-                    // first: the clamped value 0 goes to 2·(ox+1) + 1 − f).
-                    let num = 2 * (ox + 1) + 1 - f;
-                    if num <= 2 {
-                        i0 = num / (2 * f);
-                        rem = num % (2 * f);
-                    } else {
-                        rem += 2;
-                        if rem >= 2 * f {
-                            rem -= 2 * f;
-                            i0 += 1;
-                        }
-                    }
-                }
             }
         }
     }
