@@ -110,14 +110,11 @@ def full_res(d: torch.Tensor, s: int) -> torch.Tensor:
 
 
 def masked_l1(pred, gt, valid):
-    return ((pred - gt).abs() * valid).sum() / valid.sum().clamp(min=1.0)
+    return masked_mean((pred - gt).abs(), valid)
 
 
-def masked_trunc_l1(pred, gt, valid, t):
-    return ((pred - gt).abs().clamp(max=t) * valid).sum() / valid.sum().clamp(min=1.0)
-
-
-ROBUST_REFINE = 0.0  # px; set by --robust-refine (0: plain L1 for every stage)
+def masked_mean(err, valid):
+    return (err * valid).sum() / valid.sum().clamp(min=1.0)
 
 
 def sequence(cfg):
@@ -156,7 +153,10 @@ def match_loss(lv, center, gt, valid, s, p, tau):
     return ((kexp - kstar).abs() * ok).sum() / ok.sum().clamp(min=1.0)
 
 
-def compute_loss(out, gt, cfg, zero_unc=False, match_tau=None):
+def compute_loss(out, gt, cfg, zero_unc=False, match_tau=None, robust_refine=0.0):
+    """`robust_refine` > 0: the mutual and DEM outputs' L1 truncated at that many px (they
+    exist to correct small errors and edges; a gross mismatch they cannot fix would otherwise
+    dominate their gradient, while bad-2 counts pixels). The logged `l1.*` stay plain L1."""
     dmax = cfg["dmax"]
     valid = ((gt >= 0) & (gt < dmax)).float()
     terms = {}
@@ -164,13 +164,11 @@ def compute_loss(out, gt, cfg, zero_unc=False, match_tau=None):
     N = len(seq)
     ls = 0.0
     for i, (k, s) in enumerate(seq, start=1):
-        li = masked_l1(full_res(out[k], s), gt, valid)
+        err = (full_res(out[k], s) - gt).abs()
+        li = masked_mean(err, valid)
         terms[f"l1.{k}"] = li.detach()
-        if ROBUST_REFINE > 0 and k.startswith(("mutual.stereo", "disp.full")):
-            # The refinement stages get the L1 truncated at ROBUST_REFINE px: they exist to
-            # correct small errors and edges, and a gross mismatch they cannot fix would
-            # otherwise dominate their gradient (bad-2 counts pixels, not pixel errors).
-            li = masked_trunc_l1(full_res(out[k], s), gt, valid, ROBUST_REFINE)
+        if robust_refine > 0 and k.startswith(("mutual.stereo", "disp.full")):
+            li = masked_mean(err.clamp(max=robust_refine), valid)
         ls = ls + GAMMA ** (N - i) * li
     terms["stereo"] = ls.detach()
     total = ls
@@ -279,10 +277,10 @@ def evaluate(model, val, device, bs=4, mask_dmax=None):
     return res
 
 
-def train_step(model, opt, l, r, d, cfg, match_tau=None):
+def train_step(model, opt, l, r, d, cfg, match_tau=None, robust_refine=0.0):
     """One optimiser step on a normalised batch; returns the loss terms."""
     out = model(l, r, aux=True)
-    loss, terms = compute_loss(out, d, cfg, model.zero_unc, match_tau)
+    loss, terms = compute_loss(out, d, cfg, model.zero_unc, match_tau, robust_refine)
     opt.zero_grad(set_to_none=True)
     loss.backward()
     params = [q for g in opt.param_groups for q in g["params"]]
@@ -417,7 +415,7 @@ def train_mode(model, only):
     model.train()
     if only:
         for name, m in model.named_modules():
-            if name.count(".") == 2 and module_of(name + ".x") not in only:
+            if name.count(".") == 2 and module_of(name) not in only:
                 m.eval()
 
 
@@ -507,9 +505,8 @@ def main():
     model = URSStereo(cfg, zero_unc=ck.get("zero_unc", args.zero_unc) if ck else args.zero_unc).to(device)
     model.track_gates = True
     tau = torch.nn.Parameter(torch.tensor(1.5, device=device))  # log-temperature of the matching loss
-    global ROBUST_REFINE
-    ROBUST_REFINE = float(ck["args"].get("robust_refine", 0.0) if ck else args.robust_refine)
-    args.robust_refine = ROBUST_REFINE
+    if ck:
+        args.robust_refine = float(ck["args"].get("robust_refine", 0.0))  # the run's plan stays
     only = set(filter(None, (ck["args"].get("train_only", "") if ck else args.train_only).split(",")))
     args.train_only = ",".join(sorted(only))
     freeze_except(model, only)
@@ -602,7 +599,7 @@ def main():
             pool.refresh()
         l, r, d = pool.batch(args.batch)
         l, r, d = normalise(l).to(device), normalise(r).to(device), d.to(device)
-        terms = train_step(model, opt, l, r, d, cfg, tau if args.match else None)
+        terms = train_step(model, opt, l, r, d, cfg, tau if args.match else None, args.robust_refine)
         step += 1
         samples += args.batch
         now = time.time()
