@@ -78,6 +78,24 @@ fn case(max_cin_g: usize) -> impl Strategy<Value = Case> {
         .prop_map(|(shape, input, weights, bias, mult, zp_in, zp_out, act)| Case { shape, input, weights, bias, mult, zp_in, zp_out, act })
 }
 
+/// Stride-1 convs with the channel counts of the network's dense 3×3 convs (up to 64 in, 40
+/// out per group: the VNNI pixel-lane kernel's 16/8/4/1-channel blocks and partial quads).
+fn wide_stride1_case() -> impl Strategy<Value = Case> {
+    (case(1), 1usize..=64, 1usize..=40, 1usize..3, 1usize..6, 1usize..70, prop_oneof![Just(1usize), Just(2), Just(3), Just(5), Just(7)])
+        .prop_flat_map(|(c, cig, cog, groups, h, w, k)| {
+            let shape = Conv2dShape { c_in: cig * groups, h, w, c_out: cog * groups, kernel: k, stride: 1, groups };
+            (
+                Just(c),
+                Just(shape),
+                proptest::collection::vec(any::<i8>(), shape.input_len()),
+                proptest::collection::vec(any::<i8>(), shape.weight_len()),
+                proptest::collection::vec(bias(), shape.c_out),
+                proptest::collection::vec(multiplier(), shape.c_out),
+            )
+        })
+        .prop_map(|(c, shape, input, weights, bias, mult)| Case { shape, input, weights, bias, mult, ..c })
+}
+
 /// Depthwise / pointwise shapes (what `conv2d` sends to the direct kernel).
 fn direct_case() -> impl Strategy<Value = Case> {
     (case(1), any::<bool>()).prop_map(|(mut c, pointwise)| {
@@ -242,6 +260,14 @@ macro_rules! variant_tests {
                 fn im2col_is_bit_exact(c in case(20)) {
                     if !skip() {
                         prop_assert_eq!(im2col(&c), reference(&c), "{:?}", c.shape);
+                    }
+                }
+
+                #[test]
+                fn wide_stride1_is_bit_exact(c in wide_stride1_case()) {
+                    if !skip() {
+                        prop_assert_eq!(im2col(&c), reference(&c), "{:?}", c.shape);
+                        prop_assert_eq!(dispatch(&c), reference(&c), "{:?}", c.shape);
                     }
                 }
 

@@ -266,7 +266,12 @@ pub unsafe fn conv2d_im2col_on(
     match simd {
         // SAFETY (both): the caller's contract.
         #[cfg(target_arch = "x86_64")]
-        Simd::Avx512Vnni => unsafe { super::x86::conv2d_im2col_vnni(&c, weights, cols, output) },
+        Simd::Avx512Vnni => unsafe {
+            // Stride 1: the pixel-lane GEMM (no per-output reduction); else the dot products.
+            if !super::x86::conv2d_stride1_vnni(&c, weights, output) {
+                super::x86::conv2d_im2col_vnni(&c, weights, cols, output)
+            }
+        },
         #[cfg(target_arch = "x86_64")]
         Simd::Avx2 => unsafe { super::x86::conv2d_im2col_avx2(&c, weights, cols, output) },
         // On Arm with DSP the real instructions, elsewhere their emulation (for tests).

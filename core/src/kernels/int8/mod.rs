@@ -101,7 +101,10 @@ pub unsafe fn conv2d_on(
     // field for a single dot product: on the dot-product targets the direct kernel's row
     // taps are cheaper there (M4 firmware frame: the heads' 1-channel 3×3 outputs).
     let single_output = dot_friendly && !pointwise && shape.c_out == shape.groups;
-    if depthwise || single_output || (pointwise && !im2col_pointwise) {
+    // On x86-64 a conv with one input channel (the stem on gray images) takes the row
+    // kernel: im2col would gather 9-byte columns and reduce each dot product horizontally.
+    let one_input = shape.c_in == 1 && cfg!(target_arch = "x86_64");
+    if depthwise || single_output || one_input || (pointwise && !im2col_pointwise) {
         // SAFETY: the caller's contract.
         return unsafe { conv2d_direct_on(simd, shape, q, input, weights, output) };
     }

@@ -19,6 +19,11 @@ use super::conv::{Conv2d, ConvQuant};
 use super::conv2d_im2col::{fill, COLS};
 use crate::quant::QuantMultiplier;
 
+mod depthwise_vnni;
+mod requant16;
+mod stride1_vnni;
+pub(super) use stride1_vnni::conv2d_stride1_vnni;
+
 /// Per-lane requantisation parameters (8 lanes).
 #[derive(Clone, Copy)]
 struct Rq8 {
@@ -411,6 +416,10 @@ const PW_PIX: usize = 16;
 pub(super) unsafe fn conv2d_direct_vnni(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
     let (shape, plan, q) = (c.shape, c.plan, c.q);
     let cin = plan.cin_g;
+    // SAFETY (depthwise): the features are this function's contract.
+    if cin == 1 && unsafe { depthwise_vnni::depthwise_stride1_vnni(c, weights, output) } {
+        return;
+    }
     let quads = cin.div_ceil(4);
     if shape.kernel != 1 || shape.stride != 1 || quads > PW_MAX_QUADS {
         // SAFETY: AVX2 is part of this function's contract.
