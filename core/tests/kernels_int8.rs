@@ -313,13 +313,18 @@ fn prepared_add_mul_equal_plain_on_every_pair() {
         muls.push(MulParams { m, ..muls[0] });
     }
     let (mut fast_adds, mut fast_muls) = (0, 0);
+    let mut table = Box::new([0i8; PairTable::LEN]);
     for p in &adds {
         let q = p.prepare();
         let fast = q.fast();
         fast_adds += fast.is_some() as usize;
+        // The pair table of the op (asymmetric ops: a − b, different scales, so a swapped
+        // index would show).
+        let t = PairTable::build(&q, &mut table);
         for a in -128..=127i8 {
             for b in -128..=127i8 {
                 assert_eq!(q.apply(a, b), p.apply(a, b), "{p:?} ({a}, {b})");
+                assert_eq!(BinaryOp::apply(&t, a, b), p.apply(a, b), "table {p:?} ({a}, {b})");
                 if let Some(f) = &fast {
                     assert_eq!(BinaryOp::apply(f, a, b), p.apply(a, b), "fast {p:?} ({a}, {b})");
                 }

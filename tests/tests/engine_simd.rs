@@ -17,10 +17,19 @@ fn repo(p: &str) -> PathBuf {
 }
 
 fn frame(blob: &[u8], l: &[u8], r: &[u8], w: usize, h: usize, ks: KernelSet) -> (Vec<Disp>, Vec<u8>) {
+    frame_with(blob, l, r, w, h, ks, false)
+}
+
+/// `tables`: the gates' element-wise ops as pair tables (`attach_gate_tables`, what host-sim runs).
+fn frame_with(blob: &[u8], l: &[u8], r: &[u8], w: usize, h: usize, ks: KernelSet, tables: bool) -> (Vec<Disp>, Vec<u8>) {
     let aligned = AlignedBlob::new(blob);
     let b = Blob::parse(aligned.bytes()).unwrap();
     let mut arena = vec![0u8; arena_size(&b.config(), w, h, Precision::Int8)];
+    let mut t = vec![0i8; if tables { urs_core::engine::int8::GATE_TABLE_BYTES } else { 0 }];
     let mut e = Int8Engine::new(b, w, h, &mut arena).unwrap();
+    if tables {
+        e.attach_gate_tables(&mut t).unwrap();
+    }
     e.set_kernels(ks);
     let (mut d, mut u) = (vec![Disp::ZERO; w * h], vec![0u8; w * h]);
     e.run(l, r, &mut d, &mut u).unwrap();
@@ -65,12 +74,32 @@ fn every_kernel_variant_gives_the_reference_frame() {
         host_sim::simd::select(v).unwrap();
         let a = frame(&blob, &l, &r, 96, 64, KernelSet::Optimized);
         let b = frame(&blob2, &l2.data, &r2.data, 80, 48, KernelSet::Optimized);
-        eprintln!("{}: firmware frame {}", v.name(), digest(&a));
-        if a != reference || b != reference2 {
+        let at = frame_with(&blob, &l, &r, 96, 64, KernelSet::Optimized, true);
+        let bt = frame_with(&blob2, &l2.data, &r2.data, 80, 48, KernelSet::Optimized, true);
+        eprintln!("{}: firmware frame {} (gate tables: {})", v.name(), digest(&a), digest(&at));
+        if a != reference || b != reference2 || at != reference || bt != reference2 {
             res = Err(format!("kernel variant {} differs from the reference kernels", v.name()));
             break;
         }
     }
     host_sim::simd::select(Simd::Portable).unwrap();
     res.unwrap();
+}
+
+/// A gate table buffer shorter than `GATE_TABLE_BYTES` is refused (a typed error) and the
+/// engine still runs its own ops.
+#[test]
+fn short_gate_tables_are_refused() {
+    let blob = std::fs::read(repo("models/default.int8.urs")).unwrap();
+    let aligned = AlignedBlob::new(&blob);
+    let b = Blob::parse(aligned.bytes()).unwrap();
+    let mut arena = vec![0u8; arena_size(&b.config(), 96, 64, Precision::Int8)];
+    let mut t = vec![0i8; urs_core::engine::int8::GATE_TABLE_BYTES - 1];
+    let mut e = Int8Engine::new(b, 96, 64, &mut arena).unwrap();
+    assert!(matches!(e.attach_gate_tables(&mut t), Err(urs_core::engine::EngineError::Region { what: "gate tables", .. })));
+    let l = std::fs::read(repo("firmware/data/left.raw")).unwrap();
+    let r = std::fs::read(repo("firmware/data/right.raw")).unwrap();
+    let (mut d, mut u) = (vec![Disp::ZERO; 96 * 64], vec![0u8; 96 * 64]);
+    e.run(&l, &r, &mut d, &mut u).unwrap();
+    assert_eq!(digest(&(d, u)), golden_firmware_digest());
 }

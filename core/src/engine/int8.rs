@@ -148,6 +148,9 @@ struct GruParams<'m> {
     /// (decided here, once: the loops then run one or the other).
     ops: GateOps<k::PreparedAdd, k::PreparedMul>,
     fast: Option<GateOps<k::FastAdd, k::FastMul>>,
+    /// The same ops as tables of all input pairs, where the caller gave the memory
+    /// ([`Int8Engine::attach_gate_tables`], hosted builds).
+    tables: Option<GateOps<k::PairTable<'m>, k::PairTable<'m>>>,
     lut_z: &'m [i8; 256],
     lut_zinv: &'m [i8; 256],
     lut_r: &'m [i8; 256],
@@ -186,15 +189,44 @@ impl GateOps<k::PreparedAdd, k::PreparedMul> {
 /// the prepared ones (one monomorphised copy of the loop each).
 macro_rules! with_gate_ops {
     ($gp:expr, |$ops:ident| $body:expr) => {
-        match $gp.fast {
+        match $gp.table_ops() {
             Some($ops) => $body,
-            None => {
-                let $ops = $gp.ops;
-                $body
-            }
+            None => match $gp.fast {
+                Some($ops) => $body,
+                None => {
+                    let $ops = $gp.ops;
+                    $body
+                }
+            },
         }
     };
 }
+
+impl<'m> GruParams<'m> {
+    /// The table form of the gate ops, where attached (never on a bare-metal target, whose
+    /// build then has no code for it).
+    #[inline(always)]
+    fn table_ops(&self) -> Option<GateOps<k::PairTable<'m>, k::PairTable<'m>>> {
+        if cfg!(target_os = "none") {
+            None
+        } else {
+            self.tables
+        }
+    }
+}
+
+/// A closure as a [`k::BinaryOp`] (to fill a table from a prepared op).
+#[derive(Clone, Copy)]
+struct FnOp<'f>(&'f dyn Fn(i8, i8) -> i8);
+
+impl k::BinaryOp for FnOp<'_> {
+    fn apply(&self, a: i8, b: i8) -> i8 {
+        (self.0)(a, b)
+    }
+}
+
+/// Bytes [`Int8Engine::attach_gate_tables`] takes: 7 ops of 64 KiB per ConvGRU scale.
+pub const GATE_TABLE_BYTES: usize = 3 * 7 * k::PairTable::LEN;
 
 /// Parameters of one UGRSM scale (1/8, 1/4).
 #[derive(Clone, Copy)]
@@ -351,6 +383,7 @@ fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineErro
             dn_geo: DispQuant::new(cfg, s, geo_q, "GRU disparity to geo")?,
             ops,
             fast: ops.fast(),
+            tables: None,
             lut_z: lut(blob, l.z)?,
             lut_zinv: lut(blob, l.zinv)?,
             lut_r: lut(blob, l.r)?,
@@ -466,6 +499,34 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
 
     pub fn plan(&self) -> &Plan {
         self.arena.plan()
+    }
+
+    /// Gives the engine [`GATE_TABLE_BYTES`] of memory for its ConvGRU gates' element-wise
+    /// ops as tables of all input pairs (filled here from the engine's own ops, so every
+    /// output stays bit-identical): on a host CPU a table load is several times faster than
+    /// the fixed-point rescalings. A shorter `buf` is refused and changes nothing.
+    pub fn attach_gate_tables(&mut self, buf: &'m mut [i8]) -> Result<(), EngineError> {
+        if buf.len() < GATE_TABLE_BYTES {
+            return Err(EngineError::Region { what: "gate tables", needed: GATE_TABLE_BYTES, available: buf.len() });
+        }
+        let mut chunks = buf.chunks_exact_mut(k::PairTable::LEN).filter_map(|c| <&mut [i8; k::PairTable::LEN]>::try_from(c).ok());
+        for gp in self.ops.p.gru.iter_mut() {
+            let o = gp.ops;
+            let mut next = |op: &dyn Fn(i8, i8) -> i8| -> Result<k::PairTable<'m>, EngineError> {
+                let t = chunks.next().ok_or(EngineError::Region { what: "gate tables", needed: GATE_TABLE_BYTES, available: 0 })?;
+                Ok(k::PairTable::build(&FnOp(op), t))
+            };
+            gp.tables = Some(GateOps {
+                add_z: next(&|a, b| o.add_z.apply(a, b))?,
+                add_r: next(&|a, b| o.add_r.apply(a, b))?,
+                add_q: next(&|a, b| o.add_q.apply(a, b))?,
+                add_h: next(&|a, b| o.add_h.apply(a, b))?,
+                mul_rh: next(&|a, b| o.mul_rh.apply(a, b))?,
+                mul_a: next(&|a, b| o.mul_a.apply(a, b))?,
+                mul_b: next(&|a, b| o.mul_b.apply(a, b))?,
+            });
+        }
+        Ok(())
     }
 
     /// Conv MACs of the last frame, per module ([`crate::network::Module::ALL`] order).

@@ -129,7 +129,10 @@ pub fn run_blob_with(blob_bytes: &[u8], left: &Image, right: &Image, obs: &mut d
         urs_core::blob::BlobPrecision::Int8 => {
             size = arena_size(&cfg, w, h, EnginePrecision::Int8);
             let mut arena = vec![0u8; size];
+            // The gates' element-wise ops as tables (host memory; bit-identical outputs).
+            let mut tables = vec![0i8; urs_core::engine::int8::GATE_TABLE_BYTES];
             let mut e = urs_core::engine::int8::Int8Engine::new(blob, w, h, &mut arena).map_err(engine_err)?;
+            e.attach_gate_tables(&mut tables).map_err(engine_err)?;
             e.run_observed(&left.data, &right.data, &mut disp, &mut unc, obs).map_err(engine_err)?;
         }
         urs_core::blob::BlobPrecision::Fp16 => {

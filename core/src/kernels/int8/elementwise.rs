@@ -314,6 +314,35 @@ impl BinaryOp for FastMul {
     }
 }
 
+/// A binary op as the table of its value on all 65 536 input pairs (index `a·256 + b` as
+/// unsigned bytes): one load per element instead of two or three fixed-point rescalings.
+/// Hosted builds only use it (`Int8Engine::attach_gate_tables`: the caller gives the memory,
+/// 64 KiB per op); equal to the op it was built from by construction.
+#[derive(Clone, Copy)]
+pub struct PairTable<'t> {
+    t: &'t [i8; PairTable::LEN],
+}
+
+impl<'t> PairTable<'t> {
+    /// Entries of one table.
+    pub const LEN: usize = 1 << 16;
+
+    /// Fills `t` with `op` on every pair.
+    pub fn build(op: &impl BinaryOp, t: &'t mut [i8; PairTable::LEN]) -> PairTable<'t> {
+        for (i, d) in t.iter_mut().enumerate() {
+            *d = op.apply((i >> 8) as u8 as i8, i as u8 as i8);
+        }
+        PairTable { t }
+    }
+}
+
+impl BinaryOp for PairTable<'_> {
+    #[inline(always)]
+    fn apply(&self, a: i8, b: i8) -> i8 {
+        self.t[((a as u8 as usize) << 8) | b as u8 as usize]
+    }
+}
+
 /// `out[i] = a[i] ± b[i]` requantised; all three slices of equal length.
 pub fn add(p: &AddParams, a: &[i8], b: &[i8], out: &mut [i8]) -> Result<(), KernelError> {
     p.validate()?;

@@ -38,7 +38,7 @@ pub use conv2d_reference::conv2d_reference;
 pub use conv3d::{conv3d_direct, conv3d_direct_on, conv3d_reference};
 pub use correlation::{correlation_full, correlation_local, CorrQuant, LocalWindow};
 pub use dem::{dem_expand, dequantize_to_disp};
-pub use elementwise::{add, mul, AddParams, BinaryOp, FastAdd, FastMul, MulParams, PreparedAdd, PreparedMul};
+pub use elementwise::{add, mul, AddParams, BinaryOp, FastAdd, FastMul, MulParams, PairTable, PreparedAdd, PreparedMul};
 pub use lookup::{volume_lookup, volume_lookup_reference};
 pub use lut::{apply_lut, apply_lut_in_place, build_lut, lookup};
 pub use softmax::{build_exp_lut, softmax_regression, ExpLut};
