@@ -215,14 +215,17 @@ impl<'m> GruParams<'m> {
     }
 }
 
-/// A closure as a [`k::BinaryOp`] (to fill a table from a prepared op).
-#[derive(Clone, Copy)]
-struct FnOp<'f>(&'f dyn Fn(i8, i8) -> i8);
-
-impl k::BinaryOp for FnOp<'_> {
-    fn apply(&self, a: i8, b: i8) -> i8 {
-        (self.0)(a, b)
-    }
+/// The seven gate ops of `o` as pair tables in the next seven buffers of `t`.
+fn gate_tables<'m, A: k::BinaryOp, M: k::BinaryOp>(o: &GateOps<A, M>, t: &mut impl Iterator<Item = &'m mut [i8; k::PairTable::LEN]>) -> Option<GateOps<k::PairTable<'m>, k::PairTable<'m>>> {
+    Some(GateOps {
+        add_z: k::PairTable::build(&o.add_z, t.next()?),
+        add_r: k::PairTable::build(&o.add_r, t.next()?),
+        add_q: k::PairTable::build(&o.add_q, t.next()?),
+        add_h: k::PairTable::build(&o.add_h, t.next()?),
+        mul_rh: k::PairTable::build(&o.mul_rh, t.next()?),
+        mul_a: k::PairTable::build(&o.mul_a, t.next()?),
+        mul_b: k::PairTable::build(&o.mul_b, t.next()?),
+    })
 }
 
 /// Bytes [`Int8Engine::attach_gate_tables`] takes: 7 ops of 64 KiB per ConvGRU scale.
@@ -511,20 +514,12 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
         }
         let mut chunks = buf.chunks_exact_mut(k::PairTable::LEN).filter_map(|c| <&mut [i8; k::PairTable::LEN]>::try_from(c).ok());
         for gp in self.ops.p.gru.iter_mut() {
-            let o = gp.ops;
-            let mut next = |op: &dyn Fn(i8, i8) -> i8| -> Result<k::PairTable<'m>, EngineError> {
-                let t = chunks.next().ok_or(EngineError::Region { what: "gate tables", needed: GATE_TABLE_BYTES, available: 0 })?;
-                Ok(k::PairTable::build(&FnOp(op), t))
+            // From the branch-free forms where the scale has them (equal, and faster to fill).
+            let t = match gp.fast {
+                Some(f) => gate_tables(&f, &mut chunks),
+                None => gate_tables(&gp.ops, &mut chunks),
             };
-            gp.tables = Some(GateOps {
-                add_z: next(&|a, b| o.add_z.apply(a, b))?,
-                add_r: next(&|a, b| o.add_r.apply(a, b))?,
-                add_q: next(&|a, b| o.add_q.apply(a, b))?,
-                add_h: next(&|a, b| o.add_h.apply(a, b))?,
-                mul_rh: next(&|a, b| o.mul_rh.apply(a, b))?,
-                mul_a: next(&|a, b| o.mul_a.apply(a, b))?,
-                mul_b: next(&|a, b| o.mul_b.apply(a, b))?,
-            });
+            gp.tables = Some(t.ok_or(EngineError::Region { what: "gate tables", needed: GATE_TABLE_BYTES, available: 0 })?);
         }
         Ok(())
     }

@@ -441,15 +441,25 @@ pub(super) unsafe fn conv2d_direct_vnni(c: &Conv2d<'_>, weights: &[i8], output: 
             let n = (npix - p0).min(PW_PIX);
             // The panel: 4 rows of 16 bytes → 16 lanes of 4 bytes.
             for (qd, slot) in panel[..quads].iter_mut().enumerate() {
-                let mut rows = [[0i8; PW_PIX]; 4];
-                for (r, row) in rows.iter_mut().enumerate() {
+                // The four channel rows of the quad at pixels p0 … p0 + 15: loaded in place for
+                // a full block, else through a zeroed copy (missing channels: weight 0).
+                let row = |r: usize| {
                     let ch = 4 * qd + r;
-                    if ch < cin {
-                        row[..n].copy_from_slice(&input[ch * npix + p0..][..n]);
+                    if ch >= cin {
+                        return _mm_setzero_si128();
                     }
-                }
-                // SAFETY: 16-byte loads from 16-byte arrays.
-                let [r0, r1, r2, r3] = rows.map(|r| unsafe { _mm_loadu_si128(r.as_ptr().cast()) });
+                    let src = &input[ch * npix + p0..][..n];
+                    if n == PW_PIX {
+                        // SAFETY: 16 bytes inside `src`.
+                        unsafe { _mm_loadu_si128(src.as_ptr().cast()) }
+                    } else {
+                        let mut b = [0i8; PW_PIX];
+                        b[..n].copy_from_slice(src);
+                        // SAFETY: a 16-byte array.
+                        unsafe { _mm_loadu_si128(b.as_ptr().cast()) }
+                    }
+                };
+                let [r0, r1, r2, r3] = [row(0), row(1), row(2), row(3)];
                 let flip = _mm_set1_epi8(i8::MIN);
                 let (r0, r1, r2, r3) = (_mm_xor_si128(r0, flip), _mm_xor_si128(r1, flip), _mm_xor_si128(r2, flip), _mm_xor_si128(r3, flip));
                 let (a_lo, a_hi) = (_mm_unpacklo_epi8(r0, r1), _mm_unpackhi_epi8(r0, r1));
@@ -534,16 +544,7 @@ unsafe fn pw_block<const NB: usize>(panel: &[__m512i], weights: &[i8], cin: usiz
     }
     for (b, a) in acc.into_iter().enumerate() {
         let j = j0 + b;
-        let p = Rq8::uniform(pre.bias[j], pre.mult[j], q.output_zp, q.act_min, q.act_max);
-        let halves = [_mm512_castsi512_si256(a), _mm512_extracti64x4_epi64(a, 1)];
-        let mut bytes = [0u8; PW_PIX];
-        for (h, v) in halves.into_iter().enumerate() {
-            let [x, y] = pack8(requant8(v, &p));
-            bytes[8 * h..8 * h + 4].copy_from_slice(&x);
-            bytes[8 * h + 4..8 * h + 8].copy_from_slice(&y);
-        }
-        for (d, &s) in output[(o + b) * npix + p0..][..n].iter_mut().zip(&bytes) {
-            *d = s as i8;
-        }
+        let p = requant16::Rq16::new(pre.bias[j], pre.mult[j], q.output_zp, q.act_min, q.act_max);
+        requant16::store16(requant16::requant16(a, &p), &mut output[(o + b) * npix + p0..][..n], n);
     }
 }

@@ -88,21 +88,44 @@ pub(in crate::kernels::int8) unsafe fn depthwise_stride1_vnni(c: &Conv2d<'_>, we
             for y in 0..h_out {
                 build(y + k - 1);
                 let out = &mut output[o * out_plane + y * w_out..][..w_out];
+                let slots: [*const u8; MAX_K] = core::array::from_fn(|ky| {
+                    // SAFETY: slot (y + ky) mod k of the ring (only ky < k is read).
+                    unsafe { ring.add(((y + ky) % k) * wps) }.cast_const()
+                });
                 for x0 in (0..w_out).step_by(LANES) {
-                    let mut acc = _mm512_setzero_si512();
-                    for ky in 0..k {
-                        // SAFETY: slot (y + ky) mod k holds padded row y + ky.
-                        let row = unsafe { ring.add(((y + ky) % k) * wps + x0) };
-                        for kx in 0..k {
-                            // SAFETY: bytes x0 + kx … x0 + kx + 15 < wps of the slot.
-                            let x = _mm512_cvtepu8_epi32(unsafe { _mm_loadu_si128(row.add(kx).cast()) });
-                            acc = _mm512_dpbusd_epi32(acc, x, wv[ky * k + kx]);
+                    // SAFETY: the slots hold padded rows y … y + k − 1; every load ends
+                    // inside the slot (x0 + kx + 16 ≤ wps).
+                    let acc = unsafe {
+                        if k == 3 {
+                            sum_taps::<3>(&slots, x0, 3, &wv)
+                        } else {
+                            sum_taps::<0>(&slots, x0, k, &wv)
                         }
-                    }
+                    };
                     store16(requant16(acc, &p), &mut out[x0..], (w_out - x0).min(LANES));
                 }
             }
         }
     }
     true
+}
+
+/// The `k²` taps of 16 pixels from `x0`: one zero-extending load and one `vpdpbusd` each.
+/// `K`: the kernel size when known at compile time (the loops unroll), 0: `k`.
+///
+/// # Safety
+/// The features; `slots[ky]` is valid for `x0 + k + 15` bytes for `ky < k`.
+#[target_feature(enable = "avx2,avx512f,avx512bw,avx512vnni")]
+#[inline]
+unsafe fn sum_taps<const K: usize>(slots: &[*const u8; MAX_K], x0: usize, k: usize, wv: &[__m512i; MAX_K * MAX_K]) -> __m512i {
+    let k = if K == 0 { k } else { K };
+    let mut acc = _mm512_setzero_si512();
+    for ky in 0..k {
+        for kx in 0..k {
+            // SAFETY: the caller's contract.
+            let x = _mm512_cvtepu8_epi32(unsafe { _mm_loadu_si128(slots[ky].add(x0 + kx).cast()) });
+            acc = _mm512_dpbusd_epi32(acc, x, wv[ky * k + kx]);
+        }
+    }
+    acc
 }

@@ -16,14 +16,15 @@
 //! Bit-exact with the reference for the reasons in [`super`]: i32 wrapping sums of exact
 //! products, padding stored as the zero point (its products cancel in the folded bias
 //! `bias − (zp + 128) · Σ w`), missing channels of the last quad with weight 0, and the same
-//! [`super::requant8`]. The rows and the reordered weights live on the stack (the host's);
+//! [`super::requant16`]. The rows and the reordered weights live on the stack (the host's);
 //! a conv above [`ROW_BYTES`] / [`WEIGHT_QUADS`] returns `false` and the caller runs the
 //! im2col kernel.
 
 use core::arch::x86_64::*;
 use core::mem::MaybeUninit;
 
-use super::{pack8, requant8, Dot4, Rq8, VnniDot};
+use super::requant16::{requant16, store16, Rq16};
+use super::{Dot4, VnniDot};
 use crate::kernels::int8::conv::Conv2d;
 use crate::quant::QuantMultiplier;
 
@@ -264,17 +265,8 @@ unsafe fn channels<const NB: usize>(g: &Geometry, rows: *const u8, wq: *const i3
     let sums = unsafe { block::<NB>(g, rows, wq, y, s.x0, o) };
     for (b, acc) in sums.into_iter().enumerate() {
         let j = o + b;
-        let p = Rq8::uniform(s.bias[j], s.mult[j], s.q.output_zp, s.q.act_min, s.q.act_max);
-        let halves = [_mm512_castsi512_si256(acc), _mm512_extracti64x4_epi64(acc, 1)];
-        let mut bytes = [0u8; LANES];
-        for (hf, v) in halves.into_iter().enumerate() {
-            let [lo, hi] = pack8(requant8(v, &p));
-            bytes[8 * hf..8 * hf + 4].copy_from_slice(&lo);
-            bytes[8 * hf + 4..8 * hf + 8].copy_from_slice(&hi);
-        }
-        for (d, &v) in s.out[j * s.out_plane + s.x0..][..s.n].iter_mut().zip(&bytes) {
-            *d = v as i8;
-        }
+        let p = Rq16::new(s.bias[j], s.mult[j], s.q.output_zp, s.q.act_min, s.q.act_max);
+        store16(requant16(acc, &p), &mut s.out[j * s.out_plane + s.x0..][..s.n], s.n);
     }
     NB
 }
