@@ -96,6 +96,23 @@ fn wide_stride1_case() -> impl Strategy<Value = Case> {
         .prop_map(|(c, shape, input, weights, bias, mult)| Case { shape, input, weights, bias, mult, ..c })
 }
 
+/// One input channel, one group (the stem on gray images): 1–24 outputs, stride 1 or 2.
+fn one_input_case() -> impl Strategy<Value = Case> {
+    (case(1), 1usize..=24, 1usize..8, 1usize..90, prop_oneof![Just(1usize), Just(3), Just(5), Just(7)], 1usize..3)
+        .prop_flat_map(|(c, cout, h, w, k, stride)| {
+            let shape = Conv2dShape { c_in: 1, h, w, c_out: cout, kernel: k, stride, groups: 1 };
+            (
+                Just(c),
+                Just(shape),
+                proptest::collection::vec(any::<i8>(), shape.input_len()),
+                proptest::collection::vec(any::<i8>(), shape.weight_len()),
+                proptest::collection::vec(bias(), shape.c_out),
+                proptest::collection::vec(multiplier(), shape.c_out),
+            )
+        })
+        .prop_map(|(c, shape, input, weights, bias, mult)| Case { shape, input, weights, bias, mult, ..c })
+}
+
 /// Depthwise / pointwise shapes (what `conv2d` sends to the direct kernel).
 fn direct_case() -> impl Strategy<Value = Case> {
     (case(1), any::<bool>()).prop_map(|(mut c, pointwise)| {
@@ -267,6 +284,14 @@ macro_rules! variant_tests {
                 fn wide_stride1_is_bit_exact(c in wide_stride1_case()) {
                     if !skip() {
                         prop_assert_eq!(im2col(&c), reference(&c), "{:?}", c.shape);
+                        prop_assert_eq!(dispatch(&c), reference(&c), "{:?}", c.shape);
+                    }
+                }
+
+                #[test]
+                fn one_input_channel_is_bit_exact(c in one_input_case()) {
+                    if !skip() {
+                        prop_assert_eq!(direct(&c), reference(&c), "{:?}", c.shape);
                         prop_assert_eq!(dispatch(&c), reference(&c), "{:?}", c.shape);
                     }
                 }

@@ -417,7 +417,7 @@ pub(super) unsafe fn conv2d_direct_vnni(c: &Conv2d<'_>, weights: &[i8], output: 
     let (shape, plan, q) = (c.shape, c.plan, c.q);
     let cin = plan.cin_g;
     // SAFETY (depthwise): the features are this function's contract.
-    if cin == 1 && unsafe { depthwise_vnni::depthwise_stride1_vnni(c, weights, output) } {
+    if cin == 1 && unsafe { depthwise_vnni::depthwise_vnni(c, weights, output) } {
         return;
     }
     let quads = cin.div_ceil(4);
