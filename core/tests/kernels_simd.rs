@@ -182,7 +182,7 @@ impl Case3 {
 
 fn case3() -> impl Strategy<Value = Case3> {
     // c_in up to 20 and k = 5: fan-ins past the Arm im2col's stack columns (432) too.
-    (prop_oneof![3 => 1usize..4, 1 => 4usize..21], 1usize..6, 1usize..5, 1usize..5, 1usize..75, prop_oneof![Just(1usize), Just(3), Just(5)])
+    (prop_oneof![3 => 1usize..4, 1 => 4usize..21], prop_oneof![3 => 1usize..6, 1 => 6usize..13], 1usize..5, 1usize..5, 1usize..75, prop_oneof![Just(1usize), Just(3), Just(5)])
         .prop_flat_map(|(c_in, c_out, d, h, w, k)| {
             let shape = Conv3dShape { c_in, d, h, w, c_out, kernel: k };
             (

@@ -84,7 +84,14 @@ pub unsafe fn conv3d_direct_on(
     match simd {
         // SAFETY: the caller's contract.
         #[cfg(target_arch = "x86_64")]
-        Simd::Avx2 | Simd::Avx512Vnni => unsafe { super::x86::conv3d_direct_avx2(shape, q, input, weights, output) },
+        Simd::Avx2 => unsafe { super::x86::conv3d_direct_avx2(shape, q, input, weights, output) },
+        // SAFETY: the caller's contract (the pixel-lane GEMM where it fits, else the row kernel).
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx512Vnni => unsafe {
+            if !super::x86::conv3d_vnni(shape, q, input, weights, output) {
+                super::x86::conv3d_direct_avx2(shape, q, input, weights, output)
+            }
+        },
         // The Arm variants (emulated off Arm): im2col + the DSP dot product where the fan-in fits.
         Simd::ArmDsp | Simd::Helium => {
             if !super::dsp::conv3d_im2col_dsp(shape, q, input, weights, output) {

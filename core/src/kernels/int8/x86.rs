@@ -19,9 +19,11 @@ use super::conv::{Conv2d, ConvQuant};
 use super::conv2d_im2col::{fill, COLS};
 use crate::quant::QuantMultiplier;
 
+mod conv3d_vnni;
 mod depthwise_vnni;
 mod requant16;
 mod stride1_vnni;
+pub(super) use conv3d_vnni::conv3d_vnni;
 pub(super) use stride1_vnni::conv2d_stride1_vnni;
 
 /// Per-lane requantisation parameters (8 lanes).
