@@ -19,6 +19,9 @@ pub(in crate::kernels::int8) struct Rq16 {
     zp: __m512i,
     lo: __m512i,
     hi: __m512i,
+    /// No left shift and a multiplier other than `i32::MIN`: the shift cannot saturate and
+    /// the doubling high multiply cannot overflow, so those steps are skipped (same values).
+    simple: bool,
 }
 
 impl Rq16 {
@@ -39,6 +42,7 @@ impl Rq16 {
             zp: _mm512_set1_epi32(zp),
             lo: _mm512_set1_epi32(lo as i32),
             hi: _mm512_set1_epi32(hi as i32),
+            simple: left == 0 && m.multiplier != i32::MIN,
         }
     }
 }
@@ -51,16 +55,23 @@ pub(in crate::kernels::int8) fn requant16(acc: __m512i, p: &Rq16) -> __m128i {
     let min = _mm512_set1_epi32(i32::MIN);
     let x = _mm512_add_epi32(acc, p.bias);
     // Saturating `x << left`.
-    let mut s = _mm512_sllv_epi32(x, p.left);
-    s = _mm512_mask_mov_epi32(s, _mm512_cmpgt_epi32_mask(x, p.hi_lim), max);
-    s = _mm512_mask_mov_epi32(s, _mm512_cmpgt_epi32_mask(p.lo_lim, x), min);
+    let s = if p.simple {
+        x
+    } else {
+        let s = _mm512_sllv_epi32(x, p.left);
+        let s = _mm512_mask_mov_epi32(s, _mm512_cmpgt_epi32_mask(x, p.hi_lim), max);
+        _mm512_mask_mov_epi32(s, _mm512_cmpgt_epi32_mask(p.lo_lim, x), min)
+    };
     // ⌊(s·m + 2³⁰) / 2³¹⌋: even lanes in the low, odd lanes in the high dword of 64-bit products.
     let nudge = _mm512_set1_epi64(1 << 30);
     let even = _mm512_add_epi64(_mm512_mul_epi32(s, p.mult), nudge);
     let odd = _mm512_add_epi64(_mm512_mul_epi32(_mm512_srli_epi64(s, 32), _mm512_srli_epi64(p.mult, 32)), nudge);
     let mut r = _mm512_mask_blend_epi32(0xaaaa, _mm512_srli_epi64(even, 31), _mm512_slli_epi64(odd, 1));
-    let both_min = _mm512_cmpeq_epi32_mask(s, min) & _mm512_cmpeq_epi32_mask(p.mult, min);
-    r = _mm512_mask_mov_epi32(r, both_min, max);
+    if !p.simple {
+        // i32::MIN² is the one product that overflows: SaturatingRoundingDoublingHighMul gives MAX.
+        let both_min = _mm512_cmpeq_epi32_mask(s, min) & _mm512_cmpeq_epi32_mask(p.mult, min);
+        r = _mm512_mask_mov_epi32(r, both_min, max);
+    }
     // RoundingDivideByPOT: (r >> e) + (rem > mask/2 + (r < 0)).
     let one = _mm512_set1_epi32(1);
     let rem = _mm512_and_si512(r, p.rmask);
