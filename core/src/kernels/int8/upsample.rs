@@ -106,6 +106,10 @@ pub fn upsample_bilinear(zp: i32, c: usize, h: usize, w: usize, factor: usize, s
     let f2 = 2 * factor as i32;
     let d = (f2 * f2) as u32;
     let (sh, pow2) = (d.trailing_zeros(), d.is_power_of_two());
+    #[cfg(target_arch = "x86_64")]
+    if separable_int8(zp, c, h, w, factor, src, dst) {
+        return Ok(());
+    }
     run(c, h, w, factor, src, dst, |v, wy, wx| {
         let (wy, wx) = (wy as i32, wx as i32);
         let [a, b, cc, dd] = v.map(|x| x as i32 - zp);
@@ -115,6 +119,56 @@ pub fn upsample_bilinear(zp: i32, c: usize, h: usize, w: usize, factor: usize, s
         (round_div_u32(s, d, sh, pow2) + zp).clamp(-128, 127) as i8
     });
     Ok(())
+}
+
+/// Output columns [`separable_int8`] keeps per cached row.
+#[cfg(target_arch = "x86_64")]
+const SEPARABLE_MAX_W: usize = 4096;
+
+/// [`upsample_bilinear`] in two passes (x86-64, where the vertical pass vectorises): each
+/// source row is blended horizontally once, `a·(2f − wx) + b·wx` into an i32 row, and each
+/// output row is the vertical blend of two such rows — the same integer `s` as the one-pass
+/// form, rounded the same way. `false` (nothing written) for rows wider than the cache.
+#[cfg(target_arch = "x86_64")]
+fn separable_int8(zp: i32, c: usize, h: usize, w: usize, f: usize, src: &[i8], dst: &mut [i8]) -> bool {
+    let (ho, wo) = (h * f, w * f);
+    if wo > SEPARABLE_MAX_W || h == 0 || w == 0 {
+        return false;
+    }
+    let f2 = 2 * f as i32;
+    let d = (f2 * f2) as u32;
+    let (sh, pow2) = (d.trailing_zeros(), d.is_power_of_two());
+    let mut taps = [(0usize, 0usize, 0i32); SEPARABLE_MAX_W];
+    for (ox, t) in taps[..wo].iter_mut().enumerate() {
+        let (x0, x1, wx) = axis(ox, f, w);
+        *t = (x0, x1, wx as i32);
+    }
+    let mut rows = [[0i32; SEPARABLE_MAX_W]; 2];
+    let mut cached = [usize::MAX; 2];
+    for ch in 0..c {
+        let plane = &src[ch * h * w..][..h * w];
+        cached = [usize::MAX; 2];
+        for oy in 0..ho {
+            let (y0, y1, wy) = axis(oy, f, h);
+            for (slot, y) in [(y0 % 2, y0), (y1 % 2, y1)] {
+                if cached[slot] != y {
+                    let r = &plane[y * w..][..w];
+                    for (v, &(x0, x1, wx)) in rows[slot][..wo].iter_mut().zip(&taps[..wo]) {
+                        *v = (r[x0] as i32 - zp) * (f2 - wx) + (r[x1] as i32 - zp) * wx;
+                    }
+                    cached[slot] = y;
+                }
+            }
+            let (wy, wt) = (wy as i32, f2 - wy as i32);
+            let (top, bot) = (&rows[y0 % 2][..wo], &rows[y1 % 2][..wo]);
+            let out = &mut dst[(ch * ho + oy) * wo..][..wo];
+            for ((o, &t), &b) in out.iter_mut().zip(top).zip(bot) {
+                *o = (round_div_u32(t * wt + b * wy, d, sh, pow2) + zp).clamp(-128, 127) as i8;
+            }
+        }
+    }
+    let _ = cached;
+    true
 }
 
 /// Fixed-point disparity map `[h, w]` → `[f·h, f·w]`, multiplied by `gain` before the
