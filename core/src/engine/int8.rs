@@ -150,6 +150,7 @@ struct GruParams<'m> {
     fast: Option<GateOps<k::FastAdd, k::FastMul>>,
     /// The same ops as tables of all input pairs, where the caller gave the memory
     /// ([`Int8Engine::attach_gate_tables`], hosted builds).
+    #[cfg_attr(target_os = "none", allow(dead_code))]
     tables: Option<GateOps<k::PairTable<'m>, k::PairTable<'m>>>,
     lut_z: &'m [i8; 256],
     lut_zinv: &'m [i8; 256],
@@ -185,11 +186,13 @@ impl GateOps<k::PreparedAdd, k::PreparedMul> {
     }
 }
 
-/// Runs `$body` with `$ops` bound to the scale's fast gate ops where they exist, else to
-/// the prepared ones (one monomorphised copy of the loop each).
+/// Runs `$body` with `$ops` bound to the scale's gate ops as tables where the caller
+/// attached them, else its fast gate ops where they exist, else the prepared ones (one
+/// monomorphised copy of the loop each).
+#[cfg(not(target_os = "none"))]
 macro_rules! with_gate_ops {
     ($gp:expr, |$ops:ident| $body:expr) => {
-        match $gp.table_ops() {
+        match $gp.tables {
             Some($ops) => $body,
             None => match $gp.fast {
                 Some($ops) => $body,
@@ -202,20 +205,23 @@ macro_rules! with_gate_ops {
     };
 }
 
-impl<'m> GruParams<'m> {
-    /// The table form of the gate ops, where attached (never on a bare-metal target, whose
-    /// build then has no code for it).
-    #[inline(always)]
-    fn table_ops(&self) -> Option<GateOps<k::PairTable<'m>, k::PairTable<'m>>> {
-        if cfg!(target_os = "none") {
-            None
-        } else {
-            self.tables
+/// Bare-metal builds: no table arm, so no copy of the gate loops for tables (the field
+/// stays `None`: `attach_gate_tables` is hosted-only).
+#[cfg(target_os = "none")]
+macro_rules! with_gate_ops {
+    ($gp:expr, |$ops:ident| $body:expr) => {
+        match $gp.fast {
+            Some($ops) => $body,
+            None => {
+                let $ops = $gp.ops;
+                $body
+            }
         }
-    }
+    };
 }
 
 /// The seven gate ops of `o` as pair tables in the next seven buffers of `t`.
+#[cfg(not(target_os = "none"))]
 fn gate_tables<'m, A: k::BinaryOp, M: k::BinaryOp>(o: &GateOps<A, M>, t: &mut impl Iterator<Item = &'m mut [i8; k::PairTable::LEN]>) -> Option<GateOps<k::PairTable<'m>, k::PairTable<'m>>> {
     Some(GateOps {
         add_z: k::PairTable::build(&o.add_z, t.next()?),
@@ -508,6 +514,7 @@ impl<'m, 'a> Int8Engine<'m, 'a> {
     /// ops as tables of all input pairs (filled here from the engine's own ops, so every
     /// output stays bit-identical): on a host CPU a table load is several times faster than
     /// the fixed-point rescalings. A shorter `buf` is refused and changes nothing.
+    #[cfg(not(target_os = "none"))]
     pub fn attach_gate_tables(&mut self, buf: &'m mut [i8]) -> Result<(), EngineError> {
         if buf.len() < GATE_TABLE_BYTES {
             return Err(EngineError::Region { what: "gate tables", needed: GATE_TABLE_BYTES, available: buf.len() });
