@@ -78,39 +78,29 @@ fn case(max_cin_g: usize) -> impl Strategy<Value = Case> {
         .prop_map(|(shape, input, weights, bias, mult, zp_in, zp_out, act)| Case { shape, input, weights, bias, mult, zp_in, zp_out, act })
 }
 
+/// `c`'s zero points and activation with fresh data for `shape`.
+fn reshaped(c: Case, shape: Conv2dShape) -> impl Strategy<Value = Case> {
+    (
+        Just(c),
+        proptest::collection::vec(any::<i8>(), shape.input_len()),
+        proptest::collection::vec(any::<i8>(), shape.weight_len()),
+        proptest::collection::vec(bias(), shape.c_out),
+        proptest::collection::vec(multiplier(), shape.c_out),
+    )
+        .prop_map(move |(c, input, weights, bias, mult)| Case { shape, input, weights, bias, mult, ..c })
+}
+
 /// Stride-1 convs with the channel counts of the network's dense 3×3 convs (up to 64 in, 40
 /// out per group: the VNNI pixel-lane kernel's 16/8/4/1-channel blocks and partial quads).
 fn wide_stride1_case() -> impl Strategy<Value = Case> {
     (case(1), 1usize..=64, 1usize..=40, 1usize..3, 1usize..6, 1usize..70, prop_oneof![Just(1usize), Just(2), Just(3), Just(5), Just(7)])
-        .prop_flat_map(|(c, cig, cog, groups, h, w, k)| {
-            let shape = Conv2dShape { c_in: cig * groups, h, w, c_out: cog * groups, kernel: k, stride: 1, groups };
-            (
-                Just(c),
-                Just(shape),
-                proptest::collection::vec(any::<i8>(), shape.input_len()),
-                proptest::collection::vec(any::<i8>(), shape.weight_len()),
-                proptest::collection::vec(bias(), shape.c_out),
-                proptest::collection::vec(multiplier(), shape.c_out),
-            )
-        })
-        .prop_map(|(c, shape, input, weights, bias, mult)| Case { shape, input, weights, bias, mult, ..c })
+        .prop_flat_map(|(c, cig, cog, groups, h, w, k)| reshaped(c, Conv2dShape { c_in: cig * groups, h, w, c_out: cog * groups, kernel: k, stride: 1, groups }))
 }
 
 /// One input channel, one group (the stem on gray images): 1–24 outputs, stride 1 or 2.
 fn one_input_case() -> impl Strategy<Value = Case> {
     (case(1), 1usize..=24, 1usize..8, 1usize..90, prop_oneof![Just(1usize), Just(3), Just(5), Just(7)], 1usize..3)
-        .prop_flat_map(|(c, cout, h, w, k, stride)| {
-            let shape = Conv2dShape { c_in: 1, h, w, c_out: cout, kernel: k, stride, groups: 1 };
-            (
-                Just(c),
-                Just(shape),
-                proptest::collection::vec(any::<i8>(), shape.input_len()),
-                proptest::collection::vec(any::<i8>(), shape.weight_len()),
-                proptest::collection::vec(bias(), shape.c_out),
-                proptest::collection::vec(multiplier(), shape.c_out),
-            )
-        })
-        .prop_map(|(c, shape, input, weights, bias, mult)| Case { shape, input, weights, bias, mult, ..c })
+        .prop_flat_map(|(c, cout, h, w, k, stride)| reshaped(c, Conv2dShape { c_in: 1, h, w, c_out: cout, kernel: k, stride, groups: 1 }))
 }
 
 /// Depthwise / pointwise shapes (what `conv2d` sends to the direct kernel).
