@@ -213,6 +213,58 @@ fn saturating_case() -> Case {
     Case { shape, input, weights, bias, mult, zp_in: -128, zp_out: 127, act: Act::None }
 }
 
+/// A local-volume case: groups × cg channels (cg 4 and 8 take the VNNI path, the others the
+/// portable one), radius 1–4, centres fractional, integer, at the borders and outside the row.
+#[derive(Clone, Debug)]
+struct CorrCase {
+    q: CorrQuant,
+    groups: usize,
+    c: usize,
+    h: usize,
+    w: usize,
+    radius: usize,
+    left: Vec<i8>,
+    right: Vec<i8>,
+    center: Vec<urs_core::kernels::Disp>,
+}
+
+fn corr_case() -> impl Strategy<Value = CorrCase> {
+    use urs_core::quant::QParams;
+    (prop_oneof![3 => Just(4usize), 3 => Just(8), 1 => Just(1), 1 => Just(3)], 1usize..5, 1usize..4, 1usize..40, 1usize..5, -128i32..128, -128i32..128, -128i32..128, 1e-3f32..0.2)
+        .prop_flat_map(|(cg, groups, h, w, radius, zl, zr, zo, s_out)| {
+            let c = cg * groups;
+            (
+                Just((cg, groups, h, w, radius, zl, zr, zo, s_out)),
+                proptest::collection::vec(any::<i8>(), c * h * w),
+                proptest::collection::vec(any::<i8>(), c * h * w),
+                proptest::collection::vec((0u8..4, any::<i32>()), h * w),
+            )
+        })
+        .prop_filter_map("a valid quantisation", |((cg, groups, h, w, radius, zl, zr, zo, s_out), left, right, cs)| {
+            use urs_core::kernels::Disp;
+            let q = CorrQuant::new(QParams::new(0.03, zl), QParams::new(0.05, zr), QParams::new(s_out, zo), cg).ok()?;
+            let center = cs
+                .into_iter()
+                .map(|(kind, v)| match kind {
+                    0 => Disp::from_bits(v.rem_euclid(70 << 16) - (20 << 16)),
+                    1 => Disp::from_num(v.rem_euclid(12)),
+                    2 => Disp::from_bits(v.rem_euclid(1 << 16)),
+                    _ => Disp::from_bits(v),
+                })
+                .collect();
+            Some(CorrCase { q, groups, c: cg * groups, h, w, radius, left, right, center })
+        })
+}
+
+fn corr_with(v: Simd, c: &CorrCase) -> Vec<i8> {
+    let kn = 2 * c.radius + 1;
+    let mut out = vec![0i8; c.groups * kn * c.h * c.w];
+    let window = LocalWindow { radius: c.radius, delta: urs_core::kernels::Disp::from_num(1) };
+    // SAFETY: callers check the CPU supports `v`.
+    unsafe { correlation_local_on(v, &c.q, c.groups, c.c, c.h, c.w, window, &c.left, &c.right, &c.center, &mut out).unwrap() };
+    out
+}
+
 macro_rules! variant_tests {
     ($($module:ident => $simd:expr),+ $(,)?) => {$(
         mod $module {
@@ -283,6 +335,13 @@ macro_rules! variant_tests {
                     if !skip() {
                         prop_assert_eq!(direct(&c), reference(&c), "{:?}", c.shape);
                         prop_assert_eq!(dispatch(&c), reference(&c), "{:?}", c.shape);
+                    }
+                }
+
+                #[test]
+                fn local_volume_is_bit_exact(c in corr_case()) {
+                    if !skip() {
+                        prop_assert_eq!(corr_with(SIMD, &c), corr_with(Simd::Portable, &c), "groups {} c {} {}x{} r {}", c.groups, c.c, c.h, c.w, c.radius);
                     }
                 }
 

@@ -233,6 +233,12 @@ pub struct NarrowMultiplier {
 }
 
 impl NarrowMultiplier {
+    /// `(multiplier, round, neg, right)`: the constants of [`Self::apply_doubled`], for
+    /// kernels that apply it lane-wise.
+    pub const fn parts(&self) -> (i32, i32, i32, u32) {
+        (self.multiplier, self.round, self.neg, self.right)
+    }
+
     #[inline(always)]
     pub fn apply(&self, x: i32) -> i32 {
         self.apply_doubled(x.wrapping_shl(1))

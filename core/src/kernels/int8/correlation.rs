@@ -63,7 +63,7 @@ impl CorrQuant {
 /// Whether every correlation accumulator of `cg`-channel groups is within the narrow
 /// multiply's range: a dot product is at most `cg·255²` in magnitude, and the linear
 /// interpolation of two of them no more.
-fn narrow_dots(cg: usize) -> bool {
+pub(super) fn narrow_dots(cg: usize) -> bool {
     (cg as u64).saturating_mul(255 * 255) <= crate::quant::NARROW_MAX as u64
 }
 
@@ -151,6 +151,30 @@ pub fn correlation_local(
     center: &[Disp],
     out: &mut [i8],
 ) -> Result<(), KernelError> {
+    // SAFETY: `active()` only names variants the process promised through `simd::select`.
+    unsafe { correlation_local_on(crate::kernels::simd::active(), q, groups, c, h, w, window, left, right, center, out) }
+}
+
+/// [`correlation_local`] with an explicit kernel variant (AVX-512 VNNI: 16 pixels per
+/// register, [`super::x86`]; every other variant the portable code).
+///
+/// # Safety
+/// The CPU supports `simd` (see [`crate::kernels::simd::select`]).
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn correlation_local_on(
+    simd: crate::kernels::simd::Simd,
+    q: &CorrQuant,
+    groups: usize,
+    c: usize,
+    h: usize,
+    w: usize,
+    window: LocalWindow,
+    left: &[i8],
+    right: &[i8],
+    center: &[Disp],
+    out: &mut [i8],
+) -> Result<(), KernelError> {
+    let _ = simd;
     q.validate()?;
     let cg = validate_features(groups, c, h, w, left, right)?;
     if window.radius > 64 {
@@ -160,6 +184,13 @@ pub fn correlation_local(
     check_len("center", center.len(), h * w)?;
     check_len("out", out.len(), dims(&[groups, kn, h, w])?)?;
     if window.delta.to_bits() == 1 << 16 && groups * (kn + 1) <= SHARED_DOTS {
+        #[cfg(target_arch = "x86_64")]
+        if simd == crate::kernels::simd::Simd::Avx512Vnni {
+            // SAFETY: the caller's contract (the CPU has the variant's features).
+            if unsafe { super::x86::local_unit_step_vnni(q, groups, cg, h, w, window.radius, left, right, center, out) } {
+                return Ok(());
+            }
+        }
         local_unit_step(q, groups, cg, h, w, window.radius, left, right, center, out);
     } else {
         local_any_step(q, groups, cg, h, w, window, left, right, center, out);

@@ -36,7 +36,7 @@ pub use conv2d_direct::{conv2d_direct, conv2d_direct_on};
 pub use conv2d_im2col::{conv2d_im2col, conv2d_im2col_buffer_size, conv2d_im2col_on, COLS as IM2COL_COLS};
 pub use conv2d_reference::conv2d_reference;
 pub use conv3d::{conv3d_direct, conv3d_direct_on, conv3d_reference};
-pub use correlation::{correlation_full, correlation_local, CorrQuant, LocalWindow};
+pub use correlation::{correlation_full, correlation_local, correlation_local_on, CorrQuant, LocalWindow};
 pub use dem::{dem_expand, dequantize_to_disp};
 pub use elementwise::{add, mul, AddParams, BinaryOp, FastAdd, FastMul, MulParams, PairTable, PreparedAdd, PreparedMul};
 pub use lookup::{volume_lookup, volume_lookup_reference};

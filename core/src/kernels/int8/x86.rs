@@ -20,10 +20,12 @@ use super::conv2d_im2col::{fill, COLS};
 use crate::quant::QuantMultiplier;
 
 mod conv3d_vnni;
+mod correlation_vnni;
 mod depthwise_vnni;
 mod requant16;
 mod stride1_vnni;
 pub(super) use conv3d_vnni::conv3d_vnni;
+pub(super) use correlation_vnni::local_unit_step_vnni;
 pub(super) use stride1_vnni::conv2d_stride1_vnni;
 
 /// Per-lane requantisation parameters (8 lanes).
