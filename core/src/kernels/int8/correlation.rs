@@ -156,7 +156,7 @@ pub fn correlation_local(
 }
 
 /// [`correlation_local`] with an explicit kernel variant (AVX-512 VNNI: 16 pixels per
-/// register, [`super::x86`]; every other variant the portable code).
+/// register, in the `x86` module; every other variant the portable code).
 ///
 /// # Safety
 /// The CPU supports `simd` (see [`crate::kernels::simd::select`]).
