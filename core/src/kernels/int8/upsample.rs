@@ -144,10 +144,10 @@ fn separable_int8(zp: i32, c: usize, h: usize, w: usize, f: usize, src: &[i8], d
         *t = (x0, x1, wx as i32);
     }
     let mut rows = [[0i32; SEPARABLE_MAX_W]; 2];
-    let mut cached = [usize::MAX; 2];
     for ch in 0..c {
         let plane = &src[ch * h * w..][..h * w];
-        cached = [usize::MAX; 2];
+        // The source row each slot holds (source row y lives in slot y mod 2).
+        let mut cached = [usize::MAX; 2];
         for oy in 0..ho {
             let (y0, y1, wy) = axis(oy, f, h);
             for (slot, y) in [(y0 % 2, y0), (y1 % 2, y1)] {
@@ -167,7 +167,6 @@ fn separable_int8(zp: i32, c: usize, h: usize, w: usize, f: usize, src: &[i8], d
             }
         }
     }
-    let _ = cached;
     true
 }
 

@@ -466,12 +466,7 @@ pub(super) unsafe fn conv2d_direct_vnni(c: &Conv2d<'_>, weights: &[i8], output: 
                 let [r0, r1, r2, r3] = [row(0), row(1), row(2), row(3)];
                 let flip = _mm_set1_epi8(i8::MIN);
                 let (r0, r1, r2, r3) = (_mm_xor_si128(r0, flip), _mm_xor_si128(r1, flip), _mm_xor_si128(r2, flip), _mm_xor_si128(r3, flip));
-                let (a_lo, a_hi) = (_mm_unpacklo_epi8(r0, r1), _mm_unpackhi_epi8(r0, r1));
-                let (b_lo, b_hi) = (_mm_unpacklo_epi8(r2, r3), _mm_unpackhi_epi8(r2, r3));
-                let l0 = _mm_unpacklo_epi16(a_lo, b_lo);
-                let l1 = _mm_unpackhi_epi16(a_lo, b_lo);
-                let l2 = _mm_unpacklo_epi16(a_hi, b_hi);
-                let l3 = _mm_unpackhi_epi16(a_hi, b_hi);
+                let [l0, l1, l2, l3] = interleave_quads([r0, r1, r2, r3]);
                 let lo = _mm256_inserti128_si256(_mm256_castsi128_si256(l0), l1, 1);
                 let hi = _mm256_inserti128_si256(_mm256_castsi128_si256(l2), l3, 1);
                 *slot = _mm512_inserti64x4(_mm512_castsi256_si512(lo), hi, 1);
@@ -492,6 +487,18 @@ pub(super) unsafe fn conv2d_direct_vnni(c: &Conv2d<'_>, weights: &[i8], output: 
             p0 += n;
         }
     }
+}
+
+/// Four rows of 16 bytes (channels `4q … 4q + 3` at 16 pixels) as 16 lanes of 4 bytes
+/// (pixel `t`'s four channels together), in four 16-byte parts of 4 pixels each: the operand
+/// layout of `vpdpbusd` with pixels in the lanes.
+#[target_feature(enable = "avx2")]
+#[inline]
+fn interleave_quads(rows: [__m128i; 4]) -> [__m128i; 4] {
+    let [r0, r1, r2, r3] = rows;
+    let (a_lo, a_hi) = (_mm_unpacklo_epi8(r0, r1), _mm_unpackhi_epi8(r0, r1));
+    let (b_lo, b_hi) = (_mm_unpacklo_epi8(r2, r3), _mm_unpackhi_epi8(r2, r3));
+    [_mm_unpacklo_epi16(a_lo, b_lo), _mm_unpackhi_epi16(a_lo, b_lo), _mm_unpacklo_epi16(a_hi, b_hi), _mm_unpackhi_epi16(a_hi, b_hi)]
 }
 
 /// Output channels per group the pointwise kernel prepares at once.

@@ -33,9 +33,9 @@ const LANES: usize = 16;
 /// Largest kernel size.
 const MAX_K: usize = 7;
 /// Bytes of the ring of `k` interleaved input rows.
-pub(in crate::kernels::int8) const ROW_BYTES: usize = 96 * 1024;
+const ROW_BYTES: usize = 96 * 1024;
 /// Reordered weight quads of one group (`k² · ⌈c_in/4⌉ · c_out` i32).
-pub(in crate::kernels::int8) const WEIGHT_QUADS: usize = 16 * 1024;
+const WEIGHT_QUADS: usize = 16 * 1024;
 /// Output channels per group (their folded biases and multipliers).
 const MAX_CHANNELS: usize = 256;
 
@@ -184,15 +184,7 @@ unsafe fn build_row(g: &Geometry, input: &[i8], zp: i32, r: usize, dst: *mut u8)
                     _mm_xor_si128(unsafe { _mm_loadu_si128(b.as_ptr().cast()) }, flip)
                 };
             }
-            let [r0, r1, r2, r3] = lanes;
-            let (a_lo, a_hi) = (_mm_unpacklo_epi8(r0, r1), _mm_unpackhi_epi8(r0, r1));
-            let (b_lo, b_hi) = (_mm_unpacklo_epi8(r2, r3), _mm_unpackhi_epi8(r2, r3));
-            let out = [
-                _mm_unpacklo_epi16(a_lo, b_lo),
-                _mm_unpackhi_epi16(a_lo, b_lo),
-                _mm_unpacklo_epi16(a_hi, b_hi),
-                _mm_unpackhi_epi16(a_hi, b_hi),
-            ];
+            let out = super::interleave_quads(lanes);
             // SAFETY: quad qd's row starts inside `dst`.
             let at = unsafe { dst.add((qd * g.wps + p0) * 4) };
             for (i, v) in out.into_iter().enumerate() {
