@@ -36,7 +36,9 @@ XROOT="${URS_XROOT:-/opt/urs-xroot}"
 TIMEOUT_QEMU="${URS_QEMU_TIMEOUT:-120}"
 PKGS="rustc-web cargo-web rust-web-src lld qemu-system-arm qemu-system-riscv ca-certificates"
 STAMP="$XROOT/.urs-xroot-ready"
-TARGETS="thumbv7em-none-eabihf thumbv8m.main-none-eabihf riscv32imac-unknown-none-elf"
+# URS_TARGETS / URS_BOARDS narrow insn-count to some targets and boards (experiments;
+# the table it writes then has only those boards).
+TARGETS="${URS_TARGETS:-thumbv7em-none-eabihf thumbv8m.main-none-eabihf riscv32imac-unknown-none-elf}"
 
 log() { echo "[cross-check] $*" >&2; }
 
@@ -315,7 +317,7 @@ all() {
 # insn-count: executed instructions per frame and per stage on every board, from the QEMU
 # plugin (instructions, not time: QEMU is not cycle-accurate).
 INSN="$REPO/target/xroot/insn-count"
-BOARDS="thumbv7em-none-eabihf:mps2-an386 thumbv7em-none-eabihf:mps2-an500 thumbv8m.main-none-eabihf:mps3-an547 riscv32imac-unknown-none-elf:virt"
+BOARDS="${URS_BOARDS:-thumbv7em-none-eabihf:mps2-an386 thumbv7em-none-eabihf:mps2-an500 thumbv8m.main-none-eabihf:mps3-an547 riscv32imac-unknown-none-elf:virt}"
 # insn_profile [TARGET BOARD]: per-function executed instructions of the firmware frame on
 # one board (default thumbv7em on mps2-an386), from the plugin's per-block counts; the ELF
 # must have been built (insn-count or the cross-check). Prints the top functions.

@@ -178,7 +178,7 @@ fn fill_k<const K: usize>(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, o
     let interior = oy * st >= pad && oy * st + k - pad <= h && ox * st >= pad && ox * st + k - pad <= w;
     if interior {
         let (iy0, ix0) = (oy * st - pad, ox * st - pad);
-        #[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+        #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
         if K == 3 {
             let start = ((g * p.cin_g) * h + iy0) * w + ix0;
             super::dsp::gather3x3(col, c.input, start, h * w, w, p.cin_g);
@@ -290,6 +290,35 @@ pub unsafe fn conv2d_im2col_on(
 /// (1.1 KiB of stack); a conv with more gathers its columns once per block.
 const CH_BLOCK: usize = 32;
 
+/// The [`COLS`] columns of the adjacent pixels `p … p + 3` of a pointwise conv (1×1, stride
+/// 1) gathered together: per input channel the four bytes at `base + c·px + p` go to the
+/// four columns (`cols`: `COLS · fan` bytes, column `j` at `j · fan`), one pass over the
+/// channels instead of one per column (each column's byte-by-byte copy cost about three
+/// instructions per byte on the M55 and the RV32). Returns `false` (nothing written) when
+/// the input is shorter than the call's shape says (never for a validated call), so the
+/// caller's per-column path runs.
+#[inline(always)]
+fn fill_quad_pointwise(input: &[i8], base: usize, px: usize, p: usize, fan: usize, cols: &mut [i8]) -> bool {
+    // The last byte read: channel fan − 1, pixel p + 3.
+    let Some(last) = fan.checked_sub(1).and_then(|f| f.checked_mul(px)).and_then(|o| o.checked_add(base + p + COLS - 1)) else {
+        return false;
+    };
+    if last >= input.len() || cols.len() < COLS * fan {
+        return false;
+    }
+    let (c0, rest) = cols.split_at_mut(fan);
+    let (c1, rest) = rest.split_at_mut(fan);
+    let (c2, c3) = rest.split_at_mut(fan);
+    let src = input[base + p..].as_ptr();
+    for (c, (((d0, d1), d2), d3)) in c0.iter_mut().zip(c1.iter_mut()).zip(c2.iter_mut()).zip(c3[..fan].iter_mut()).enumerate() {
+        // SAFETY: channel c < fan reads the bytes at base + p + c·px … + 3, at most `last`
+        // < input.len() (checked above).
+        let q = unsafe { [*src.add(c * px), *src.add(c * px + 1), *src.add(c * px + 2), *src.add(c * px + 3)] };
+        (*d0, *d1, *d2, *d3) = (q[0], q[1], q[2], q[3]);
+    }
+    true
+}
+
 /// The portable driver. `block(w, cols, cq, out)` writes the requantised dot products of one
 /// weight row with [`COLS`] raw columns into `out[..COLS]` (`cq` is the channel's prepared
 /// requantisation, its bias with the zero point folded in); a last block of fewer pixels is
@@ -306,6 +335,7 @@ pub(super) fn im2col_with(
     let fan = plan.fan_in;
     let zp = q.input_zp;
     let npix = plan.h_out * plan.w_out;
+    let pointwise = shape.kernel == 1 && shape.stride == 1 && plan.pad == 0;
     let mut prepared = [ChannelQuant::new(0, QuantMultiplier { multiplier: 0, shift: 0 }, q); CH_BLOCK];
     for g in 0..shape.groups {
         // Σ w·(x − zp) = Σ w·x − zp·Σw (exact in wrapping i32): the dot products run on the
@@ -324,9 +354,11 @@ pub(super) fn im2col_with(
             let mut p0 = 0;
             while p0 < npix {
                 let n = (npix - p0).min(COLS);
-                for (j, col) in cols.chunks_exact_mut(fan).take(n).enumerate() {
-                    let p = p0 + j;
-                    fill(col, c, g, p / plan.w_out, p % plan.w_out);
+                if n < COLS || !(pointwise && fill_quad_pointwise(c.input, g * plan.cin_g * npix, npix, p0, fan, cols)) {
+                    for (j, col) in cols.chunks_exact_mut(fan).take(n).enumerate() {
+                        let p = p0 + j;
+                        fill(col, c, g, p / plan.w_out, p % plan.w_out);
+                    }
                 }
                 let mut o = ob;
                 while o < oe {

@@ -317,7 +317,7 @@ pub(super) fn nine_taps_pairs(rows: [&[i8]; 3], wk: &[i32; 9], zc: i32, dst: &mu
 /// unaligned 4-byte `LDR`/`STR` whose fourth byte the next row overwrites, the column's last
 /// row as exactly 3 bytes; 9 instructions per channel (LLVM's loop of 3-byte copies, with its
 /// bounds checks, about 3 per byte).
-#[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
 #[inline(always)]
 pub(super) fn gather3x3(col: &mut [i8], input: &[i8], start: usize, plane: usize, w: usize, channels: usize) {
     use core::arch::asm;
