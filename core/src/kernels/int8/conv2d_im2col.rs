@@ -360,47 +360,52 @@ pub(super) fn im2col_with(
                         fill(col, c, g, p / plan.w_out, p % plan.w_out);
                     }
                 }
-                let mut o = ob;
-                while o < oe {
-                    let cq = &prepared[o - ob];
-                    let w_o = &weights[o * fan..][..fan];
-                    // RV32: two channels per pass (six loads per eight MACs instead of five
-                    // per four; the core has the registers for eight accumulators).
-                    #[cfg(target_arch = "riscv32")]
-                    if n == COLS && o + 1 < oe {
-                        let blk = [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]];
-                        let [da, db] = dot_2x4(w_o, &weights[(o + 1) * fan..][..fan], blk);
-                        let cqb = &prepared[o + 1 - ob];
-                        let (ya, yb) = output[o * npix + p0..].split_at_mut(npix);
-                        // One branch per block of eight outputs, not two per output.
-                        if narrow {
-                            for (y, a) in ya[..COLS].iter_mut().zip(da) {
-                                *y = cq.apply_narrow(a);
-                            }
-                            for (y, a) in yb[..COLS].iter_mut().zip(db) {
-                                *y = cqb.apply_narrow(a);
-                            }
-                        } else {
-                            for (y, a) in ya[..COLS].iter_mut().zip(da) {
-                                *y = cq.apply(a);
-                            }
-                            for (y, a) in yb[..COLS].iter_mut().zip(db) {
-                                *y = cqb.apply(a);
-                            }
-                        }
-                        o += 2;
-                        continue;
-                    }
-                    let out_o = &mut output[o * npix..][..npix];
-                    o += 1;
-                    if n == COLS {
-                        let blk = [&cols[..fan], &cols[fan..2 * fan], &cols[2 * fan..3 * fan], &cols[3 * fan..]];
-                        block(w_o, blk, cq, &mut out_o[p0..p0 + COLS]);
-                    } else {
+                if n < COLS {
+                    for (o, cq) in (ob..oe).zip(&prepared[..oe - ob]) {
+                        let w_o = &weights[o * fan..][..fan];
                         for (j, col) in cols.chunks_exact(fan).take(n).enumerate() {
-                            out_o[p0 + j] = cq.apply(dot1(w_o, col));
+                            output[o * npix + p0 + j] = cq.apply(dot1(w_o, col));
                         }
                     }
+                    p0 += n;
+                    continue;
+                }
+                let (c0, rest) = cols.split_at(fan);
+                let (c1, rest) = rest.split_at(fan);
+                let (c2, c3) = rest.split_at(fan);
+                let blk = [c0, c1, c2, &c3[..fan]];
+                #[allow(unused_mut)]
+                let mut o = ob;
+                // RV32: two channels per pass (six loads per eight MACs instead of five
+                // per four; the core has the registers for eight accumulators).
+                #[cfg(target_arch = "riscv32")]
+                while o + 1 < oe {
+                    let [da, db] = dot_2x4(&weights[o * fan..][..fan], &weights[(o + 1) * fan..][..fan], blk);
+                    let (cq, cqb) = (&prepared[o - ob], &prepared[o + 1 - ob]);
+                    let (ya, yb) = output[o * npix + p0..].split_at_mut(npix);
+                    // One branch per block of eight outputs, not two per output.
+                    if narrow {
+                        for (y, a) in ya[..COLS].iter_mut().zip(da) {
+                            *y = cq.apply_narrow(a);
+                        }
+                        for (y, a) in yb[..COLS].iter_mut().zip(db) {
+                            *y = cqb.apply_narrow(a);
+                        }
+                    } else {
+                        for (y, a) in ya[..COLS].iter_mut().zip(da) {
+                            *y = cq.apply(a);
+                        }
+                        for (y, a) in yb[..COLS].iter_mut().zip(db) {
+                            *y = cqb.apply(a);
+                        }
+                    }
+                    o += 2;
+                }
+                // The channels' weight rows, prepared requantisations and output planes in
+                // step (no index arithmetic or slice checks per channel but the output's).
+                let rows = weights[o * fan..oe * fan].chunks_exact(fan).zip(&prepared[o - ob..oe - ob]);
+                for ((w_o, cq), out_o) in rows.zip(output[o * npix..].chunks_mut(npix)) {
+                    block(w_o, blk, cq, &mut out_o[p0..p0 + COLS]);
                 }
                 p0 += n;
             }
