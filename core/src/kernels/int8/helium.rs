@@ -5,10 +5,10 @@
 //! accumulator in one instruction, so the columns stay raw int8 (no widening pass as for
 //! `SMLAD`): the portable im2col driver folds the zero point into the bias as `zp·Σw`. One
 //! weight row against four columns: per 16 weights, one weight load, four column loads and
-//! four `VMLADAVA` (64 MACs in 11 instructions with the loop branch); the last `fan mod 16`
-//! bytes under a tail predicate (`VCTP.8`, then `VLDRBT` / `VMLADAVAT`: inactive lanes read
-//! no memory and add nothing). The sums are modulo 2^32 like the portable `wrapping_add`, so
-//! the kernel is bit-exact with it.
+//! four `VMLADAVA` (64 MACs in 10 instructions with the loop's `LETP`), in a tail-predicated
+//! low-overhead loop (`WLSTP.8`: the last pass's `fan mod 16` inactive lanes read no memory
+//! and add nothing). The sums are modulo 2^32 like the portable `wrapping_add`, so the kernel
+//! is bit-exact with it.
 //!
 //! Off the M55 the same sequence is emulated in Rust (16-lane blocks, then the predicated
 //! tail), so `core/tests/kernels_simd.rs` checks the blocking and the tails on the host
@@ -205,16 +205,17 @@ fn dot4(w: &[i8], c: [&[i8]; COLS]) -> [i32; COLS] {
 fn dot4_mve(w: &[i8], c: [&[i8]; COLS]) -> [i32; COLS] {
     use core::arch::asm;
     let n = w.len();
-    let (blocks, rem) = (n / LANES, n % LANES);
     // VMLADAVA's accumulator must be an even register: r0, r2, r4, r8.
     let (mut a0, mut a1, mut a2, mut a3) = (0i32, 0i32, 0i32, 0i32);
-    // SAFETY: `dot4` gives five slices of `n` bytes; the loop reads `16·blocks` bytes of each
-    // and the predicated tail `rem` more (its inactive lanes read nothing), so every access
-    // is inside the slices. Registers only besides those reads; no stack.
+    // A tail-predicated low-overhead loop (`WLSTP.8` … `LETP`, CMSIS-NN's form): each pass
+    // takes up to 16 bytes, the last one's inactive lanes read nothing and add nothing, so
+    // there is no separate tail and the loop's end costs one instruction.
+    // SAFETY: `dot4` gives five slices of `n` bytes; the loop reads `n` bytes of each, in
+    // 16-byte steps, the last step predicated to the `n mod 16` active lanes, so every
+    // access is inside the slices. Registers only besides those reads; no stack.
     unsafe {
         asm!(
-            "cmp {blocks}, #0",
-            "beq 3f",
+            "wlstp.8 lr, {n}, 3f",
             "2:",
             "vldrb.u8 {q0}, [{w}], #16",
             "vldrb.u8 {q1}, [{c0}], #16",
@@ -225,27 +226,9 @@ fn dot4_mve(w: &[i8], c: [&[i8]; COLS]) -> [i32; COLS] {
             "vmladava.s8 r4, {q0}, {q1}",
             "vldrb.u8 {q2}, [{c3}], #16",
             "vmladava.s8 r8, {q0}, {q2}",
-            "subs {blocks}, {blocks}, #1",
-            "bne 2b",
+            "letp lr, 2b",
             "3:",
-            "cmp {rem}, #0",
-            "beq 4f",
-            "vctp.8 {rem}",
-            "vpstttt",
-            "vldrbt.u8 {q0}, [{w}]",
-            "vldrbt.u8 {q1}, [{c0}]",
-            "vmladavat.s8 r0, {q0}, {q1}",
-            "vldrbt.u8 {q2}, [{c1}]",
-            "vpstttt",
-            "vmladavat.s8 r2, {q0}, {q2}",
-            "vldrbt.u8 {q1}, [{c2}]",
-            "vmladavat.s8 r4, {q0}, {q1}",
-            "vldrbt.u8 {q2}, [{c3}]",
-            "vpst",
-            "vmladavat.s8 r8, {q0}, {q2}",
-            "4:",
-            blocks = inout(reg) blocks => _,
-            rem = in(reg) rem,
+            n = in(reg) n,
             w = inout(reg) w.as_ptr() => _,
             c0 = inout(reg) c[0].as_ptr() => _,
             c1 = inout(reg) c[1].as_ptr() => _,
@@ -254,6 +237,7 @@ fn dot4_mve(w: &[i8], c: [&[i8]; COLS]) -> [i32; COLS] {
             q0 = out(qreg) _,
             q1 = out(qreg) _,
             q2 = out(qreg) _,
+            out("lr") _,
             inout("r0") a0,
             inout("r2") a1,
             inout("r4") a2,
@@ -269,7 +253,7 @@ fn dot4_mve(w: &[i8], c: [&[i8]; COLS]) -> [i32; COLS] {
 #[cfg(not(all(target_arch = "arm", target_feature = "dsp", urs_mve)))]
 fn dot4_mve(w: &[i8], c: [&[i8]; COLS]) -> [i32; COLS] {
     /// `acc + Σ a[i]·b[i]` over the lanes `i < active` (`VMLADAVA.S8`, `VMLADAVAT` under
-    /// `VCTP.8 active`); the 16-lane sum is exact in i32, the accumulation wraps.
+    /// the loop's tail predicate); the 16-lane sum is exact in i32, the accumulation wraps.
     fn vmladava(acc: i32, a: &[i8], b: &[i8], active: usize) -> i32 {
         let sum = a.iter().zip(b).take(active).fold(0i32, |s, (&x, &y)| s + x as i32 * y as i32);
         acc.wrapping_add(sum)
