@@ -348,14 +348,16 @@ impl ChannelQuant {
         }
     }
 
-    /// The clamp as a saturation to int8 (one `SSAT` on Arm) and, for a ReLU, a max (RV32
-    /// has no saturating instruction: there the plain clamp is shorter).
-    #[inline(always)]
+    /// The clamp as a saturation to int8 (one `SSAT` on Arm) and a max with the floor (a
+    /// no-op at −128; RV32 has no saturating instruction: there the plain clamp is
+    /// shorter). Not inlined: inside the conv kernels LLVM kept this loop's constants on the
+    /// stack and re-tested the floor per element (22 instructions per output on the M4,
+    /// 14 with the loop in a function of its own).
+    #[inline(never)]
     fn row_sat<const NARROW: bool>(&self, acc: &[i32], out: &mut [i8]) {
-        let relu = self.lo > -128;
+        let lo = self.lo;
         for (y, &a) in out.iter_mut().zip(acc) {
-            let v = self.short::<NARROW>(a).clamp(-128, 127);
-            *y = if relu { v.max(self.lo) } else { v } as i8;
+            *y = self.short::<NARROW>(a).clamp(-128, 127).max(lo) as i8;
         }
     }
 }
