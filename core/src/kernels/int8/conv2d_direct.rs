@@ -271,8 +271,10 @@ pub(crate) fn depthwise3x3<R: RowRequant, const S: usize>(c: &Conv2d<'_>, weight
                         nine_taps_s2(taps, &wk, zc, dst);
                     }
                 }
-                // Border columns (x = 0 and those whose right tap leaves the row) tap by tap.
-                for x in (x0..x0 + n).filter(|&x| x == 0 || x >= interior_end) {
+                // Border columns (x = 0 and those whose right tap leaves the row), visited
+                // directly (not by testing every column of the tile), tap by tap.
+                let left = if x0 == 0 { 0..1 } else { 0..0 };
+                for x in left.chain(interior_end.max(x0).max(1)..x0 + n) {
                     let mut t = 0i32;
                     for (ky, r) in rows.iter().enumerate() {
                         let Some(r) = r else { continue };
