@@ -193,6 +193,17 @@ fn fill_k<const K: usize>(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, o
         return;
     }
     if K == 3 && st == 1 && pad == 1 {
+        // (Not on the RV32: without unaligned loads its word reads are four byte loads.)
+        let base = g * p.cin_g * h * w;
+        let done = !cfg!(target_arch = "riscv32") && match (ox == 0, ox + 1 >= w) {
+            (false, false) => fill_border3x3::<0>(col, c.input, base, h, w, p.cin_g, oy, ox, zp8),
+            (true, false) => fill_border3x3::<1>(col, c.input, base, h, w, p.cin_g, oy, ox, zp8),
+            (false, true) => fill_border3x3::<2>(col, c.input, base, h, w, p.cin_g, oy, ox, zp8),
+            (true, true) => false,
+        };
+        if done {
+            return;
+        }
         // A border pixel of the common 3×3 conv: which of its rows and outer columns fall
         // outside is known once for the pixel, not tested per tap and channel.
         let (top, bottom) = (oy == 0, oy + 1 >= h);
@@ -227,6 +238,76 @@ fn fill_k<const K: usize>(col: &mut [i8], c: &Conv2d<'_>, g: usize, oy: usize, o
             }
         }
     }
+}
+
+/// A border pixel's 3×3 receptive field (stride 1, padding 1) over `channels` planes from
+/// `base` into `col` (`9·channels` bytes), each kernel row as one unaligned word: `SIDE` 0
+/// (the pixel is in the top or bottom row only) reads the 4 bytes from `x − 1`, 1 (left
+/// column) the 4 from `x` shifted up by a byte with `zp` below, 2 (right column) the 2 from
+/// `x − 1` with `zp` above; each word is stored whole, its fourth byte overwritten by the
+/// next row (the column's last row: exactly 3 bytes). Rows outside the image are read from
+/// the pixel's own row, then overwritten with `zp` in a second pass, so the copy loop has no
+/// branch. About 8 instructions per channel and row instead of ~4 per byte. Returns `false`
+/// (nothing written) where a read could leave `input` (the last rows of the last plane, a
+/// map narrower than the reads); the caller's byte loop runs then.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn fill_border3x3<const SIDE: u8>(col: &mut [i8], input: &[i8], base: usize, h: usize, w: usize, channels: usize, oy: usize, ox: usize, zp8: i8) -> bool {
+    let n = 9 * channels;
+    if channels == 0 || w < 2 || oy >= h || ox >= w || col.len() < n {
+        return false;
+    }
+    let inside = |ky: usize| oy + ky >= 1 && oy + ky - 1 < h;
+    let row = |ky: usize| if inside(ky) { (oy + ky - 1) * w } else { oy * w };
+    let rows = [row(0), row(1), row(2)];
+    let (from, len) = match SIDE {
+        1 => (ox, 4),
+        2 => (ox - 1, 2),
+        _ => (ox - 1, 4),
+    };
+    let hw = h * w;
+    let last = base + (channels - 1) * hw + rows[2].max(rows[0]) + from + len;
+    if last > input.len() {
+        return false;
+    }
+    let zp = zp8 as u8 as u32;
+    let src = input.as_ptr();
+    let read = |at: usize| -> u32 {
+        // SAFETY: `at` is `base + c·hw + rows[ky] + from` for c < channels, at most
+        // `last − len` (checked above), and `len` bytes are read.
+        unsafe {
+            let p = src.add(at);
+            match SIDE {
+                1 => (u32::from_le_bytes(core::ptr::read_unaligned(p as *const [u8; 4])) << 8) | zp,
+                2 => u16::from_le_bytes(core::ptr::read_unaligned(p as *const [u8; 2])) as u32 | (zp << 16),
+                _ => u32::from_le_bytes(core::ptr::read_unaligned(p as *const [u8; 4])),
+            }
+        }
+    };
+    let dst = col[..n].as_mut_ptr();
+    let mut at = base + from;
+    for c in 0..channels {
+        for (ky, &r) in rows.iter().enumerate() {
+            let k = 9 * c + 3 * ky;
+            let v = read(at + r).to_le_bytes();
+            // SAFETY: every row but the column's last (k ≤ n − 6) writes the 4 bytes at k,
+            // which end at k + 4 ≤ n − 2; the last (k = n − 3) exactly 3: all inside `col[..n]`.
+            unsafe {
+                if k + 3 == n {
+                    core::ptr::copy_nonoverlapping(v.as_ptr(), dst.add(k) as *mut u8, 3);
+                } else {
+                    core::ptr::write_unaligned(dst.add(k) as *mut [u8; 4], v);
+                }
+            }
+        }
+        at += hw;
+    }
+    for ky in (0..3).filter(|&ky| !inside(ky)) {
+        for t in col[..n].chunks_exact_mut(9) {
+            t[3 * ky..3 * ky + 3].fill(zp8);
+        }
+    }
+    true
 }
 
 /// Bit-exact with [`super::conv2d_reference`] for every shape. Runs the variant
