@@ -270,18 +270,19 @@ impl ChannelQuant {
         self.short_path(acc).clamp(self.lo, self.hi) as i8
     }
 
-    /// Whether [`Self::apply_sat`] gives [`Self::apply`]'s value: the short narrow path and
-    /// an int8 ceiling of 127 (every ReLU or linear layer of the model).
+    /// Whether [`SatParams::apply`] of [`Self::sat_params`] gives [`Self::apply`]'s value:
+    /// the short narrow path and an int8 ceiling of 127 (every ReLU or linear layer of the
+    /// model): the clamp as a saturation to int8 (`SSAT`) and a max with the floor.
     #[inline(always)]
     pub fn sat_ok(&self) -> bool {
         self.fast && self.narrow && self.hi == 127
     }
 
-    /// [`Self::apply`] without a branch, for channels with [`Self::sat_ok`]: the clamp as a
-    /// saturation to int8 (`SSAT`) and a max with the floor (a no-op at −128).
+    /// The constants of the branch-free form in one record, for kernels that requantise in
+    /// registers (`sat_ok` channels only).
     #[inline(always)]
-    pub fn apply_sat(&self, acc: i32) -> i8 {
-        self.short::<true>(acc).clamp(-128, 127).max(self.lo) as i8
+    pub fn sat_params(&self) -> SatParams {
+        SatParams { bias2: self.bias2, mult: self.m.multiplier, half: self.half, right: self.right as i32, zp: self.zp, lo: self.lo }
     }
 
     /// Whether [`Self::apply_narrow`] gives [`Self::apply`]'s value (the short narrow path).
@@ -359,6 +360,31 @@ impl ChannelQuant {
         for (y, &a) in out.iter_mut().zip(acc) {
             *y = self.short::<NARROW>(a).clamp(-128, 127).max(lo) as i8;
         }
+    }
+}
+
+/// The constants of a [`ChannelQuant::sat_ok`] channel's branch-free requantisation, laid out for paired loads (`LDRD`): the value is
+/// `max(sat8(((p + (p >> 31) + half) >> right) + zp), lo)` with `p = SMMULR(2·acc + bias2,
+/// mult)` (the narrow path, where no add can overflow: `|p| ≤ 2^30`, `half ≤ 2^22`).
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C)]
+pub(crate) struct SatParams {
+    pub bias2: i32,
+    pub mult: i32,
+    pub half: i32,
+    pub right: i32,
+    pub zp: i32,
+    pub lo: i32,
+}
+
+impl SatParams {
+    /// The value in Rust (off Arm, and the reference for the `asm!` form).
+    #[cfg_attr(all(target_arch = "arm", target_feature = "dsp"), allow(dead_code))]
+    #[inline(always)]
+    pub fn apply(&self, acc: i32) -> i8 {
+        let p = crate::quant::rounded_high_mul(acc.wrapping_shl(1).wrapping_add(self.bias2), self.mult);
+        let r = p.wrapping_add(p >> 31).wrapping_add(self.half) >> self.right;
+        r.wrapping_add(self.zp).clamp(-128, 127).max(self.lo) as i8
     }
 }
 
@@ -467,6 +493,9 @@ mod tests {
             let mut row = [0i8; 1];
             cq.row(&[acc], &mut row);
             assert_eq!(row[0], want, "narrow row: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo} hi {hi}");
+            if cq.sat_ok() {
+                assert_eq!(cq.sat_params().apply(acc), want, "sat params: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo}");
+            }
         }
         for _ in 0..200_000 {
             let shift = -((next() as u32 % 32) as i32);

@@ -13,7 +13,7 @@
 //! `|x − zp| ≤ 255`); two `SMLAD`s then add the four products. `SMLAD` wraps like the
 //! portable `wrapping_add` (it only sets the sticky Q flag).
 
-use super::conv::{ChannelQuant, Conv2d, Conv3dShape, ConvQuant};
+use super::conv::{ChannelQuant, Conv2d, Conv3dShape, ConvQuant, SatParams};
 use crate::quant::QuantMultiplier;
 
 /// Output channels whose requantisation [`conv2d_im2col_dsp`] prepares at once (1.1 KiB of
@@ -499,6 +499,7 @@ fn im2col_2x2(
     // The requantisation of up to CH_BLOCK channels, prepared once per call (not per pixel
     // pair: for the small fan-ins of the 1/4 stage it cost as much as the dot product).
     let mut prepared = [ChannelQuant::new(0, QuantMultiplier { multiplier: 0, shift: 0 }, q); CH_BLOCK];
+    let mut sat = [SatParams::default(); CH_BLOCK];
     for g in 0..groups {
         let (o_lo, o_hi) = (g * cout_g, (g + 1) * cout_g);
         for ob in (o_lo..o_hi).step_by(CH_BLOCK) {
@@ -508,9 +509,13 @@ fn im2col_2x2(
             }
             let block = Block { g, ob, oe, fan, npix, zp, prepared: &prepared[..oe - ob] };
             // One branch per channel block instead of two per output: where every channel
-            // takes the short narrow path with a ceiling of 127, the branch-free form.
+            // takes the short narrow path with a ceiling of 127, the branch-free form, its
+            // constants gathered for paired loads.
             if block.prepared.iter().all(ChannelQuant::sat_ok) {
-                block.run(weights, cols, output, &mut fill_raw, &mut fill_pair, |c, a| c.apply_sat(a));
+                for (s, cq) in sat.iter_mut().zip(block.prepared) {
+                    *s = cq.sat_params();
+                }
+                block.run_sat(weights, cols, output, &mut fill_raw, &mut fill_pair, &sat[..oe - ob]);
             } else {
                 block.run(weights, cols, output, &mut fill_raw, &mut fill_pair, |c, a| c.apply(a));
             }
@@ -543,17 +548,11 @@ impl Block<'_> {
         fill_pair: &mut impl FnMut(&mut [i8], &mut [i8], usize, usize) -> bool,
         req: impl Fn(&ChannelQuant, i32) -> i8,
     ) {
-        let Block { g, ob, oe, fan, npix, zp, prepared } = *self;
+        let Block { ob, oe, fan, npix, prepared, .. } = *self;
         let mut p0 = 0;
         while p0 < npix {
             let n = (npix - p0).min(PIX);
-            let (c0, c1) = cols.split_at_mut(2 * fan);
-            if n < PIX || !fill_pair(c0, c1, g, p0) {
-                for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
-                    fill_raw(&mut col[fan..], g, p0 + j);
-                    widen_column(col, fan, zp);
-                }
-            }
+            self.gather(cols, p0, n, fill_raw, fill_pair);
             let (c0, c1) = cols.split_at(2 * fan);
             let mut o = ob;
             while o < oe {
@@ -576,6 +575,164 @@ impl Block<'_> {
             }
             p0 += n;
         }
+    }
+}
+
+impl Block<'_> {
+    /// Pixels `p0 … p0 + n` (n ≤ 2) gathered and widened into their column slots.
+    #[inline(always)]
+    fn gather(&self, cols: &mut [i8], p0: usize, n: usize, fill_raw: &mut impl FnMut(&mut [i8], usize, usize), fill_pair: &mut impl FnMut(&mut [i8], &mut [i8], usize, usize) -> bool) {
+        let (g, fan, zp) = (self.g, self.fan, self.zp);
+        let (c0, c1) = cols.split_at_mut(2 * fan);
+        if n < PIX || !fill_pair(c0, c1, g, p0) {
+            for (j, col) in cols.chunks_exact_mut(2 * fan).take(n).enumerate() {
+                fill_raw(&mut col[fan..], g, p0 + j);
+                widen_column(col, fan, zp);
+            }
+        }
+    }
+
+    /// [`Self::run`] for blocks whose channels all take [`ChannelQuant::apply_sat`]
+    /// (`sat[i]`: channel `ob + i`'s constants): every full 2×2 block's four sums are
+    /// requantised and stored by [`store_sat_2x2`] (in registers, three paired loads per
+    /// channel); an odd last channel and a last single pixel take the Rust form.
+    #[inline(always)]
+    fn run_sat(
+        &self,
+        weights: &[i8],
+        cols: &mut [i8],
+        output: &mut [i8],
+        fill_raw: &mut impl FnMut(&mut [i8], usize, usize),
+        fill_pair: &mut impl FnMut(&mut [i8], &mut [i8], usize, usize) -> bool,
+        sat: &[SatParams],
+    ) {
+        let Block { ob, oe, fan, npix, .. } = *self;
+        let mut p0 = 0;
+        while p0 < npix {
+            let n = (npix - p0).min(PIX);
+            self.gather(cols, p0, n, fill_raw, fill_pair);
+            let (c0, c1) = cols.split_at(2 * fan);
+            let mut o = ob;
+            if n == PIX {
+                while o + 1 < oe {
+                    let d = dot_2x2(&weights[o * fan..][..fan], &weights[(o + 1) * fan..][..fan], c0, c1, fan);
+                    let (ya, yb) = output[o * npix + p0..].split_at_mut(npix);
+                    store_sat_2x2(d, &sat[o - ob..][..2], &mut ya[..PIX], &mut yb[..PIX]);
+                    o += 2;
+                }
+            }
+            while o < oe {
+                let o2 = if o + 1 < oe { o + 1 } else { o };
+                let d = dot_2x2(&weights[o * fan..][..fan], &weights[o2 * fan..][..fan], c0, c1, fan);
+                for (k, (oc, dk)) in [(o, d[0]), (o2, d[1])].into_iter().enumerate() {
+                    if k == 1 && o2 == o {
+                        break;
+                    }
+                    let y = &mut output[oc * npix + p0..][..n];
+                    for (yj, &a) in y.iter_mut().zip(&dk) {
+                        *yj = sat[oc - ob].apply(a);
+                    }
+                }
+                o += 2;
+            }
+            p0 += n;
+        }
+    }
+}
+
+/// Requantises a 2×2 block `[[a·c0, a·c1], [b·c0, b·c1]]` with channel a's constants
+/// `q[0]` and b's `q[1]` into `ya[..2]`, `yb[..2]`: per channel three `LDRD`s, per output
+/// ten instructions (`ADD …, LSL #1`, `SMMULR`, the ties-away fix-up and the rounding
+/// offset, `ASR`, the zero point, `SSAT`, the floor, `STRB`) with every value in registers
+/// (LLVM's form of the same steps reloaded the constants from the stack around the `asm!`
+/// dot product: about 45 instructions per output over the block).
+#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+#[inline(always)]
+fn store_sat_2x2(d: [[i32; PIX]; 2], q: &[SatParams], ya: &mut [i8], yb: &mut [i8]) {
+    use core::arch::asm;
+    let (q, ya, yb) = (&q[..2], &mut ya[..PIX], &mut yb[..PIX]);
+    // SAFETY: reads the two 24-byte records of `q` (word aligned, `repr(C)`: LDRD needs
+    // word alignment on v7-M) and writes two bytes of each of `ya`, `yb`; registers only
+    // otherwise. The flags are clobbered by the floor's `CMP`.
+    unsafe {
+        asm!(
+            "ldrd {p0}, {p1}, [{q}]",
+            "ldrd {p2}, {p3}, [{q}, #8]",
+            "ldrd {p4}, {p5}, [{q}, #16]",
+            "add {a0}, {p0}, {a0}, lsl #1",
+            "add {a1}, {p0}, {a1}, lsl #1",
+            "smmulr {a0}, {a0}, {p1}",
+            "smmulr {a1}, {a1}, {p1}",
+            "add {a0}, {a0}, {a0}, asr #31",
+            "add {a1}, {a1}, {a1}, asr #31",
+            "add {a0}, {a0}, {p2}",
+            "add {a1}, {a1}, {p2}",
+            "asr {a0}, {a0}, {p3}",
+            "asr {a1}, {a1}, {p3}",
+            "add {a0}, {a0}, {p4}",
+            "add {a1}, {a1}, {p4}",
+            "ssat {a0}, #8, {a0}",
+            "ssat {a1}, #8, {a1}",
+            "cmp {a0}, {p5}",
+            "it lt",
+            "movlt {a0}, {p5}",
+            "cmp {a1}, {p5}",
+            "it lt",
+            "movlt {a1}, {p5}",
+            "strb {a0}, [{ya}]",
+            "strb {a1}, [{ya}, #1]",
+            "ldrd {p0}, {p1}, [{q}, #24]",
+            "ldrd {p2}, {p3}, [{q}, #32]",
+            "ldrd {p4}, {p5}, [{q}, #40]",
+            "add {b0}, {p0}, {b0}, lsl #1",
+            "add {b1}, {p0}, {b1}, lsl #1",
+            "smmulr {b0}, {b0}, {p1}",
+            "smmulr {b1}, {b1}, {p1}",
+            "add {b0}, {b0}, {b0}, asr #31",
+            "add {b1}, {b1}, {b1}, asr #31",
+            "add {b0}, {b0}, {p2}",
+            "add {b1}, {b1}, {p2}",
+            "asr {b0}, {b0}, {p3}",
+            "asr {b1}, {b1}, {p3}",
+            "add {b0}, {b0}, {p4}",
+            "add {b1}, {b1}, {p4}",
+            "ssat {b0}, #8, {b0}",
+            "ssat {b1}, #8, {b1}",
+            "cmp {b0}, {p5}",
+            "it lt",
+            "movlt {b0}, {p5}",
+            "cmp {b1}, {p5}",
+            "it lt",
+            "movlt {b1}, {p5}",
+            "strb {b0}, [{yb}]",
+            "strb {b1}, [{yb}, #1]",
+            q = in(reg) q.as_ptr(),
+            ya = in(reg) ya.as_mut_ptr(),
+            yb = in(reg) yb.as_mut_ptr(),
+            a0 = inout(reg) d[0][0] => _,
+            a1 = inout(reg) d[0][1] => _,
+            b0 = inout(reg) d[1][0] => _,
+            b1 = inout(reg) d[1][1] => _,
+            p0 = out(reg) _,
+            p1 = out(reg) _,
+            p2 = out(reg) _,
+            p3 = out(reg) _,
+            p4 = out(reg) _,
+            p5 = out(reg) _,
+            options(nostack),
+        );
+    }
+}
+
+/// [`store_sat_2x2`] in Rust (off Arm: the host tests run the same constants).
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
+#[inline(always)]
+fn store_sat_2x2(d: [[i32; PIX]; 2], q: &[SatParams], ya: &mut [i8], yb: &mut [i8]) {
+    for (y, &a) in ya[..PIX].iter_mut().zip(&d[0]) {
+        *y = q[0].apply(a);
+    }
+    for (y, &a) in yb[..PIX].iter_mut().zip(&d[1]) {
+        *y = q[1].apply(a);
     }
 }
 
