@@ -25,7 +25,101 @@ const LANES: usize = 16;
 /// The im2col convolution with Helium dot products and four-lane requantisation (the
 /// portable driver: gather, folded biases, a last partial block).
 pub(super) fn conv2d_im2col_helium(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
-    im2col_with(c, weights, cols, output, |w, cols, cq, out| requantize4(dot4(w, cols), cq, out))
+    im2col_with(c, weights, cols, output, dot4_requant)
+}
+
+/// [`dot4`] then [`requantize4`] in one `asm!` block on the M55: the four sums go from
+/// their accumulator registers into the vector's lanes, and the requantisation reads the
+/// channel's constants from its [`ChannelQuant`] by field offset (as two separate calls,
+/// LLVM copied the record through the stack around them: 61 instructions per four outputs
+/// besides the dot loop, 33 fused).
+#[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+#[inline(always)]
+fn dot4_requant(w: &[i8], c: [&[i8]; COLS], cq: &ChannelQuant, out: &mut [i8]) {
+    use core::arch::asm;
+    use core::mem::offset_of;
+    let n = w.len();
+    let (c, out) = ([&c[0][..n], &c[1][..n], &c[2][..n], &c[3][..n]], &mut out[..COLS]);
+    // SAFETY: the loop reads `n` bytes of each of the five slices (16-byte steps, the last
+    // predicated to the active lanes, as in `dot4_mve`); the epilogue reads eight i32
+    // fields of `*cq` at their offsets and writes the four bytes of `out`. No stack.
+    unsafe {
+        asm!(
+            "wlstp.8 lr, {n}, 3f",
+            "2:",
+            "vldrb.u8 {q0}, [{w}], #16",
+            "vldrb.u8 {q1}, [{c0}], #16",
+            "vmladava.s8 r0, {q0}, {q1}",
+            "vldrb.u8 {q2}, [{c1}], #16",
+            "vmladava.s8 r2, {q0}, {q2}",
+            "vldrb.u8 {q1}, [{c2}], #16",
+            "vmladava.s8 r4, {q0}, {q1}",
+            "vldrb.u8 {q2}, [{c3}], #16",
+            "vmladava.s8 r8, {q0}, {q2}",
+            "letp lr, 2b",
+            "3:",
+            "vmov.32 {q0}[0], r0",
+            "vmov.32 {q0}[1], r2",
+            "vmov.32 {q0}[2], r4",
+            "vmov.32 {q0}[3], r8",
+            "ldr {n}, [{cq}, #{bias}]",
+            "vadd.i32 {q0}, {q0}, {n}",
+            "ldr {n}, [{cq}, #{left}]",
+            "vqshl.s32 {q0}, {n}",
+            "ldr {n}, [{cq}, #{mult}]",
+            "vqrdmulh.s32 {q0}, {q0}, {n}",
+            "ldr {n}, [{cq}, #{fixup}]",
+            "vdup.32 {q1}, {n}",
+            "vshr.s32 {q2}, {q0}, #31",
+            "vand {q1}, {q1}, {q2}",
+            "vqadd.s32 {q0}, {q0}, {q1}",
+            "ldr {n}, [{cq}, #{right}]",
+            "rsbs {n}, {n}, #0",
+            "vrshl.s32 {q0}, {n}",
+            "ldr {n}, [{cq}, #{zp}]",
+            "vqadd.s32 {q0}, {q0}, {n}",
+            "ldr {n}, [{cq}, #{lo}]",
+            "vdup.32 {q1}, {n}",
+            "vmax.s32 {q0}, {q0}, {q1}",
+            "ldr {n}, [{cq}, #{hi}]",
+            "vdup.32 {q1}, {n}",
+            "vmin.s32 {q0}, {q0}, {q1}",
+            "vstrb.32 {q0}, [r1]",
+            n = inout(reg) n => _,
+            w = inout(reg) w.as_ptr() => _,
+            c0 = inout(reg) c[0].as_ptr() => _,
+            c1 = inout(reg) c[1].as_ptr() => _,
+            c2 = inout(reg) c[2].as_ptr() => _,
+            c3 = inout(reg) c[3].as_ptr() => _,
+            cq = in(reg) cq as *const ChannelQuant,
+            bias = const offset_of!(ChannelQuant, bias),
+            left = const offset_of!(ChannelQuant, left),
+            mult = const offset_of!(ChannelQuant, m.multiplier),
+            fixup = const offset_of!(ChannelQuant, fixup),
+            right = const offset_of!(ChannelQuant, right),
+            zp = const offset_of!(ChannelQuant, zp),
+            lo = const offset_of!(ChannelQuant, lo),
+            hi = const offset_of!(ChannelQuant, hi),
+            q0 = out(qreg) _,
+            q1 = out(qreg) _,
+            q2 = out(qreg) _,
+            out("lr") _,
+            inout("r0") 0i32 => _,
+            inout("r2") 0i32 => _,
+            inout("r4") 0i32 => _,
+            inout("r8") 0i32 => _,
+            // The narrowing store takes a low register as its base.
+            in("r1") out.as_mut_ptr(),
+            options(nostack),
+        );
+    }
+}
+
+/// Off the M55: the two steps' definitions (tests on the host).
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp", urs_mve)))]
+#[inline(always)]
+fn dot4_requant(w: &[i8], c: [&[i8]; COLS], cq: &ChannelQuant, out: &mut [i8]) {
+    requantize4(dot4(w, c), cq, out)
 }
 
 /// `out[j] = requantize(acc[j], bias, m, …)` for the four lanes at once, bit-exact with
