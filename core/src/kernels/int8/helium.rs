@@ -20,6 +20,7 @@ use super::conv2d_im2col::{im2col_with, COLS};
 use crate::quant::QuantMultiplier;
 
 /// Bytes per MVE vector.
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp", urs_mve)))]
 const LANES: usize = 16;
 
 /// The im2col convolution with Helium dot products and four-lane requantisation (the
@@ -130,6 +131,7 @@ fn dot4_requant(w: &[i8], c: [&[i8]; COLS], cq: &ChannelQuant, out: &mut [i8]) {
 /// `−right` (round half up of the fixed-up value = `RoundingDivideByPOT`) → `VQADD` zero
 /// point → `VMAX`/`VMIN` clamp → `VSTRB.32` (the four low bytes). The constants come from
 /// the channel's [`ChannelQuant`], prepared once per call.
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp", urs_mve)))]
 #[inline(always)]
 fn requantize4(acc: [i32; COLS], cq: &ChannelQuant, out: &mut [i8]) {
     requantize4_mve(acc, cq, &mut out[..COLS]);
@@ -287,59 +289,12 @@ fn requantize4_mve(acc: [i32; COLS], cq: &ChannelQuant, out: &mut [i8]) {
 }
 
 /// `[w·c0, w·c1, w·c2, w·c3]` over `w.len()` bytes (raw int8, i32 wrapping sums).
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp", urs_mve)))]
 #[inline(always)]
 fn dot4(w: &[i8], c: [&[i8]; COLS]) -> [i32; COLS] {
     let n = w.len();
     let cols = [&c[0][..n], &c[1][..n], &c[2][..n], &c[3][..n]];
     dot4_mve(w, cols)
-}
-
-#[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
-#[inline(always)]
-fn dot4_mve(w: &[i8], c: [&[i8]; COLS]) -> [i32; COLS] {
-    use core::arch::asm;
-    let n = w.len();
-    // VMLADAVA's accumulator must be an even register: r0, r2, r4, r8.
-    let (mut a0, mut a1, mut a2, mut a3) = (0i32, 0i32, 0i32, 0i32);
-    // A tail-predicated low-overhead loop (`WLSTP.8` … `LETP`, CMSIS-NN's form): each pass
-    // takes up to 16 bytes, the last one's inactive lanes read nothing and add nothing, so
-    // there is no separate tail and the loop's end costs one instruction.
-    // SAFETY: `dot4` gives five slices of `n` bytes; the loop reads `n` bytes of each, in
-    // 16-byte steps, the last step predicated to the `n mod 16` active lanes, so every
-    // access is inside the slices. Registers only besides those reads; no stack.
-    unsafe {
-        asm!(
-            "wlstp.8 lr, {n}, 3f",
-            "2:",
-            "vldrb.u8 {q0}, [{w}], #16",
-            "vldrb.u8 {q1}, [{c0}], #16",
-            "vmladava.s8 r0, {q0}, {q1}",
-            "vldrb.u8 {q2}, [{c1}], #16",
-            "vmladava.s8 r2, {q0}, {q2}",
-            "vldrb.u8 {q1}, [{c2}], #16",
-            "vmladava.s8 r4, {q0}, {q1}",
-            "vldrb.u8 {q2}, [{c3}], #16",
-            "vmladava.s8 r8, {q0}, {q2}",
-            "letp lr, 2b",
-            "3:",
-            n = in(reg) n,
-            w = inout(reg) w.as_ptr() => _,
-            c0 = inout(reg) c[0].as_ptr() => _,
-            c1 = inout(reg) c[1].as_ptr() => _,
-            c2 = inout(reg) c[2].as_ptr() => _,
-            c3 = inout(reg) c[3].as_ptr() => _,
-            q0 = out(qreg) _,
-            q1 = out(qreg) _,
-            q2 = out(qreg) _,
-            out("lr") _,
-            inout("r0") a0,
-            inout("r2") a1,
-            inout("r4") a2,
-            inout("r8") a3,
-            options(nostack, readonly),
-        );
-    }
-    [a0, a1, a2, a3]
 }
 
 /// The instruction sequence's definition, for testing the blocking and the tails on the
