@@ -92,8 +92,14 @@ pub unsafe fn conv3d_direct_on(
                 super::x86::conv3d_direct_avx2(shape, q, input, weights, output)
             }
         },
-        // The Arm variants (emulated off Arm): im2col + the DSP dot product where the fan-in fits.
-        Simd::ArmDsp | Simd::Helium => {
+        // The Arm variants (emulated off Arm): im2col + the Helium or DSP dot product where
+        // the fan-in fits.
+        Simd::Helium => {
+            if !super::helium::conv3d_im2col_helium(shape, q, input, weights, output) {
+                direct::<PortableRows>(shape, q, input, weights, output)
+            }
+        }
+        Simd::ArmDsp => {
             if !super::dsp::conv3d_im2col_dsp(shape, q, input, weights, output) {
                 direct::<PortableRows>(shape, q, input, weights, output)
             }

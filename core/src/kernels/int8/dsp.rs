@@ -778,7 +778,7 @@ pub(super) fn conv3d_im2col_dsp(shape: &Conv3dShape, q: &ConvQuant<'_>, input: &
 /// `(i, kd, ky, kx)`; taps outside the volume are `zp` (they contribute 0). `K`: the
 /// kernel size when known at compile time (`0`: the shape's).
 #[inline(always)]
-fn fill3d<const K: usize>(col: &mut [i8], s: &Conv3dShape, input: &[i8], zp8: i8, p: usize) {
+pub(super) fn fill3d<const K: usize>(col: &mut [i8], s: &Conv3dShape, input: &[i8], zp8: i8, p: usize) {
     let k = if K == 0 { s.kernel } else { K };
     let (d, h, w, pad) = (s.d, s.h, s.w, s.kernel / 2);
     let (z, y, x) = (p / (h * w), (p / w) % h, p % w);

@@ -14,7 +14,7 @@
 //! tail), so `core/tests/kernels_simd.rs` checks the blocking and the tails on the host
 //! (variant `helium`); the cross-check's QEMU digests on the an547 check the instructions.
 
-use super::conv::{ChannelQuant, Conv2d, ConvQuant};
+use super::conv::{ChannelQuant, Conv2d, Conv3dShape, ConvQuant};
 use super::conv2d_direct::RowRequant;
 use super::conv2d_im2col::{im2col_with, COLS};
 use crate::quant::QuantMultiplier;
@@ -121,6 +121,65 @@ fn dot4_requant(w: &[i8], c: [&[i8]; COLS], cq: &ChannelQuant, out: &mut [i8]) {
 #[inline(always)]
 fn dot4_requant(w: &[i8], c: [&[i8]; COLS], cq: &ChannelQuant, out: &mut [i8]) {
     requantize4(dot4(w, c), cq, out)
+}
+
+/// The 3D convolution of the 1/16 volume as im2col with the Helium dot product: four
+/// voxels' raw receptive fields (`c_in · k³` bytes each, taps outside the volume `zp`) are
+/// gathered once and shared by every output channel, the zero point folded into each
+/// channel's bias (`zp·Σw`, as the 2D driver does); a last group of fewer voxels is done
+/// scalar. The DSP form widened every column to halfwords and ran `SMLAD`s (4.3
+/// instructions per MAC for the stage on the M55). Returns `false` (nothing written) when
+/// the fan-in exceeds [`super::dsp::CONV3D_MAX_FAN`].
+pub(super) fn conv3d_im2col_helium(shape: &Conv3dShape, q: &ConvQuant<'_>, input: &[i8], weights: &[i8], output: &mut [i8]) -> bool {
+    use super::dsp::{fill3d, CONV3D_MAX_FAN};
+    let k = shape.kernel;
+    let fan = shape.c_in * k * k * k;
+    if fan > CONV3D_MAX_FAN || fan == 0 {
+        return false;
+    }
+    let mut buf = [0i8; COLS * CONV3D_MAX_FAN];
+    let cols = &mut buf[..COLS * fan];
+    let npix = shape.d * shape.h * shape.w;
+    let zp8 = q.input_zp as i8;
+    let gather = |col: &mut [i8], p: usize| match k {
+        3 => fill3d::<3>(col, shape, input, zp8, p),
+        _ => fill3d::<0>(col, shape, input, zp8, p),
+    };
+    // Channel blocks with their folded biases and requantisations prepared once (1.5 KiB).
+    const BLOCK: usize = 32;
+    let mut prepared = [ChannelQuant::new(0, QuantMultiplier { multiplier: 0, shift: 0 }, q); BLOCK];
+    for ob in (0..shape.c_out).step_by(BLOCK) {
+        let oe = (ob + BLOCK).min(shape.c_out);
+        for (o, cq) in (ob..oe).zip(prepared.iter_mut()) {
+            let w_sum = weights[o * fan..][..fan].iter().fold(0i32, |a, &v| a.wrapping_add(v as i32));
+            // The bound is of the true sum, which the fold leaves unchanged.
+            let bound = super::conv::acc_bound(q.bias[o], fan);
+            *cq = ChannelQuant::bounded(q.bias[o].wrapping_sub(w_sum.wrapping_mul(q.input_zp)), q.multipliers.get(o), q, bound);
+        }
+        let mut p0 = 0;
+        while p0 < npix {
+            let n = (npix - p0).min(COLS);
+            for (j, col) in cols.chunks_exact_mut(fan).take(n).enumerate() {
+                gather(col, p0 + j);
+            }
+            let rows = weights[ob * fan..oe * fan].chunks_exact(fan).zip(&prepared[..oe - ob]);
+            for ((w_o, cq), out_o) in rows.zip(output[ob * npix..].chunks_mut(npix)) {
+                if n == COLS {
+                    let (c0, rest) = cols.split_at(fan);
+                    let (c1, rest) = rest.split_at(fan);
+                    let (c2, c3) = rest.split_at(fan);
+                    dot4_requant(w_o, [c0, c1, c2, c3], cq, &mut out_o[p0..p0 + COLS]);
+                } else {
+                    for (j, col) in cols.chunks_exact(fan).take(n).enumerate() {
+                        let acc = w_o.iter().zip(col).fold(0i32, |a, (&wv, &x)| a.wrapping_add(wv as i32 * x as i32));
+                        out_o[p0 + j] = cq.apply(acc);
+                    }
+                }
+            }
+            p0 += n;
+        }
+    }
+    true
 }
 
 /// `out[j] = requantize(acc[j], bias, m, …)` for the four lanes at once, bit-exact with
