@@ -614,12 +614,9 @@ impl Block<'_> {
             let (c0, c1) = cols.split_at(2 * fan);
             let mut o = ob;
             if n == PIX {
-                while o + 1 < oe {
-                    let d = dot_2x2(&weights[o * fan..][..fan], &weights[(o + 1) * fan..][..fan], c0, c1, fan);
-                    let (ya, yb) = output[o * npix + p0..].split_at_mut(npix);
-                    store_sat_2x2(d, &sat[o - ob..][..2], &mut ya[..PIX], &mut yb[..PIX]);
-                    o += 2;
-                }
+                let pairs = (oe - ob) / 2;
+                sat_pairs(&weights[ob * fan..], c0, c1, fan, sat, &mut output[ob * npix + p0..], npix, pairs);
+                o += 2 * pairs;
             }
             while o < oe {
                 let o2 = if o + 1 < oe { o + 1 } else { o };
@@ -637,6 +634,222 @@ impl Block<'_> {
             }
             p0 += n;
         }
+    }
+}
+
+/// `pairs` channel pairs `(2i, 2i + 1)` of one pixel pair: the 2×2 dot products of weight
+/// rows `w[2i·fan..]`, `w[(2i + 1)·fan..]` with the widened columns `c0`, `c1`, requantised
+/// with `q[2i]`, `q[2i + 1]` into `y[2i·npix..][..2]`, `y[(2i + 1)·npix..][..2]`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn sat_pairs(w: &[i8], c0: &[i8], c1: &[i8], fan: usize, q: &[SatParams], y: &mut [i8], npix: usize, pairs: usize) {
+    if pairs == 0 {
+        return;
+    }
+    #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+    {
+        let fits = w.len() >= 2 * pairs * fan && c0.len() >= 2 * fan && c1.len() >= 2 * fan && q.len() >= 2 * pairs && npix >= PIX && y.len() >= (2 * pairs - 1) * npix + PIX;
+        if fits {
+            let mut job = PairJob { w: w.as_ptr(), c0: c0.as_ptr(), c1: c1.as_ptr(), q: q.as_ptr(), y: y.as_mut_ptr(), fan, npix, pairs };
+            // SAFETY: the lengths above are what `sat_pairs_asm` reads and writes.
+            unsafe { sat_pairs_asm(&mut job) };
+            return;
+        }
+    }
+    for i in 0..pairs {
+        let (o, o2) = (2 * i, 2 * i + 1);
+        let d = dot_2x2(&w[o * fan..][..fan], &w[o2 * fan..][..fan], c0, c1, fan);
+        let (ya, yb) = y[o * npix..].split_at_mut(npix);
+        store_sat_2x2(d, &q[o..][..2], &mut ya[..PIX], &mut yb[..PIX]);
+    }
+}
+
+/// What [`sat_pairs_asm`] reads, and advances pair by pair (`w`, `q`, `y`, `pairs`).
+#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+#[repr(C)]
+struct PairJob {
+    w: *const i8,
+    c0: *const i8,
+    c1: *const i8,
+    q: *const SatParams,
+    y: *mut i8,
+    fan: usize,
+    npix: usize,
+    pairs: usize,
+}
+
+/// [`sat_pairs`] as one `asm!` loop over the channel pairs: per pair the `SMLAD` quads of
+/// [`dot_2x2`], the `fan mod 4` last taps by `MLA`, and [`store_sat_2x2`]'s requantisation,
+/// the job's pointers advanced in memory. As separate Rust calls LLVM rebuilt and spilled
+/// the pointers around each `asm!` block (about 60 instructions per pair besides the MACs
+/// and the requantisation). Registers: the 13 an operand may take and `r7` (pushed); the
+/// job's address lives on the stack.
+///
+/// # Safety
+/// `job` describes slices as [`sat_pairs`] checks them: `2·pairs·fan` weights, two widened
+/// columns of `2·fan` bytes, `2·pairs` records and the output bytes `y[o·npix..][..2]` for
+/// every channel `o < 2·pairs`; `fan ≥ 1`, `pairs ≥ 1`.
+#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+#[inline(never)]
+unsafe fn sat_pairs_asm(job: &mut PairJob) {
+    use core::arch::asm;
+    use core::mem::offset_of;
+    // SAFETY: the caller's contract; every load and store is inside the slices `job`
+    // describes (the quads read 4·⌊fan/4⌋ weight bytes and 8·⌊fan/4⌋ column bytes, the tail
+    // the rest of each, byte and halfword wise), the records are word aligned for `LDRD`.
+    unsafe {
+        asm!(
+            "push {{r7}}",
+            // The job's address comes in through t3's register.
+            "push {{{t3}}}",
+            "1:",
+            "ldr {t3}, [sp]",
+            "ldr {wa}, [{t3}, #{o_w}]",
+            "ldr {c0}, [{t3}, #{o_c0}]",
+            "ldr {c1}, [{t3}, #{o_c1}]",
+            "ldr {n}, [{t3}, #{o_fan}]",
+            "add {wb}, {wa}, {n}",
+            "movs {a0}, #0",
+            "movs {a1}, #0",
+            "movs {b0}, #0",
+            "movs {b1}, #0",
+            "lsrs {n}, {n}, #2",
+            "beq 3f",
+            "2:",
+            "ldr {t0}, [{wa}], #4",
+            "ldr {t1}, [{wb}], #4",
+            "sxtb16 {t2}, {t0}",
+            "sxtb16 {t0}, {t0}, ror #8",
+            "sxtb16 {t3}, {t1}",
+            "sxtb16 {t1}, {t1}, ror #8",
+            "ldr r7, [{c0}], #4",
+            "smlad {a0}, {t2}, r7, {a0}",
+            "smlad {b0}, {t3}, r7, {b0}",
+            "ldr r7, [{c0}], #4",
+            "smlad {a0}, {t0}, r7, {a0}",
+            "smlad {b0}, {t1}, r7, {b0}",
+            "ldr r7, [{c1}], #4",
+            "smlad {a1}, {t2}, r7, {a1}",
+            "smlad {b1}, {t3}, r7, {b1}",
+            "ldr r7, [{c1}], #4",
+            "smlad {a1}, {t0}, r7, {a1}",
+            "smlad {b1}, {t1}, r7, {b1}",
+            "subs {n}, {n}, #1",
+            "bne 2b",
+            "3:",
+            "ldr {t3}, [sp]",
+            "ldr {n}, [{t3}, #{o_fan}]",
+            "ands {n}, {n}, #3",
+            "beq 5f",
+            "4:",
+            "ldrsb {t0}, [{wa}], #1",
+            "ldrsb {t1}, [{wb}], #1",
+            "ldrsh {t2}, [{c0}], #2",
+            "ldrsh {t3}, [{c1}], #2",
+            "mla {a0}, {t0}, {t2}, {a0}",
+            "mla {a1}, {t0}, {t3}, {a1}",
+            "mla {b0}, {t1}, {t2}, {b0}",
+            "mla {b1}, {t1}, {t3}, {b1}",
+            "subs {n}, {n}, #1",
+            "bne 4b",
+            "5:",
+            // Requantisation: p0…p5 = wa, wb, c0, c1, n, t0; q = t1; ya = t2; yb = t3.
+            "ldr r7, [sp]",
+            "ldr {t1}, [r7, #{o_q}]",
+            "ldr {t2}, [r7, #{o_y}]",
+            "ldr {t3}, [r7, #{o_npix}]",
+            "add {t3}, {t2}, {t3}",
+            "ldrd {wa}, {wb}, [{t1}]",
+            "ldrd {c0}, {c1}, [{t1}, #8]",
+            "ldrd {n}, {t0}, [{t1}, #16]",
+            "add {a0}, {wa}, {a0}, lsl #1",
+            "add {a1}, {wa}, {a1}, lsl #1",
+            "smmulr {a0}, {a0}, {wb}",
+            "smmulr {a1}, {a1}, {wb}",
+            "add {a0}, {a0}, {a0}, asr #31",
+            "add {a1}, {a1}, {a1}, asr #31",
+            "add {a0}, {a0}, {c0}",
+            "add {a1}, {a1}, {c0}",
+            "asr {a0}, {a0}, {c1}",
+            "asr {a1}, {a1}, {c1}",
+            "add {a0}, {a0}, {n}",
+            "add {a1}, {a1}, {n}",
+            "ssat {a0}, #8, {a0}",
+            "ssat {a1}, #8, {a1}",
+            "cmp {a0}, {t0}",
+            "it lt",
+            "movlt {a0}, {t0}",
+            "cmp {a1}, {t0}",
+            "it lt",
+            "movlt {a1}, {t0}",
+            "strb {a0}, [{t2}]",
+            "strb {a1}, [{t2}, #1]",
+            "ldrd {wa}, {wb}, [{t1}, #24]",
+            "ldrd {c0}, {c1}, [{t1}, #32]",
+            "ldrd {n}, {t0}, [{t1}, #40]",
+            "add {b0}, {wa}, {b0}, lsl #1",
+            "add {b1}, {wa}, {b1}, lsl #1",
+            "smmulr {b0}, {b0}, {wb}",
+            "smmulr {b1}, {b1}, {wb}",
+            "add {b0}, {b0}, {b0}, asr #31",
+            "add {b1}, {b1}, {b1}, asr #31",
+            "add {b0}, {b0}, {c0}",
+            "add {b1}, {b1}, {c0}",
+            "asr {b0}, {b0}, {c1}",
+            "asr {b1}, {b1}, {c1}",
+            "add {b0}, {b0}, {n}",
+            "add {b1}, {b1}, {n}",
+            "ssat {b0}, #8, {b0}",
+            "ssat {b1}, #8, {b1}",
+            "cmp {b0}, {t0}",
+            "it lt",
+            "movlt {b0}, {t0}",
+            "cmp {b1}, {t0}",
+            "it lt",
+            "movlt {b1}, {t0}",
+            "strb {b0}, [{t3}]",
+            "strb {b1}, [{t3}, #1]",
+            // Next pair: w += 2·fan, q += 2 records, y += 2·npix.
+            "ldr {t0}, [r7, #{o_fan}]",
+            "ldr {t1}, [r7, #{o_w}]",
+            "add {t1}, {t1}, {t0}, lsl #1",
+            "str {t1}, [r7, #{o_w}]",
+            "ldr {t1}, [r7, #{o_q}]",
+            "add {t1}, {t1}, #{rec2}",
+            "str {t1}, [r7, #{o_q}]",
+            "ldr {t0}, [r7, #{o_npix}]",
+            "ldr {t1}, [r7, #{o_y}]",
+            "add {t1}, {t1}, {t0}, lsl #1",
+            "str {t1}, [r7, #{o_y}]",
+            "ldr {t1}, [r7, #{o_pairs}]",
+            "subs {t1}, {t1}, #1",
+            "str {t1}, [r7, #{o_pairs}]",
+            "bne 1b",
+            "add sp, sp, #4",
+            "pop {{r7}}",
+            wa = out(reg) _,
+            wb = out(reg) _,
+            c0 = out(reg) _,
+            c1 = out(reg) _,
+            n = out(reg) _,
+            a0 = out(reg) _,
+            a1 = out(reg) _,
+            b0 = out(reg) _,
+            b1 = out(reg) _,
+            t0 = out(reg) _,
+            t1 = out(reg) _,
+            t2 = out(reg) _,
+            t3 = inout(reg) job as *mut PairJob => _,
+            o_w = const offset_of!(PairJob, w),
+            o_c0 = const offset_of!(PairJob, c0),
+            o_c1 = const offset_of!(PairJob, c1),
+            o_q = const offset_of!(PairJob, q),
+            o_y = const offset_of!(PairJob, y),
+            o_fan = const offset_of!(PairJob, fan),
+            o_npix = const offset_of!(PairJob, npix),
+            o_pairs = const offset_of!(PairJob, pairs),
+            rec2 = const 2 * core::mem::size_of::<SatParams>(),
+        );
     }
 }
 
