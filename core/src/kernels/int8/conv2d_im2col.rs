@@ -371,8 +371,8 @@ pub unsafe fn conv2d_im2col_on(
 /// (1.1 KiB of stack); a conv with more gathers its columns once per block.
 const CH_BLOCK: usize = 32;
 
-/// The [`COLS`] columns of the adjacent pixels `p … p + 3` of a pointwise conv (1×1, stride
-/// 1) gathered together: per input channel the four bytes at `base + c·px + p` go to the
+/// The [`COLS`] columns of the adjacent pixels `p … p + 3` of a pointwise conv (1×1,
+/// stride 1) gathered together: per input channel the four bytes at `base + c·px + p` go to the
 /// four columns (`cols`: `COLS · fan` bytes, column `j` at `j · fan`), one pass over the
 /// channels instead of one per column (each column's byte-by-byte copy cost about three
 /// instructions per byte on the M55 and the RV32). Returns `false` (nothing written) when
