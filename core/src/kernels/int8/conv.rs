@@ -378,8 +378,7 @@ pub(crate) struct SatParams {
 }
 
 impl SatParams {
-    /// The value in Rust (off Arm, and the reference for the `asm!` form).
-    #[cfg_attr(all(target_arch = "arm", target_feature = "dsp"), allow(dead_code))]
+    /// The value in Rust (the reference for the DSP kernels' `asm!` form).
     #[inline(always)]
     pub fn apply(&self, acc: i32) -> i8 {
         let p = crate::quant::rounded_high_mul(acc.wrapping_shl(1).wrapping_add(self.bias2), self.mult);

@@ -78,6 +78,8 @@ use ops::{sxtab16, sxtab16_ror8};
 use ops::{smlad, sxtb16, sxtb16_ror8};
 
 /// Little-endian word of a 4-byte chunk (one `LDR`; unaligned access is allowed on v7-M).
+/// (Used by the Rust forms, which the M4/M7 build replaces with `asm!`.)
+#[cfg_attr(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)), allow(dead_code))]
 #[inline(always)]
 fn word(b: &[i8]) -> u32 {
     u32::from_le_bytes([b[0] as u8, b[1] as u8, b[2] as u8, b[3] as u8])
@@ -90,6 +92,7 @@ const PIX: usize = 2;
 
 /// `[x0 x1 x2 x3]` → the halfword words `(x0−zp, x2−zp)`, `(x1−zp, x3−zp)` (what `SMLAD`
 /// pairs with `SXTB16 w`, `SXTB16 w, ROR #8`).
+#[cfg_attr(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)), allow(dead_code))]
 #[inline(always)]
 fn widen(raw: u32, nzp: u32) -> [u32; 2] {
     [sxtab16(nzp, raw), sxtab16_ror8(nzp, raw)]
@@ -679,7 +682,9 @@ struct PairJob {
 }
 
 /// [`sat_pairs`] as one `asm!` loop over the channel pairs: per pair the `SMLAD` quads of
-/// [`dot_2x2`], the `fan mod 4` last taps by `MLA`, and [`store_sat_2x2`]'s requantisation,
+/// [`dot_2x2`] (the same quad loop: `asm!` templates cannot share text), the `fan mod 4`
+/// last taps by `MLA`, and [`store_sat_2x2`]'s requantisation in registers (three `LDRD`s per
+/// channel, ten instructions per output),
 /// the job's pointers advanced in memory. As separate Rust calls LLVM rebuilt and spilled
 /// the pointers around each `asm!` block (about 60 instructions per pair besides the MACs
 /// and the requantisation). Registers: the 13 an operand may take and `r7` (pushed); the
@@ -854,91 +859,9 @@ unsafe fn sat_pairs_asm(job: &mut PairJob) {
 }
 
 /// Requantises a 2×2 block `[[a·c0, a·c1], [b·c0, b·c1]]` with channel a's constants
-/// `q[0]` and b's `q[1]` into `ya[..2]`, `yb[..2]`: per channel three `LDRD`s, per output
-/// ten instructions (`ADD …, LSL #1`, `SMMULR`, the ties-away fix-up and the rounding
-/// offset, `ASR`, the zero point, `SSAT`, the floor, `STRB`) with every value in registers
-/// (LLVM's form of the same steps reloaded the constants from the stack around the `asm!`
-/// dot product: about 45 instructions per output over the block).
-#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
-#[inline(always)]
-fn store_sat_2x2(d: [[i32; PIX]; 2], q: &[SatParams], ya: &mut [i8], yb: &mut [i8]) {
-    use core::arch::asm;
-    let (q, ya, yb) = (&q[..2], &mut ya[..PIX], &mut yb[..PIX]);
-    // SAFETY: reads the two 24-byte records of `q` (word aligned, `repr(C)`: LDRD needs
-    // word alignment on v7-M) and writes two bytes of each of `ya`, `yb`; registers only
-    // otherwise. The flags are clobbered by the floor's `CMP`.
-    unsafe {
-        asm!(
-            "ldrd {p0}, {p1}, [{q}]",
-            "ldrd {p2}, {p3}, [{q}, #8]",
-            "ldrd {p4}, {p5}, [{q}, #16]",
-            "add {a0}, {p0}, {a0}, lsl #1",
-            "add {a1}, {p0}, {a1}, lsl #1",
-            "smmulr {a0}, {a0}, {p1}",
-            "smmulr {a1}, {a1}, {p1}",
-            "add {a0}, {a0}, {a0}, asr #31",
-            "add {a1}, {a1}, {a1}, asr #31",
-            "add {a0}, {a0}, {p2}",
-            "add {a1}, {a1}, {p2}",
-            "asr {a0}, {a0}, {p3}",
-            "asr {a1}, {a1}, {p3}",
-            "add {a0}, {a0}, {p4}",
-            "add {a1}, {a1}, {p4}",
-            "ssat {a0}, #8, {a0}",
-            "ssat {a1}, #8, {a1}",
-            "cmp {a0}, {p5}",
-            "it lt",
-            "movlt {a0}, {p5}",
-            "cmp {a1}, {p5}",
-            "it lt",
-            "movlt {a1}, {p5}",
-            "strb {a0}, [{ya}]",
-            "strb {a1}, [{ya}, #1]",
-            "ldrd {p0}, {p1}, [{q}, #24]",
-            "ldrd {p2}, {p3}, [{q}, #32]",
-            "ldrd {p4}, {p5}, [{q}, #40]",
-            "add {b0}, {p0}, {b0}, lsl #1",
-            "add {b1}, {p0}, {b1}, lsl #1",
-            "smmulr {b0}, {b0}, {p1}",
-            "smmulr {b1}, {b1}, {p1}",
-            "add {b0}, {b0}, {b0}, asr #31",
-            "add {b1}, {b1}, {b1}, asr #31",
-            "add {b0}, {b0}, {p2}",
-            "add {b1}, {b1}, {p2}",
-            "asr {b0}, {b0}, {p3}",
-            "asr {b1}, {b1}, {p3}",
-            "add {b0}, {b0}, {p4}",
-            "add {b1}, {b1}, {p4}",
-            "ssat {b0}, #8, {b0}",
-            "ssat {b1}, #8, {b1}",
-            "cmp {b0}, {p5}",
-            "it lt",
-            "movlt {b0}, {p5}",
-            "cmp {b1}, {p5}",
-            "it lt",
-            "movlt {b1}, {p5}",
-            "strb {b0}, [{yb}]",
-            "strb {b1}, [{yb}, #1]",
-            q = in(reg) q.as_ptr(),
-            ya = in(reg) ya.as_mut_ptr(),
-            yb = in(reg) yb.as_mut_ptr(),
-            a0 = inout(reg) d[0][0] => _,
-            a1 = inout(reg) d[0][1] => _,
-            b0 = inout(reg) d[1][0] => _,
-            b1 = inout(reg) d[1][1] => _,
-            p0 = out(reg) _,
-            p1 = out(reg) _,
-            p2 = out(reg) _,
-            p3 = out(reg) _,
-            p4 = out(reg) _,
-            p5 = out(reg) _,
-            options(nostack),
-        );
-    }
-}
-
-/// [`store_sat_2x2`] in Rust (off Arm: the host tests run the same constants).
-#[cfg(not(all(target_arch = "arm", target_feature = "dsp")))]
+/// `q[0]` and b's `q[1]` into `ya[..2]`, `yb[..2]` (the Rust form of `sat_pairs_asm`'s
+/// requantisation: off Arm, where the host tests run it, and for a call `sat_pairs` does
+/// not hand to the `asm!` loop).
 #[inline(always)]
 fn store_sat_2x2(d: [[i32; PIX]; 2], q: &[SatParams], ya: &mut [i8], yb: &mut [i8]) {
     for (y, &a) in ya[..PIX].iter_mut().zip(&d[0]) {
