@@ -87,6 +87,75 @@ fn word(b: &[i8]) -> u32 {
 
 // ------------------------------------------------------------------------ 2×2 im2col kernel
 
+/// The `asm!` text of the 2×2 `SMLAD` quad loop (label `2`): per weight quad two `LDR`s and
+/// four `SXTB16`s for rows `{wa}`, `{wb}`, four column words through `r7`, eight `SMLAD`s
+/// into `{a0} {a1} {b0} {b1}`, `{n}` quads. Shared by [`dot_2x2`] and `sat_pairs_asm`.
+#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+macro_rules! smlad_2x2_quads {
+    () => {
+        concat!(
+            "2:\n",
+            "ldr {t0}, [{wa}], #4\n",
+            "ldr {t1}, [{wb}], #4\n",
+            "sxtb16 {t2}, {t0}\n",
+            "sxtb16 {t0}, {t0}, ror #8\n",
+            "sxtb16 {t3}, {t1}\n",
+            "sxtb16 {t1}, {t1}, ror #8\n",
+            "ldr r7, [{c0}], #4\n",
+            "smlad {a0}, {t2}, r7, {a0}\n",
+            "smlad {b0}, {t3}, r7, {b0}\n",
+            "ldr r7, [{c0}], #4\n",
+            "smlad {a0}, {t0}, r7, {a0}\n",
+            "smlad {b0}, {t1}, r7, {b0}\n",
+            "ldr r7, [{c1}], #4\n",
+            "smlad {a1}, {t2}, r7, {a1}\n",
+            "smlad {b1}, {t3}, r7, {b1}\n",
+            "ldr r7, [{c1}], #4\n",
+            "smlad {a1}, {t0}, r7, {a1}\n",
+            "smlad {b1}, {t1}, r7, {b1}\n",
+            "subs {n}, {n}, #1\n",
+            "bne 2b",
+        )
+    };
+}
+
+/// The `asm!` text requantising two accumulators `$x`, `$y` of one channel with the
+/// [`SatParams`] record at `{t1}` + `$o0` (its words at `$o0`, `$o8`, `$o16`; loaded into `{wa} {wb} {c0} {c1} {n} {t0}` =
+/// bias2, mult, half, right, zp, lo) and storing them at `[$dst]`, `[$dst, #1]`: ten
+/// instructions per output ([`SatParams::apply`]'s steps).
+#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+macro_rules! sat_requant_pair {
+    ($x:ident, $y:ident, $dst:ident, $o0:literal, $o8:literal, $o16:literal) => {
+        concat!(
+            "ldrd {wa}, {wb}, [{t1}, #", $o0, "]\n",
+            "ldrd {c0}, {c1}, [{t1}, #", $o8, "]\n",
+            "ldrd {n}, {t0}, [{t1}, #", $o16, "]\n",
+            "add {", stringify!($x), "}, {wa}, {", stringify!($x), "}, lsl #1\n",
+            "add {", stringify!($y), "}, {wa}, {", stringify!($y), "}, lsl #1\n",
+            "smmulr {", stringify!($x), "}, {", stringify!($x), "}, {wb}\n",
+            "smmulr {", stringify!($y), "}, {", stringify!($y), "}, {wb}\n",
+            "add {", stringify!($x), "}, {", stringify!($x), "}, {", stringify!($x), "}, asr #31\n",
+            "add {", stringify!($y), "}, {", stringify!($y), "}, {", stringify!($y), "}, asr #31\n",
+            "add {", stringify!($x), "}, {", stringify!($x), "}, {c0}\n",
+            "add {", stringify!($y), "}, {", stringify!($y), "}, {c0}\n",
+            "asr {", stringify!($x), "}, {", stringify!($x), "}, {c1}\n",
+            "asr {", stringify!($y), "}, {", stringify!($y), "}, {c1}\n",
+            "add {", stringify!($x), "}, {", stringify!($x), "}, {n}\n",
+            "add {", stringify!($y), "}, {", stringify!($y), "}, {n}\n",
+            "ssat {", stringify!($x), "}, #8, {", stringify!($x), "}\n",
+            "ssat {", stringify!($y), "}, #8, {", stringify!($y), "}\n",
+            "cmp {", stringify!($x), "}, {t0}\n",
+            "it lt\n",
+            "movlt {", stringify!($x), "}, {t0}\n",
+            "cmp {", stringify!($y), "}, {t0}\n",
+            "it lt\n",
+            "movlt {", stringify!($y), "}, {t0}\n",
+            "strb {", stringify!($x), "}, [{", stringify!($dst), "}]\n",
+            "strb {", stringify!($y), "}, [{", stringify!($dst), "}, #1]",
+        )
+    };
+}
+
 /// Output pixels per weight pass of [`conv2d_im2col_dsp`].
 const PIX: usize = 2;
 
@@ -195,27 +264,7 @@ fn dot_2x2(wa: &[i8], wb: &[i8], c0: &[i8], c1: &[i8], fan: usize) -> [[i32; PIX
         unsafe {
             asm!(
                 "push {{r7}}",
-                "2:",
-                "ldr {t0}, [{wa}], #4",
-                "ldr {t1}, [{wb}], #4",
-                "sxtb16 {t2}, {t0}",
-                "sxtb16 {t0}, {t0}, ror #8",
-                "sxtb16 {t3}, {t1}",
-                "sxtb16 {t1}, {t1}, ror #8",
-                "ldr r7, [{c0}], #4",
-                "smlad {a0}, {t2}, r7, {a0}",
-                "smlad {b0}, {t3}, r7, {b0}",
-                "ldr r7, [{c0}], #4",
-                "smlad {a0}, {t0}, r7, {a0}",
-                "smlad {b0}, {t1}, r7, {b0}",
-                "ldr r7, [{c1}], #4",
-                "smlad {a1}, {t2}, r7, {a1}",
-                "smlad {b1}, {t3}, r7, {b1}",
-                "ldr r7, [{c1}], #4",
-                "smlad {a1}, {t0}, r7, {a1}",
-                "smlad {b1}, {t1}, r7, {b1}",
-                "subs {n}, {n}, #1",
-                "bne 2b",
+                smlad_2x2_quads!(),
                 "pop {{r7}}",
                 wa = inout(reg) wa.as_ptr() => _,
                 wb = inout(reg) wb.as_ptr() => _,
@@ -682,9 +731,8 @@ struct PairJob {
 }
 
 /// [`sat_pairs`] as one `asm!` loop over the channel pairs: per pair the `SMLAD` quads of
-/// [`dot_2x2`] (the same quad loop: `asm!` templates cannot share text), the `fan mod 4`
-/// last taps by `MLA`, and [`store_sat_2x2`]'s requantisation in registers (three `LDRD`s per
-/// channel, ten instructions per output),
+/// [`dot_2x2`] (`smlad_2x2_quads!`), the `fan mod 4` last taps by `MLA`, and
+/// [`store_sat_2x2`]'s requantisation in registers (`sat_requant_pair!`),
 /// the job's pointers advanced in memory. As separate Rust calls LLVM rebuilt and spilled
 /// the pointers around each `asm!` block (about 60 instructions per pair besides the MACs
 /// and the requantisation). Registers: the 13 an operand may take and `r7` (pushed); the
@@ -720,27 +768,7 @@ unsafe fn sat_pairs_asm(job: &mut PairJob) {
             "movs {b1}, #0",
             "lsrs {n}, {n}, #2",
             "beq 3f",
-            "2:",
-            "ldr {t0}, [{wa}], #4",
-            "ldr {t1}, [{wb}], #4",
-            "sxtb16 {t2}, {t0}",
-            "sxtb16 {t0}, {t0}, ror #8",
-            "sxtb16 {t3}, {t1}",
-            "sxtb16 {t1}, {t1}, ror #8",
-            "ldr r7, [{c0}], #4",
-            "smlad {a0}, {t2}, r7, {a0}",
-            "smlad {b0}, {t3}, r7, {b0}",
-            "ldr r7, [{c0}], #4",
-            "smlad {a0}, {t0}, r7, {a0}",
-            "smlad {b0}, {t1}, r7, {b0}",
-            "ldr r7, [{c1}], #4",
-            "smlad {a1}, {t2}, r7, {a1}",
-            "smlad {b1}, {t3}, r7, {b1}",
-            "ldr r7, [{c1}], #4",
-            "smlad {a1}, {t0}, r7, {a1}",
-            "smlad {b1}, {t1}, r7, {b1}",
-            "subs {n}, {n}, #1",
-            "bne 2b",
+            smlad_2x2_quads!(),
             "3:",
             "ldr {t3}, [sp]",
             "ldr {n}, [{t3}, #{o_fan}]",
@@ -764,56 +792,8 @@ unsafe fn sat_pairs_asm(job: &mut PairJob) {
             "ldr {t2}, [r7, #{o_y}]",
             "ldr {t3}, [r7, #{o_npix}]",
             "add {t3}, {t2}, {t3}",
-            "ldrd {wa}, {wb}, [{t1}]",
-            "ldrd {c0}, {c1}, [{t1}, #8]",
-            "ldrd {n}, {t0}, [{t1}, #16]",
-            "add {a0}, {wa}, {a0}, lsl #1",
-            "add {a1}, {wa}, {a1}, lsl #1",
-            "smmulr {a0}, {a0}, {wb}",
-            "smmulr {a1}, {a1}, {wb}",
-            "add {a0}, {a0}, {a0}, asr #31",
-            "add {a1}, {a1}, {a1}, asr #31",
-            "add {a0}, {a0}, {c0}",
-            "add {a1}, {a1}, {c0}",
-            "asr {a0}, {a0}, {c1}",
-            "asr {a1}, {a1}, {c1}",
-            "add {a0}, {a0}, {n}",
-            "add {a1}, {a1}, {n}",
-            "ssat {a0}, #8, {a0}",
-            "ssat {a1}, #8, {a1}",
-            "cmp {a0}, {t0}",
-            "it lt",
-            "movlt {a0}, {t0}",
-            "cmp {a1}, {t0}",
-            "it lt",
-            "movlt {a1}, {t0}",
-            "strb {a0}, [{t2}]",
-            "strb {a1}, [{t2}, #1]",
-            "ldrd {wa}, {wb}, [{t1}, #24]",
-            "ldrd {c0}, {c1}, [{t1}, #32]",
-            "ldrd {n}, {t0}, [{t1}, #40]",
-            "add {b0}, {wa}, {b0}, lsl #1",
-            "add {b1}, {wa}, {b1}, lsl #1",
-            "smmulr {b0}, {b0}, {wb}",
-            "smmulr {b1}, {b1}, {wb}",
-            "add {b0}, {b0}, {b0}, asr #31",
-            "add {b1}, {b1}, {b1}, asr #31",
-            "add {b0}, {b0}, {c0}",
-            "add {b1}, {b1}, {c0}",
-            "asr {b0}, {b0}, {c1}",
-            "asr {b1}, {b1}, {c1}",
-            "add {b0}, {b0}, {n}",
-            "add {b1}, {b1}, {n}",
-            "ssat {b0}, #8, {b0}",
-            "ssat {b1}, #8, {b1}",
-            "cmp {b0}, {t0}",
-            "it lt",
-            "movlt {b0}, {t0}",
-            "cmp {b1}, {t0}",
-            "it lt",
-            "movlt {b1}, {t0}",
-            "strb {b0}, [{t3}]",
-            "strb {b1}, [{t3}, #1]",
+            sat_requant_pair!(a0, a1, t2, 0, 8, 16),
+            sat_requant_pair!(b0, b1, t3, 24, 32, 40),
             // Next pair: w += 2·fan, q += 2 records, y += 2·npix.
             "ldr {t0}, [r7, #{o_fan}]",
             "ldr {t1}, [r7, #{o_w}]",
