@@ -881,20 +881,26 @@ pub(super) fn conv3d_im2col_dsp(shape: &Conv3dShape, q: &ConvQuant<'_>, input: &
         weights,
         &mut buf,
         output,
-        |col, _, p| match k {
-            3 => fill3d::<3>(col, shape, input, zp8, p),
-            _ => fill3d::<0>(col, shape, input, zp8, p),
-        },
+        |col, _, p| gather3d(col, shape, input, zp8, p),
         |_, _, _, _| false,
     );
     true
+}
+
+/// [`fill3d`] monomorphised for the 3×3×3 kernel, the shape's size otherwise.
+#[inline(always)]
+pub(super) fn gather3d(col: &mut [i8], s: &Conv3dShape, input: &[i8], zp8: i8, p: usize) {
+    match s.kernel {
+        3 => fill3d::<3>(col, s, input, zp8, p),
+        _ => fill3d::<0>(col, s, input, zp8, p),
+    }
 }
 
 /// The receptive field of voxel `p` (`(z·h + y)·w + x`) in the weights' order
 /// `(i, kd, ky, kx)`; taps outside the volume are `zp` (they contribute 0). `K`: the
 /// kernel size when known at compile time (`0`: the shape's).
 #[inline(always)]
-pub(super) fn fill3d<const K: usize>(col: &mut [i8], s: &Conv3dShape, input: &[i8], zp8: i8, p: usize) {
+fn fill3d<const K: usize>(col: &mut [i8], s: &Conv3dShape, input: &[i8], zp8: i8, p: usize) {
     let k = if K == 0 { s.kernel } else { K };
     let (d, h, w, pad) = (s.d, s.h, s.w, s.kernel / 2);
     let (z, y, x) = (p / (h * w), (p / w) % h, p % w);

@@ -131,7 +131,7 @@ fn dot4_requant(w: &[i8], c: [&[i8]; COLS], cq: &ChannelQuant, out: &mut [i8]) {
 /// instructions per MAC for the stage on the M55). Returns `false` (nothing written) when
 /// the fan-in exceeds [`super::dsp::CONV3D_MAX_FAN`].
 pub(super) fn conv3d_im2col_helium(shape: &Conv3dShape, q: &ConvQuant<'_>, input: &[i8], weights: &[i8], output: &mut [i8]) -> bool {
-    use super::dsp::{fill3d, CONV3D_MAX_FAN};
+    use super::dsp::{gather3d, CONV3D_MAX_FAN};
     let k = shape.kernel;
     let fan = shape.c_in * k * k * k;
     if fan > CONV3D_MAX_FAN || fan == 0 {
@@ -141,10 +141,6 @@ pub(super) fn conv3d_im2col_helium(shape: &Conv3dShape, q: &ConvQuant<'_>, input
     let cols = &mut buf[..COLS * fan];
     let npix = shape.d * shape.h * shape.w;
     let zp8 = q.input_zp as i8;
-    let gather = |col: &mut [i8], p: usize| match k {
-        3 => fill3d::<3>(col, shape, input, zp8, p),
-        _ => fill3d::<0>(col, shape, input, zp8, p),
-    };
     // Channel blocks with their folded biases and requantisations prepared once (1.5 KiB).
     const BLOCK: usize = 32;
     let mut prepared = [ChannelQuant::new(0, QuantMultiplier { multiplier: 0, shift: 0 }, q); BLOCK];
@@ -160,7 +156,7 @@ pub(super) fn conv3d_im2col_helium(shape: &Conv3dShape, q: &ConvQuant<'_>, input
         while p0 < npix {
             let n = (npix - p0).min(COLS);
             for (j, col) in cols.chunks_exact_mut(fan).take(n).enumerate() {
-                gather(col, p0 + j);
+                gather3d(col, shape, input, zp8, p0 + j);
             }
             let rows = weights[ob * fan..oe * fan].chunks_exact(fan).zip(&prepared[..oe - ob]);
             for ((w_o, cq), out_o) in rows.zip(output[ob * npix..].chunks_mut(npix)) {
