@@ -313,11 +313,15 @@ fn prepared_add_mul_equal_plain_on_every_pair() {
         muls.push(MulParams { m, ..muls[0] });
     }
     let (mut fast_adds, mut fast_muls) = (0, 0);
+    let (mut lane_adds, mut lane_muls) = (0, 0);
     let mut table = Box::new([0i8; PairTable::LEN]);
     for p in &adds {
         let q = p.prepare();
         let fast = q.fast();
         fast_adds += fast.is_some() as usize;
+        // The Helium lane form, where every multiplier rounds (exponent ≥ 1).
+        let lanes = fast.and_then(|f| f.lanes());
+        lane_adds += lanes.is_some() as usize;
         // The pair table of the op (asymmetric ops: a − b, different scales, so a swapped
         // index would show).
         let t = PairTable::build(&q, &mut table);
@@ -328,6 +332,9 @@ fn prepared_add_mul_equal_plain_on_every_pair() {
                 if let Some(f) = &fast {
                     assert_eq!(BinaryOp::apply(f, a, b), p.apply(a, b), "fast {p:?} ({a}, {b})");
                 }
+                if let Some(l) = &lanes {
+                    assert_eq!(l.apply(a, b), p.apply(a, b), "lanes {p:?} ({a}, {b})");
+                }
             }
         }
     }
@@ -335,11 +342,16 @@ fn prepared_add_mul_equal_plain_on_every_pair() {
         let q = p.prepare();
         let fast = q.fast();
         fast_muls += fast.is_some() as usize;
+        let lanes = fast.and_then(|f| f.lanes());
+        lane_muls += lanes.is_some() as usize;
         for a in -128..=127i8 {
             for b in -128..=127i8 {
                 assert_eq!(q.apply(a, b), p.apply(a, b), "{p:?} ({a}, {b})");
                 if let Some(f) = &fast {
                     assert_eq!(BinaryOp::apply(f, a, b), p.apply(a, b), "fast {p:?} ({a}, {b})");
+                }
+                if let Some(l) = &lanes {
+                    assert_eq!(l.apply(a, b), p.apply(a, b), "lanes {p:?} ({a}, {b})");
                 }
             }
         }
@@ -348,6 +360,84 @@ fn prepared_add_mul_equal_plain_on_every_pair() {
     // range and the raw multipliers with a left shift or a `MIN` mantissa must not get one.
     assert!(fast_adds >= 3 && fast_adds < adds.len(), "{fast_adds} of {}", adds.len());
     assert!(fast_muls >= 3 && fast_muls < muls.len(), "{fast_muls} of {}", muls.len());
+    assert!(lane_adds >= 3 && lane_muls >= 3, "lane forms: {lane_adds} adds, {lane_muls} muls");
+}
+
+/// The Helium lane forms of the fast ops ([`AddLanes`], [`MulLanes`]) equal the plain ops on
+/// every input pair for seeded random scales and zero points (adds, subtracts, multiplies;
+/// products of scales above and below 1/2, so multipliers with and without a rounding
+/// exponent), and the row passes the gates run (`lane_row_*`, `lut_row`, in place over
+/// either operand and into a third row, with and without a LUT) equal the per-value op.
+#[test]
+fn lane_forms_equal_plain_ops_and_rows() {
+    let mut rnd = xorshift(0x5eed_1a9e);
+    let mut unit = move || (rnd() >> 11) as f64 / (1u64 << 53) as f64;
+    let (mut adds, mut muls, mut no_lanes) = (0, 0, 0);
+    let mut lut = [0i8; 256];
+    for (i, v) in lut.iter_mut().enumerate() {
+        *v = ((i as i32 * 37 + 11) % 256 - 128) as i8;
+    }
+    for case in 0..24 {
+        let mut q = || QParams::new((2f64.powf(unit() * 12.0 - 9.0)) as f32, (unit() * 255.0) as i32 - 128);
+        let (a, b, o) = (q(), q(), q());
+        let add = if case % 2 == 0 { AddParams::new(a, b, o, -128, 127) } else { AddParams::new_sub(a, b, o, -128, 127) }.unwrap();
+        let mul = MulParams::new(a, b, o, -128, 127).unwrap();
+        let (fa, fm) = (add.prepare().fast(), mul.prepare().fast());
+        let (la, lm) = (fa.and_then(|f| f.lanes()), fm.and_then(|f| f.lanes()));
+        no_lanes += (fa.is_some() && la.is_none()) as usize + (fm.is_some() && lm.is_none()) as usize;
+        let vals: Vec<i8> = (-128..=127i8).collect();
+        let other: Vec<i8> = vals.iter().map(|&v| v.wrapping_mul(73).wrapping_add(case as i8)).collect();
+        if let Some(l) = &la {
+            adds += 1;
+            for &x in &vals {
+                for &y in &vals {
+                    assert_eq!(l.apply(x, y), add.apply(x, y), "lanes {add:?} ({x}, {y})");
+                }
+            }
+            // Row passes of every length class (tails of 1..3 lanes), in place and not.
+            for n in [0, 1, 3, 4, 5, 7, 8, 255, 256] {
+                let want: Vec<i8> = (0..n).map(|i| add.apply(vals[i], other[i])).collect();
+                let mut out = vec![0i8; n];
+                lane_row_into(l, None, &vals[..n], &other[..n], &mut out);
+                assert_eq!(out, want, "add into, n = {n}");
+                let mut a_row = vals[..n].to_vec();
+                lane_row_a(l, None, &mut a_row, &other[..n]);
+                assert_eq!(a_row, want, "add over a, n = {n}");
+                let mut b_row = other[..n].to_vec();
+                lane_row_b(l, None, &vals[..n], &mut b_row);
+                assert_eq!(b_row, want, "add over b, n = {n}");
+            }
+        }
+        if let Some(l) = &lm {
+            muls += 1;
+            for &x in &vals {
+                for &y in &vals {
+                    assert_eq!(l.apply(x, y), mul.apply(x, y), "lanes {mul:?} ({x}, {y})");
+                }
+            }
+            for n in [0, 1, 2, 3, 4, 5, 9, 256] {
+                let plain: Vec<i8> = (0..n).map(|i| mul.apply(vals[i], other[i])).collect();
+                let looked: Vec<i8> = (0..n).map(|i| mul.apply(lut[vals[i] as u8 as usize], other[i])).collect();
+                let mut out = vec![0i8; n];
+                lane_row_into(l, Some(&lut), &vals[..n], &other[..n], &mut out);
+                assert_eq!(out, looked, "mul(lut) into, n = {n}");
+                let mut a_row = vals[..n].to_vec();
+                lane_row_a(l, None, &mut a_row, &other[..n]);
+                assert_eq!(a_row, plain, "mul over a, n = {n}");
+                let mut b_row = other[..n].to_vec();
+                lane_row_b(l, Some(&lut), &vals[..n], &mut b_row);
+                assert_eq!(b_row, looked, "mul(lut) over b, n = {n}");
+            }
+        }
+    }
+    for n in [0, 1, 7, 8, 9, 17, 256] {
+        let mut row: Vec<i8> = (0..n).map(|i| (i as i32 * 5 - 128) as i8).collect();
+        let want: Vec<i8> = row.iter().map(|&v| lut[v as u8 as usize]).collect();
+        lut_row(&lut, &mut row);
+        assert_eq!(row, want, "lut row, n = {n}");
+    }
+    // Most real ops have a lane form; the test must have exercised both kinds.
+    assert!(adds >= 12 && muls >= 6, "{adds} adds, {muls} muls with lane forms ({no_lanes} without)");
 }
 
 #[test]

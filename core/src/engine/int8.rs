@@ -148,6 +148,10 @@ struct GruParams<'m> {
     /// (decided here, once: the loops then run one or the other).
     ops: GateOps<k::PreparedAdd, k::PreparedMul>,
     fast: Option<GateOps<k::FastAdd, k::FastMul>>,
+    /// Their Helium lane forms where every one has one (the M55 runs the gates as row
+    /// passes of four lanes, `kernels::int8::elementwise_lanes`).
+    #[cfg_attr(not(urs_mve), allow(dead_code))]
+    lanes: Option<GateOps<k::AddLanes, k::MulLanes>>,
     /// The same ops as tables of all input pairs, where the caller gave the memory
     /// ([`Int8Engine::attach_gate_tables`], hosted builds).
     #[cfg_attr(target_os = "none", allow(dead_code))]
@@ -170,6 +174,20 @@ struct GateOps<A: k::BinaryOp, M: k::BinaryOp> {
     mul_rh: M,
     mul_a: M,
     mul_b: M,
+}
+
+impl GateOps<k::FastAdd, k::FastMul> {
+    fn lanes(&self) -> Option<GateOps<k::AddLanes, k::MulLanes>> {
+        Some(GateOps {
+            add_z: self.add_z.lanes()?,
+            add_r: self.add_r.lanes()?,
+            add_q: self.add_q.lanes()?,
+            add_h: self.add_h.lanes()?,
+            mul_rh: self.mul_rh.lanes()?,
+            mul_a: self.mul_a.lanes()?,
+            mul_b: self.mul_b.lanes()?,
+        })
+    }
 }
 
 impl GateOps<k::PreparedAdd, k::PreparedMul> {
@@ -392,6 +410,7 @@ fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineErro
             dn_geo: DispQuant::new(cfg, s, geo_q, "GRU disparity to geo")?,
             ops,
             fast: ops.fast(),
+            lanes: ops.fast().and_then(|f| f.lanes()),
             tables: None,
             lut_z: lut(blob, l.z)?,
             lut_zinv: lut(blob, l.zinv)?,
@@ -934,6 +953,10 @@ impl<'m> Steps for Ops<'m> {
     fn band_z(&self, _obs: &mut dyn Observer, s: Scale, zc: &mut [i8], cz: &[i8]) {
         // z keeps its pre-activation: both LUTs of the update read it.
         let gp = &self.p.gru[s.index()];
+        #[cfg(urs_mve)]
+        if let Some(l) = &gp.lanes {
+            return k::lane_row_a(&l.add_z, None, zc, cz);
+        }
         with_gate_ops!(gp, |ops| {
             for (z, &c) in zc.iter_mut().zip(cz) {
                 *z = ops.add_z.apply(*z, c);
@@ -946,6 +969,16 @@ impl<'m> Steps for Ops<'m> {
         let gp = &self.p.gru[s.index()];
         let lut_r = gp.lut_r;
         if len == 0 {
+            return;
+        }
+        #[cfg(urs_mve)]
+        if let Some(l) = &gp.lanes {
+            for (c, (rrow, crow)) in rc.chunks_exact_mut(len).zip(cr.chunks_exact(len)).enumerate() {
+                let hrow = &h[c * h_plane + h_at..][..len];
+                k::lane_row_a(&l.add_r, None, rrow, crow);
+                k::lut_row(lut_r, rrow);
+                k::lane_row_a(&l.mul_rh, None, rrow, hrow);
+            }
             return;
         }
         with_gate_ops!(gp, |ops| {
@@ -967,6 +1000,25 @@ impl<'m> Steps for Ops<'m> {
             return;
         }
         let (lut_q, lut_z, lut_zinv) = (gp.lut_q, gp.lut_z, gp.lut_zinv);
+        #[cfg(urs_mve)]
+        if let Some(l) = &gp.lanes {
+            let rows = out.chunks_exact_mut(len).zip(qc.chunks_exact(len)).zip(cq.chunks_exact(len)).zip(z.chunks_exact(len));
+            for (c, (((orow, qrow), crow), zrow)) in rows.enumerate() {
+                let hrow = &h[c * h_plane + h_at..][..len];
+                // q̃, then b = z ⊙ q̃, then h' = (1 − z) ⊙ h + b, the last through a small
+                // stack chunk for (1 − z) ⊙ h.
+                k::lane_row_into(&l.add_q, None, qrow, crow, orow);
+                k::lut_row(lut_q, orow);
+                k::lane_row_b(&l.mul_b, Some(lut_z), zrow, orow);
+                let mut a = [0i8; 128];
+                for ((o, zz), hh) in orow.chunks_mut(a.len()).zip(zrow.chunks(a.len())).zip(hrow.chunks(a.len())) {
+                    let a = &mut a[..o.len()];
+                    k::lane_row_into(&l.mul_a, Some(lut_zinv), zz, hh, a);
+                    k::lane_row_b(&l.add_h, None, a, o);
+                }
+            }
+            return;
+        }
         with_gate_ops!(gp, |ops| {
             let rows = out.chunks_exact_mut(len).zip(qc.chunks_exact(len)).zip(cq.chunks_exact(len)).zip(z.chunks_exact(len));
             for (c, (((orow, qrow), crow), zrow)) in rows.enumerate() {

@@ -233,16 +233,16 @@ impl BinaryOp for PreparedMul {
 /// saturations are decided in [`PreparedAdd::fast`]), the clamp one `SSAT` on Arm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FastAdd {
-    zp_a: i32,
-    zp_b: i32,
+    pub(super) zp_a: i32,
+    pub(super) zp_b: i32,
     /// The left shift and the high multiply's doubling in one.
-    shift1: u32,
-    m_a: NarrowMultiplier,
-    m_b: NarrowMultiplier,
-    m_out: NarrowMultiplier,
+    pub(super) shift1: u32,
+    pub(super) m_a: NarrowMultiplier,
+    pub(super) m_b: NarrowMultiplier,
+    pub(super) m_out: NarrowMultiplier,
     /// −1 for `a − b` (`x ^ −1 − (−1) = −x`), 0 for `a + b`.
-    sub: i32,
-    zp_out: i32,
+    pub(super) sub: i32,
+    pub(super) zp_out: i32,
 }
 
 impl PreparedAdd {
@@ -285,10 +285,10 @@ impl BinaryOp for FastAdd {
 /// branch per element.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FastMul {
-    zp_a: i32,
-    zp_b: i32,
-    m: NarrowMultiplier,
-    zp_out: i32,
+    pub(super) zp_a: i32,
+    pub(super) zp_b: i32,
+    pub(super) m: NarrowMultiplier,
+    pub(super) zp_out: i32,
 }
 
 impl PreparedMul {
