@@ -689,6 +689,70 @@ impl<'m> Ops<'m> {
         Ok(())
     }
 
+    /// The whole-frame gates of a full-conv scale ([`Self::gru_gates_with`]'s second branch)
+    /// as Helium row passes: the same ops in the same order per value.
+    #[cfg(urs_mve)]
+    fn gru_gates_lanes(&self, l: &GateOps<k::AddLanes, k::MulLanes>, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
+        let GruScale { s, st, w, h, px, hd, layers: p, ctx_id, dw_id, .. } = *g;
+        let gp = &self.p.gru[s.index()];
+        let (lut_z, lut_zinv, lut_r, lut_q) = (gp.lut_z, gp.lut_zinv, gp.lut_r, gp.lut_q);
+        // Channel `c`'s row `[y0, y0 + rows)` of a whole map, and of a packed band `v`.
+        let at = |c: usize, y0: usize| c * px + y0 * w;
+        // +2 pre = convz + cz; a = (1 − z) ⊙ h; z = σ(pre).
+        {
+            let ([hx, z, za, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Z), gru_buf(s, G_ZINV), ctx_id, dw_id])?;
+            let (hx, z, za, ctx, dw) = (i8s(hx), i8s(z), i8s(za), i8s(ctx), i8s(dw));
+            self.block(obs, p.convz, st.separable, h, w, hx, dw, z, scr)?;
+            self.ctx_part(obs, s, 1, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                let len = rows * w;
+                for (c, vrow) in v.chunks_exact(len.max(1)).take(hd).enumerate() {
+                    let (zrow, hrow, arow) = (&mut z[at(c, y0)..][..len], &hx[at(c, y0)..][..len], &mut za[at(c, y0)..][..len]);
+                    k::lane_row_a(&l.add_z, None, zrow, vrow);
+                    k::lane_row_into(&l.mul_a, Some(lut_zinv), zrow, hrow, arow);
+                    k::lut_row(lut_z, zrow);
+                }
+            })?;
+        }
+        // +3 r (conv output in the q buffer); hx becomes [r ⊙ h | m | Dn].
+        {
+            let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+            let (hx, q, ctx, dw) = (i8s(hx), i8s(q), i8s(ctx), i8s(dw));
+            self.block(obs, p.convr, st.separable, h, w, hx, dw, q, scr)?;
+            self.ctx_part(obs, s, 2, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                let len = rows * w;
+                for (c, vrow) in v.chunks_exact(len.max(1)).take(hd).enumerate() {
+                    let (rrow, hrow) = (&mut q[at(c, y0)..][..len], &mut hx[at(c, y0)..][..len]);
+                    k::lane_row_a(&l.add_r, None, rrow, vrow);
+                    k::lut_row(lut_r, rrow);
+                    k::lane_row_b(&l.mul_rh, None, rrow, hrow);
+                }
+            })?;
+        }
+        // +4 q = tanh(convq([r ⊙ h | x]) + cq), in place.
+        {
+            let ([hx, q, ctx, dw], scr) = arena.regions_s([gru_buf(s, G_HX), gru_buf(s, G_Q), ctx_id, dw_id])?;
+            let (q, ctx, dw) = (i8s(q), i8s(ctx), i8s(dw));
+            self.block(obs, p.convq, st.separable, h, w, i8s(hx), dw, q, scr)?;
+            self.ctx_part(obs, s, 3, it == 1, ctx, dw, scr, |_, y0, rows, v| {
+                let len = rows * w;
+                for (c, vrow) in v.chunks_exact(len.max(1)).take(hd).enumerate() {
+                    let qrow = &mut q[at(c, y0)..][..len];
+                    k::lane_row_a(&l.add_q, None, qrow, vrow);
+                    k::lut_row(lut_q, qrow);
+                }
+            })?;
+        }
+        // +5 h = a + z ⊙ q (q is dead after: z ⊙ q overwrites it).
+        {
+            let [z, za, q, hx] = arena.regions([gru_buf(s, G_Z), gru_buf(s, G_ZINV), gru_buf(s, G_Q), gru_buf(s, G_HX)])?;
+            let (z, za, q, hx) = (i8s(z), i8s(za), i8s(q), i8s(hx));
+            let n = hd * px;
+            k::lane_row_b(&l.mul_b, None, &z[..n], &mut q[..n]);
+            k::lane_row_into(&l.add_h, None, &za[..n], &q[..n], &mut hx[..n]);
+        }
+        Ok(())
+    }
+
     /// The prepared conv of a layer of the table.
     fn pconv(&self, layer: LayerId) -> Result<&PConv<'m>, EngineError> {
         self.convs.get(layer.index()).and_then(Option::as_ref).ok_or(EngineError::UnknownLayer)
@@ -1042,6 +1106,10 @@ impl<'m> Steps for Ops<'m> {
     /// +2 … +5: the gates and the update (the 1/4-scale row-band path when separable).
     fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let gp = &self.p.gru[g.s.index()];
+        #[cfg(urs_mve)]
+        if let (Some(l), false) = (&gp.lanes, g.st.separable) {
+            return self.gru_gates_lanes(l, arena, g, it, obs);
+        }
         with_gate_ops!(gp, |ops| self.gru_gates_with(ops, arena, g, it, obs))
     }
 
