@@ -87,14 +87,13 @@ fn word(b: &[i8]) -> u32 {
 
 // ------------------------------------------------------------------------ 2×2 im2col kernel
 
-/// The `asm!` text of the 2×2 `SMLAD` quad loop (label `2`): per weight quad two `LDR`s and
-/// four `SXTB16`s for rows `{wa}`, `{wb}`, four column words through `r7`, eight `SMLAD`s
-/// into `{a0} {a1} {b0} {b1}`, `{n}` quads. Shared by [`dot_2x2`] and `sat_pairs_asm`.
+/// The `asm!` text of one 2×2 `SMLAD` weight quad: two `LDR`s and four `SXTB16`s for rows
+/// `{wa}`, `{wb}`, four column words through `r7`, eight `SMLAD`s into `{a0} {a1} {b0} {b1}`
+/// (16 MACs in 18 instructions).
 #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
-macro_rules! smlad_2x2_quads {
+macro_rules! smlad_2x2_quad {
     () => {
         concat!(
-            "2:\n",
             "ldr {t0}, [{wa}], #4\n",
             "ldr {t1}, [{wb}], #4\n",
             "sxtb16 {t2}, {t0}\n",
@@ -113,8 +112,29 @@ macro_rules! smlad_2x2_quads {
             "ldr r7, [{c1}], #4\n",
             "smlad {a1}, {t0}, r7, {a1}\n",
             "smlad {b1}, {t1}, r7, {b1}\n",
+        )
+    };
+}
+
+/// The `asm!` text of the 2×2 `SMLAD` loop over `{n} ≥ 1` weight quads
+/// ([`smlad_2x2_quad`]): an odd first quad alone, then two quads per pass, so the loop's
+/// `SUBS`/`BNE` cost one instruction per quad (labels `6`, `7`). Shared by [`dot_2x2`] and
+/// `sat_pairs_asm`.
+#[cfg(all(target_arch = "arm", target_feature = "dsp"))]
+macro_rules! smlad_2x2_quads {
+    () => {
+        concat!(
+            "tst {n}, #1\n",
+            "beq 6f\n",
+            smlad_2x2_quad!(),
             "subs {n}, {n}, #1\n",
-            "bne 2b",
+            "beq 7f\n",
+            "6:\n",
+            smlad_2x2_quad!(),
+            smlad_2x2_quad!(),
+            "subs {n}, {n}, #2\n",
+            "bne 6b\n",
+            "7:\n",
         )
     };
 }
@@ -244,7 +264,7 @@ fn half(col: &[i8], k: usize) -> i32 {
 
 /// Dot products of two weight rows with two widened columns: `[[a·c0, a·c1], [b·c0, b·c1]]`.
 /// Per weight quad: 2 `LDR` + 4 `SXTB16` for the weights, 4 `LDR` for the columns, 8 `SMLAD`
-/// (16 MACs) and the loop's `SUBS`/`BNE`: 20 instructions, written out in `asm!` because
+/// (16 MACs) and the loop's `SUBS`/`BNE` (one per quad, two quads per pass): 19 instructions, written out in `asm!` because
 /// LLVM, given the same loop in Rust, spilled six values per quad to the stack (it needs 14
 /// registers: the 13 an operand may take, and `r7`, the Thumb frame pointer, which the block
 /// saves and restores around the loop).
