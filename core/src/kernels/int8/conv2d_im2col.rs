@@ -358,9 +358,11 @@ pub unsafe fn conv2d_im2col_on(
         // On Arm with DSP the real instructions, elsewhere their emulation (for tests).
         Simd::ArmDsp => super::dsp::conv2d_im2col_dsp(&c, weights, cols, output),
         Simd::Helium => super::helium::conv2d_im2col_helium(&c, weights, cols, output),
-        _ => im2col_with(&c, weights, cols, output, |w, cols, cq, out| {
-            for (y, a) in out.iter_mut().zip(dot4(w, cols)) {
-                *y = cq.apply(a);
+        _ => im2col_with(&c, weights, cols, output, |w, fan, cols, cqs, out, npix| {
+            for ((w_o, cq), out_o) in w.chunks_exact(fan).zip(cqs).zip(out.chunks_mut(npix)) {
+                for (y, a) in out_o[..COLS].iter_mut().zip(dot4(w_o, cols)) {
+                    *y = cq.apply(a);
+                }
             }
         }),
     }
@@ -403,14 +405,16 @@ fn fill_quad_pointwise(input: &[i8], base: usize, px: usize, p: usize, fan: usiz
 /// The portable driver. `block(w, cols, cq, out)` writes the requantised dot products of one
 /// weight row with [`COLS`] raw columns into `out[..COLS]` (`cq` is the channel's prepared
 /// requantisation, its bias with the zero point folded in); a last block of fewer pixels is
-/// done here, scalar.
+/// done here, scalar. `block(w, fan, cols, cqs, out, npix)` runs a block of channels on one
+/// block of columns: channel `j`'s weight row `w[j·fan..]`, record `cqs[j]`, its four
+/// outputs at `out[j·npix..]`.
 #[inline(always)]
 pub(super) fn im2col_with(
     c: &Conv2d<'_>,
     weights: &[i8],
     cols: &mut [i8],
     output: &mut [i8],
-    block: impl Fn(&[i8], [&[i8]; COLS], &ChannelQuant, &mut [i8]),
+    block: impl Fn(&[i8], usize, [&[i8]; COLS], &[ChannelQuant], &mut [i8], usize),
 ) {
     let (shape, plan, q) = (c.shape, c.plan, c.q);
     let fan = plan.fan_in;
@@ -482,11 +486,10 @@ pub(super) fn im2col_with(
                     }
                     o += 2;
                 }
-                // The channels' weight rows, prepared requantisations and output planes in
-                // step (no index arithmetic or slice checks per channel but the output's).
-                let rows = weights[o * fan..oe * fan].chunks_exact(fan).zip(&prepared[o - ob..oe - ob]);
-                for ((w_o, cq), out_o) in rows.zip(output[o * npix..].chunks_mut(npix)) {
-                    block(w_o, blk, cq, &mut out_o[p0..p0 + COLS]);
+                // The channels' weight rows, prepared requantisations and output planes
+                // (channel `o + j` at `j·npix` of the slice) in one call of the variant.
+                if o < oe {
+                    block(&weights[o * fan..oe * fan], fan, blk, &prepared[o - ob..oe - ob], &mut output[o * npix + p0..], npix);
                 }
                 p0 += n;
             }

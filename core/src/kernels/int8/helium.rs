@@ -26,7 +26,139 @@ const LANES: usize = 16;
 /// The im2col convolution with Helium dot products and four-lane requantisation (the
 /// portable driver: gather, folded biases, a last partial block).
 pub(super) fn conv2d_im2col_helium(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
-    im2col_with(c, weights, cols, output, dot4_requant)
+    im2col_with(c, weights, cols, output, dot4_requant_rows)
+}
+
+/// [`dot4_requant`] for a block of channels on one block of columns: channel `j`'s weight
+/// row `w[j·fan..][..fan]`, record `cqs[j]`, outputs `out[j·stride..][..4]`. On the M55 one
+/// `asm!` loop over the channels: the column pointers stay in registers (rewound by the dot
+/// loop's step after each channel), the next channel's record, output and count live in a
+/// small block on the stack — as one call per channel the call, its accumulator set-up and
+/// its slice checks cost 25 instructions per four outputs.
+#[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+#[inline(always)]
+fn dot4_requant_rows(w: &[i8], fan: usize, c: [&[i8]; COLS], cqs: &[ChannelQuant], out: &mut [i8], stride: usize) {
+    use core::arch::asm;
+    use core::mem::{offset_of, size_of};
+    let n_ch = cqs.len().min(w.len() / fan.max(1));
+    if n_ch == 0 || fan == 0 || c.iter().any(|col| col.len() < fan) || out.len() < (n_ch - 1) * stride + COLS {
+        // Not a block the driver makes: channel by channel, through the slice checks.
+        for ((w_o, cq), out_o) in w.chunks_exact(fan.max(1)).zip(cqs).zip(out.chunks_mut(stride.max(1))) {
+            dot4_requant(w_o, c, cq, &mut out_o[..COLS]);
+        }
+        return;
+    }
+    // [record, output, channels left, output stride, dot-loop step]: the state the loop
+    // keeps in memory (its 12 core registers hold the dot loop).
+    let mut st: [usize; 5] = [cqs.as_ptr() as usize, out.as_mut_ptr() as usize, n_ch, stride, fan.div_ceil(16) * 16];
+    // SAFETY: per channel the dot loop reads `fan` bytes of its weight row and of each
+    // column (16-byte steps, the last predicated to the active lanes), then rewinds the
+    // columns and moves the weights to the next row; the epilogue reads the record's
+    // fields at their offsets and writes four bytes at `out + j·stride` (checked above to
+    // lie inside `out`). `st` is read and written at its five words only.
+    unsafe {
+        asm!(
+            "1:",
+            "movs r0, #0",
+            "movs r2, #0",
+            "movs r4, #0",
+            "mov.w r8, #0",
+            "wlstp.8 lr, {n}, 3f",
+            "2:",
+            "vldrb.u8 {q0}, [{w}], #16",
+            "vldrb.u8 {q1}, [{c0}], #16",
+            "vmladava.s8 r0, {q0}, {q1}",
+            "vldrb.u8 {q2}, [{c1}], #16",
+            "vmladava.s8 r2, {q0}, {q2}",
+            "vldrb.u8 {q1}, [{c2}], #16",
+            "vmladava.s8 r4, {q0}, {q1}",
+            "vldrb.u8 {q2}, [{c3}], #16",
+            "vmladava.s8 r8, {q0}, {q2}",
+            "letp lr, 2b",
+            "3:",
+            "vmov.32 {q0}[0], r0",
+            "vmov.32 {q0}[1], r2",
+            "vmov.32 {q0}[2], r4",
+            "vmov.32 {q0}[3], r8",
+            // Rewind the columns; the weights go on to the next row.
+            "ldr r0, [{st}, #16]",
+            "subs {c0}, {c0}, r0",
+            "subs {c1}, {c1}, r0",
+            "subs {c2}, {c2}, r0",
+            "subs {c3}, {c3}, r0",
+            "subs {w}, {w}, r0",
+            "adds {w}, {w}, {n}",
+            "ldr r2, [{st}]",
+            "ldr r0, [r2, #{bias}]",
+            "vadd.i32 {q0}, {q0}, r0",
+            "ldr r0, [r2, #{left}]",
+            "vqshl.s32 {q0}, r0",
+            "ldr r0, [r2, #{mult}]",
+            "vqrdmulh.s32 {q0}, {q0}, r0",
+            "ldr r0, [r2, #{fixup}]",
+            "vdup.32 {q1}, r0",
+            "vshr.s32 {q2}, {q0}, #31",
+            "vand {q1}, {q1}, {q2}",
+            "vqadd.s32 {q0}, {q0}, {q1}",
+            "ldr r0, [r2, #{right}]",
+            "rsbs r0, r0, #0",
+            "vrshl.s32 {q0}, r0",
+            "ldr r0, [r2, #{zp}]",
+            "vqadd.s32 {q0}, {q0}, r0",
+            "ldr r0, [r2, #{lo}]",
+            "vdup.32 {q1}, r0",
+            "vmax.s32 {q0}, {q0}, {q1}",
+            "ldr r0, [r2, #{hi}]",
+            "vdup.32 {q1}, r0",
+            "vmin.s32 {q0}, {q0}, {q1}",
+            // The narrowing store takes a low base register.
+            "ldr r4, [{st}, #4]",
+            "vstrb.32 {q0}, [r4]",
+            "ldr r0, [{st}, #12]",
+            "add r4, r4, r0",
+            "str r4, [{st}, #4]",
+            "adds r2, r2, #{rec}",
+            "str r2, [{st}]",
+            "ldr r0, [{st}, #8]",
+            "subs r0, r0, #1",
+            "str r0, [{st}, #8]",
+            "bne 1b",
+            n = in(reg) fan,
+            st = in(reg) st.as_mut_ptr(),
+            w = inout(reg) w.as_ptr() => _,
+            c0 = inout(reg) c[0].as_ptr() => _,
+            c1 = inout(reg) c[1].as_ptr() => _,
+            c2 = inout(reg) c[2].as_ptr() => _,
+            c3 = inout(reg) c[3].as_ptr() => _,
+            bias = const offset_of!(ChannelQuant, bias),
+            left = const offset_of!(ChannelQuant, left),
+            mult = const offset_of!(ChannelQuant, m.multiplier),
+            fixup = const offset_of!(ChannelQuant, fixup),
+            right = const offset_of!(ChannelQuant, right),
+            zp = const offset_of!(ChannelQuant, zp),
+            lo = const offset_of!(ChannelQuant, lo),
+            hi = const offset_of!(ChannelQuant, hi),
+            rec = const size_of::<ChannelQuant>(),
+            q0 = out(qreg) _,
+            q1 = out(qreg) _,
+            q2 = out(qreg) _,
+            out("lr") _,
+            out("r0") _,
+            out("r2") _,
+            out("r4") _,
+            out("r8") _,
+            options(nostack),
+        );
+    }
+}
+
+/// Off the M55: channel by channel through [`dot4_requant`] (tests on the host).
+#[cfg(not(all(target_arch = "arm", target_feature = "dsp", urs_mve)))]
+#[inline(always)]
+fn dot4_requant_rows(w: &[i8], fan: usize, c: [&[i8]; COLS], cqs: &[ChannelQuant], out: &mut [i8], stride: usize) {
+    for ((w_o, cq), out_o) in w.chunks_exact(fan.max(1)).zip(cqs).zip(out.chunks_mut(stride.max(1))) {
+        dot4_requant(w_o, c, cq, &mut out_o[..COLS]);
+    }
 }
 
 /// [`dot4`] then [`requantize4`] in one `asm!` block on the M55: the four sums go from
@@ -158,18 +290,19 @@ pub(super) fn conv3d_im2col_helium(shape: &Conv3dShape, q: &ConvQuant<'_>, input
             for (j, col) in cols.chunks_exact_mut(fan).take(n).enumerate() {
                 gather3d(col, shape, input, zp8, p0 + j);
             }
+            if n == COLS {
+                let (c0, rest) = cols.split_at(fan);
+                let (c1, rest) = rest.split_at(fan);
+                let (c2, c3) = rest.split_at(fan);
+                dot4_requant_rows(&weights[ob * fan..oe * fan], fan, [c0, c1, c2, c3], &prepared[..oe - ob], &mut output[ob * npix + p0..], npix);
+                p0 += n;
+                continue;
+            }
             let rows = weights[ob * fan..oe * fan].chunks_exact(fan).zip(&prepared[..oe - ob]);
             for ((w_o, cq), out_o) in rows.zip(output[ob * npix..].chunks_mut(npix)) {
-                if n == COLS {
-                    let (c0, rest) = cols.split_at(fan);
-                    let (c1, rest) = rest.split_at(fan);
-                    let (c2, c3) = rest.split_at(fan);
-                    dot4_requant(w_o, [c0, c1, c2, c3], cq, &mut out_o[p0..p0 + COLS]);
-                } else {
-                    for (j, col) in cols.chunks_exact(fan).take(n).enumerate() {
-                        let acc = w_o.iter().zip(col).fold(0i32, |a, (&wv, &x)| a.wrapping_add(wv as i32 * x as i32));
-                        out_o[p0 + j] = cq.apply(acc);
-                    }
+                for (j, col) in cols.chunks_exact(fan).take(n).enumerate() {
+                    let acc = w_o.iter().zip(col).fold(0i32, |a, (&wv, &x)| a.wrapping_add(wv as i32 * x as i32));
+                    out_o[p0 + j] = cq.apply(acc);
                 }
             }
             p0 += n;
