@@ -346,6 +346,13 @@ struct PixelColumns {
 fn group_dots<const CG: usize>(q: &CorrQuant, left: &[i8], right: &[i8], g: usize, at: PixelColumns, dots: &mut [i32]) {
     let l: [i32; CG] = core::array::from_fn(|i| left[(g * CG + i) * at.hw + at.yx] as i32 - q.zp_l);
     let zr_sl = q.zp_r.wrapping_mul(l.iter().fold(0i32, |a, &v| a.wrapping_add(v)));
+    #[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+    if CG == 4 && dots.len() == 8 && at.first >= 7 && (at.first as u64) < at.w as u64 && right.len() >= 4 * (g + 1) * at.hw {
+        // SAFETY: all eight columns `first − 7 ..= first` lie in the row (checked), so every
+        // gathered byte is inside its channel plane; `dots` holds the eight sums.
+        unsafe { group_dots4_8_mve(right, (g * CG) * at.hw + at.yr + at.first as usize - 3, at.hw, [l[0], l[1], l[2], l[3]], zr_sl, dots) };
+        return;
+    }
     for (m, v) in dots.iter_mut().enumerate() {
         let col = at.first - m as i64;
         *v = if col >= 0 && (col as u64) < at.w as u64 {
@@ -358,6 +365,74 @@ fn group_dots<const CG: usize>(q: &CorrQuant, left: &[i8], right: &[i8], g: usiz
         } else {
             0
         };
+    }
+}
+
+/// [`group_dots`] of four channels and eight columns on Helium, all columns inside the row:
+/// `dots[m] = Σ_i l_i · right_i[first − m] − zr_sl` with `right[at]` the byte of channel 0 at
+/// column `first − 3` and the planes `hw` apart. Lanes are columns: two byte gathers per channel (columns `first − m`,
+/// `m = 0‥3` and `4‥7`, offsets 3, 2, 1, 0 from `p` and `p − 4`), one `VMLA` by the
+/// channel's scalar each, the zero-point term subtracted once. The same wrapping sums.
+///
+/// # Safety
+/// `right[at − 4 ..= at + 3]` and the same bytes `hw`, `2·hw`, `3·hw` further are in `right`.
+#[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+#[inline(always)]
+unsafe fn group_dots4_8_mve(right: &[i8], at: usize, hw: usize, l: [i32; 4], zr_sl: i32, dots: &mut [i32]) {
+    use core::arch::asm;
+    static OFFSETS: [u32; 4] = [3, 2, 1, 0];
+    let dots = &mut dots[..8];
+    // SAFETY: the caller's contract for the gathers; eight words of `dots` are written.
+    unsafe {
+        asm!(
+            "vldrw.u32 {qo}, [{offs}]",
+            "vmov.i32 {a0}, #0",
+            "vmov.i32 {a1}, #0",
+            "vldrb.s32 {r0}, [{p}, {qo}]",
+            "subs {p}, {p}, #4",
+            "vldrb.s32 {r1}, [{p}, {qo}]",
+            "vmla.i32 {a0}, {r0}, {l0}",
+            "vmla.i32 {a1}, {r1}, {l0}",
+            "adds {p}, {p}, {hw4}",
+            "vldrb.s32 {r0}, [{p}, {qo}]",
+            "subs {p}, {p}, #4",
+            "vldrb.s32 {r1}, [{p}, {qo}]",
+            "vmla.i32 {a0}, {r0}, {l1}",
+            "vmla.i32 {a1}, {r1}, {l1}",
+            "adds {p}, {p}, {hw4}",
+            "vldrb.s32 {r0}, [{p}, {qo}]",
+            "subs {p}, {p}, #4",
+            "vldrb.s32 {r1}, [{p}, {qo}]",
+            "vmla.i32 {a0}, {r0}, {l2}",
+            "vmla.i32 {a1}, {r1}, {l2}",
+            "adds {p}, {p}, {hw4}",
+            "vldrb.s32 {r0}, [{p}, {qo}]",
+            "subs {p}, {p}, #4",
+            "vldrb.s32 {r1}, [{p}, {qo}]",
+            "vmla.i32 {a0}, {r0}, {l3}",
+            "vmla.i32 {a1}, {r1}, {l3}",
+            "vsub.i32 {a0}, {a0}, {zr}",
+            "vsub.i32 {a1}, {a1}, {zr}",
+            "vstrw.32 {a0}, [{d}]",
+            "vstrw.32 {a1}, [{d}, #16]",
+            offs = in(reg) OFFSETS.as_ptr(),
+            // SAFETY: `at < right.len()` (the caller's contract); the pointer keeps `right`'s
+            // provenance, so the reads before and after `at` are inside the slice.
+            p = inout(reg) unsafe { right.as_ptr().add(at) } => _,
+            hw4 = in(reg) hw + 4,
+            l0 = in(reg) l[0],
+            l1 = in(reg) l[1],
+            l2 = in(reg) l[2],
+            l3 = in(reg) l[3],
+            zr = in(reg) zr_sl,
+            d = in(reg) dots.as_mut_ptr(),
+            qo = out(qreg) _,
+            a0 = out(qreg) _,
+            a1 = out(qreg) _,
+            r0 = out(qreg) _,
+            r1 = out(qreg) _,
+            options(nostack),
+        );
     }
 }
 
