@@ -150,7 +150,7 @@ struct GruParams<'m> {
     fast: Option<GateOps<k::FastAdd, k::FastMul>>,
     /// Their Helium lane forms where every one has one (the M55 runs the gates as row
     /// passes of four lanes, `kernels::int8::elementwise_lanes`).
-    #[cfg_attr(not(urs_mve), allow(dead_code))]
+    #[cfg(urs_mve)]
     lanes: Option<GateOps<k::AddLanes, k::MulLanes>>,
     /// The same ops as tables of all input pairs, where the caller gave the memory
     /// ([`Int8Engine::attach_gate_tables`], hosted builds).
@@ -176,6 +176,7 @@ struct GateOps<A: k::BinaryOp, M: k::BinaryOp> {
     mul_b: M,
 }
 
+#[cfg(urs_mve)]
 impl GateOps<k::FastAdd, k::FastMul> {
     fn lanes(&self) -> Option<GateOps<k::AddLanes, k::MulLanes>> {
         Some(GateOps {
@@ -410,6 +411,7 @@ fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineErro
             dn_geo: DispQuant::new(cfg, s, geo_q, "GRU disparity to geo")?,
             ops,
             fast: ops.fast(),
+            #[cfg(urs_mve)]
             lanes: ops.fast().and_then(|f| f.lanes()),
             tables: None,
             lut_z: lut(blob, l.z)?,

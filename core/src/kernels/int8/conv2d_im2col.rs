@@ -358,13 +358,7 @@ pub unsafe fn conv2d_im2col_on(
         // On Arm with DSP the real instructions, elsewhere their emulation (for tests).
         Simd::ArmDsp => super::dsp::conv2d_im2col_dsp(&c, weights, cols, output),
         Simd::Helium => super::helium::conv2d_im2col_helium(&c, weights, cols, output),
-        _ => im2col_with(&c, weights, cols, output, |w, fan, cols, cqs, out, npix| {
-            for ((w_o, cq), out_o) in w.chunks_exact(fan).zip(cqs).zip(out.chunks_mut(npix)) {
-                for (y, a) in out_o[..COLS].iter_mut().zip(dot4(w_o, cols)) {
-                    *y = cq.apply(a);
-                }
-            }
-        }),
+        _ => im2col_with(&c, weights, cols, output, PortableBlock),
     }
     Ok(())
 }
@@ -402,19 +396,44 @@ fn fill_quad_pointwise(input: &[i8], base: usize, px: usize, p: usize, fan: usiz
     true
 }
 
+/// How a variant of [`im2col_with`] runs one block of `COLS` columns against output channels.
+pub(super) trait ChannelBlock {
+    /// One channel: weight row `w`, record `cq`, its `COLS` outputs `out`.
+    fn one(&self, w: &[i8], cols: [&[i8]; COLS], cq: &ChannelQuant, out: &mut [i8]);
+    /// Channels `j = 0, 1, …`: weight rows `w[j·fan..][..fan]`, records `cqs[j]`, outputs
+    /// `out[j·npix + p0..][..COLS]` (a variant may run them in one loop of its own).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn rows(&self, w: &[i8], fan: usize, cols: [&[i8]; COLS], cqs: &[ChannelQuant], out: &mut [i8], npix: usize, p0: usize) {
+        for ((w_o, cq), out_o) in w.chunks_exact(fan).zip(cqs).zip(out.chunks_mut(npix)) {
+            self.one(w_o, cols, cq, &mut out_o[p0..p0 + COLS]);
+        }
+    }
+}
+
+/// The portable dot product and requantisation.
+struct PortableBlock;
+
+impl ChannelBlock for PortableBlock {
+    #[inline(always)]
+    fn one(&self, w: &[i8], cols: [&[i8]; COLS], cq: &ChannelQuant, out: &mut [i8]) {
+        for (y, a) in out.iter_mut().zip(dot4(w, cols)) {
+            *y = cq.apply(a);
+        }
+    }
+}
+
 /// The portable driver. `block(w, cols, cq, out)` writes the requantised dot products of one
 /// weight row with [`COLS`] raw columns into `out[..COLS]` (`cq` is the channel's prepared
 /// requantisation, its bias with the zero point folded in); a last block of fewer pixels is
-/// done here, scalar. `block(w, fan, cols, cqs, out, npix)` runs a block of channels on one
-/// block of columns: channel `j`'s weight row `w[j·fan..]`, record `cqs[j]`, its four
-/// outputs at `out[j·npix..]`.
+/// done here, scalar.
 #[inline(always)]
 pub(super) fn im2col_with(
     c: &Conv2d<'_>,
     weights: &[i8],
     cols: &mut [i8],
     output: &mut [i8],
-    block: impl Fn(&[i8], usize, [&[i8]; COLS], &[ChannelQuant], &mut [i8], usize),
+    block: impl ChannelBlock,
 ) {
     let (shape, plan, q) = (c.shape, c.plan, c.q);
     let fan = plan.fan_in;
@@ -486,11 +505,8 @@ pub(super) fn im2col_with(
                     }
                     o += 2;
                 }
-                // The channels' weight rows, prepared requantisations and output planes
-                // (channel `o + j` at `j·npix` of the slice) in one call of the variant.
-                if o < oe {
-                    block(&weights[o * fan..oe * fan], fan, blk, &prepared[o - ob..oe - ob], &mut output[o * npix + p0..], npix);
-                }
+                // The channels' weight rows, prepared requantisations and output planes.
+                block.rows(&weights[o * fan..oe * fan], fan, blk, &prepared[o - ob..oe - ob], &mut output[o * npix..], npix, p0);
                 p0 += n;
             }
         }

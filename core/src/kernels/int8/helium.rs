@@ -16,7 +16,7 @@
 
 use super::conv::{ChannelQuant, Conv2d, Conv3dShape, ConvQuant};
 use super::conv2d_direct::RowRequant;
-use super::conv2d_im2col::{im2col_with, COLS};
+use super::conv2d_im2col::{im2col_with, ChannelBlock, COLS};
 use crate::quant::QuantMultiplier;
 
 /// Bytes per MVE vector.
@@ -26,7 +26,25 @@ const LANES: usize = 16;
 /// The im2col convolution with Helium dot products and four-lane requantisation (the
 /// portable driver: gather, folded biases, a last partial block).
 pub(super) fn conv2d_im2col_helium(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
-    im2col_with(c, weights, cols, output, dot4_requant_rows)
+    im2col_with(c, weights, cols, output, HeliumBlock)
+}
+
+/// The Helium column block: channel by channel off the M55, one loop over the channels on it.
+struct HeliumBlock;
+
+impl ChannelBlock for HeliumBlock {
+    #[inline(always)]
+    fn one(&self, w: &[i8], cols: [&[i8]; COLS], cq: &ChannelQuant, out: &mut [i8]) {
+        dot4_requant(w, cols, cq, out)
+    }
+
+    #[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+    #[inline(always)]
+    fn rows(&self, w: &[i8], fan: usize, cols: [&[i8]; COLS], cqs: &[ChannelQuant], out: &mut [i8], npix: usize, p0: usize) {
+        if let Some(out) = out.get_mut(p0..) {
+            dot4_requant_rows(w, fan, cols, cqs, out, npix)
+        }
+    }
 }
 
 /// [`dot4_requant`] for a block of channels on one block of columns: channel `j`'s weight
