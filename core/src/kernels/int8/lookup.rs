@@ -13,19 +13,38 @@ use crate::quant::round_shr_i64;
 /// The blend in i32: `|vol − zp| ≤ 255`, so `(2^16 − w)·v0 + w·v1 = v0·2^16 + w·(v1 − v0)`
 /// stays below `2^25`, and rounding half away from zero is the floor shift of
 /// `v + 2^15 − [v < 0]` — the same value as [`volume_lookup_reference`]'s i64 form.
+/// A pixel's taps are one position moved by whole candidates, so they share its fraction
+/// and their neighbours: the `2·radius + 2` volume values a group's taps read are loaded
+/// once (not twice per tap) and blended pairwise.
 #[allow(clippy::too_many_arguments)]
 pub fn volume_lookup(zp: i32, groups: usize, k: usize, h: usize, w: usize, radius: usize, vol: &[i8], pos: &[Disp], out: &mut [i8]) -> Result<(), KernelError> {
     let taps_n = validate(zp, groups, k, h, w, radius, vol, pos, out)?;
     let hw = h * w;
+    // `v[m]` = the volume at candidate `x0 + m` minus the zero point (0 outside `[0, k)`).
+    let mut v = [0i32; 2 * 64 + 2];
+    let v = &mut v[..taps_n + 1];
     for (p, &q) in pos.iter().enumerate() {
-        for j in 0..taps_n {
-            let t = taps(q.to_bits() as i64 + ((j as i64 - radius as i64) << 16), k);
-            let w1 = t.w1 as i32;
-            for g in 0..groups {
-                let at = |i: usize| vol[(g * k + i) * hw + p] as i32 - zp;
-                let (v0, v1) = (t.i0.map_or(0, at), t.i1.map_or(0, at));
-                let v = (v0 << 16) + w1 * (v1 - v0);
-                let r = (v + (1 << 15) + (v >> 31)) >> 16;
+        let bits = q.to_bits() as i64;
+        // Tap j's left candidate is `(bits >> 16) + j − radius` (a whole shift keeps the fraction).
+        let x0 = (bits >> 16) - radius as i64;
+        let w1 = (bits & 0xffff) as i32;
+        let inside = x0 >= 0 && x0 + taps_n as i64 <= k as i64 - 1;
+        for g in 0..groups {
+            let plane = |i: usize| vol[(g * k + i) * hw + p] as i32 - zp;
+            if inside {
+                for (m, vm) in v.iter_mut().enumerate() {
+                    *vm = plane(x0 as usize + m);
+                }
+            } else {
+                for (m, vm) in v.iter_mut().enumerate() {
+                    let i = x0 + m as i64;
+                    *vm = if i >= 0 && (i as u64) < k as u64 { plane(i as usize) } else { 0 };
+                }
+            }
+            for (j, pair) in v.windows(2).enumerate() {
+                let (v0, v1) = (pair[0], pair[1]);
+                let b = (v0 << 16) + w1 * (v1 - v0);
+                let r = (b + (1 << 15) + (b >> 31)) >> 16;
                 out[(g * taps_n + j) * hw + p] = (r + zp).clamp(-128, 127) as i8;
             }
         }
