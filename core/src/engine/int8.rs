@@ -148,10 +148,6 @@ struct GruParams<'m> {
     /// (decided here, once: the loops then run one or the other).
     ops: GateOps<k::PreparedAdd, k::PreparedMul>,
     fast: Option<GateOps<k::FastAdd, k::FastMul>>,
-    /// Their Helium lane forms where every one has one (the M55 runs the gates as row
-    /// passes of four lanes, `kernels::int8::elementwise_lanes`).
-    #[cfg(urs_mve)]
-    lanes: Option<GateOps<k::AddLanes, k::MulLanes>>,
     /// The same ops as tables of all input pairs, where the caller gave the memory
     /// ([`Int8Engine::attach_gate_tables`], hosted builds).
     #[cfg_attr(target_os = "none", allow(dead_code))]
@@ -176,6 +172,10 @@ struct GateOps<A: k::BinaryOp, M: k::BinaryOp> {
     mul_b: M,
 }
 
+/// The Helium lane forms of the fast ops, where every one has one (the M55 runs the gates
+/// as row passes of four lanes, `kernels::int8::elementwise_lanes`). Derived per call (a
+/// few dozen instructions) rather than kept in the parameters, whose copies at engine
+/// creation set the firmware's peak stack.
 #[cfg(urs_mve)]
 impl GateOps<k::FastAdd, k::FastMul> {
     fn lanes(&self) -> Option<GateOps<k::AddLanes, k::MulLanes>> {
@@ -411,8 +411,6 @@ fn prepare<'m>(blob: &Blob<'m>, cfg: &Config) -> Result<Prepared<'m>, EngineErro
             dn_geo: DispQuant::new(cfg, s, geo_q, "GRU disparity to geo")?,
             ops,
             fast: ops.fast(),
-            #[cfg(urs_mve)]
-            lanes: ops.fast().and_then(|f| f.lanes()),
             tables: None,
             lut_z: lut(blob, l.z)?,
             lut_zinv: lut(blob, l.zinv)?,
@@ -1020,7 +1018,7 @@ impl<'m> Steps for Ops<'m> {
         // z keeps its pre-activation: both LUTs of the update read it.
         let gp = &self.p.gru[s.index()];
         #[cfg(urs_mve)]
-        if let Some(l) = &gp.lanes {
+        if let Some(l) = &gp.fast.and_then(|f| f.lanes()) {
             return k::lane_row_a(&l.add_z, None, zc, cz);
         }
         with_gate_ops!(gp, |ops| {
@@ -1038,7 +1036,7 @@ impl<'m> Steps for Ops<'m> {
             return;
         }
         #[cfg(urs_mve)]
-        if let Some(l) = &gp.lanes {
+        if let Some(l) = &gp.fast.and_then(|f| f.lanes()) {
             for (c, (rrow, crow)) in rc.chunks_exact_mut(len).zip(cr.chunks_exact(len)).enumerate() {
                 let hrow = &h[c * h_plane + h_at..][..len];
                 k::lane_row_a(&l.add_r, None, rrow, crow);
@@ -1067,7 +1065,7 @@ impl<'m> Steps for Ops<'m> {
         }
         let (lut_q, lut_z, lut_zinv) = (gp.lut_q, gp.lut_z, gp.lut_zinv);
         #[cfg(urs_mve)]
-        if let Some(l) = &gp.lanes {
+        if let Some(l) = &gp.fast.and_then(|f| f.lanes()) {
             let rows = out.chunks_exact_mut(len).zip(qc.chunks_exact(len)).zip(cq.chunks_exact(len)).zip(z.chunks_exact(len));
             for (c, (((orow, qrow), crow), zrow)) in rows.enumerate() {
                 let hrow = &h[c * h_plane + h_at..][..len];
@@ -1109,7 +1107,7 @@ impl<'m> Steps for Ops<'m> {
     fn gru_gates(&self, arena: &mut Arena<'_>, g: &GruScale, it: usize, obs: &mut dyn Observer) -> Result<(), EngineError> {
         let gp = &self.p.gru[g.s.index()];
         #[cfg(urs_mve)]
-        if let (Some(l), false) = (&gp.lanes, g.st.separable) {
+        if let (Some(l), false) = (&gp.fast.and_then(|f| f.lanes()), g.st.separable) {
             return self.gru_gates_lanes(l, arena, g, it, obs);
         }
         with_gate_ops!(gp, |ops| self.gru_gates_with(ops, arena, g, it, obs))

@@ -65,8 +65,9 @@ fn add_input_parts(m: &NarrowMultiplier) -> Option<(i32, u32, i32)> {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct AddLanes {
-    /// Lane vectors (four equal lanes each): `m_a`, `m_b`, `m_out`, `−e_a`, `−e_b`.
-    q: [[i32; 4]; 5],
+    /// The values the loop broadcasts to vector registers: `m_a`, `m_b`, `m_out`, `−e_a`,
+    /// `−e_b` (scalars here, so a gate's seven ops stay small in the engine's parameters).
+    q: [i32; 5],
     zp_a: i32,
     zp_b: i32,
     /// The inputs' left shifts (`left_shift`, plus one for an input of multiplier ½).
@@ -87,7 +88,7 @@ impl FastAdd {
         let (mo, eo) = lane_parts(&self.m_out)?;
         let left = self.shift1 as i32 - 1;
         Some(AddLanes {
-            q: [[ma; 4], [mb; 4], [mo; 4], [-(ea as i32); 4], [-(eb as i32); 4]],
+            q: [ma, mb, mo, -(ea as i32), -(eb as i32)],
             zp_a: self.zp_a,
             zp_b: self.zp_b,
             sh_a: left + xa,
@@ -103,10 +104,10 @@ impl AddLanes {
     /// One lane, as the Helium loop computes it (equal to [`FastAdd::apply`]).
     #[inline(always)]
     pub fn apply(&self, a: i8, b: i8) -> i8 {
-        let sa = mul_lane(((a as i32) - self.zp_a) << self.sh_a, self.q[0][0], (-self.q[3][0]) as u32);
-        let sb = mul_lane(((b as i32) - self.zp_b) << self.sh_b, self.q[1][0], (-self.q[4][0]) as u32);
+        let sa = mul_lane(((a as i32) - self.zp_a) << self.sh_a, self.q[0], (-self.q[3]) as u32);
+        let sb = mul_lane(((b as i32) - self.zp_b) << self.sh_b, self.q[1], (-self.q[4]) as u32);
         let s = if self.sub { sa.wrapping_sub(sb) } else { sa.wrapping_add(sb) };
-        let o = mul_lane(s, self.q[2][0], (-self.neg_e_out) as u32).wrapping_add(self.zp_out);
+        let o = mul_lane(s, self.q[2], (-self.neg_e_out) as u32).wrapping_add(self.zp_out);
         o.clamp(-128, 127) as i8
     }
 }
@@ -118,18 +119,19 @@ impl BinaryOp for AddLanes {
     }
 }
 
-/// [`FastMul`]'s constants as five lane vectors: `zp_a`, `zp_b`, `m`, `−e`, `zp_out`.
+/// [`FastMul`]'s constants, which the loop broadcasts to vector registers: `zp_a`, `zp_b`,
+/// `m`, `−e`, `zp_out`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct MulLanes {
-    q: [[i32; 4]; 5],
+    q: [i32; 5],
 }
 
 impl FastMul {
     /// The lane form, where the multiplier has a rounding exponent ≥ 1.
     pub fn lanes(&self) -> Option<MulLanes> {
         let (m, e) = lane_parts(&self.m)?;
-        Some(MulLanes { q: [[self.zp_a; 4], [self.zp_b; 4], [m; 4], [-(e as i32); 4], [self.zp_out; 4]] })
+        Some(MulLanes { q: [self.zp_a, self.zp_b, m, -(e as i32), self.zp_out] })
     }
 }
 
@@ -137,7 +139,7 @@ impl MulLanes {
     /// One lane, as the Helium loop computes it (equal to [`FastMul::apply`]).
     #[inline(always)]
     pub fn apply(&self, a: i8, b: i8) -> i8 {
-        let [za, zb, m, ne, zo] = [self.q[0][0], self.q[1][0], self.q[2][0], self.q[3][0], self.q[4][0]];
+        let [za, zb, m, ne, zo] = self.q;
         let prod = ((a as i32) - za) * ((b as i32) - zb);
         (mul_lane(prod, m, (-ne) as u32).wrapping_add(zo)).clamp(-128, 127) as i8
     }
@@ -260,11 +262,16 @@ impl LaneRow for AddLanes {
                 // (predicated tail); `self` is read at its field offsets before the loop.
                 unsafe {
                     asm!(
-                        "vldrw.u32 {qma}, [{k}]",
-                        "vldrw.u32 {qmb}, [{k}, #16]",
-                        "vldrw.u32 {qmo}, [{k}, #32]",
-                        "vldrw.u32 {qea}, [{k}, #48]",
-                        "vldrw.u32 {qeb}, [{k}, #64]",
+                        "ldr {zpa}, [{k}]",
+                        "vdup.32 {qma}, {zpa}",
+                        "ldr {zpa}, [{k}, #4]",
+                        "vdup.32 {qmb}, {zpa}",
+                        "ldr {zpa}, [{k}, #8]",
+                        "vdup.32 {qmo}, {zpa}",
+                        "ldr {zpa}, [{k}, #12]",
+                        "vdup.32 {qea}, {zpa}",
+                        "ldr {zpa}, [{k}, #16]",
+                        "vdup.32 {qeb}, {zpa}",
                         "ldr {zpa}, [{k}, #{o_zpa}]",
                         "ldr {zpb}, [{k}, #{o_zpb}]",
                         "ldr {sha}, [{k}, #{o_sha}]",
@@ -351,14 +358,19 @@ impl LaneRow for MulLanes {
             ($load_a:literal, $lut:expr) => {
                 // SAFETY: the loop reads `n` bytes from `a` and `b` and writes `n` to `out`
                 // (predicated tail); with a LUT, gathers at offsets 0..=255 of its 256 bytes;
-                // `self` (80 bytes) is read before the loop.
+                // `self` (20 bytes) is read before the loop.
                 unsafe {
                     asm!(
-                        "vldrw.u32 {qza}, [{k}]",
-                        "vldrw.u32 {qzb}, [{k}, #16]",
-                        "vldrw.u32 {qm}, [{k}, #32]",
-                        "vldrw.u32 {qe}, [{k}, #48]",
-                        "vldrw.u32 {qzo}, [{k}, #64]",
+                        "ldr {t0}, [{k}]",
+                        "vdup.32 {qza}, {t0}",
+                        "ldr {t0}, [{k}, #4]",
+                        "vdup.32 {qzb}, {t0}",
+                        "ldr {t0}, [{k}, #8]",
+                        "vdup.32 {qm}, {t0}",
+                        "ldr {t0}, [{k}, #12]",
+                        "vdup.32 {qe}, {t0}",
+                        "ldr {t0}, [{k}, #16]",
+                        "vdup.32 {qzo}, {t0}",
                         "wlstp.32 lr, {n}, 3f",
                         "2:",
                         $load_a,
@@ -377,6 +389,7 @@ impl LaneRow for MulLanes {
                         "letp lr, 2b",
                         "3:",
                         k = in(reg) self as *const MulLanes,
+                        t0 = out(reg) _,
                         n = in(reg) n,
                         lut = in(reg) $lut,
                         inout("r0") a => _,
