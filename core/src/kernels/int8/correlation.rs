@@ -263,6 +263,15 @@ fn local_unit_step(
     // `|acc| ≤ NARROW_MAX` and a multiplier below one: the output zero point's add never
     // saturates, so the plain add of the fast form gives `CorrQuant::out`'s value.
     let fast = if narrow { pm.narrow_form() } else { None };
+    // The M55's blend and requantisation of a group's seven candidates in two quads: the
+    // lane constants (a rounding exponent ≥ 1, as the lane steps need) and the candidate
+    // planes' offsets for the scatter store.
+    #[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+    let mve_out = fast.and_then(|nm| {
+        let (m, round, neg, e) = nm.parts();
+        (e >= 1 && e <= 31 && round == 1 << (e - 1) && neg == -1 && out.len() >= groups * kn * hw && dots.len() >= groups * cols + 1)
+            .then(|| BlendLanes { m, neg_e: -(e as i32), zp: q.zp_out, offs: [0, hw as u32, 2 * hw as u32, 3 * hw as u32] })
+    });
     for y in 0..h {
         for x in 0..w {
             let dc = center[y * w + x].to_bits() as i64;
@@ -287,6 +296,14 @@ fn local_unit_step(
                 }
             }
             let yx = y * w + x;
+            #[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+            if let (Some(lanes), true) = (&mve_out, kn == 7) {
+                // SAFETY: `dots` holds `groups · 8` sums (and 256 in all: the second quad's
+                // unused fourth lane reads inside it); each group's seven outputs
+                // `out[(g·7 + k)·hw + yx]` are inside `out` (`groups·7·hw` values).
+                unsafe { blend_out7_mve(&dots, groups, hw, yx, w1 as i32, out, lanes) };
+                continue;
+            }
             match fast {
                 // Narrow sums and a simple multiplier: the requantisation without a check.
                 Some(nm) => blend_out::<true>(&dots, groups, kn, hw, yx, w1 as i32, out, |acc| (nm.apply(acc) + q.zp_out).clamp(-128, 127) as i8),
@@ -436,12 +453,149 @@ unsafe fn group_dots4_8_mve(right: &[i8], at: usize, hw: usize, l: [i32; 4], zr_
     }
 }
 
+/// The Q16 blend of [`blend_q16`] (`NARROW`) in 32-bit lanes, the definition the M55's
+/// `blend_out7_mve` follows: with `Δ = a1 − a0 = Δh·2^16 + Δl` (`0 ≤ Δl < 2^16`),
+/// `u = w·Δl + 2^15` fits a u32 (`w < 2^16`), the blend rounded half up is
+/// `a0 + w·Δh + (u >> 16)`, and at an exact tie (`u mod 2^16 = 0`) with a result ≤ 0 the
+/// rounding away from zero takes one less.
+#[cfg_attr(not(test), allow(dead_code))]
+#[inline(always)]
+fn blend_lane(a0: i32, a1: i32, w: i32) -> i32 {
+    let d = a1.wrapping_sub(a0);
+    let p1 = (d >> 16).wrapping_mul(w);
+    let u = ((d as u32) & 0xffff).wrapping_mul(w as u32).wrapping_add(1 << 15);
+    let up = a0.wrapping_add(p1).wrapping_add((u >> 16) as i32);
+    let tie = u << 16 == 0;
+    up - (tie && up <= 0) as i32
+}
+
+/// Lane constants of the candidates' requantisation (a narrow multiplier with exponent
+/// `e ≥ 1`: `VQRDMULH`, `+ (p >> 31)`, `VRSHL` by `−e`, `+ zp`, the int8 clamp) and the
+/// byte offsets of four candidate planes.
+#[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+#[derive(Clone, Copy)]
+struct BlendLanes {
+    m: i32,
+    neg_e: i32,
+    zp: i32,
+    offs: [u32; 4],
+}
+
+/// One pixel's `groups × 7` candidates from its shared column dots (`kn + 1 = 8` per group),
+/// four per pass: [`blend_lane`]'s steps, the requantisation, a scatter store into the
+/// candidate planes (`hw` apart); the second pass stores three lanes.
+///
+/// # Safety
+/// `dots` holds `groups·8 + 1` values; `out[(g·7 + k)·hw + yx]` is inside `out` for every
+/// `g < groups`, `k < 7`.
+#[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+#[inline(always)]
+unsafe fn blend_out7_mve(dots: &[i32], groups: usize, hw: usize, yx: usize, w1: i32, out: &mut [i8], l: &BlendLanes) {
+    use core::arch::asm;
+    macro_rules! quad {
+        ($store:literal) => {
+            concat!(
+                "vldrw.u32 {a1}, [{d}]\n",
+                "vldrw.u32 {a0}, [{d}, #4]\n",
+                "vsub.i32 {t}, {a1}, {a0}\n",
+                "vshr.s32 {h}, {t}, #16\n",
+                "vshl.i32 {t}, {t}, #16\n",
+                "vshr.u32 {t}, {t}, #16\n",
+                "vmul.i32 {h}, {h}, {w}\n",
+                "vmul.i32 {t}, {t}, {w}\n",
+                "vadd.i32 {t}, {t}, {c15}\n",
+                "vadd.i32 {a0}, {a0}, {h}\n",
+                "vshr.u32 {h}, {t}, #16\n",
+                "vadd.i32 {a0}, {a0}, {h}\n",
+                // Tie (u mod 2^16 = 0) and a result ≤ 0: one less.
+                "vshl.i32 {t}, {t}, #16\n",
+                "vneg.s32 {h}, {t}\n",
+                "vorr {t}, {t}, {h}\n",
+                "vsub.i32 {h}, {a0}, {one}\n",
+                "vbic {h}, {h}, {t}\n",
+                "vshr.s32 {h}, {h}, #31\n",
+                "vadd.i32 {a0}, {a0}, {h}\n",
+                "vqrdmulh.s32 {a0}, {a0}, {m}\n",
+                "vshr.s32 {h}, {a0}, #31\n",
+                "vadd.i32 {a0}, {a0}, {h}\n",
+                "vrshl.s32 {a0}, {ne}\n",
+                "vadd.i32 {a0}, {a0}, {zp}\n",
+                "vqshl.s32 {a0}, {a0}, #24\n",
+                "vshr.s32 {a0}, {a0}, #24\n",
+                $store,
+            )
+        };
+    }
+    for g in 0..groups {
+        let d = dots[g * 8..].as_ptr();
+        // SAFETY: the caller's contract: both quads read dots[g·8 .. g·8 + 9), the stores
+        // write candidates 0‥3 and (predicated) 4‥6 of group g.
+        unsafe {
+            let o = out.as_mut_ptr().add(g * 7 * hw + yx);
+            asm!(
+                "vldrw.u32 {offs}, [{po}]",
+                quad!("vstrb.32 {a0}, [{o}, {offs}]\n"),
+                "adds {d}, {d}, #16",
+                "add {o}, {o}, {hw4}",
+                quad!("vctp.32 {three}\nvpst\nvstrbt.32 {a0}, [{o}, {offs}]\n"),
+                d = inout(reg) d => _,
+                o = inout(reg) o => _,
+                po = in(reg) l.offs.as_ptr(),
+                hw4 = in(reg) 4 * hw,
+                w = in(reg) w1,
+                c15 = in(reg) 1i32 << 15,
+                one = in(reg) 1i32,
+                m = in(reg) l.m,
+                ne = in(reg) l.neg_e,
+                zp = in(reg) l.zp,
+                three = in(reg) 3u32,
+                offs = out(qreg) _,
+                a0 = out(qreg) _,
+                a1 = out(qreg) _,
+                t = out(qreg) _,
+                h = out(qreg) _,
+                options(nostack),
+            );
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     extern crate std;
     use super::*;
     use crate::quant::{QParams, NARROW_MAX};
     use std::{vec, vec::Vec};
+
+    /// The M55 blend's lane steps equal `blend_q16::<true>` on narrow sums: random pairs,
+    /// ties (`w·Δ ≡ 2^15 mod 2^16`) on both sides of zero, and the extremes.
+    #[test]
+    fn blend_lane_equals_blend_q16() {
+        let mut next = xorshift(0x0b1e_4d16);
+        let mut ties = 0;
+        let edges = [0, 1, -1, 2, -2, NARROW_MAX, -NARROW_MAX, 1 << 15, -(1 << 15), 260_100, -260_100];
+        for i in 0..2_000_000u32 {
+            let r = next();
+            let (a0, a1) = if i % 4 == 0 {
+                (edges[(r % 11) as usize], edges[((r >> 8) % 11) as usize])
+            } else if i % 4 == 1 {
+                // Small sums, where ties are frequent.
+                (((r & 0xff) as i32) - 128, (((r >> 8) & 0xff) as i32) - 128)
+            } else {
+                (((r as u32 % (2 * NARROW_MAX as u32 + 1)) as i64 - NARROW_MAX as i64) as i32, (((r >> 32) as u32 % (2 * NARROW_MAX as u32 + 1)) as i64 - NARROW_MAX as i64) as i32)
+            };
+            let w = match i % 5 {
+                0 => 1 << 15,
+                1 => 0,
+                2 => 0xffff,
+                _ => ((r >> 40) & 0xffff) as i32,
+            };
+            let t = w as i64 * (a1 as i64 - a0 as i64);
+            ties += (t.rem_euclid(1 << 16) == 1 << 15) as u32;
+            assert_eq!(blend_lane(a0, a1, w), blend_q16::<true>(a0, a1, w), "a0 {a0} a1 {a1} w {w}");
+        }
+        assert!(ties > 10_000, "{ties} ties");
+    }
 
     /// A seeded xorshift64 stream.
     fn xorshift(mut state: u64) -> impl FnMut() -> u64 {
