@@ -46,7 +46,7 @@ fn mul_lane(x: i32, m: i32, e: u32) -> i32 {
 fn lane_parts(m: &NarrowMultiplier) -> Option<(i32, u32)> {
     let (multiplier, round, neg, right) = m.parts();
     // `round = 2^(right − 1)` and `neg = −1` exactly when `right ≥ 1` (PreparedMultiplier::new).
-    (right >= 1 && right <= 31 && round == 1 << (right - 1) && neg == -1).then_some((multiplier, right))
+    ((1..=31).contains(&right) && round == 1 << (right - 1) && neg == -1).then_some((multiplier, right))
 }
 
 /// An add input's `(multiplier, e, extra left shift)`. The input of the larger scale has the
@@ -166,7 +166,8 @@ unsafe fn row_raw<O: LaneRow>(op: &O, lut_a: Option<&[i8; 256]>, a: *const i8, b
 /// A lane op's row pass (the Helium loop on the M55, the lane steps per value elsewhere).
 pub trait LaneRow: BinaryOp {
     /// # Safety
-    /// As [`row_raw`].
+    /// `a`, `b` and `out` point to `n` valid values each; `out` may equal `a` or `b` (each
+    /// value is read before its own position is written, and no other position is).
     unsafe fn row(&self, lut_a: Option<&[i8; 256]>, a: *const i8, b: *const i8, out: *mut i8, n: usize);
 }
 

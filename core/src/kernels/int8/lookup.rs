@@ -28,7 +28,7 @@ pub fn volume_lookup(zp: i32, groups: usize, k: usize, h: usize, w: usize, radiu
         // Tap j's left candidate is `(bits >> 16) + j − radius` (a whole shift keeps the fraction).
         let x0 = (bits >> 16) - radius as i64;
         let w1 = (bits & 0xffff) as i32;
-        let inside = x0 >= 0 && x0 + taps_n as i64 <= k as i64 - 1;
+        let inside = x0 >= 0 && x0 + (taps_n as i64) < k as i64;
         for g in 0..groups {
             let plane = |i: usize| vol[(g * k + i) * hw + p] as i32 - zp;
             if inside {
