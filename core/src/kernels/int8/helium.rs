@@ -66,6 +66,11 @@ fn dot4_requant_rows(w: &[i8], fan: usize, c: [&[i8]; COLS], cqs: &[ChannelQuant
         }
         return;
     }
+    if fan <= 16 {
+        // SAFETY: as `dot4_requant_rows_short`'s contract, checked above.
+        unsafe { dot4_requant_rows_short(w.as_ptr(), fan, c.map(|col| col.as_ptr()), cqs.as_ptr(), out.as_mut_ptr(), stride, n_ch) };
+        return;
+    }
     // [record, output, channels left, output stride, dot-loop step]: the state the loop
     // keeps in memory (its 12 core registers hold the dot loop).
     let mut st: [usize; 5] = [cqs.as_ptr() as usize, out.as_mut_ptr() as usize, n_ch, stride, fan.div_ceil(16) * 16];
@@ -165,6 +170,101 @@ fn dot4_requant_rows(w: &[i8], fan: usize, c: [&[i8]; COLS], cqs: &[ChannelQuant
             out("r2") _,
             out("r4") _,
             out("r8") _,
+            options(nostack),
+        );
+    }
+}
+
+/// [`dot4_requant_rows`] for a fan of at most 16 (the stem, the narrow pointwise convs): the
+/// four columns are loaded once into vector registers (predicated to the fan: `VCTP.8`), and
+/// per channel one predicated weight load and four predicated `VMLADAV`s make the sums — no
+/// loop set-up, no pointer rewinds, the record, output, stride and count in registers.
+///
+/// # Safety
+/// `fan ≤ 16`; the columns have `fan` readable bytes each, the weights
+/// `n_ch · fan` bytes at `w`, `n_ch ≥ 1` records at `cqs`, and `out + j·stride` (`j < n_ch`)
+/// has four writable bytes.
+#[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+#[inline(always)]
+unsafe fn dot4_requant_rows_short(w: *const i8, fan: usize, cols: [*const i8; COLS], cqs: *const ChannelQuant, out: *mut i8, stride: usize, n_ch: usize) {
+    use core::arch::asm;
+    use core::mem::{offset_of, size_of};
+    // SAFETY: the caller's contract; predicated loads read only the fan's bytes.
+    unsafe {
+        asm!(
+            "vctp.8 {fan}",
+            "vpstttt",
+            "vldrbt.u8 {c0}, [r0]",
+            "vldrbt.u8 {c1}, [r2]",
+            "vldrbt.u8 {c2}, [r4]",
+            "vldrbt.u8 {c3}, [r8]",
+            "1:",
+            "vpst",
+            "vldrbt.u8 {wq}, [{w}]",
+            "add {w}, {w}, {fan}",
+            "vpstttt",
+            "vmladavt.s8 r0, {wq}, {c0}",
+            "vmladavt.s8 r2, {wq}, {c1}",
+            "vmladavt.s8 r4, {wq}, {c2}",
+            "vmladavt.s8 r8, {wq}, {c3}",
+            "vmov.32 {q0}[0], r0",
+            "vmov.32 {q0}[1], r2",
+            "vmov.32 {q0}[2], r4",
+            "vmov.32 {q0}[3], r8",
+            "ldr r0, [{cq}, #{bias}]",
+            "vadd.i32 {q0}, {q0}, r0",
+            "ldr r0, [{cq}, #{left}]",
+            "vqshl.s32 {q0}, r0",
+            "ldr r0, [{cq}, #{mult}]",
+            "vqrdmulh.s32 {q0}, {q0}, r0",
+            // The ties-away fix-up exactly when the right shift rounds.
+            "ldr r0, [{cq}, #{right}]",
+            "cbz r0, 4f",
+            "vshr.s32 {q1}, {q0}, #31",
+            "vqadd.s32 {q0}, {q0}, {q1}",
+            "4:",
+            "rsbs r0, r0, #0",
+            "vrshl.s32 {q0}, r0",
+            "ldr r0, [{cq}, #{zp}]",
+            "vqadd.s32 {q0}, {q0}, r0",
+            "ldr r0, [{cq}, #{lo}]",
+            "vdup.32 {q1}, r0",
+            "vmax.s32 {q0}, {q0}, {q1}",
+            "ldr r0, [{cq}, #{hi}]",
+            "vdup.32 {q1}, r0",
+            "vmin.s32 {q0}, {q0}, {q1}",
+            "vstrb.32 {q0}, [r1]",
+            "add r1, r1, {stride}",
+            "adds {cq}, {cq}, #{rec}",
+            "subs {n}, {n}, #1",
+            "bne 1b",
+            fan = in(reg) fan,
+            w = inout(reg) w => _,
+            cq = inout(reg) cqs => _,
+            n = inout(reg) n_ch => _,
+            stride = in(reg) stride,
+            bias = const offset_of!(ChannelQuant, bias),
+            left = const offset_of!(ChannelQuant, left),
+            mult = const offset_of!(ChannelQuant, m.multiplier),
+            right = const offset_of!(ChannelQuant, right),
+            zp = const offset_of!(ChannelQuant, zp),
+            lo = const offset_of!(ChannelQuant, lo),
+            hi = const offset_of!(ChannelQuant, hi),
+            rec = const size_of::<ChannelQuant>(),
+            c0 = out(qreg) _,
+            c1 = out(qreg) _,
+            c2 = out(qreg) _,
+            c3 = out(qreg) _,
+            wq = out(qreg) _,
+            q0 = out(qreg) _,
+            q1 = out(qreg) _,
+            // The column pointers come in through the accumulators' registers.
+            inout("r0") cols[0] => _,
+            inout("r2") cols[1] => _,
+            inout("r4") cols[2] => _,
+            inout("r8") cols[3] => _,
+            // The narrowing store takes a low base register.
+            inout("r1") out => _,
             options(nostack),
         );
     }
