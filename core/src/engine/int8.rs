@@ -172,6 +172,21 @@ struct GateOps<A: k::BinaryOp, M: k::BinaryOp> {
     mul_b: M,
 }
 
+impl<A: k::BinaryOp, M: k::BinaryOp> GateOps<A, M> {
+    /// Every op mapped, or `None` where one has no such form.
+    fn try_map<A2: k::BinaryOp, M2: k::BinaryOp>(&self, fa: impl Fn(&A) -> Option<A2>, fm: impl Fn(&M) -> Option<M2>) -> Option<GateOps<A2, M2>> {
+        Some(GateOps {
+            add_z: fa(&self.add_z)?,
+            add_r: fa(&self.add_r)?,
+            add_q: fa(&self.add_q)?,
+            add_h: fa(&self.add_h)?,
+            mul_rh: fm(&self.mul_rh)?,
+            mul_a: fm(&self.mul_a)?,
+            mul_b: fm(&self.mul_b)?,
+        })
+    }
+}
+
 /// The Helium lane forms of the fast ops, where every one has one (the M55 runs the gates
 /// as row passes of four lanes, `kernels::int8::elementwise_lanes`). Derived per call (a
 /// few dozen instructions) rather than kept in the parameters, whose copies at engine
@@ -179,29 +194,13 @@ struct GateOps<A: k::BinaryOp, M: k::BinaryOp> {
 #[cfg(urs_mve)]
 impl GateOps<k::FastAdd, k::FastMul> {
     fn lanes(&self) -> Option<GateOps<k::AddLanes, k::MulLanes>> {
-        Some(GateOps {
-            add_z: self.add_z.lanes()?,
-            add_r: self.add_r.lanes()?,
-            add_q: self.add_q.lanes()?,
-            add_h: self.add_h.lanes()?,
-            mul_rh: self.mul_rh.lanes()?,
-            mul_a: self.mul_a.lanes()?,
-            mul_b: self.mul_b.lanes()?,
-        })
+        self.try_map(k::FastAdd::lanes, k::FastMul::lanes)
     }
 }
 
 impl GateOps<k::PreparedAdd, k::PreparedMul> {
     fn fast(&self) -> Option<GateOps<k::FastAdd, k::FastMul>> {
-        Some(GateOps {
-            add_z: self.add_z.fast()?,
-            add_r: self.add_r.fast()?,
-            add_q: self.add_q.fast()?,
-            add_h: self.add_h.fast()?,
-            mul_rh: self.mul_rh.fast()?,
-            mul_a: self.mul_a.fast()?,
-            mul_b: self.mul_b.fast()?,
-        })
+        self.try_map(k::PreparedAdd::fast, k::PreparedMul::fast)
     }
 }
 

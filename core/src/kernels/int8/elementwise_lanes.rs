@@ -163,12 +163,16 @@ unsafe fn row_raw<O: LaneRow>(op: &O, lut_a: Option<&[i8; 256]>, a: *const i8, b
     unsafe { op.row(lut_a, a, b, out, n) }
 }
 
-/// A lane op's row pass (the Helium loop on the M55, the lane steps per value elsewhere).
+/// A lane op's row pass (the Helium loop on the M55; by default, and off the M55, the lane
+/// steps per value).
 pub trait LaneRow: BinaryOp {
     /// # Safety
     /// `a`, `b` and `out` point to `n` valid values each; `out` may equal `a` or `b` (each
     /// value is read before its own position is written, and no other position is).
-    unsafe fn row(&self, lut_a: Option<&[i8; 256]>, a: *const i8, b: *const i8, out: *mut i8, n: usize);
+    unsafe fn row(&self, lut_a: Option<&[i8; 256]>, a: *const i8, b: *const i8, out: *mut i8, n: usize) {
+        // SAFETY: the caller's contract.
+        unsafe { row_scalar(self, lut_a, a, b, out, n) }
+    }
 }
 
 /// `out[i] = op(a[i], b[i])` (`op(lut_a[a[i]], b[i])` with a LUT); lengths: the shortest.
@@ -241,12 +245,6 @@ unsafe fn row_scalar<O: BinaryOp>(op: &O, lut_a: Option<&[i8; 256]>, a: *const i
 }
 
 impl LaneRow for AddLanes {
-    #[cfg(not(all(target_arch = "arm", target_feature = "dsp", urs_mve)))]
-    unsafe fn row(&self, lut_a: Option<&[i8; 256]>, a: *const i8, b: *const i8, out: *mut i8, n: usize) {
-        // SAFETY: the caller's contract.
-        unsafe { row_scalar(self, lut_a, a, b, out, n) }
-    }
-
     #[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
     unsafe fn row(&self, lut_a: Option<&[i8; 256]>, a: *const i8, b: *const i8, out: *mut i8, n: usize) {
         use core::arch::asm;
@@ -346,12 +344,6 @@ impl LaneRow for AddLanes {
 }
 
 impl LaneRow for MulLanes {
-    #[cfg(not(all(target_arch = "arm", target_feature = "dsp", urs_mve)))]
-    unsafe fn row(&self, lut_a: Option<&[i8; 256]>, a: *const i8, b: *const i8, out: *mut i8, n: usize) {
-        // SAFETY: the caller's contract.
-        unsafe { row_scalar(self, lut_a, a, b, out, n) }
-    }
-
     #[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
     unsafe fn row(&self, lut_a: Option<&[i8; 256]>, a: *const i8, b: *const i8, out: *mut i8, n: usize) {
         use core::arch::asm;

@@ -23,6 +23,69 @@ use crate::quant::QuantMultiplier;
 #[cfg(not(all(target_arch = "arm", target_feature = "dsp", urs_mve)))]
 const LANES: usize = 16;
 
+/// The `asm!` text of the Helium dot loop of one weight row against four columns: `{n}` bytes
+/// (`WLSTP.8` … `LETP`, the last pass predicated to the active lanes) from `{w}`, `{c0}` …
+/// `{c3}` into `r0 r2 r4 r8` (`VMLADAVA`), then the four sums into `{q0}`'s lanes. Shared by
+/// [`dot4_requant`] and [`dot4_requant_rows`].
+#[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+macro_rules! mve_dot4_loop {
+    () => {
+        concat!(
+            "wlstp.8 lr, {n}, 3f\n",
+            "2:\n",
+            "vldrb.u8 {q0}, [{w}], #16\n",
+            "vldrb.u8 {q1}, [{c0}], #16\n",
+            "vmladava.s8 r0, {q0}, {q1}\n",
+            "vldrb.u8 {q2}, [{c1}], #16\n",
+            "vmladava.s8 r2, {q0}, {q2}\n",
+            "vldrb.u8 {q1}, [{c2}], #16\n",
+            "vmladava.s8 r4, {q0}, {q1}\n",
+            "vldrb.u8 {q2}, [{c3}], #16\n",
+            "vmladava.s8 r8, {q0}, {q2}\n",
+            "letp lr, 2b\n",
+            "3:\n",
+            "vmov.32 {q0}[0], r0\n",
+            "vmov.32 {q0}[1], r2\n",
+            "vmov.32 {q0}[2], r4\n",
+            "vmov.32 {q0}[3], r8\n",
+        )
+    };
+}
+
+/// The `asm!` text requantising the four lanes of `{q0}` with the [`ChannelQuant`] record at
+/// `$base` (its fields at the offsets `{bias}` … `{hi}`; `r0` and `{q1}` are scratch, label
+/// `4`): bias, saturating left shift, `VQRDMULH`, the ties-away fix-up exactly when the right
+/// shift rounds (`fixup = −1` iff `right > 0`: a branch on `right`), `VRSHL`, zero point,
+/// clamp — [`requantize4_mve`]'s sequence. Shared by the three Helium requantising loops.
+#[cfg(all(target_arch = "arm", target_feature = "dsp", urs_mve))]
+macro_rules! mve_requant4 {
+    ($base:literal) => {
+        concat!(
+            "ldr r0, [", $base, ", #{bias}]\n",
+            "vadd.i32 {q0}, {q0}, r0\n",
+            "ldr r0, [", $base, ", #{left}]\n",
+            "vqshl.s32 {q0}, r0\n",
+            "ldr r0, [", $base, ", #{mult}]\n",
+            "vqrdmulh.s32 {q0}, {q0}, r0\n",
+            "ldr r0, [", $base, ", #{right}]\n",
+            "cbz r0, 4f\n",
+            "vshr.s32 {q1}, {q0}, #31\n",
+            "vqadd.s32 {q0}, {q0}, {q1}\n",
+            "4:\n",
+            "rsbs r0, r0, #0\n",
+            "vrshl.s32 {q0}, r0\n",
+            "ldr r0, [", $base, ", #{zp}]\n",
+            "vqadd.s32 {q0}, {q0}, r0\n",
+            "ldr r0, [", $base, ", #{lo}]\n",
+            "vdup.32 {q1}, r0\n",
+            "vmax.s32 {q0}, {q0}, {q1}\n",
+            "ldr r0, [", $base, ", #{hi}]\n",
+            "vdup.32 {q1}, r0\n",
+            "vmin.s32 {q0}, {q0}, {q1}\n",
+        )
+    };
+}
+
 /// The im2col convolution with Helium dot products and four-lane requantisation (the
 /// portable driver: gather, folded biases, a last partial block).
 pub(super) fn conv2d_im2col_helium(c: &Conv2d<'_>, weights: &[i8], cols: &mut [i8], output: &mut [i8]) {
@@ -86,23 +149,7 @@ fn dot4_requant_rows(w: &[i8], fan: usize, c: [&[i8]; COLS], cqs: &[ChannelQuant
             "movs r2, #0",
             "movs r4, #0",
             "mov.w r8, #0",
-            "wlstp.8 lr, {n}, 3f",
-            "2:",
-            "vldrb.u8 {q0}, [{w}], #16",
-            "vldrb.u8 {q1}, [{c0}], #16",
-            "vmladava.s8 r0, {q0}, {q1}",
-            "vldrb.u8 {q2}, [{c1}], #16",
-            "vmladava.s8 r2, {q0}, {q2}",
-            "vldrb.u8 {q1}, [{c2}], #16",
-            "vmladava.s8 r4, {q0}, {q1}",
-            "vldrb.u8 {q2}, [{c3}], #16",
-            "vmladava.s8 r8, {q0}, {q2}",
-            "letp lr, 2b",
-            "3:",
-            "vmov.32 {q0}[0], r0",
-            "vmov.32 {q0}[1], r2",
-            "vmov.32 {q0}[2], r4",
-            "vmov.32 {q0}[3], r8",
+            mve_dot4_loop!(),
             // Rewind the columns; the weights go on to the next row.
             "ldr r0, [{st}, #16]",
             "subs {c0}, {c0}, r0",
@@ -112,29 +159,7 @@ fn dot4_requant_rows(w: &[i8], fan: usize, c: [&[i8]; COLS], cqs: &[ChannelQuant
             "subs {w}, {w}, r0",
             "adds {w}, {w}, {n}",
             "ldr r2, [{st}]",
-            "ldr r0, [r2, #{bias}]",
-            "vadd.i32 {q0}, {q0}, r0",
-            "ldr r0, [r2, #{left}]",
-            "vqshl.s32 {q0}, r0",
-            "ldr r0, [r2, #{mult}]",
-            "vqrdmulh.s32 {q0}, {q0}, r0",
-            // The ties-away fix-up exactly when the right shift rounds (`fixup = −1` iff
-            // `right > 0`): a branch on `right` instead of the masked add.
-            "ldr r0, [r2, #{right}]",
-            "cbz r0, 4f",
-            "vshr.s32 {q1}, {q0}, #31",
-            "vqadd.s32 {q0}, {q0}, {q1}",
-            "4:",
-            "rsbs r0, r0, #0",
-            "vrshl.s32 {q0}, r0",
-            "ldr r0, [r2, #{zp}]",
-            "vqadd.s32 {q0}, {q0}, r0",
-            "ldr r0, [r2, #{lo}]",
-            "vdup.32 {q1}, r0",
-            "vmax.s32 {q0}, {q0}, {q1}",
-            "ldr r0, [r2, #{hi}]",
-            "vdup.32 {q1}, r0",
-            "vmin.s32 {q0}, {q0}, {q1}",
+            mve_requant4!("r2"),
             // The narrowing store takes a low base register.
             "ldr r4, [{st}, #4]",
             "vstrb.32 {q0}, [r4]",
@@ -211,28 +236,7 @@ unsafe fn dot4_requant_rows_short(w: *const i8, fan: usize, cols: [*const i8; CO
             "vmov.32 {q0}[1], r2",
             "vmov.32 {q0}[2], r4",
             "vmov.32 {q0}[3], r8",
-            "ldr r0, [{cq}, #{bias}]",
-            "vadd.i32 {q0}, {q0}, r0",
-            "ldr r0, [{cq}, #{left}]",
-            "vqshl.s32 {q0}, r0",
-            "ldr r0, [{cq}, #{mult}]",
-            "vqrdmulh.s32 {q0}, {q0}, r0",
-            // The ties-away fix-up exactly when the right shift rounds.
-            "ldr r0, [{cq}, #{right}]",
-            "cbz r0, 4f",
-            "vshr.s32 {q1}, {q0}, #31",
-            "vqadd.s32 {q0}, {q0}, {q1}",
-            "4:",
-            "rsbs r0, r0, #0",
-            "vrshl.s32 {q0}, r0",
-            "ldr r0, [{cq}, #{zp}]",
-            "vqadd.s32 {q0}, {q0}, r0",
-            "ldr r0, [{cq}, #{lo}]",
-            "vdup.32 {q1}, r0",
-            "vmax.s32 {q0}, {q0}, {q1}",
-            "ldr r0, [{cq}, #{hi}]",
-            "vdup.32 {q1}, r0",
-            "vmin.s32 {q0}, {q0}, {q1}",
+            mve_requant4!("{cq}"),
             "vstrb.32 {q0}, [r1]",
             "add r1, r1, {stride}",
             "adds {cq}, {cq}, #{rec}",
@@ -296,45 +300,8 @@ fn dot4_requant(w: &[i8], c: [&[i8]; COLS], cq: &ChannelQuant, out: &mut [i8]) {
     // fields of `*cq` at their offsets and writes the four bytes of `out`. No stack.
     unsafe {
         asm!(
-            "wlstp.8 lr, {n}, 3f",
-            "2:",
-            "vldrb.u8 {q0}, [{w}], #16",
-            "vldrb.u8 {q1}, [{c0}], #16",
-            "vmladava.s8 r0, {q0}, {q1}",
-            "vldrb.u8 {q2}, [{c1}], #16",
-            "vmladava.s8 r2, {q0}, {q2}",
-            "vldrb.u8 {q1}, [{c2}], #16",
-            "vmladava.s8 r4, {q0}, {q1}",
-            "vldrb.u8 {q2}, [{c3}], #16",
-            "vmladava.s8 r8, {q0}, {q2}",
-            "letp lr, 2b",
-            "3:",
-            "vmov.32 {q0}[0], r0",
-            "vmov.32 {q0}[1], r2",
-            "vmov.32 {q0}[2], r4",
-            "vmov.32 {q0}[3], r8",
-            "ldr {n}, [{cq}, #{bias}]",
-            "vadd.i32 {q0}, {q0}, {n}",
-            "ldr {n}, [{cq}, #{left}]",
-            "vqshl.s32 {q0}, {n}",
-            "ldr {n}, [{cq}, #{mult}]",
-            "vqrdmulh.s32 {q0}, {q0}, {n}",
-            "ldr {n}, [{cq}, #{fixup}]",
-            "vdup.32 {q1}, {n}",
-            "vshr.s32 {q2}, {q0}, #31",
-            "vand {q1}, {q1}, {q2}",
-            "vqadd.s32 {q0}, {q0}, {q1}",
-            "ldr {n}, [{cq}, #{right}]",
-            "rsbs {n}, {n}, #0",
-            "vrshl.s32 {q0}, {n}",
-            "ldr {n}, [{cq}, #{zp}]",
-            "vqadd.s32 {q0}, {q0}, {n}",
-            "ldr {n}, [{cq}, #{lo}]",
-            "vdup.32 {q1}, {n}",
-            "vmax.s32 {q0}, {q0}, {q1}",
-            "ldr {n}, [{cq}, #{hi}]",
-            "vdup.32 {q1}, {n}",
-            "vmin.s32 {q0}, {q0}, {q1}",
+            mve_dot4_loop!(),
+            mve_requant4!("{cq}"),
             "vstrb.32 {q0}, [r1]",
             n = inout(reg) n => _,
             w = inout(reg) w.as_ptr() => _,
@@ -346,7 +313,6 @@ fn dot4_requant(w: &[i8], c: [&[i8]; COLS], cq: &ChannelQuant, out: &mut [i8]) {
             bias = const offset_of!(ChannelQuant, bias),
             left = const offset_of!(ChannelQuant, left),
             mult = const offset_of!(ChannelQuant, m.multiplier),
-            fixup = const offset_of!(ChannelQuant, fixup),
             right = const offset_of!(ChannelQuant, right),
             zp = const offset_of!(ChannelQuant, zp),
             lo = const offset_of!(ChannelQuant, lo),
