@@ -106,7 +106,6 @@ pub fn upsample_bilinear(zp: i32, c: usize, h: usize, w: usize, factor: usize, s
     let f2 = 2 * factor as i32;
     let d = (f2 * f2) as u32;
     let (sh, pow2) = (d.trailing_zeros(), d.is_power_of_two());
-    #[cfg(target_arch = "x86_64")]
     if separable_int8(zp, c, h, w, factor, src, dst) {
         return Ok(());
     }
@@ -121,15 +120,19 @@ pub fn upsample_bilinear(zp: i32, c: usize, h: usize, w: usize, factor: usize, s
     Ok(())
 }
 
-/// Output columns [`separable_int8`] keeps per cached row.
+/// Output columns [`separable_int8`] keeps per cached row (two i32 rows on the stack: 32 KiB
+/// on the host, 4 KiB on the MCUs, where a wider map takes the one-pass form).
 #[cfg(target_arch = "x86_64")]
 const SEPARABLE_MAX_W: usize = 4096;
+#[cfg(not(target_arch = "x86_64"))]
+const SEPARABLE_MAX_W: usize = 512;
 
-/// [`upsample_bilinear`] in two passes (x86-64, where the vertical pass vectorises): each
-/// source row is blended horizontally once, `a·(2f − wx) + b·wx` into an i32 row, and each
+/// [`upsample_bilinear`] in two passes: each source row is blended horizontally once,
+/// `a·(2f − wx) + b·wx` into an i32 row (the taps followed by carry as in [`run`]), and each
 /// output row is the vertical blend of two such rows — the same integer `s` as the one-pass
-/// form, rounded the same way. `false` (nothing written) for rows wider than the cache.
-#[cfg(target_arch = "x86_64")]
+/// form, rounded the same way (on x86-64 the vertical pass vectorises; on the MCUs the
+/// horizontal blend is done once per source row instead of twice per output pixel). `false`
+/// (nothing written) for rows wider than the cache.
 fn separable_int8(zp: i32, c: usize, h: usize, w: usize, f: usize, src: &[i8], dst: &mut [i8]) -> bool {
     let (ho, wo) = (h * f, w * f);
     if wo > SEPARABLE_MAX_W || h == 0 || w == 0 {
@@ -138,11 +141,6 @@ fn separable_int8(zp: i32, c: usize, h: usize, w: usize, f: usize, src: &[i8], d
     let f2 = 2 * f as i32;
     let d = (f2 * f2) as u32;
     let (sh, pow2) = (d.trailing_zeros(), d.is_power_of_two());
-    let mut taps = [(0usize, 0usize, 0i32); SEPARABLE_MAX_W];
-    for (ox, t) in taps[..wo].iter_mut().enumerate() {
-        let (x0, x1, wx) = axis(ox, f, w);
-        *t = (x0, x1, wx as i32);
-    }
     let mut rows = [[0i32; SEPARABLE_MAX_W]; 2];
     for ch in 0..c {
         let plane = &src[ch * h * w..][..h * w];
@@ -153,7 +151,14 @@ fn separable_int8(zp: i32, c: usize, h: usize, w: usize, f: usize, src: &[i8], d
             for (slot, y) in [(y0 % 2, y0), (y1 % 2, y1)] {
                 if cached[slot] != y {
                     let r = &plane[y * w..][..w];
-                    for (v, &(x0, x1, wx)) in rows[slot][..wo].iter_mut().zip(&taps[..wo]) {
+                    let (mut i0, mut rem) = (0usize, 0usize);
+                    for (ox, v) in rows[slot][..wo].iter_mut().enumerate() {
+                        rem += (2 * ox + 1).saturating_sub(f).min(2);
+                        if rem >= 2 * f {
+                            rem -= 2 * f;
+                            i0 += 1;
+                        }
+                        let (x0, x1, wx) = (i0.min(w - 1), (i0 + 1).min(w - 1), rem as i32);
                         *v = (r[x0] as i32 - zp) * (f2 - wx) + (r[x1] as i32 - zp) * wx;
                     }
                     cached[slot] = y;
