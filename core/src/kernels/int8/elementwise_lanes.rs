@@ -152,17 +152,6 @@ impl BinaryOp for MulLanes {
     }
 }
 
-/// `op(a, b)` over a row, `a` and `b` (and the output) of `n` values each; the first
-/// operand is `lut[a]` when `lut_a` is given (as the update's `z ⊙ q̃` reads `σ(z)`).
-///
-/// # Safety
-/// `a`, `b` and `out` point to `n` valid values each; `out` may equal `a` or `b` (each
-/// value is read before its own position is written, and no other position is).
-unsafe fn row_raw<O: LaneRow>(op: &O, lut_a: Option<&[i8; 256]>, a: *const i8, b: *const i8, out: *mut i8, n: usize) {
-    // SAFETY: the caller's contract.
-    unsafe { op.row(lut_a, a, b, out, n) }
-}
-
 /// A lane op's row pass (the Helium loop on the M55; by default, and off the M55, the lane
 /// steps per value).
 pub trait LaneRow: BinaryOp {
@@ -179,21 +168,21 @@ pub trait LaneRow: BinaryOp {
 pub fn lane_row_into<O: LaneRow>(op: &O, lut_a: Option<&[i8; 256]>, a: &[i8], b: &[i8], out: &mut [i8]) {
     let n = a.len().min(b.len()).min(out.len());
     // SAFETY: three rows of at least `n` values; `out` is a distinct `&mut`, so no alias.
-    unsafe { row_raw(op, lut_a, a.as_ptr(), b.as_ptr(), out.as_mut_ptr(), n) }
+    unsafe { op.row(lut_a, a.as_ptr(), b.as_ptr(), out.as_mut_ptr(), n) }
 }
 
 /// Over `a` in place with a read-only `b`: `a[i] = op(a[i], b[i])`.
 pub fn lane_row_a<O: LaneRow>(op: &O, lut_a: Option<&[i8; 256]>, a: &mut [i8], b: &[i8]) {
     let n = a.len().min(b.len());
-    // SAFETY: two rows of `n` values; the output is `a` (an allowed alias).
-    unsafe { row_raw(op, lut_a, a.as_ptr(), b.as_ptr(), a.as_mut_ptr(), n) }
+    // SAFETY: two rows of `n` values; the output is `a` (an allowed alias of `LaneRow::row`).
+    unsafe { op.row(lut_a, a.as_ptr(), b.as_ptr(), a.as_mut_ptr(), n) }
 }
 
 /// In place over `b` with a read-only `a`: `b[i] = op(a[i], b[i])`.
 pub fn lane_row_b<O: LaneRow>(op: &O, lut_a: Option<&[i8; 256]>, a: &[i8], b: &mut [i8]) {
     let n = a.len().min(b.len());
-    // SAFETY: two rows of `n` values; the output is `b` (an allowed alias).
-    unsafe { row_raw(op, lut_a, a.as_ptr(), b.as_ptr(), b.as_mut_ptr(), n) }
+    // SAFETY: two rows of `n` values; the output is `b` (an allowed alias of `LaneRow::row`).
+    unsafe { op.row(lut_a, a.as_ptr(), b.as_ptr(), b.as_mut_ptr(), n) }
 }
 
 /// `a[i] = lut[a[i]]` (eight lanes per pass on the M55).

@@ -17,6 +17,23 @@ fn axis(dst: usize, f: usize, n: usize) -> (usize, usize, i64) {
     (i0, i1, (num % (2 * f)) as i64)
 }
 
+/// [`axis`] along a row of `w` source pixels, output columns `0, 1, …`: `(i0, i1, w1)`
+/// without a division per pixel — `num = (2·ox + 1) − f`, clamped at 0, rises by 2 per
+/// output once positive (from 1 or 2 at the first), so `(i0, rem) = (num / 2f, num mod 2f)`
+/// follow it by carry. Endless: the caller zips it with its `f·w` outputs.
+#[inline(always)]
+fn row_taps(f: usize, w: usize) -> impl Iterator<Item = (usize, usize, i32)> {
+    let (mut i0, mut rem) = (0usize, 0usize);
+    (0usize..).map(move |ox| {
+        rem += (2 * ox + 1).saturating_sub(f).min(2);
+        if rem >= 2 * f {
+            rem -= 2 * f;
+            i0 += 1;
+        }
+        (i0.min(w - 1), (i0 + 1).min(w - 1), rem as i32)
+    })
+}
+
 fn validate(c: usize, h: usize, w: usize, factor: usize, src: usize, dst: usize) -> Result<(), KernelError> {
     if factor == 0 || factor > 8 {
         return Err(KernelError::Factor);
@@ -35,18 +52,8 @@ fn run<T: Copy, U>(c: usize, h: usize, w: usize, f: usize, src: &[T], dst: &mut 
             let (y0, y1, wy) = axis(oy, f, h);
             let (r0, r1) = (&plane[y0 * w..][..w], &plane[y1 * w..][..w]);
             let out = &mut dst[(ch * ho + oy) * wo..][..wo];
-            // `axis` along the row without a division per pixel: `num = (2·ox + 1) − f`,
-            // clamped at 0, rises by 2 per output once positive (from 1 or 2 at the first),
-            // so `(i0, rem) = (num / 2f, num mod 2f)` follow it by carry.
-            let (mut i0, mut rem) = (0usize, 0usize);
-            for (ox, o) in out.iter_mut().enumerate() {
-                rem += (2 * ox + 1).saturating_sub(f).min(2);
-                if rem >= 2 * f {
-                    rem -= 2 * f;
-                    i0 += 1;
-                }
-                let (x0, x1) = (i0.min(w - 1), (i0 + 1).min(w - 1));
-                *o = blend([r0[x0], r0[x1], r1[x0], r1[x1]], wy, rem as i64);
+            for (o, (x0, x1, wx)) in out.iter_mut().zip(row_taps(f, w)) {
+                *o = blend([r0[x0], r0[x1], r1[x0], r1[x1]], wy, wx as i64);
             }
         }
     }
@@ -128,7 +135,7 @@ const SEPARABLE_MAX_W: usize = 4096;
 const SEPARABLE_MAX_W: usize = 512;
 
 /// [`upsample_bilinear`] in two passes: each source row is blended horizontally once,
-/// `a·(2f − wx) + b·wx` into an i32 row (the taps followed by carry as in [`run`]), and each
+/// `a·(2f − wx) + b·wx` into an i32 row ([`row_taps`]), and each
 /// output row is the vertical blend of two such rows — the same integer `s` as the one-pass
 /// form, rounded the same way (on x86-64 the vertical pass vectorises; on the MCUs the
 /// horizontal blend is done once per source row instead of twice per output pixel). `false`
@@ -151,14 +158,7 @@ fn separable_int8(zp: i32, c: usize, h: usize, w: usize, f: usize, src: &[i8], d
             for (slot, y) in [(y0 % 2, y0), (y1 % 2, y1)] {
                 if cached[slot] != y {
                     let r = &plane[y * w..][..w];
-                    let (mut i0, mut rem) = (0usize, 0usize);
-                    for (ox, v) in rows[slot][..wo].iter_mut().enumerate() {
-                        rem += (2 * ox + 1).saturating_sub(f).min(2);
-                        if rem >= 2 * f {
-                            rem -= 2 * f;
-                            i0 += 1;
-                        }
-                        let (x0, x1, wx) = (i0.min(w - 1), (i0 + 1).min(w - 1), rem as i32);
+                    for (v, (x0, x1, wx)) in rows[slot][..wo].iter_mut().zip(row_taps(f, w)) {
                         *v = (r[x0] as i32 - zp) * (f2 - wx) + (r[x1] as i32 - zp) * wx;
                     }
                     cached[slot] = y;
