@@ -243,6 +243,11 @@ pub(crate) fn depthwise3x3<R: RowRequant, const S: usize>(c: &Conv2d<'_>, weight
         let plane = &input[(o / p.cout_g) * h * w..][..h * w];
         let wk: [i32; 9] = core::array::from_fn(|i| weights[o * 9 + i] as i32);
         let zc = zp.wrapping_mul(wk.iter().sum::<i32>());
+        // The border columns' two taps per row: (kx 1, 2) for the first, (0, 1) for the last.
+        let edge: [([i32; 6], i32); 2] = [1, 0].map(|k0| {
+            let we: [i32; 6] = core::array::from_fn(|i| wk[(i / 2) * 3 + k0 + i % 2]);
+            (we, zp.wrapping_mul(we.iter().sum::<i32>()))
+        });
         let (bias, m) = (q.bias[o], q.multipliers.get(o));
         let bound = super::conv::acc_bound(bias, 9);
         for oy in 0..h_out {
@@ -272,19 +277,43 @@ pub(crate) fn depthwise3x3<R: RowRequant, const S: usize>(c: &Conv2d<'_>, weight
                     }
                 }
                 // Border columns (x = 0 and those whose right tap leaves the row), visited
-                // directly (not by testing every column of the tile), tap by tap.
+                // directly (not by testing every column of the tile). The first column's
+                // taps are columns 0, 1 and the last one's w − 2, w − 1 (two taps per row,
+                // a missing row read as `zp`, the zero point folded as in the interior);
+                // only maps one column wide take the taps one by one.
                 let left = if x0 == 0 { 0..1 } else { 0..0 };
                 for x in left.chain(interior_end.max(x0).max(1)..x0 + n) {
-                    let mut t = 0i32;
-                    for (ky, r) in rows.iter().enumerate() {
-                        let Some(r) = r else { continue };
-                        for kx in 0..3 {
-                            if S * x + kx >= 1 && S * x + kx - 1 < w {
-                                t = t.wrapping_add(wk[ky * 3 + kx] * (r[S * x + kx - 1] as i32 - zp));
+                    let two = if w < 2 {
+                        None
+                    } else if x == 0 {
+                        Some((0, &edge[0]))
+                    } else if S * x + 1 == w {
+                        Some((w - 2, &edge[1]))
+                    } else {
+                        None
+                    };
+                    acc[x - x0] = match two {
+                        Some((c, (we, ze))) => {
+                            let mut t = 0i32;
+                            for (ky, r) in rows.iter().enumerate() {
+                                let r = r.map_or(&zp_row[..2], |r| &r[c..c + 2]);
+                                t += we[2 * ky] * r[0] as i32 + we[2 * ky + 1] * r[1] as i32;
                             }
+                            t.wrapping_sub(*ze)
                         }
-                    }
-                    acc[x - x0] = t;
+                        None => {
+                            let mut t = 0i32;
+                            for (ky, r) in rows.iter().enumerate() {
+                                let Some(r) = r else { continue };
+                                for kx in 0..3 {
+                                    if S * x + kx >= 1 && S * x + kx - 1 < w {
+                                        t = t.wrapping_add(wk[ky * 3 + kx] * (r[S * x + kx - 1] as i32 - zp));
+                                    }
+                                }
+                            }
+                            t
+                        }
+                    };
                 }
                 R::row(acc, out_tile, bias, m, q, bound);
             }
