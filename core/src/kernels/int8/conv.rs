@@ -356,6 +356,10 @@ impl ChannelQuant {
     /// 14 with the loop in a function of its own).
     #[inline(never)]
     fn row_sat<const NARROW: bool>(&self, acc: &[i32], out: &mut [i8]) {
+        #[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+        if NARROW {
+            return super::dsp::sat_row(&self.sat_params(), acc, out);
+        }
         let lo = self.lo;
         for (y, &a) in out.iter_mut().zip(acc) {
             *y = self.short::<NARROW>(a).clamp(-128, 127).max(lo) as i8;
@@ -384,6 +388,15 @@ impl SatParams {
         let p = crate::quant::rounded_high_mul(acc.wrapping_shl(1).wrapping_add(self.bias2), self.mult);
         let r = p.wrapping_add(p >> 31).wrapping_add(self.half) >> self.right;
         r.wrapping_add(self.zp).clamp(-128, 127).max(self.lo) as i8
+    }
+
+    /// `half + zp·2^right`, the rounding constant with the output zero point folded in (the
+    /// DSP row loop's form, `dsp::sat_row`: `((p + (p >> 31) + half_zp) >> right)` is
+    /// [`Self::apply`]'s value before the clamp; the test checks it never overflows).
+    #[cfg_attr(not(all(target_arch = "arm", target_feature = "dsp", not(urs_mve))), allow(dead_code))]
+    #[inline(always)]
+    pub fn half_zp(&self) -> i32 {
+        self.half.wrapping_add(self.zp.wrapping_shl(self.right as u32))
     }
 }
 
@@ -493,7 +506,13 @@ mod tests {
             cq.row(&[acc], &mut row);
             assert_eq!(row[0], want, "narrow row: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo} hi {hi}");
             if cq.sat_ok() {
-                assert_eq!(cq.sat_params().apply(acc), want, "sat params: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo}");
+                let sp = cq.sat_params();
+                assert_eq!(sp.apply(acc), want, "sat params: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo}");
+                // The DSP row loop's order (zero point folded into the rounding constant),
+                // with every add checked: no step may wrap.
+                let p = crate::quant::rounded_high_mul(acc.wrapping_shl(1).wrapping_add(sp.bias2), sp.mult);
+                let r = p.checked_add(p >> 31).and_then(|v| v.checked_add(sp.half_zp())).expect("folded sum overflows") >> sp.right;
+                assert_eq!(r.clamp(-128, 127).max(sp.lo) as i8, want, "folded: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo}");
             }
         }
         for _ in 0..200_000 {

@@ -946,3 +946,98 @@ fn fill3d<const K: usize>(col: &mut [i8], s: &Conv3dShape, input: &[i8], zp8: i8
         }
     }
 }
+
+/// [`SatParams::apply`] over a row (`out[i]` from `acc[i]`) in one `asm!` loop, two outputs
+/// per pass: `SMMULR`, the rounding `p + (p >> 31) + half` and the output zero point in one
+/// add (`half + zp·2^right`: adding a multiple of `2^right` before the arithmetic shift adds
+/// exactly `zp` after it, and the sum stays inside i32 for `|p| ≤ 2^30`, `1 ≤ right ≤ 23`),
+/// `SSAT`, and the floor by a compare only where it is above −128: 8½ or 10 instructions per
+/// output (LLVM's loop of the same steps took 14 on the M4).
+#[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+pub(super) fn sat_row(sp: &SatParams, acc: &[i32], out: &mut [i8]) {
+    use core::arch::asm;
+    let n = acc.len().min(out.len());
+    let pairs = n / 2;
+    let hz = sp.half_zp();
+    if pairs > 0 {
+        let a = acc.as_ptr();
+        let o = out.as_mut_ptr();
+        // SAFETY: reads words 0 … 2·pairs − 1 of `acc` (word aligned for LDRD), writes bytes
+        // 0 … 2·pairs − 1 of `out`; both inside the slices (`2·pairs ≤ n`).
+        unsafe {
+            if sp.lo <= -128 {
+                asm!(
+                    "2:",
+                    "ldrd {x}, {y}, [{a}], #8",
+                    "add {x}, {b2}, {x}, lsl #1",
+                    "add {y}, {b2}, {y}, lsl #1",
+                    "smmulr {x}, {x}, {m}",
+                    "smmulr {y}, {y}, {m}",
+                    "add {x}, {x}, {x}, asr #31",
+                    "add {y}, {y}, {y}, asr #31",
+                    "add {x}, {x}, {hz}",
+                    "add {y}, {y}, {hz}",
+                    "asr {x}, {x}, {r}",
+                    "asr {y}, {y}, {r}",
+                    "ssat {x}, #8, {x}",
+                    "ssat {y}, #8, {y}",
+                    "strb {x}, [{o}], #1",
+                    "strb {y}, [{o}], #1",
+                    "cmp {a}, {end}",
+                    "bne 2b",
+                    a = inout(reg) a => _,
+                    o = inout(reg) o => _,
+                    end = in(reg) a.add(2 * pairs),
+                    b2 = in(reg) sp.bias2,
+                    m = in(reg) sp.mult,
+                    hz = in(reg) hz,
+                    r = in(reg) sp.right,
+                    x = out(reg) _,
+                    y = out(reg) _,
+                    options(nostack),
+                );
+            } else {
+                asm!(
+                    "2:",
+                    "ldrd {x}, {y}, [{a}], #8",
+                    "add {x}, {b2}, {x}, lsl #1",
+                    "add {y}, {b2}, {y}, lsl #1",
+                    "smmulr {x}, {x}, {m}",
+                    "smmulr {y}, {y}, {m}",
+                    "add {x}, {x}, {x}, asr #31",
+                    "add {y}, {y}, {y}, asr #31",
+                    "add {x}, {x}, {hz}",
+                    "add {y}, {y}, {hz}",
+                    "asr {x}, {x}, {r}",
+                    "asr {y}, {y}, {r}",
+                    "ssat {x}, #8, {x}",
+                    "ssat {y}, #8, {y}",
+                    "cmp {x}, {lo}",
+                    "it lt",
+                    "movlt {x}, {lo}",
+                    "cmp {y}, {lo}",
+                    "it lt",
+                    "movlt {y}, {lo}",
+                    "strb {x}, [{o}], #1",
+                    "strb {y}, [{o}], #1",
+                    "cmp {a}, {end}",
+                    "bne 2b",
+                    a = inout(reg) a => _,
+                    o = inout(reg) o => _,
+                    end = in(reg) a.add(2 * pairs),
+                    b2 = in(reg) sp.bias2,
+                    m = in(reg) sp.mult,
+                    hz = in(reg) hz,
+                    r = in(reg) sp.right,
+                    lo = in(reg) sp.lo,
+                    x = out(reg) _,
+                    y = out(reg) _,
+                    options(nostack),
+                );
+            }
+        }
+    }
+    if n % 2 == 1 {
+        out[n - 1] = sp.apply(acc[n - 1]);
+    }
+}
