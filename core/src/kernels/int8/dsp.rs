@@ -223,26 +223,44 @@ fn widen_column(col: &mut [i8], fan: usize, zp: i16) {
     if quads > 0 {
         let col = &mut col[..2 * fan];
         let base = col.as_mut_ptr();
-        // One `LDR`, two `SXTAB16`, two `STR` and the loop per quad (LLVM's loop of the
-        // same steps kept its bounds checks and spilled the base: 23).
+        // One `LDR`, two `SXTAB16` and two `STR` per quad, an odd first quad alone, then two
+        // quads per pass with one `SUBS`/`BNE` (LLVM's loop of the same steps kept its bounds
+        // checks and spilled the base: 23 per quad; one quad per pass: 7).
         // SAFETY: reads the words at fan + 4q and writes the 8 bytes at 8q (q < quads), all
-        // inside `col` (`8·quads ≤ 2·fan`); the write of quad q never reaches a word not yet
-        // read (8q + 8 ≤ fan + 4q + 4 for q < quads ≤ fan/4); unaligned LDR/STR are allowed.
+        // inside `col` (`8·quads ≤ 2·fan`); a pass reads its quads before it writes, and its
+        // writes never reach a word not yet read (8q + 16 ≤ fan + 4q + 8 for q + 1 < quads ≤
+        // fan/4); unaligned LDR/STR are allowed.
         unsafe {
             core::arch::asm!(
-                "2:",
+                "tst {n}, #1",
+                "beq 2f",
                 "ldr {t}, [{src}], #4",
                 "sxtab16 {lo}, {nzp}, {t}",
                 "sxtab16 {hi}, {nzp}, {t}, ror #8",
                 "str {lo}, [{dst}], #4",
                 "str {hi}, [{dst}], #4",
                 "subs {n}, {n}, #1",
+                "beq 3f",
+                "2:",
+                "ldr {t}, [{src}], #4",
+                "ldr {u}, [{src}], #4",
+                "sxtab16 {lo}, {nzp}, {t}",
+                "sxtab16 {hi}, {nzp}, {t}, ror #8",
+                "str {lo}, [{dst}], #4",
+                "str {hi}, [{dst}], #4",
+                "sxtab16 {lo}, {nzp}, {u}",
+                "sxtab16 {hi}, {nzp}, {u}, ror #8",
+                "str {lo}, [{dst}], #4",
+                "str {hi}, [{dst}], #4",
+                "subs {n}, {n}, #2",
                 "bne 2b",
+                "3:",
                 src = inout(reg) base.add(fan) => _,
                 dst = inout(reg) base => _,
                 n = inout(reg) quads => _,
                 nzp = in(reg) nzp,
                 t = out(reg) _,
+                u = out(reg) _,
                 lo = out(reg) _,
                 hi = out(reg) _,
                 options(nostack),
