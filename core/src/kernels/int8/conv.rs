@@ -282,7 +282,8 @@ impl ChannelQuant {
     /// registers (`sat_ok` channels only).
     #[inline(always)]
     pub fn sat_params(&self) -> SatParams {
-        SatParams { bias2: self.bias2, mult: self.m.multiplier, half: self.half, right: self.right as i32, zp: self.zp, lo: self.lo }
+        let half_zp = self.half.wrapping_add(self.zp.wrapping_shl(self.right));
+        SatParams { bias2: self.bias2, mult: self.m.multiplier, half_zp, right: self.right as i32, lo: self.lo, pad: 0 }
     }
 
     /// Whether [`Self::apply_narrow`] gives [`Self::apply`]'s value (the short narrow path).
@@ -367,18 +368,23 @@ impl ChannelQuant {
     }
 }
 
-/// The constants of a [`ChannelQuant::sat_ok`] channel's branch-free requantisation, laid out for paired loads (`LDRD`): the value is
-/// `max(sat8(((p + (p >> 31) + half) >> right) + zp), lo)` with `p = SMMULR(2·acc + bias2,
-/// mult)` (the narrow path, where no add can overflow: `|p| ≤ 2^30`, `half ≤ 2^22`).
+/// The constants of a [`ChannelQuant::sat_ok`] channel's branch-free requantisation, laid
+/// out for paired loads (`LDRD`): the value is `max(sat8((p + (p >> 31) + half_zp) >>
+/// right), lo)` with `p = SMMULR(2·acc + bias2, mult)` (the narrow path) and `half_zp = half +
+/// zp·2^right`: the rounding constant with the output zero point folded in (adding a multiple
+/// of `2^right` before the arithmetic shift adds exactly `zp` after it). No add can overflow:
+/// `|p| ≤ 2^30`, `1 ≤ right ≤ 23`, so `|zp·2^right| < 2^30` and `half ≤ 2^22`
+/// (`channel_quant_equals_requantize` checks every step).
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C)]
 pub(crate) struct SatParams {
     pub bias2: i32,
     pub mult: i32,
-    pub half: i32,
+    pub half_zp: i32,
     pub right: i32,
-    pub zp: i32,
     pub lo: i32,
+    /// Keeps the record a multiple of 8 bytes (paired loads of the next record).
+    pub pad: i32,
 }
 
 impl SatParams {
@@ -386,17 +392,8 @@ impl SatParams {
     #[inline(always)]
     pub fn apply(&self, acc: i32) -> i8 {
         let p = crate::quant::rounded_high_mul(acc.wrapping_shl(1).wrapping_add(self.bias2), self.mult);
-        let r = p.wrapping_add(p >> 31).wrapping_add(self.half) >> self.right;
-        r.wrapping_add(self.zp).clamp(-128, 127).max(self.lo) as i8
-    }
-
-    /// `half + zp·2^right`, the rounding constant with the output zero point folded in (the
-    /// DSP row loop's form, `dsp::sat_row`: `((p + (p >> 31) + half_zp) >> right)` is
-    /// [`Self::apply`]'s value before the clamp; the test checks it never overflows).
-    #[cfg_attr(not(all(target_arch = "arm", target_feature = "dsp", not(urs_mve))), allow(dead_code))]
-    #[inline(always)]
-    pub fn half_zp(&self) -> i32 {
-        self.half.wrapping_add(self.zp.wrapping_shl(self.right as u32))
+        let r = p.wrapping_add(p >> 31).wrapping_add(self.half_zp) >> self.right;
+        r.clamp(-128, 127).max(self.lo) as i8
     }
 }
 
@@ -508,10 +505,12 @@ mod tests {
             if cq.sat_ok() {
                 let sp = cq.sat_params();
                 assert_eq!(sp.apply(acc), want, "sat params: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo}");
-                // The DSP row loop's order (zero point folded into the rounding constant),
-                // with every add checked: no step may wrap.
+                // The record's fold (zero point inside the rounding constant), every step
+                // checked: none may wrap.
                 let p = crate::quant::rounded_high_mul(acc.wrapping_shl(1).wrapping_add(sp.bias2), sp.mult);
-                let r = p.checked_add(p >> 31).and_then(|v| v.checked_add(sp.half_zp())).expect("folded sum overflows") >> sp.right;
+                let half_zp = cq.half.checked_add(cq.zp.checked_mul(1 << cq.right).expect("zp·2^right overflows")).expect("half_zp overflows");
+                assert_eq!(half_zp, sp.half_zp);
+                let r = p.checked_add(p >> 31).and_then(|v| v.checked_add(half_zp)).expect("folded sum overflows") >> sp.right;
                 assert_eq!(r.clamp(-128, 127).max(sp.lo) as i8, want, "folded: acc {acc} bias {bias} m {m:?} zp {zp} lo {lo}");
             }
         }

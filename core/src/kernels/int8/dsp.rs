@@ -140,16 +140,16 @@ macro_rules! smlad_2x2_quads {
 }
 
 /// The `asm!` text requantising two accumulators `$x`, `$y` of one channel with the
-/// [`SatParams`] record at `{t1}` + `$o0` (its words at `$o0`, `$o8`, `$o16`; loaded into `{wa} {wb} {c0} {c1} {n} {t0}` =
-/// bias2, mult, half, right, zp, lo) and storing them at `[$dst]`, `[$dst, #1]`: ten
-/// instructions per output ([`SatParams::apply`]'s steps).
+/// [`SatParams`] record at `{t1}` + `$o0` (its words at `$o0`, `$o8`, `$o16`; loaded into
+/// `{wa} {wb} {c0} {c1} {t0}` = bias2, mult, half_zp, right, lo) and storing them at `[$dst]`,
+/// `[$dst, #1]`: nine instructions per output ([`SatParams::apply`]'s steps).
 #[cfg(all(target_arch = "arm", target_feature = "dsp"))]
 macro_rules! sat_requant_pair {
     ($x:ident, $y:ident, $dst:ident, $o0:literal, $o8:literal, $o16:literal) => {
         concat!(
             "ldrd {wa}, {wb}, [{t1}, #", $o0, "]\n",
             "ldrd {c0}, {c1}, [{t1}, #", $o8, "]\n",
-            "ldrd {n}, {t0}, [{t1}, #", $o16, "]\n",
+            "ldr {t0}, [{t1}, #", $o16, "]\n",
             "add {", stringify!($x), "}, {wa}, {", stringify!($x), "}, lsl #1\n",
             "add {", stringify!($y), "}, {wa}, {", stringify!($y), "}, lsl #1\n",
             "smmulr {", stringify!($x), "}, {", stringify!($x), "}, {wb}\n",
@@ -160,8 +160,6 @@ macro_rules! sat_requant_pair {
             "add {", stringify!($y), "}, {", stringify!($y), "}, {c0}\n",
             "asr {", stringify!($x), "}, {", stringify!($x), "}, {c1}\n",
             "asr {", stringify!($y), "}, {", stringify!($y), "}, {c1}\n",
-            "add {", stringify!($x), "}, {", stringify!($x), "}, {n}\n",
-            "add {", stringify!($y), "}, {", stringify!($y), "}, {n}\n",
             "ssat {", stringify!($x), "}, #8, {", stringify!($x), "}\n",
             "ssat {", stringify!($y), "}, #8, {", stringify!($y), "}\n",
             "cmp {", stringify!($x), "}, {t0}\n",
@@ -976,7 +974,7 @@ pub(super) fn sat_row(sp: &SatParams, acc: &[i32], out: &mut [i8]) {
     use core::arch::asm;
     let n = acc.len().min(out.len());
     let pairs = n / 2;
-    let hz = sp.half_zp();
+    let hz = sp.half_zp;
     if pairs > 0 {
         let a = acc.as_ptr();
         let o = out.as_mut_ptr();
