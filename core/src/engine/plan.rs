@@ -455,7 +455,7 @@ pub const fn gru_band_len(cfg: &Config, s: Scale, w: usize, h: usize, rows: usiz
     let x = m3(gin, n2, w);
     let phase1 = m2(gk, na).saturating_add(max(m3(2, feat, na), m2(geo1 + m, na))).saturating_mul(w);
     let conv_tmp = m2(max(max(gin, hd), head), n2).saturating_mul(w);
-    let phase2 = max(conv_tmp, m3(ctx, n2, w)).saturating_add(m3(2 * hd, rows, w)).saturating_add(m3(gin, n1, w));
+    let phase2 = max(conv_tmp, m3(ctx, n1, w)).saturating_add(m3(2 * hd, rows, w)).saturating_add(m3(gin, n1, w));
     let head_pass = m2(hd, n2).saturating_add(conv_tmp / w).saturating_add(m2(head + 1, n1)).saturating_mul(w);
     max(pending.saturating_add(x).saturating_add(max(phase1, phase2)), head_pass)
 }
@@ -615,11 +615,18 @@ pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: P
     place(b.entries, b.count, gru_band, mono_band, feat_band)
 }
 
-/// Greedy placement, largest buffer first.
-const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize; 3], mono_band: usize, feat_band: usize) -> Plan {
-    let mut placed = [false; MAX_BUFFERS];
-    let mut order = [0usize; MAX_BUFFERS];
-    let mut n = 0;
+/// Placement passes [`place`] makes at most (each an O(n³) greedy pass over the plan's
+/// buffers; 48 reach every improvement seen at 320×240 … 1248×384, in 12–37 passes).
+const PLACEMENT_PASSES: usize = 48;
+
+/// Greedy placement with promotion. A pass places the buffers in order, each at the lowest
+/// offset where it collides with no placed buffer live at an overlapping step (TFLite-Micro's
+/// greedy planner; the first pass in its order, largest first). The buffer that ends highest
+/// is then moved halfway to the front of the order and the pass repeated: a small buffer
+/// that lives long is otherwise placed after every larger one and lands on top of the arena
+/// (the 1/4 mono output over the 1/4 stage). The smallest arena of the passes wins (ties: the
+/// earliest), so the plan is deterministic and never worse than the plain greedy one.
+const fn place(entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize; 3], mono_band: usize, feat_band: usize) -> Plan {
     let mut scratch_idx = MAX_BUFFERS;
     let mut q = 0;
     while q < count {
@@ -628,50 +635,69 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [u
         }
         q += 1;
     }
-    let placeable = if scratch_idx < MAX_BUFFERS { count - 1 } else { count };
-    while n < placeable {
-        // Pick the largest unplaced buffer (ties: lowest index, so the plan is deterministic).
-        // The conv scratch, live at every step, is placed after all others (below).
+    // The placement order: every buffer but the conv scratch (live at every step, placed
+    // after all others below), largest first (ties: lowest index).
+    let mut order = [0usize; MAX_BUFFERS];
+    let mut n = 0;
+    let mut taken = [false; MAX_BUFFERS];
+    loop {
         let mut best = MAX_BUFFERS;
         let mut j = 0;
         while j < count {
-            if !placed[j] && entries[j].id.0 != SCRATCH.0 && (best == MAX_BUFFERS || entries[j].bytes > entries[best].bytes) {
+            if !taken[j] && j != scratch_idx && (best == MAX_BUFFERS || entries[j].bytes > entries[best].bytes) {
                 best = j;
             }
             j += 1;
         }
-        // Lowest offset among {0} ∪ {end of a placed, time-overlapping buffer} that fits.
-        let mut chosen = usize::MAX;
-        let mut c = 0;
-        while c <= n {
-            let cand = if c == 0 {
-                0
-            } else {
-                let o = &entries[order[c - 1]];
-                if overlaps_in_time(o, &entries[best]) {
-                    o.offset.saturating_add(o.bytes)
-                } else {
-                    usize::MAX
-                }
-            };
-            if cand < chosen && fits(&entries, &order, n, best, cand) {
-                chosen = cand;
-            }
-            c += 1;
+        if best == MAX_BUFFERS {
+            break;
         }
-        entries[best].offset = chosen;
-        placed[best] = true;
+        taken[best] = true;
         order[n] = best;
         n += 1;
     }
-    let mut arena = 0;
-    let mut k = 0;
-    while k < count {
-        if k != scratch_idx {
-            arena = max(arena, entries[k].offset.saturating_add(entries[k].bytes));
+    let mut best_entries = entries;
+    let mut best_top = usize::MAX;
+    // No placement ends below the most bytes live at one step: a pass that reaches it stops.
+    let scratch_bytes = if scratch_idx < MAX_BUFFERS { entries[scratch_idx].bytes } else { 0 };
+    let bound = lower_bound(&entries, count).saturating_sub(scratch_bytes);
+    let mut pass = 0;
+    while pass < PLACEMENT_PASSES {
+        let mut placed = entries;
+        let top = place_in_order(&mut placed, &order, n);
+        if top < best_top {
+            best_top = top;
+            best_entries = placed;
         }
-        k += 1;
+        if best_top <= bound {
+            break;
+        }
+        // The buffer that ends highest (ties: lowest index) moves halfway to the front.
+        let mut t = 0;
+        let mut k = 1;
+        while k < n {
+            let (e, et) = (&placed[order[k]], &placed[order[t]]);
+            let (end, end_t) = (e.offset.saturating_add(e.bytes), et.offset.saturating_add(et.bytes));
+            if end > end_t || (end == end_t && order[k] < order[t]) {
+                t = k;
+            }
+            k += 1;
+        }
+        if t == 0 {
+            break;
+        }
+        let moved = order[t];
+        let to = t / 2;
+        let mut i = t;
+        while i > to {
+            order[i] = order[i - 1];
+            i -= 1;
+        }
+        order[to] = moved;
+        pass += 1;
     }
+    let mut entries = best_entries;
+    let mut arena = if n == 0 { 0 } else { best_top };
     // The scratch ends the arena, so the engine can hand it out beside any set of regions.
     if scratch_idx < MAX_BUFFERS {
         entries[scratch_idx].offset = arena;
@@ -690,21 +716,56 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [u
     Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count), gru_band, mono_band, feat_band, slots }
 }
 
-const fn overlaps_in_time(a: &PlanEntry, b: &PlanEntry) -> bool {
-    a.first_step <= b.last_step && b.first_step <= a.last_step
+/// One greedy pass: `order[..n]` placed in turn, each at the lowest offset among {0} ∪ {end
+/// of a placed, time-overlapping buffer} that fits; returns the highest end. Each buffer is
+/// checked against the placed buffers live with it only (listed once per buffer), which keeps
+/// the passes cheap enough for engine creation on an MCU.
+const fn place_in_order(entries: &mut [PlanEntry; MAX_BUFFERS], order: &[usize; MAX_BUFFERS], n: usize) -> usize {
+    let mut top = 0;
+    let mut done = 0;
+    let mut live = [0usize; MAX_BUFFERS];
+    while done < n {
+        let idx = order[done];
+        let mut m = 0;
+        let mut i = 0;
+        while i < done {
+            if overlaps_in_time(&entries[order[i]], &entries[idx]) {
+                live[m] = order[i];
+                m += 1;
+            }
+            i += 1;
+        }
+        let bytes = entries[idx].bytes;
+        let mut chosen = usize::MAX;
+        let mut c = 0;
+        while c <= m {
+            let cand = if c == 0 { 0 } else { entries[live[c - 1]].offset.saturating_add(entries[live[c - 1]].bytes) };
+            if cand < chosen {
+                let mut ok = true;
+                let mut j = 0;
+                while j < m {
+                    let o = &entries[live[j]];
+                    if cand < o.offset.saturating_add(o.bytes) && o.offset < cand.saturating_add(bytes) {
+                        ok = false;
+                        break;
+                    }
+                    j += 1;
+                }
+                if ok {
+                    chosen = cand;
+                }
+            }
+            c += 1;
+        }
+        entries[idx].offset = chosen;
+        top = max(top, chosen.saturating_add(bytes));
+        done += 1;
+    }
+    top
 }
 
-const fn fits(entries: &[PlanEntry; MAX_BUFFERS], order: &[usize; MAX_BUFFERS], n: usize, idx: usize, offset: usize) -> bool {
-    let e = &entries[idx];
-    let mut i = 0;
-    while i < n {
-        let o = &entries[order[i]];
-        if overlaps_in_time(o, e) && offset < o.offset.saturating_add(o.bytes) && o.offset < offset.saturating_add(e.bytes) {
-            return false;
-        }
-        i += 1;
-    }
-    true
+const fn overlaps_in_time(a: &PlanEntry, b: &PlanEntry) -> bool {
+    a.first_step <= b.last_step && b.first_step <= a.last_step
 }
 
 const fn lower_bound(entries: &[PlanEntry; MAX_BUFFERS], count: usize) -> usize {
@@ -799,3 +860,4 @@ pub const fn buffer_name(id: BufId) -> (&'static str, Option<Scale>) {
     }
     ("?", None)
 }
+

@@ -130,7 +130,7 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
     let (feat, gin) = (st.feat as usize, hd + m + 1);
     let (geo, gk) = (cfg.geo_channels(s), st.groups as usize * cfg.candidates(s));
     let a = 2 + st.motion_kernel as usize / 2;
-    let (na_max, n2_max, _) = gru_band_spans(&cfg, s, band, h);
+    let (na_max, n2_max, n1_max) = gru_band_spans(&cfg, s, band, h);
     let ([hx, ctx, region, pos, disp, center, fl, fr], scr) =
         arena.regions_s([gru_buf(s, G_HX), ctx_id, dw_id, gru_buf(s, G_POS), gru_buf(s, G_DISP), gru_buf(s, G_CENTER), fl_id, fr_id])?;
     let (hx, ctx, region): (&mut [S::E], &[S::E], &mut [S::E]) = (elems(hx)?, elems(ctx)?, elems(region)?);
@@ -179,9 +179,10 @@ fn gru_gates_banded<S: Steps>(e: &S, arena: &mut Arena<'_>, g: &GruScale, band: 
             scatter(&pending[..hd * pr * w], hd, pr * w, hx, px, py * w);
         }
         let x = &xbuf[..gin * b.n2 * w];
-        // Conv outputs and context rows share the front of T (each consumed before the next).
+        // Conv outputs and context rows share the front of T (each consumed before the next;
+        // the context is asked for r ⊙ h's rows at most).
         let conv_len = gin.max(hd).max(cfg.head as usize) * n2_max * w;
-        let ctx_len = if st.separable { st.trunk as usize + hd } else { hd } * n2_max * w;
+        let ctx_len = if st.separable { st.trunk as usize + hd } else { hd } * n1_max * w;
         let (ct, rest) = split(t, conv_len.max(ctx_len))?;
         let (zb, rest) = split(rest, hd * band * w)?;
         let (qc, qin) = split(rest, hd * band * w)?;
