@@ -406,11 +406,21 @@ pub(crate) const fn feature_chain(cfg: &Config) -> [ChainLayer; 5] {
     [ChainLayer::new(c, st, 3, 2), ChainLayer::new(st, st, 3, 2), ChainLayer::new(st, t4, 1, 1), ChainLayer::new(t4, t4, 3, 1), ChainLayer::new(t4, t4, 1, 1)]
 }
 
+/// [`feature_chain`] on through head4 (3×3, trunk → features): the right image's 1/4
+/// features straight from its rows.
+pub(crate) const fn feature_head_chain(cfg: &Config) -> [ChainLayer; 6] {
+    let [a, b, c, d, e] = feature_chain(cfg);
+    let (t4, f4) = (cfg.stages[2].trunk as usize, cfg.stages[2].feat as usize);
+    [a, b, c, d, e, ChainLayer::new(t4, f4, 3, 1)]
+}
+
 /// The band height the plan picks: rows of the 1/4 map per band (see [`plan_banded`]).
-/// 6 rows: at 320×240 the int8 arena is 508.9 KiB for 9.5 % more conv MACs than the layer
-/// table's (each output once); `host-sim memory --band-rows N --macs` shows the trade.
+/// 4 rows: at 320×240 the int8 arena is 467.3 KiB for 12.2 % more conv MACs than the layer
+/// table's (each output once; 5 rows 472.4 KiB / 10.8 %, 6 rows 484.8 KiB / 9.4 %, the
+/// issue's budget for recomputed halos is 15 %); `host-sim memory --band-rows N --macs`
+/// shows the trade.
 pub const fn default_band_rows(_cfg: &Config, _width: usize, _height: usize) -> usize {
-    6
+    4
 }
 
 /// Rows per band of the ConvGRU stage of `s` for `band_rows` rows of the 1/4 map, or 0 where
@@ -615,17 +625,25 @@ pub const fn plan_banded(cfg: &Config, width: usize, height: usize, precision: P
     place(b.entries, b.count, gru_band, mono_band, feat_band)
 }
 
-/// Placement passes [`place`] makes at most (each an O(n³) greedy pass over the plan's
-/// buffers; 48 reach every improvement seen at 320×240 … 1248×384, in 12–37 passes).
+/// Greedy passes per placement strategy at most (each an O(n²) pass over the plan's
+/// buffers, a strategy stops at the lower bound).
 const PLACEMENT_PASSES: usize = 48;
+
+/// The placement strategies [`place`] runs, best kept: (initial order, promotion). Initial
+/// order 0 is the largest bytes × steps first, 1 the largest first (TFLite-Micro's greedy
+/// order); promotion `f` moves the buffer that ends highest to `f/4` of its position in the
+/// order. Chosen on the default config's plans at 320×240 (band rows 4–6), 640×480,
+/// 1248×384 and 320×960, where each reaches at most 1.035 × the lower bound (one strategy
+/// alone: up to 1.124).
+const PLACEMENT_STRATEGIES: [(u8, u8); 4] = [(0, 0), (0, 1), (0, 2), (1, 1)];
 
 /// Greedy placement with promotion. A pass places the buffers in order, each at the lowest
 /// offset where it collides with no placed buffer live at an overlapping step (TFLite-Micro's
-/// greedy planner; the first pass in its order, largest first). The buffer that ends highest
-/// is then moved halfway to the front of the order and the pass repeated: a small buffer
-/// that lives long is otherwise placed after every larger one and lands on top of the arena
-/// (the 1/4 mono output over the 1/4 stage). The smallest arena of the passes wins (ties: the
-/// earliest), so the plan is deterministic and never worse than the plain greedy one.
+/// greedy planner). The buffer that ends highest is then moved toward the front of the order
+/// and the pass repeated: a small buffer that lives long is otherwise placed after the
+/// larger ones and lands on top of the arena (the 1/4 mono output over the 1/4 stage). The
+/// smallest arena of all passes of all [`PLACEMENT_STRATEGIES`] wins (ties: the earliest),
+/// so the plan is deterministic and never worse than the plain greedy one.
 const fn place(entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize; 3], mono_band: usize, feat_band: usize) -> Plan {
     let mut scratch_idx = MAX_BUFFERS;
     let mut q = 0;
@@ -635,69 +653,75 @@ const fn place(entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize
         }
         q += 1;
     }
-    // The placement order: every buffer but the conv scratch (live at every step, placed
-    // after all others below), largest first (ties: lowest index).
-    let mut order = [0usize; MAX_BUFFERS];
-    let mut n = 0;
-    let mut taken = [false; MAX_BUFFERS];
-    loop {
-        let mut best = MAX_BUFFERS;
-        let mut j = 0;
-        while j < count {
-            if !taken[j] && j != scratch_idx && (best == MAX_BUFFERS || entries[j].bytes > entries[best].bytes) {
-                best = j;
-            }
-            j += 1;
-        }
-        if best == MAX_BUFFERS {
-            break;
-        }
-        taken[best] = true;
-        order[n] = best;
-        n += 1;
-    }
     let mut best_entries = entries;
     let mut best_top = usize::MAX;
-    // No placement ends below the most bytes live at one step: a pass that reaches it stops.
+    // No placement ends below the most bytes live at one step: a strategy that reaches it stops.
     let scratch_bytes = if scratch_idx < MAX_BUFFERS { entries[scratch_idx].bytes } else { 0 };
     let bound = lower_bound(&entries, count).saturating_sub(scratch_bytes);
-    let mut pass = 0;
-    while pass < PLACEMENT_PASSES {
-        let mut placed = entries;
-        let top = place_in_order(&mut placed, &order, n);
-        if top < best_top {
-            best_top = top;
-            best_entries = placed;
-        }
-        if best_top <= bound {
-            break;
-        }
-        // The buffer that ends highest (ties: lowest index) moves halfway to the front.
-        let mut t = 0;
-        let mut k = 1;
-        while k < n {
-            let (e, et) = (&placed[order[k]], &placed[order[t]]);
-            let (end, end_t) = (e.offset.saturating_add(e.bytes), et.offset.saturating_add(et.bytes));
-            if end > end_t || (end == end_t && order[k] < order[t]) {
-                t = k;
+    let mut strategy = 0;
+    while strategy < PLACEMENT_STRATEGIES.len() && best_top > bound {
+        let (key, promote) = PLACEMENT_STRATEGIES[strategy];
+        // The initial order: every buffer but the conv scratch (live at every step, placed
+        // after all others below), by `key`, largest first (ties: lowest index).
+        let mut order = [0usize; MAX_BUFFERS];
+        let mut n = 0;
+        let mut taken = [false; MAX_BUFFERS];
+        loop {
+            let mut best = MAX_BUFFERS;
+            let mut j = 0;
+            while j < count {
+                if !taken[j] && j != scratch_idx && (best == MAX_BUFFERS || order_key(&entries[j], key) > order_key(&entries[best], key)) {
+                    best = j;
+                }
+                j += 1;
             }
-            k += 1;
+            if best == MAX_BUFFERS {
+                break;
+            }
+            taken[best] = true;
+            order[n] = best;
+            n += 1;
         }
-        if t == 0 {
-            break;
+        let mut pass = 0;
+        while pass < PLACEMENT_PASSES {
+            let mut placed = entries;
+            let top = place_in_order(&mut placed, &order, n);
+            // (The very first pass always counts: a saturated size still yields a plan.)
+            if top < best_top || (strategy == 0 && pass == 0) {
+                best_top = top;
+                best_entries = placed;
+            }
+            if best_top <= bound {
+                break;
+            }
+            // The buffer that ends highest (ties: lowest index) moves toward the front.
+            let mut t = 0;
+            let mut k = 1;
+            while k < n {
+                let (e, et) = (&placed[order[k]], &placed[order[t]]);
+                let (end, end_t) = (e.offset.saturating_add(e.bytes), et.offset.saturating_add(et.bytes));
+                if end > end_t || (end == end_t && order[k] < order[t]) {
+                    t = k;
+                }
+                k += 1;
+            }
+            if t == 0 {
+                break;
+            }
+            let moved = order[t];
+            let to = t * promote as usize / 4;
+            let mut i = t;
+            while i > to {
+                order[i] = order[i - 1];
+                i -= 1;
+            }
+            order[to] = moved;
+            pass += 1;
         }
-        let moved = order[t];
-        let to = t / 2;
-        let mut i = t;
-        while i > to {
-            order[i] = order[i - 1];
-            i -= 1;
-        }
-        order[to] = moved;
-        pass += 1;
+        strategy += 1;
     }
     let mut entries = best_entries;
-    let mut arena = if n == 0 { 0 } else { best_top };
+    let mut arena = if n_placed(count, scratch_idx) == 0 { 0 } else { best_top };
     // The scratch ends the arena, so the engine can hand it out beside any set of regions.
     if scratch_idx < MAX_BUFFERS {
         entries[scratch_idx].offset = arena;
@@ -714,6 +738,24 @@ const fn place(entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize
         k += 1;
     }
     Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count), gru_band, mono_band, feat_band, slots }
+}
+
+/// Buffers placed by the passes (all but the conv scratch).
+const fn n_placed(count: usize, scratch_idx: usize) -> usize {
+    if scratch_idx < count {
+        count - 1
+    } else {
+        count
+    }
+}
+
+/// A buffer's placement key: bytes × steps live (`key` 0) or bytes (1).
+const fn order_key(e: &PlanEntry, key: u8) -> usize {
+    if key == 0 {
+        e.bytes.saturating_mul((e.last_step - e.first_step) as usize + 1)
+    } else {
+        e.bytes
+    }
 }
 
 /// One greedy pass: `order[..n]` placed in turn, each at the lowest offset among {0} ∪ {end
@@ -860,4 +902,3 @@ pub const fn buffer_name(id: BufId) -> (&'static str, Option<Scale>) {
     }
     ("?", None)
 }
-
