@@ -63,6 +63,15 @@ impl Requant {
         sat_i8(self.m.apply(q as i32 - self.zp_in).saturating_add(self.zp_out))
     }
     fn copy(&self, src: &[i8], dst: &mut [i8]) {
+        // A long copy first tabulates the map on all 256 inputs (one load per value after;
+        // the multiply, rounding and clamps cost about 15 instructions per value on the M4).
+        if src.len().min(dst.len()) >= 1024 {
+            let lut: [i8; 256] = core::array::from_fn(|i| self.apply(i as u8 as i8));
+            for (d, &s) in dst.iter_mut().zip(src) {
+                *d = lut[s as u8 as usize];
+            }
+            return;
+        }
         for (d, &s) in dst.iter_mut().zip(src) {
             *d = self.apply(s);
         }
