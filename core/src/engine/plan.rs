@@ -406,14 +406,6 @@ pub(crate) const fn feature_chain(cfg: &Config) -> [ChainLayer; 5] {
     [ChainLayer::new(c, st, 3, 2), ChainLayer::new(st, st, 3, 2), ChainLayer::new(st, t4, 1, 1), ChainLayer::new(t4, t4, 3, 1), ChainLayer::new(t4, t4, 1, 1)]
 }
 
-/// [`feature_chain`] on through head4 (3×3, trunk → features): the right image's 1/4
-/// features straight from its rows.
-pub(crate) const fn feature_head_chain(cfg: &Config) -> [ChainLayer; 6] {
-    let [a, b, c, d, e] = feature_chain(cfg);
-    let (t4, f4) = (cfg.stages[2].trunk as usize, cfg.stages[2].feat as usize);
-    [a, b, c, d, e, ChainLayer::new(t4, f4, 3, 1)]
-}
-
 /// The band height the plan picks: rows of the 1/4 map per band (see [`plan_banded`]).
 /// 4 rows: at 320×240 the int8 arena is 467.3 KiB for 12.2 % more conv MACs than the layer
 /// table's (each output once; 5 rows 472.4 KiB / 10.8 %, 6 rows 484.8 KiB / 9.4 %, the

@@ -139,6 +139,11 @@ pub unsafe fn conv2d_direct_on(
         Simd::Avx512Vnni => unsafe { super::x86::conv2d_direct_vnni(&c, weights, output) },
         // Helium requantises the rows four lanes at a time (emulated off the M55).
         Simd::Helium => direct::<super::helium::HeliumRows>(&c, weights, output),
+        // The per-channel nine-tap passes pay on the M4/M7 (SMLAD pairs); elsewhere the row
+        // passes are as short (M55: LLVM's MVE code; RV32: no paired MACs).
+        Simd::ArmDsp if c.shape.kernel == 3 && c.plan.pad == 1 && c.shape.stride == 1 && depthwise3x3_stride(&c).is_none() => {
+            conv3x3_channels::<PortableRows, 1>(&c, weights, output)
+        }
         _ => direct::<PortableRows>(&c, weights, output),
     }
     Ok(())
@@ -154,7 +159,8 @@ pub(crate) fn depthwise3x3_stride(c: &Conv2d<'_>) -> Option<usize> {
 
 /// The kernel body on a validated call: depthwise 3×3 convs of stride 1 or 2 take the
 /// one-pass nine-tap kernel ([`depthwise3x3`]), every other shape the row passes
-/// ([`direct_rows`]).
+/// ([`direct_rows`]; with the DSP extension other 3×3 stride-1 convs take
+/// [`conv3x3_channels`]).
 #[inline(always)]
 pub(crate) fn direct<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
     match depthwise3x3_stride(c) {
@@ -317,6 +323,145 @@ pub(crate) fn depthwise3x3<R: RowRequant, const S: usize>(c: &Conv2d<'_>, weight
                 }
                 R::row(acc, out_tile, bias, m, q, bound);
             }
+        }
+    }
+}
+
+/// A 3×3 conv of stride `S` = 1 or 2, padding 1, with several input channels per group (the
+/// heads' one-channel outputs, 16 → 1): per output tile, each input channel's nine taps in
+/// one pass ([`NineTaps::row`]) added into the accumulators, instead of three one-row passes
+/// per channel ([`taps3`]), each loading and storing every accumulator. Bit-exact with the
+/// general loop (integer sums in another order).
+#[inline(always)]
+pub(crate) fn conv3x3_channels<R: RowRequant, const S: usize>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
+    let (shape, p, q, input) = (c.shape, &c.plan, c.q, c.input);
+    let (h, w, h_out, w_out) = (shape.h, shape.w, p.h_out, p.w_out);
+    let zp_row = [q.input_zp as i8; 2 * TILE + 1];
+    let mut acc = [0i32; TILE];
+    let mut part = [0i32; TILE];
+    for o in 0..shape.c_out {
+        let g = o / p.cout_g;
+        let w_o = &weights[o * p.fan_in..][..p.fan_in];
+        let (bias, m) = (q.bias[o], q.multipliers.get(o));
+        let bound = super::conv::acc_bound(bias, p.fan_in);
+        for oy in 0..h_out {
+            let out_row = &mut output[(o * h_out + oy) * w_out..][..w_out];
+            for (t, out_tile) in out_row.chunks_mut(TILE).enumerate() {
+                let n = out_tile.len();
+                let (acc, part) = (&mut acc[..n], &mut part[..n]);
+                for i in 0..p.cin_g {
+                    let plane = &input[(g * p.cin_g + i) * h * w..][..h * w];
+                    let taps = NineTaps::<S>::new(&w_o[i * 9..][..9], q.input_zp, h, w, w_out);
+                    if i == 0 {
+                        taps.row(plane, oy, t * TILE, &zp_row, acc);
+                    } else {
+                        taps.row(plane, oy, t * TILE, &zp_row, part);
+                        for (a, &v) in acc.iter_mut().zip(part.iter()) {
+                            *a = a.wrapping_add(v);
+                        }
+                    }
+                }
+                R::row(acc, out_tile, bias, m, q, bound);
+            }
+        }
+    }
+}
+
+/// One input channel's 3×3 taps (stride `S`, padding 1) over a row tile, the zero point
+/// folded into constants: `Σ w·x − zp·Σ w` (a row or column outside the image read as `zp`,
+/// whose terms cancel against the constant). The steps of [`depthwise3x3`]'s row loop, which
+/// keeps them inline: through this struct the RV32 firmware frame took 1.3 M instructions
+/// more.
+pub(crate) struct NineTaps<const S: usize> {
+    wk: [i32; 9],
+    zc: i32,
+    zp: i32,
+    /// The border columns' two taps per row: (kx 1, 2) for the first, (0, 1) for the last,
+    /// and their constants.
+    edge: [([i32; 6], i32); 2],
+    h: usize,
+    w: usize,
+    /// Output columns [1, interior_end) have all three taps inside the row (S·ox + 1 ≤ w − 1).
+    interior_end: usize,
+}
+
+impl<const S: usize> NineTaps<S> {
+    #[inline(always)]
+    pub(crate) fn new(w9: &[i8], zp: i32, h: usize, w: usize, w_out: usize) -> Self {
+        let wk: [i32; 9] = core::array::from_fn(|i| w9[i] as i32);
+        let zc = zp.wrapping_mul(wk.iter().sum::<i32>());
+        let edge = [1, 0].map(|k0| {
+            let we: [i32; 6] = core::array::from_fn(|i| wk[(i / 2) * 3 + k0 + i % 2]);
+            (we, zp.wrapping_mul(we.iter().sum::<i32>()))
+        });
+        let interior_end = if w >= 2 { ((w - 2) / S + 1).min(w_out) } else { 0 };
+        NineTaps { wk, zc, zp, edge, h, w, interior_end }
+    }
+
+    /// `acc[x − x0]` for the output columns `x0 … x0 + acc.len()` of output row `oy` of the
+    /// channel `plane` (`h × w`); `zp_row` holds at least `2·TILE + 1` bytes of `zp`.
+    #[inline(always)]
+    pub(crate) fn row(&self, plane: &[i8], oy: usize, x0: usize, zp_row: &[i8], acc: &mut [i32]) {
+        let (wk, zc, zp, edge, h, w, interior_end) = (&self.wk, self.zc, self.zp, &self.edge, self.h, self.w, self.interior_end);
+        let row = |ky: usize| (S * oy + ky >= 1 && S * oy + ky - 1 < h).then(|| &plane[(S * oy + ky - 1) * w..][..w]);
+        let rows = [row(0), row(1), row(2)];
+        let n = acc.len();
+        let (lo, hi) = (x0.max(1), (x0 + n).min(interior_end));
+        if lo < hi {
+            let m = hi - lo;
+            // Input columns S·lo − 1 … S·(hi − 1) + 1: S·(m − 1) + 3 bytes.
+            fn win<'a, const S: usize>(r: Option<&'a [i8]>, zp_row: &'a [i8], lo: usize, m: usize) -> &'a [i8] {
+                match r {
+                    Some(r) => &r[S * lo - 1..S * (lo + m - 1) + 2],
+                    None => &zp_row[..S * (m - 1) + 3],
+                }
+            }
+            let taps = rows.map(|r| win::<S>(r, zp_row, lo, m));
+            let dst = &mut acc[lo - x0..hi - x0];
+            if S == 1 {
+                nine_taps(taps, wk, zc, dst);
+            } else {
+                nine_taps_s2(taps, wk, zc, dst);
+            }
+        }
+        // Border columns (x = 0 and those whose right tap leaves the row), visited directly
+        // (not by testing every column of the tile). The first column's taps are columns 0, 1
+        // and the last one's w − 2, w − 1 (two taps per row, a missing row read as `zp`, the
+        // zero point folded as in the interior); only maps one column wide take the taps one
+        // by one.
+        let left = if x0 == 0 { 0..1 } else { 0..0 };
+        for x in left.chain(interior_end.max(x0).max(1)..x0 + n) {
+            let two = if w < 2 {
+                None
+            } else if x == 0 {
+                Some((0, &edge[0]))
+            } else if S * x + 1 == w {
+                Some((w - 2, &edge[1]))
+            } else {
+                None
+            };
+            acc[x - x0] = match two {
+                Some((c, (we, ze))) => {
+                    let mut t = 0i32;
+                    for (ky, r) in rows.iter().enumerate() {
+                        let r = r.map_or(&zp_row[..2], |r| &r[c..c + 2]);
+                        t += we[2 * ky] * r[0] as i32 + we[2 * ky + 1] * r[1] as i32;
+                    }
+                    t.wrapping_sub(*ze)
+                }
+                None => {
+                    let mut t = 0i32;
+                    for (ky, r) in rows.iter().enumerate() {
+                        let Some(r) = r else { continue };
+                        for kx in 0..3 {
+                            if S * x + kx >= 1 && S * x + kx - 1 < w {
+                                t = t.wrapping_add(wk[ky * 3 + kx] * (r[S * x + kx - 1] as i32 - zp));
+                            }
+                        }
+                    }
+                    t
+                }
+            };
         }
     }
 }
