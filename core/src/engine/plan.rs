@@ -636,7 +636,7 @@ const PLACEMENT_STRATEGIES: [(u8, u8); 4] = [(0, 0), (0, 1), (0, 2), (1, 1)];
 /// larger ones and lands on top of the arena (the 1/4 mono output over the 1/4 stage). The
 /// smallest arena of all passes of all [`PLACEMENT_STRATEGIES`] wins (ties: the earliest),
 /// so the plan is deterministic and never worse than the plain greedy one.
-const fn place(entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize; 3], mono_band: usize, feat_band: usize) -> Plan {
+const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize; 3], mono_band: usize, feat_band: usize) -> Plan {
     let mut scratch_idx = MAX_BUFFERS;
     let mut q = 0;
     while q < count {
@@ -645,8 +645,14 @@ const fn place(entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize
         }
         q += 1;
     }
-    let mut best_entries = entries;
+    // The best order found (re-placed at the end: an order is smaller than a copy of the
+    // entries, which matters on an MCU's stack at engine creation).
+    let mut best_order = [0usize; MAX_BUFFERS];
     let mut best_top = usize::MAX;
+    let mut n_all = 0;
+    // Every pass works on `entries` itself (no copy: an MCU's stack holds this at engine
+    // creation): a pass sets each buffer's offset before any later buffer of the pass reads
+    // it, so what an earlier pass left is never read.
     // No placement ends below the most bytes live at one step: a strategy that reaches it stops.
     let scratch_bytes = if scratch_idx < MAX_BUFFERS { entries[scratch_idx].bytes } else { 0 };
     let bound = lower_bound(&entries, count).saturating_sub(scratch_bytes);
@@ -676,12 +682,12 @@ const fn place(entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize
         }
         let mut pass = 0;
         while pass < PLACEMENT_PASSES {
-            let mut placed = entries;
-            let top = place_in_order(&mut placed, &order, n);
+            let top = place_in_order(&mut entries, &order, n);
             // (The very first pass always counts: a saturated size still yields a plan.)
             if top < best_top || (strategy == 0 && pass == 0) {
                 best_top = top;
-                best_entries = placed;
+                best_order = order;
+                n_all = n;
             }
             if best_top <= bound {
                 break;
@@ -690,7 +696,7 @@ const fn place(entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize
             let mut t = 0;
             let mut k = 1;
             while k < n {
-                let (e, et) = (&placed[order[k]], &placed[order[t]]);
+                let (e, et) = (&entries[order[k]], &entries[order[t]]);
                 let (end, end_t) = (e.offset.saturating_add(e.bytes), et.offset.saturating_add(et.bytes));
                 if end > end_t || (end == end_t && order[k] < order[t]) {
                     t = k;
@@ -712,8 +718,8 @@ const fn place(entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [usize
         }
         strategy += 1;
     }
-    let mut entries = best_entries;
-    let mut arena = if n_placed(count, scratch_idx) == 0 { 0 } else { best_top };
+    let top = place_in_order(&mut entries, &best_order, n_all);
+    let mut arena = if n_placed(count, scratch_idx) == 0 { 0 } else { top };
     // The scratch ends the arena, so the engine can hand it out beside any set of regions.
     if scratch_idx < MAX_BUFFERS {
         entries[scratch_idx].offset = arena;
