@@ -657,7 +657,7 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [u
     let scratch_bytes = if scratch_idx < MAX_BUFFERS { entries[scratch_idx].bytes } else { 0 };
     let bound = lower_bound(&entries, count).saturating_sub(scratch_bytes);
     let mut strategy = 0;
-    while strategy < PLACEMENT_STRATEGIES.len() && best_top > bound {
+    while strategy < PLACEMENT_STRATEGIES.len() && (strategy == 0 || best_top > bound) {
         let (key, promote) = PLACEMENT_STRATEGIES[strategy];
         // The initial order: every buffer but the conv scratch (live at every step, placed
         // after all others below), by `key`, largest first (ties: lowest index).
