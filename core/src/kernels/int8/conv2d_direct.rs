@@ -227,6 +227,78 @@ pub(crate) fn direct_rows<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output:
     }
 }
 
+/// The nine taps of one output row tile `acc` (columns `x0 …`), stride `S` (the calling
+/// function's const parameter), padding 1, from
+/// the three input rows (`None`: outside the image, read as `zp`), the zero point folded into
+/// `zc` (`Σ w·x − zp·Σ w`): the interior columns in one pass ([`nine_taps`] /
+/// [`nine_taps_s2`]), the border columns as below. Text shared by [`depthwise3x3`] and
+/// [`NineTaps::row`] (a macro, not a function: through a shared function or struct the RV32
+/// firmware frame took 1.3 M instructions more).
+macro_rules! nine_tap_tile {
+    ($rows:expr, $x0:expr, $acc:expr, $zp_row:expr, $wk:expr, $zc:expr, $edge:expr, $zp:expr, $w:expr, $interior_end:expr) => {{
+        let (rows, x0, acc, zp_row, wk, zc, edge, zp, w, interior_end): ([Option<&[i8]>; 3], usize, &mut [i32], &[i8], &[i32; 9], i32, &[([i32; 6], i32); 2], i32, usize, usize) =
+            ($rows, $x0, $acc, $zp_row, $wk, $zc, $edge, $zp, $w, $interior_end);
+        let n = acc.len();
+    let (lo, hi) = (x0.max(1), (x0 + n).min(interior_end));
+    if lo < hi {
+        let m = hi - lo;
+        // Input columns S·lo − 1 … S·(hi − 1) + 1: S·(m − 1) + 3 bytes.
+        fn win<'a, const S: usize>(r: Option<&'a [i8]>, zp_row: &'a [i8], lo: usize, m: usize) -> &'a [i8] {
+            match r {
+                Some(r) => &r[S * lo - 1..S * (lo + m - 1) + 2],
+                None => &zp_row[..S * (m - 1) + 3],
+            }
+        }
+        let taps = rows.map(|r| win::<S>(r, &zp_row, lo, m));
+        let dst = &mut acc[lo - x0..hi - x0];
+        if S == 1 {
+            nine_taps(taps, wk, zc, dst);
+        } else {
+            nine_taps_s2(taps, wk, zc, dst);
+        }
+    }
+    // Border columns (x = 0 and those whose right tap leaves the row), visited
+    // directly (not by testing every column of the tile). The first column's
+    // taps are columns 0, 1 and the last one's w − 2, w − 1 (two taps per row,
+    // a missing row read as `zp`, the zero point folded as in the interior);
+    // only maps one column wide take the taps one by one.
+    let left = if x0 == 0 { 0..1 } else { 0..0 };
+    for x in left.chain(interior_end.max(x0).max(1)..x0 + n) {
+        let two = if w < 2 {
+            None
+        } else if x == 0 {
+            Some((0, &edge[0]))
+        } else if S * x + 1 == w {
+            Some((w - 2, &edge[1]))
+        } else {
+            None
+        };
+        acc[x - x0] = match two {
+            Some((c, (we, ze))) => {
+                let mut t = 0i32;
+                for (ky, r) in rows.iter().enumerate() {
+                    let r = r.map_or(&zp_row[..2], |r| &r[c..c + 2]);
+                    t += we[2 * ky] * r[0] as i32 + we[2 * ky + 1] * r[1] as i32;
+                }
+                t.wrapping_sub(*ze)
+            }
+            None => {
+                let mut t = 0i32;
+                for (ky, r) in rows.iter().enumerate() {
+                    let Some(r) = r else { continue };
+                    for kx in 0..3 {
+                        if S * x + kx >= 1 && S * x + kx - 1 < w {
+                            t = t.wrapping_add(wk[ky * 3 + kx] * (r[S * x + kx - 1] as i32 - zp));
+                        }
+                    }
+                }
+                t
+            }
+        };
+    }
+    }};
+}
+
 /// One input channel per output channel, 3×3, padding 1, stride `S` = 1 (the separable
 /// blocks' depthwise convs) or 2 (the down blocks'): each output row is one pass over its
 /// three input rows `S·oy − 1 … S·oy + 1`, nine taps per pixel with the zero point folded
@@ -264,63 +336,7 @@ pub(crate) fn depthwise3x3<R: RowRequant, const S: usize>(c: &Conv2d<'_>, weight
                 let x0 = t * TILE;
                 let n = out_tile.len();
                 let acc = &mut acc[..n];
-                let (lo, hi) = (x0.max(1), (x0 + n).min(interior_end));
-                if lo < hi {
-                    let m = hi - lo;
-                    // Input columns S·lo − 1 … S·(hi − 1) + 1: S·(m − 1) + 3 bytes.
-                    fn win<'a, const S: usize>(r: Option<&'a [i8]>, zp_row: &'a [i8], lo: usize, m: usize) -> &'a [i8] {
-                        match r {
-                            Some(r) => &r[S * lo - 1..S * (lo + m - 1) + 2],
-                            None => &zp_row[..S * (m - 1) + 3],
-                        }
-                    }
-                    let taps = rows.map(|r| win::<S>(r, &zp_row, lo, m));
-                    let dst = &mut acc[lo - x0..hi - x0];
-                    if S == 1 {
-                        nine_taps(taps, &wk, zc, dst);
-                    } else {
-                        nine_taps_s2(taps, &wk, zc, dst);
-                    }
-                }
-                // Border columns (x = 0 and those whose right tap leaves the row), visited
-                // directly (not by testing every column of the tile). The first column's
-                // taps are columns 0, 1 and the last one's w − 2, w − 1 (two taps per row,
-                // a missing row read as `zp`, the zero point folded as in the interior);
-                // only maps one column wide take the taps one by one.
-                let left = if x0 == 0 { 0..1 } else { 0..0 };
-                for x in left.chain(interior_end.max(x0).max(1)..x0 + n) {
-                    let two = if w < 2 {
-                        None
-                    } else if x == 0 {
-                        Some((0, &edge[0]))
-                    } else if S * x + 1 == w {
-                        Some((w - 2, &edge[1]))
-                    } else {
-                        None
-                    };
-                    acc[x - x0] = match two {
-                        Some((c, (we, ze))) => {
-                            let mut t = 0i32;
-                            for (ky, r) in rows.iter().enumerate() {
-                                let r = r.map_or(&zp_row[..2], |r| &r[c..c + 2]);
-                                t += we[2 * ky] * r[0] as i32 + we[2 * ky + 1] * r[1] as i32;
-                            }
-                            t.wrapping_sub(*ze)
-                        }
-                        None => {
-                            let mut t = 0i32;
-                            for (ky, r) in rows.iter().enumerate() {
-                                let Some(r) = r else { continue };
-                                for kx in 0..3 {
-                                    if S * x + kx >= 1 && S * x + kx - 1 < w {
-                                        t = t.wrapping_add(wk[ky * 3 + kx] * (r[S * x + kx - 1] as i32 - zp));
-                                    }
-                                }
-                            }
-                            t
-                        }
-                    };
-                }
+                nine_tap_tile!(rows, x0, acc, &zp_row, &wk, zc, &edge, zp, w, interior_end);
                 R::row(acc, out_tile, bias, m, q, bound);
             }
         }
@@ -405,64 +421,7 @@ impl<const S: usize> NineTaps<S> {
         let (wk, zc, zp, edge, h, w, interior_end) = (&self.wk, self.zc, self.zp, &self.edge, self.h, self.w, self.interior_end);
         let row = |ky: usize| (S * oy + ky >= 1 && S * oy + ky - 1 < h).then(|| &plane[(S * oy + ky - 1) * w..][..w]);
         let rows = [row(0), row(1), row(2)];
-        let n = acc.len();
-        let (lo, hi) = (x0.max(1), (x0 + n).min(interior_end));
-        if lo < hi {
-            let m = hi - lo;
-            // Input columns S·lo − 1 … S·(hi − 1) + 1: S·(m − 1) + 3 bytes.
-            fn win<'a, const S: usize>(r: Option<&'a [i8]>, zp_row: &'a [i8], lo: usize, m: usize) -> &'a [i8] {
-                match r {
-                    Some(r) => &r[S * lo - 1..S * (lo + m - 1) + 2],
-                    None => &zp_row[..S * (m - 1) + 3],
-                }
-            }
-            let taps = rows.map(|r| win::<S>(r, zp_row, lo, m));
-            let dst = &mut acc[lo - x0..hi - x0];
-            if S == 1 {
-                nine_taps(taps, wk, zc, dst);
-            } else {
-                nine_taps_s2(taps, wk, zc, dst);
-            }
-        }
-        // Border columns (x = 0 and those whose right tap leaves the row), visited directly
-        // (not by testing every column of the tile). The first column's taps are columns 0, 1
-        // and the last one's w − 2, w − 1 (two taps per row, a missing row read as `zp`, the
-        // zero point folded as in the interior); only maps one column wide take the taps one
-        // by one.
-        let left = if x0 == 0 { 0..1 } else { 0..0 };
-        for x in left.chain(interior_end.max(x0).max(1)..x0 + n) {
-            let two = if w < 2 {
-                None
-            } else if x == 0 {
-                Some((0, &edge[0]))
-            } else if S * x + 1 == w {
-                Some((w - 2, &edge[1]))
-            } else {
-                None
-            };
-            acc[x - x0] = match two {
-                Some((c, (we, ze))) => {
-                    let mut t = 0i32;
-                    for (ky, r) in rows.iter().enumerate() {
-                        let r = r.map_or(&zp_row[..2], |r| &r[c..c + 2]);
-                        t += we[2 * ky] * r[0] as i32 + we[2 * ky + 1] * r[1] as i32;
-                    }
-                    t.wrapping_sub(*ze)
-                }
-                None => {
-                    let mut t = 0i32;
-                    for (ky, r) in rows.iter().enumerate() {
-                        let Some(r) = r else { continue };
-                        for kx in 0..3 {
-                            if S * x + kx >= 1 && S * x + kx - 1 < w {
-                                t = t.wrapping_add(wk[ky * 3 + kx] * (r[S * x + kx - 1] as i32 - zp));
-                            }
-                        }
-                    }
-                    t
-                }
-            };
-        }
+        nine_tap_tile!(rows, x0, acc, zp_row, wk, zc, edge, zp, w, interior_end);
     }
 }
 

@@ -963,18 +963,39 @@ fn fill3d<const K: usize>(col: &mut [i8], s: &Conv3dShape, input: &[i8], zp8: i8
     }
 }
 
+/// The `asm!` text of [`sat_row`]'s loop up to the saturation: two accumulators loaded from
+/// `{a}` into `{x}`, `{y}` and requantised to int8 range (`SMMULR`, the rounding with the zero
+/// point folded in, the arithmetic shift, `SSAT`).
+#[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
+macro_rules! sat_row_pair {
+    () => {
+        concat!(
+            "ldrd {x}, {y}, [{a}], #8\n",
+            "add {x}, {b2}, {x}, lsl #1\n",
+            "add {y}, {b2}, {y}, lsl #1\n",
+            "smmulr {x}, {x}, {m}\n",
+            "smmulr {y}, {y}, {m}\n",
+            "add {x}, {x}, {x}, asr #31\n",
+            "add {y}, {y}, {y}, asr #31\n",
+            "add {x}, {x}, {hz}\n",
+            "add {y}, {y}, {hz}\n",
+            "asr {x}, {x}, {r}\n",
+            "asr {y}, {y}, {r}\n",
+            "ssat {x}, #8, {x}\n",
+            "ssat {y}, #8, {y}\n",
+        )
+    };
+}
+
 /// [`SatParams::apply`] over a row (`out[i]` from `acc[i]`) in one `asm!` loop, two outputs
 /// per pass: `SMMULR`, the rounding `p + (p >> 31) + half` and the output zero point in one
-/// add (`half + zp·2^right`: adding a multiple of `2^right` before the arithmetic shift adds
-/// exactly `zp` after it, and the sum stays inside i32 for `|p| ≤ 2^30`, `1 ≤ right ≤ 23`),
-/// `SSAT`, and the floor by a compare only where it is above −128: 8½ or 10 instructions per
-/// output (LLVM's loop of the same steps took 14 on the M4).
+/// add (`half_zp`, [`SatParams`]), `SSAT`, and the floor by a compare only where it is above
+/// −128: 8½ or 10 instructions per output (LLVM's loop of the same steps took 14 on the M4).
 #[cfg(all(target_arch = "arm", target_feature = "dsp", not(urs_mve)))]
 pub(super) fn sat_row(sp: &SatParams, acc: &[i32], out: &mut [i8]) {
     use core::arch::asm;
     let n = acc.len().min(out.len());
     let pairs = n / 2;
-    let hz = sp.half_zp;
     if pairs > 0 {
         let a = acc.as_ptr();
         let o = out.as_mut_ptr();
@@ -984,19 +1005,7 @@ pub(super) fn sat_row(sp: &SatParams, acc: &[i32], out: &mut [i8]) {
             if sp.lo <= -128 {
                 asm!(
                     "2:",
-                    "ldrd {x}, {y}, [{a}], #8",
-                    "add {x}, {b2}, {x}, lsl #1",
-                    "add {y}, {b2}, {y}, lsl #1",
-                    "smmulr {x}, {x}, {m}",
-                    "smmulr {y}, {y}, {m}",
-                    "add {x}, {x}, {x}, asr #31",
-                    "add {y}, {y}, {y}, asr #31",
-                    "add {x}, {x}, {hz}",
-                    "add {y}, {y}, {hz}",
-                    "asr {x}, {x}, {r}",
-                    "asr {y}, {y}, {r}",
-                    "ssat {x}, #8, {x}",
-                    "ssat {y}, #8, {y}",
+                    sat_row_pair!(),
                     "strb {x}, [{o}], #1",
                     "strb {y}, [{o}], #1",
                     "cmp {a}, {end}",
@@ -1006,7 +1015,7 @@ pub(super) fn sat_row(sp: &SatParams, acc: &[i32], out: &mut [i8]) {
                     end = in(reg) a.add(2 * pairs),
                     b2 = in(reg) sp.bias2,
                     m = in(reg) sp.mult,
-                    hz = in(reg) hz,
+                    hz = in(reg) sp.half_zp,
                     r = in(reg) sp.right,
                     x = out(reg) _,
                     y = out(reg) _,
@@ -1015,19 +1024,7 @@ pub(super) fn sat_row(sp: &SatParams, acc: &[i32], out: &mut [i8]) {
             } else {
                 asm!(
                     "2:",
-                    "ldrd {x}, {y}, [{a}], #8",
-                    "add {x}, {b2}, {x}, lsl #1",
-                    "add {y}, {b2}, {y}, lsl #1",
-                    "smmulr {x}, {x}, {m}",
-                    "smmulr {y}, {y}, {m}",
-                    "add {x}, {x}, {x}, asr #31",
-                    "add {y}, {y}, {y}, asr #31",
-                    "add {x}, {x}, {hz}",
-                    "add {y}, {y}, {hz}",
-                    "asr {x}, {x}, {r}",
-                    "asr {y}, {y}, {r}",
-                    "ssat {x}, #8, {x}",
-                    "ssat {y}, #8, {y}",
+                    sat_row_pair!(),
                     "cmp {x}, {lo}",
                     "it lt",
                     "movlt {x}, {lo}",
@@ -1043,7 +1040,7 @@ pub(super) fn sat_row(sp: &SatParams, acc: &[i32], out: &mut [i8]) {
                     end = in(reg) a.add(2 * pairs),
                     b2 = in(reg) sp.bias2,
                     m = in(reg) sp.mult,
-                    hz = in(reg) hz,
+                    hz = in(reg) sp.half_zp,
                     r = in(reg) sp.right,
                     lo = in(reg) sp.lo,
                     x = out(reg) _,
