@@ -5,9 +5,10 @@
 //! `static mut ARENA: [u8; arena_size(&CFG, 320, 240, Precision::Int8)] = …`.
 //! Sizes depend only on element sizes and [`ALIGN`], never on the host's pointer width.
 //!
-//! Placement is greedy by size (largest first), each buffer at the lowest offset that does
-//! not collide with an already placed buffer live at an overlapping step: TFLite-Micro's
-//! greedy planner idea. `lower_bound` is the largest total of buffers live at one step.
+//! Placement is greedy, each buffer at the lowest offset that does not collide with an
+//! already placed buffer live at an overlapping step (TFLite-Micro's greedy planner idea),
+//! repeated with the buffer that ends highest promoted in the order (`place`).
+//! `lower_bound` is the largest total of buffers live at one step.
 
 use super::band::{band_len, BAND_ROWS};
 use super::blocks::{chain_len, mono_input_tmp, ChainLayer};
@@ -624,9 +625,9 @@ const PLACEMENT_PASSES: usize = 48;
 /// The placement strategies [`place`] runs, best kept: (initial order, promotion). Initial
 /// order 0 is the largest bytes × steps first, 1 the largest first (TFLite-Micro's greedy
 /// order); promotion `f` moves the buffer that ends highest to `f/4` of its position in the
-/// order. Chosen on the default config's plans at 320×240 (band rows 4–6), 640×480,
-/// 1248×384 and 320×960, where each reaches at most 1.035 × the lower bound (one strategy
-/// alone: up to 1.124).
+/// order. Chosen on the default config's plans (int8 and fp16) at 320×240 (band rows 4–6),
+/// 640×480, 1248×384 and 320×960: the best of the four is within 1.035 × the lower bound at
+/// each of them; a single strategy was up to 1.124 at some.
 const PLACEMENT_STRATEGIES: [(u8, u8); 4] = [(0, 0), (0, 1), (0, 2), (1, 1)];
 
 /// Greedy placement with promotion. A pass places the buffers in order, each at the lowest
