@@ -228,8 +228,8 @@ pub(crate) fn direct_rows<R: RowRequant>(c: &Conv2d<'_>, weights: &[i8], output:
 }
 
 /// The nine taps of one output row tile `acc` (columns `x0 …`), stride `S` (the calling
-/// function's const parameter), padding 1, from
-/// the three input rows (`None`: outside the image, read as `zp`), the zero point folded into
+/// function's const parameter), padding 1, from the three input rows (`None`: outside the
+/// image, read as `zp`), the zero point folded into
 /// `zc` (`Σ w·x − zp·Σ w`): the interior columns in one pass ([`nine_taps`] /
 /// [`nine_taps_s2`]), the border columns as below. Text shared by [`depthwise3x3`] and
 /// [`NineTaps::row`] (a macro, not a function: through a shared function or struct the RV32
@@ -239,63 +239,63 @@ macro_rules! nine_tap_tile {
         let (rows, x0, acc, zp_row, wk, zc, edge, zp, w, interior_end): ([Option<&[i8]>; 3], usize, &mut [i32], &[i8], &[i32; 9], i32, &[([i32; 6], i32); 2], i32, usize, usize) =
             ($rows, $x0, $acc, $zp_row, $wk, $zc, $edge, $zp, $w, $interior_end);
         let n = acc.len();
-    let (lo, hi) = (x0.max(1), (x0 + n).min(interior_end));
-    if lo < hi {
-        let m = hi - lo;
-        // Input columns S·lo − 1 … S·(hi − 1) + 1: S·(m − 1) + 3 bytes.
-        fn win<'a, const S: usize>(r: Option<&'a [i8]>, zp_row: &'a [i8], lo: usize, m: usize) -> &'a [i8] {
-            match r {
-                Some(r) => &r[S * lo - 1..S * (lo + m - 1) + 2],
-                None => &zp_row[..S * (m - 1) + 3],
-            }
-        }
-        let taps = rows.map(|r| win::<S>(r, &zp_row, lo, m));
-        let dst = &mut acc[lo - x0..hi - x0];
-        if S == 1 {
-            nine_taps(taps, wk, zc, dst);
-        } else {
-            nine_taps_s2(taps, wk, zc, dst);
-        }
-    }
-    // Border columns (x = 0 and those whose right tap leaves the row), visited
-    // directly (not by testing every column of the tile). The first column's
-    // taps are columns 0, 1 and the last one's w − 2, w − 1 (two taps per row,
-    // a missing row read as `zp`, the zero point folded as in the interior);
-    // only maps one column wide take the taps one by one.
-    let left = if x0 == 0 { 0..1 } else { 0..0 };
-    for x in left.chain(interior_end.max(x0).max(1)..x0 + n) {
-        let two = if w < 2 {
-            None
-        } else if x == 0 {
-            Some((0, &edge[0]))
-        } else if S * x + 1 == w {
-            Some((w - 2, &edge[1]))
-        } else {
-            None
-        };
-        acc[x - x0] = match two {
-            Some((c, (we, ze))) => {
-                let mut t = 0i32;
-                for (ky, r) in rows.iter().enumerate() {
-                    let r = r.map_or(&zp_row[..2], |r| &r[c..c + 2]);
-                    t += we[2 * ky] * r[0] as i32 + we[2 * ky + 1] * r[1] as i32;
+        let (lo, hi) = (x0.max(1), (x0 + n).min(interior_end));
+        if lo < hi {
+            let m = hi - lo;
+            // Input columns S·lo − 1 … S·(hi − 1) + 1: S·(m − 1) + 3 bytes.
+            fn win<'a, const S: usize>(r: Option<&'a [i8]>, zp_row: &'a [i8], lo: usize, m: usize) -> &'a [i8] {
+                match r {
+                    Some(r) => &r[S * lo - 1..S * (lo + m - 1) + 2],
+                    None => &zp_row[..S * (m - 1) + 3],
                 }
-                t.wrapping_sub(*ze)
             }
-            None => {
-                let mut t = 0i32;
-                for (ky, r) in rows.iter().enumerate() {
-                    let Some(r) = r else { continue };
-                    for kx in 0..3 {
-                        if S * x + kx >= 1 && S * x + kx - 1 < w {
-                            t = t.wrapping_add(wk[ky * 3 + kx] * (r[S * x + kx - 1] as i32 - zp));
+            let taps = rows.map(|r| win::<S>(r, &zp_row, lo, m));
+            let dst = &mut acc[lo - x0..hi - x0];
+            if S == 1 {
+                nine_taps(taps, wk, zc, dst);
+            } else {
+                nine_taps_s2(taps, wk, zc, dst);
+            }
+        }
+        // Border columns (x = 0 and those whose right tap leaves the row), visited
+        // directly (not by testing every column of the tile). The first column's
+        // taps are columns 0, 1 and the last one's w − 2, w − 1 (two taps per row,
+        // a missing row read as `zp`, the zero point folded as in the interior);
+        // only maps one column wide take the taps one by one.
+        let left = if x0 == 0 { 0..1 } else { 0..0 };
+        for x in left.chain(interior_end.max(x0).max(1)..x0 + n) {
+            let two = if w < 2 {
+                None
+            } else if x == 0 {
+                Some((0, &edge[0]))
+            } else if S * x + 1 == w {
+                Some((w - 2, &edge[1]))
+            } else {
+                None
+            };
+            acc[x - x0] = match two {
+                Some((c, (we, ze))) => {
+                    let mut t = 0i32;
+                    for (ky, r) in rows.iter().enumerate() {
+                        let r = r.map_or(&zp_row[..2], |r| &r[c..c + 2]);
+                        t += we[2 * ky] * r[0] as i32 + we[2 * ky + 1] * r[1] as i32;
+                    }
+                    t.wrapping_sub(*ze)
+                }
+                None => {
+                    let mut t = 0i32;
+                    for (ky, r) in rows.iter().enumerate() {
+                        let Some(r) = r else { continue };
+                        for kx in 0..3 {
+                            if S * x + kx >= 1 && S * x + kx - 1 < w {
+                                t = t.wrapping_add(wk[ky * 3 + kx] * (r[S * x + kx - 1] as i32 - zp));
+                            }
                         }
                     }
+                    t
                 }
-                t
-            }
-        };
-    }
+            };
+        }
     }};
 }
 
@@ -306,8 +306,8 @@ macro_rules! nine_tap_tile {
 /// stores the accumulators and subtracts the zero point each time (at stride 2 the general
 /// passes' axpy is strided too: ≈ 14 instructions per MAC on the Cortex-M4). A row outside
 /// the image reads a row of `zp` (its terms cancel against the constant); the border columns,
-/// whose left or right taps fall outside, are summed tap by tap. Integer sums in another
-/// order: bit-exact with the general loop.
+/// whose left or right taps fall outside, take two taps per row (`nine_tap_tile!`). Integer
+/// sums in another order: bit-exact with the general loop.
 #[inline(always)]
 pub(crate) fn depthwise3x3<R: RowRequant, const S: usize>(c: &Conv2d<'_>, weights: &[i8], output: &mut [i8]) {
     let (shape, p, q, input) = (c.shape, &c.plan, c.q, c.input);
@@ -385,9 +385,8 @@ pub(crate) fn conv3x3_channels<R: RowRequant, const S: usize>(c: &Conv2d<'_>, we
 
 /// One input channel's 3×3 taps (stride `S`, padding 1) over a row tile, the zero point
 /// folded into constants: `Σ w·x − zp·Σ w` (a row or column outside the image read as `zp`,
-/// whose terms cancel against the constant). The steps of [`depthwise3x3`]'s row loop, which
-/// keeps them inline: through this struct the RV32 firmware frame took 1.3 M instructions
-/// more.
+/// whose terms cancel against the constant): the tile text of [`depthwise3x3`]
+/// (`nine_tap_tile!`) for one channel of [`conv3x3_channels`].
 pub(crate) struct NineTaps<const S: usize> {
     wk: [i32; 9],
     zc: i32,
