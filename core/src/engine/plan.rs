@@ -719,8 +719,8 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [u
         }
         strategy += 1;
     }
-    let top = place_in_order(&mut entries, &best_order, n_all);
-    let mut arena = if n_placed(count, scratch_idx) == 0 { 0 } else { top };
+    // (No buffer placed: the pass returns 0.)
+    let mut arena = place_in_order(&mut entries, &best_order, n_all);
     // The scratch ends the arena, so the engine can hand it out beside any set of regions.
     if scratch_idx < MAX_BUFFERS {
         entries[scratch_idx].offset = arena;
@@ -737,15 +737,6 @@ const fn place(mut entries: [PlanEntry; MAX_BUFFERS], count: usize, gru_band: [u
         k += 1;
     }
     Plan { entries, count, arena_bytes: arena, lower_bound: lower_bound(&entries, count), gru_band, mono_band, feat_band, slots }
-}
-
-/// Buffers placed by the passes (all but the conv scratch).
-const fn n_placed(count: usize, scratch_idx: usize) -> usize {
-    if scratch_idx < count {
-        count - 1
-    } else {
-        count
-    }
 }
 
 /// A buffer's placement key: bytes × steps live (`key` 0) or bytes (1).
